@@ -1,0 +1,40 @@
+"""ssap_env: single-axis pointing of an underactuated spacecraft, as a Gymnasium environment.
+
+``import ssap_env`` registers ``UnderactuatedPointing-v0`` (and the variants in
+``ENV_IDS``); ``gym.make("ssap_env:UnderactuatedPointing-v0")`` works without the
+import. See :class:`ssap_env.env.UnderactuatedPointingEnv` for the manual.
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+from ssap_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT, UnderactuatedPointingEnv
+from ssap_env.params import SpacecraftParams
+from ssap_env.vector_env import UnderactuatedPointingVectorEnv
+
+__all__ = ["ENV_IDS", "SpacecraftParams", "UnderactuatedPointingEnv", "UnderactuatedPointingVectorEnv"]
+__version__ = "0.1.0"
+
+_MAX_STEPS = round(DEFAULT_TIME_LIMIT / DEFAULT_CONTROL_PERIOD)
+
+#: Registered ids and their keyword arguments (built in one loop, tests iterate over it).
+ENV_IDS: dict[str, dict[str, object]] = {
+    "UnderactuatedPointing-v0": {},
+    "UnderactuatedPointingRandomTarget-v0": {"target": "random"},
+    "UnderactuatedPointingRestToRest-v0": {"initial_state": "rest"},
+    "UnderactuatedPointingRandomized-v0": {
+        "target": "random",
+        "randomize": {"residual_momentum": 0.5, "max_torque": 0.5, "inertia": 0.1},
+    },
+}
+
+for _env_id, _kwargs in ENV_IDS.items():
+    if _env_id not in registry:
+        register(
+            id=_env_id,
+            entry_point="ssap_env.env:UnderactuatedPointingEnv",
+            vector_entry_point="ssap_env.vector_env:UnderactuatedPointingVectorEnv",
+            max_episode_steps=_MAX_STEPS,
+            kwargs=dict(_kwargs),
+        )

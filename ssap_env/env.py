@@ -1,0 +1,266 @@
+"""``UnderactuatedPointing-v0``: single-axis pointing with two reaction wheels."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from ssap_env.dynamics import MODES
+from ssap_env.params import SpacecraftParams
+from ssap_env.scenario import Scenario
+from ssap_env.transition import OBS_HIGH, OBS_LOW, OBS_SIZE, TERM_SIZE, T, observe, step
+
+__all__ = ["UnderactuatedPointingEnv", "DEFAULT_TIME_LIMIT", "DEFAULT_CONTROL_PERIOD"]
+
+DEFAULT_CONTROL_PERIOD = 0.5
+DEFAULT_TIME_LIMIT = 1500.0
+
+
+class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
+    """Point a body axis of a spacecraft with two working reaction wheels.
+
+    ## Description
+    A rigid spacecraft (principal inertia J) has reaction wheels about body e1 and e2;
+    the wheel about e3 has failed. The total angular momentum H (|H| = H0 > 0) is
+    constant in inertial space, so the spacecraft can only come to rest with all of H
+    stored in the two wheels, i.e. with H in the e1-e2 plane. The task is to bring the
+    body-fixed sensor axis sigma onto an inertially fixed target tau and stop there
+    (Avanzini, Zavoli, De Matteis, Giulietti, Aerosp. Sci. Technol. 124, 2022). Targets
+    are only drawn where the paper's feasibility condition (Eq. 11,
+    |alpha| <= pi/2 - |lambda|) admits them; each admissible target has exactly two rest
+    attitudes (Eq. 13). Physics: exact coupled body/wheel dynamics, RK4 with steps of
+    ``params.integration_step`` (50 ms) inside each control period
+    (:mod:`ssap_env.dynamics`). Quaternions are scalar first, body relative to inertial.
+
+    ## Action Space
+    ``Box(-1, 1, (2,), float32)``, one entry per wheel (e1, e2), held for one control
+    period. Actions outside [-1, 1] are clipped and ``info["action_clipped"]`` is True;
+    NaN or inf raises ``ValueError``.
+
+    | action_mode | meaning of a_i | physical command |
+    |---|---|---|
+    | ``"momentum"`` (default) | commanded wheel momentum | h_cmd,i = a_i h_max (N m s), tracked by the wheel servo dh/dt = (h_cmd - h)/tau_h (paper Eq. 22) inside the integrator |
+    | ``"torque"`` | motor torque | g_i = a_i g_max (N m), zero-order hold |
+
+    In both modes |g_i| <= g_max, and a wheel at |h_i| >= h_max is not driven further
+    outward (``info["torque_limited"]``, ``info["momentum_limited"]``).
+
+    The default is momentum mode at a 0.5 s control period: the paper's controller is
+    a wheel-momentum command law, so the analytic policy acts through this interface
+    exactly as in the paper with its wheel servo running continuously in the
+    integrator, and 0.5 s keeps the paper's 250-650 s maneuvers at 500-1300 steps for
+    RL. Torque mode at 0.5 s is much coarser (the servo pole tau_h = 0.2 s cannot be
+    closed by the policy); use ``control_period=0.05`` or ``0.1`` there.
+
+    ## Observation Space
+    ``Box(low, high, (30,), float32)``:
+
+    | index | quantity | scaling | bound |
+    |---|---|---|---|
+    | 0-8 | C_IB, body -> target frame F_I rotation matrix (row-major); F_I has o3 along H and tau in the o1-o3 plane (paper Eq. 5) | none | [-1, 1] |
+    | 9-11 | body rate w (body components) | / w_scale = 2.6 h_max / min J | [-1, 1] |
+    | 12-13 | wheel momenta h1, h2 | / h_max | [-1.1, 1.1] |
+    | 14-16 | sensor axis sigma (body) | unit | [-1, 1] |
+    | 17-19 | target tau (body) | unit | [-1, 1] |
+    | 20-22 | direction of H (body) | unit | [-1, 1] |
+    | 23 | attitude error Delta-theta to the nearest rest attitude | / pi | [0, 1] |
+    | 24 | pointing error, angle between sigma and tau | / pi | [0, 1] |
+    | 25-27 | J1, J2, J3 | / nominal | [0, 2] |
+    | 28 | residual momentum H0 | / h_max | [0, 1] |
+    | 29 | torque limit g_max | / nominal | [0, 2] |
+
+    With the sensor axis and H0, entries 0-13 are the full state relative to the
+    target (the tau elevation alpha is atan2 of entries 17-22), so any policy, analytic
+    or learned, can act from the observation alone; 25-29 carry the randomized
+    parameters.
+
+    ## Rewards
+    Per step of length dt = control_period::
+
+        r = -dt (w_att Delta-theta / pi + w_rate |w| + w_eff |a|^2 / 2) + bonus * success
+
+    Delta-theta (rad) is the eigenaxis angle to the nearer of the two rest attitudes
+    (paper's Delta-theta = 2 acos q_e, computed as 2 atan2(|q_v|, |q0|)), |w| in rad/s.
+    Defaults w_att = 1, w_rate = 1 s/rad, w_eff = 0, bonus = 10. The terms are in
+    ``info`` as ``reward_attitude``, ``reward_rate``, ``reward_effort``,
+    ``reward_success`` and sum to the reward.
+
+    ## Starting State
+    ``initial_state="paper"`` (default): the paper's Monte Carlo distribution (Section
+    4.2): uniform random attitude (Shoemake), h_i0 = (2 s_i - 1) H0 with s_i uniform,
+    w0 = J^-1 (T_BI (0, 0, H0) - h), so H lies along N's third axis.
+    ``initial_state="rest"``: at rest with sigma along a uniformly drawn admissible
+    direction. Target ``target="paper"``: lambda = pi/9 sensor, alpha = pi/6 target (tau
+    = (cos alpha, 0, sin alpha) for H along N3); ``"random"``: uniform over the
+    admissible part of the sphere; or a fixed unit vector.
+    ``reset(options=...)`` takes any of ``attitude`` (quaternion, scalar first),
+    ``rates`` (rad/s), ``wheel_momentum`` (N m s) and ``target`` (unit vector, inertial);
+    missing parts are drawn as above. An infeasible target raises ``ValueError`` with
+    the bound of Eq. 11. ``randomize={"residual_momentum": r, "max_torque": r,
+    "inertia": r}`` draws each of those uniformly within +-r of nominal per episode;
+    the drawn values are in the reset ``info``.
+
+    ## Episode End
+    ``terminated`` (with ``info["is_success"] = True``) when Delta-theta < 0.1 deg and
+    |w| < 0.01 deg/s, the paper's criterion (Section 4; its radian values are 10x off,
+    see NOTES). Truncation comes from the ``TimeLimit`` wrapper of the registered id:
+    ``max_episode_steps = 3000`` = 1500 s at the default period (the paper's slowest
+    Table 1 runs take about 1,000 s). When changing ``control_period`` pass
+    ``max_episode_steps=env.max_episode_steps`` (``time_limit / control_period``) to
+    ``gym.make`` as well. ``step`` itself never truncates.
+
+    ## Arguments
+    ``params`` (:class:`SpacecraftParams`), ``action_mode``, ``control_period`` (s, a
+    multiple of the integration step), ``time_limit`` (s, sets ``max_episode_steps``),
+    ``sensor_axis`` (body 3-vector, default elevation pi/9 over the wheel plane at
+    azimuth 0), ``target``, ``initial_state``, ``randomize``, ``attitude_weight``,
+    ``rate_weight``, ``effort_weight``, ``success_bonus``, ``success_angle_deg``,
+    ``success_rate_deg_s``, ``render_mode`` (None or ``"rgb_array"``).
+
+    ## Info
+    Always: ``time`` (s), ``attitude``, ``rates``, ``wheel_momentum`` (true state),
+    ``pointing_error_deg``, ``attitude_error_deg``, ``is_success``, the reward terms,
+    ``torque_limited``, ``momentum_limited``, ``action_clipped``, ``effort_abs``
+    (integral of |g_i| dt over the step, N m s), ``effort_sq`` (integral of |g|^2 dt).
+    After reset also ``target``, ``residual_momentum``, ``max_torque``, ``inertia``,
+    ``feasibility_margin_deg``, ``rest_attitudes``.
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        *,
+        params: SpacecraftParams | None = None,
+        action_mode: str = "momentum",
+        control_period: float = DEFAULT_CONTROL_PERIOD,
+        time_limit: float = DEFAULT_TIME_LIMIT,
+        sensor_axis: Sequence[float] | None = None,
+        target: str | Sequence[float] = "paper",
+        initial_state: str = "paper",
+        randomize: Mapping[str, float] | None = None,
+        attitude_weight: float = 1.0,
+        rate_weight: float = 1.0,
+        effort_weight: float = 0.0,
+        success_bonus: float = 10.0,
+        success_angle_deg: float = 0.1,
+        success_rate_deg_s: float = 0.01,
+        render_mode: str | None = None,
+    ) -> None:
+        self.scenario = Scenario(
+            params=SpacecraftParams() if params is None else params, action_mode=action_mode,
+            control_period=control_period, sensor_axis=sensor_axis, target=target, initial_state=initial_state,
+            randomize=randomize, attitude_weight=attitude_weight, rate_weight=rate_weight,
+            effort_weight=effort_weight, success_bonus=success_bonus, success_angle_deg=success_angle_deg,
+            success_rate_deg_s=success_rate_deg_s,
+        )
+        if isinstance(time_limit, bool) or not isinstance(time_limit, (int, float)) or not (
+                np.isfinite(time_limit) and time_limit >= self.scenario.control_period):
+            raise ValueError(
+                f"time_limit must be a finite time in s >= control_period = {self.scenario.control_period:g}, "
+                f"got {time_limit!r}"
+            )
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.time_limit = float(time_limit)
+        self.max_episode_steps = int(np.ceil(self.time_limit / self.scenario.control_period - 1e-9))
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, shape=(OBS_SIZE,), dtype=np.float32)
+        self._mode = MODES[action_mode]
+        self._x: NDArray[np.float64] | None = None
+        self._act = np.zeros((1, 2))
+        self._obs = np.zeros((1, OBS_SIZE), dtype=np.float32)
+        self._terms = np.zeros((1, TERM_SIZE))
+        self._clip = np.zeros(1)
+        self._time = 0.0
+        self._renderer: Any = None
+
+    @property
+    def params(self) -> SpacecraftParams:
+        """Parameters of the current episode (drawn when randomized)."""
+        return self._episode_params
+
+    @property
+    def state(self) -> NDArray[np.float64]:
+        """Copy of the true state (q0..q3, w1..w3, h1, h2)."""
+        if self._x is None:
+            raise RuntimeError("call reset() before reading the state")
+        return self._x[0].copy()
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        super().reset(seed=seed)
+        d = self.scenario.reset_draw(self.np_random, options)
+        self._x = d["x"][None].copy()
+        self._p = d["p"][None].copy()
+        self._task = d["task"][None].copy()
+        self._episode_params = d["params"]
+        self._geometry = d["geometry"]
+        self._time = 0.0
+        observe(self._x, self._p, self._task, self.scenario.reward_config, self._obs, self._terms)
+        info = self._info(False)
+        info.update(d["info"])
+        return self._obs[0].copy(), info
+
+    def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        if self._x is None:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (2,):
+            raise ValueError(f"action must have shape (2,) (one entry per wheel), got shape {a.shape}")
+        self._act[0] = a
+        bad = step(self._x, self._act, self._mode, self._p, self._task, self.scenario.reward_config,
+                   self.scenario.n_substeps, self._obs, self._terms, self._clip)
+        if bad >= 0:
+            raise ValueError(f"action must be finite (allowed range [-1, 1]), got {a.tolist()}")
+        self._time += self.scenario.control_period
+        terms = self._terms[0]
+        info = self._info(self._clip[0] > 0)
+        return self._obs[0].copy(), float(terms[0]), bool(terms[T["is_success"]] > 0), False, info
+
+    def _info(self, clipped: bool) -> dict[str, Any]:
+        x = self._x[0]  # type: ignore[index]
+        t = self._terms[0]
+        return {
+            "time": self._time,
+            "attitude": x[0:4].copy(),
+            "rates": x[4:7].copy(),
+            "wheel_momentum": x[7:9].copy(),
+            "pointing_error_deg": float(np.degrees(t[6])),
+            "attitude_error_deg": float(np.degrees(t[5])),
+            "is_success": bool(t[8] > 0),
+            "reward_attitude": float(t[1]),
+            "reward_rate": float(t[2]),
+            "reward_effort": float(t[3]),
+            "reward_success": float(t[4]),
+            "torque_limited": bool(t[9] > 0),
+            "momentum_limited": bool(t[10] > 0),
+            "action_clipped": bool(clipped),
+            "effort_abs": t[11:13].copy(),
+            "effort_sq": float(t[13]),
+        }
+
+    def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
+        if self.render_mode is None:
+            gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array' to gym.make")
+            return None
+        if self._x is None:
+            raise RuntimeError("call reset() before render()")
+        from ssap_env.render import render_frame
+
+        return render_frame(self._x[0], self._task[0], self._time, float(np.degrees(self._terms[0, 6])),
+                            float(np.degrees(self._terms[0, 5])))
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state

@@ -1,0 +1,208 @@
+"""The paper's pointing geometry (Sections 2.2-2.4): frame, feasibility, rest attitudes.
+
+Symbols: sigma is the body-fixed sensor axis (body components), tau the inertially fixed
+target direction and H the total angular momentum (both inertial components, frame N).
+
+* lambda = elevation of sigma over the wheel plane e1-e2, eta its azimuth from e1
+  (sigma_B = (cos l cos eta, cos l sin eta, sin l)).
+* F_I (Eq. 5): o3 = H/|H|, o2 = H x tau / |H x tau|, o1 = o2 x o3, so tau lies in
+  the o1-o3 plane: tau_I = (cos alpha, 0, sin alpha), alpha = elevation of tau over the
+  plane normal to H. If tau is parallel to H, o1 is the unit vector normal to H
+  closest to N's x axis (or y axis if H is along x).
+* Feasibility (Eq. 11): |alpha| <= pi/2 - |lambda|.
+* Rest attitudes (Eq. 13), 3-1-3 angles of B relative to F_I:
+  (Psi*, pi/2, Phi* - eta) and (pi - Psi*, pi/2, pi - Phi* - eta), with
+  Psi* = asin(sin lambda / cos alpha) and Phi* = atan2(sin alpha, cos alpha cos Psi*);
+  at rest the wheels hold h = H0 (sin Phi, cos Phi) (Eq. 14), Phi the body spin angle.
+
+The paper restricts lambda to [0, pi/2] by its choice of body frame; every formula here
+holds for signed lambda, so sigma may point anywhere.
+All functions are batched over a leading axis (a single vector also works).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ssap_env.attitude import dcm_from_euler313, quat_from_dcm
+
+__all__ = [
+    "Geometry",
+    "sensor_angles",
+    "sensor_axis",
+    "target_frame",
+    "target_elevation",
+    "feasibility_margin",
+    "check_feasible",
+    "rest_attitudes",
+    "sample_admissible_targets",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+def _unit(v: ArrayLike, name: str) -> FloatArray:
+    a = np.asarray(v, dtype=np.float64)
+    if a.shape[-1:] != (3,):
+        raise ValueError(f"Expected `{name}` to have shape (..., 3), got {a.shape}.")
+    n = np.linalg.norm(a, axis=-1, keepdims=True)
+    if not np.all(np.isfinite(a)) or np.any(n < 1e-12):
+        raise ValueError(f"`{name}` must be a finite vector of nonzero length, got {a.tolist()}")
+    return a / n
+
+
+def sensor_axis(elevation: float, azimuth: float = 0.0) -> FloatArray:
+    """sigma_B from its elevation lambda over the wheel plane and azimuth eta (rad)."""
+    return np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
+                     np.sin(elevation)])
+
+
+def sensor_angles(sigma_b: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """(lambda, eta) in rad of body axes sigma_B: elevation over e1-e2, azimuth from e1."""
+    s = _unit(sigma_b, "sigma_b")
+    lam = np.arctan2(s[..., 2], np.hypot(s[..., 0], s[..., 1]))
+    eta = np.arctan2(s[..., 1], s[..., 0])
+    return lam, eta
+
+
+def target_frame(h_n: ArrayLike, tau_n: ArrayLike) -> FloatArray:
+    """C_IN (rows o1, o2, o3 in N components) of the Eq. 5 frame; shape (..., 3, 3)."""
+    o3 = _unit(h_n, "h_n")
+    tau = _unit(tau_n, "tau_n")
+    o3, tau = np.broadcast_arrays(o3, tau)
+    o2 = np.cross(o3, tau)
+    n2 = np.linalg.norm(o2, axis=-1, keepdims=True)
+    parallel = n2[..., 0] < 1e-12
+    if np.any(parallel):
+        # tau parallel to H: any o1 normal to H will do (paper, after Eq. 5); take the
+        # one closest to N's x axis so that the choice is deterministic.
+        ref = np.where(np.abs(o3[..., :1]) < 0.9, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
+        o1p = ref - np.sum(ref * o3, axis=-1, keepdims=True) * o3
+        o1p /= np.linalg.norm(o1p, axis=-1, keepdims=True)
+        o2p = np.cross(o3, o1p)
+        o2 = np.where(parallel[..., None], o2p, o2 / np.where(parallel[..., None], 1.0, n2))
+    else:
+        o2 = o2 / n2
+    o1 = np.cross(o2, o3)
+    return np.stack([o1, o2, o3], axis=-2)
+
+
+def target_elevation(h_n: ArrayLike, tau_n: ArrayLike) -> FloatArray:
+    """alpha in [-pi/2, pi/2] rad: elevation of tau over the plane normal to H."""
+    hh = _unit(h_n, "h_n")
+    tau = _unit(tau_n, "tau_n")
+    s = np.sum(hh * tau, axis=-1)
+    c = np.linalg.norm(np.cross(hh, tau), axis=-1)
+    return np.arctan2(s, c)
+
+
+def feasibility_margin(sigma_b: ArrayLike, h_n: ArrayLike, tau_n: ArrayLike) -> FloatArray:
+    """pi/2 - |lambda| - |alpha| in rad (Eq. 11): >= 0 where the pointing is feasible."""
+    lam, _ = sensor_angles(sigma_b)
+    return np.pi / 2 - np.abs(lam) - np.abs(target_elevation(h_n, tau_n))
+
+
+def check_feasible(sigma_b: ArrayLike, h_n: ArrayLike, tau_n: ArrayLike, name: str = "target") -> None:
+    """Raise ``ValueError`` naming the bound if the pointing is infeasible (Eq. 11)."""
+    margin = np.atleast_1d(feasibility_margin(sigma_b, h_n, tau_n))
+    if np.any(margin < 0):
+        lam, _ = sensor_angles(sigma_b)
+        alpha = target_elevation(h_n, tau_n)
+        i = int(np.argmin(margin))
+        lam_i = float(np.atleast_1d(lam)[min(i, np.size(lam) - 1)])
+        alpha_i = float(np.atleast_1d(alpha)[i])
+        raise ValueError(
+            f"{name} is not admissible: its elevation over the plane normal to H is |alpha| = "
+            f"{np.degrees(abs(alpha_i)):.6g} deg, but Eq. 11 allows |alpha| <= 90 - |lambda| = "
+            f"{90 - np.degrees(abs(lam_i)):.6g} deg for this sensor axis (lambda = {np.degrees(lam_i):.6g} deg)"
+        )
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Rest attitudes of one or more pointing problems (batch axis first).
+
+    Attributes:
+        c_in: (N, 3, 3) frame F_I as rows in N components (v_I = c_in v_N).
+        alpha, lam, eta: (N,) target elevation, sensor elevation and azimuth, rad.
+        euler: (N, 2, 3) (Psi, Theta, Phi) of the two Eq. 13 solutions, B relative to F_I.
+        quat: (N, 2, 4) the same attitudes as quaternions of B relative to N.
+        wheel_momentum: (N, 2, 2) wheel momenta h (N m s) that hold each rest attitude.
+        margin: (N,) feasibility margin pi/2 - |lambda| - |alpha|, rad.
+    """
+
+    c_in: FloatArray
+    alpha: FloatArray
+    lam: FloatArray
+    eta: FloatArray
+    euler: FloatArray
+    quat: FloatArray
+    wheel_momentum: FloatArray
+    margin: FloatArray
+
+
+def rest_attitudes(sigma_b: ArrayLike, h_n: ArrayLike, tau_n: ArrayLike) -> Geometry:
+    """The two rest attitudes of Eq. 13 and the wheel momenta that hold them.
+
+    Raises ``ValueError`` if the target is not admissible (Eq. 11). Shapes: sigma_b,
+    h_n and tau_n are (3,) or (N, 3); the result is batched with N >= 1.
+    """
+    sigma = np.atleast_2d(_unit(sigma_b, "sigma_b"))
+    h = np.atleast_2d(np.asarray(h_n, dtype=np.float64))
+    tau = np.atleast_2d(_unit(tau_n, "tau_n"))
+    sigma, h, tau = np.broadcast_arrays(sigma, h, tau)
+    check_feasible(sigma, h, tau)
+    h0 = np.linalg.norm(h, axis=-1)
+    lam, eta = sensor_angles(sigma)
+    alpha = target_elevation(h, tau)
+    c_in = target_frame(h, tau)
+    cos_a = np.cos(alpha)
+    # On the boundary the ratio is 1 up to rounding; tau parallel to H (cos alpha = 0)
+    # is only admissible with lambda = 0, where any Psi works: take Psi* = 0.
+    ratio = np.divide(np.sin(lam), cos_a, out=np.zeros_like(cos_a), where=cos_a > 1e-300)
+    psi = np.arcsin(np.clip(ratio, -1.0, 1.0))
+    phi = np.arctan2(np.sin(alpha), cos_a * np.cos(psi))
+    half_pi = np.full_like(psi, np.pi / 2)
+    e1 = np.stack([psi, half_pi, phi - eta], axis=-1)
+    e2 = np.stack([np.pi - psi, half_pi, np.pi - phi - eta], axis=-1)
+    euler = np.stack([e1, e2], axis=1)
+    euler = np.concatenate([np.angle(np.exp(1j * euler[..., :1])), euler[..., 1:2],
+                            np.angle(np.exp(1j * euler[..., 2:]))], axis=-1)  # wrap to [-pi, pi]
+    t_bi = dcm_from_euler313(euler)  # (N, 2, 3, 3)
+    c_nb = np.einsum("nji,nklj->nkil", c_in, t_bi)  # C_NB = C_IN^T T_BI^T
+    quat = quat_from_dcm(c_nb)
+    spin = euler[..., 2]
+    wheel = h0[:, None, None] * np.stack([np.sin(spin), np.cos(spin)], axis=-1)
+    margin = np.pi / 2 - np.abs(lam) - np.abs(alpha)
+    return Geometry(c_in=c_in, alpha=alpha, lam=lam, eta=eta, euler=euler, quat=quat,
+                    wheel_momentum=wheel, margin=margin)
+
+
+def sample_admissible_targets(rng: np.random.Generator, sigma_b: ArrayLike, h_n: ArrayLike,
+                              n: int) -> FloatArray:
+    """n target directions tau_N uniform over the admissible part of the unit sphere.
+
+    Uniform on the sphere means sin(alpha) uniform in [-sin a_max, sin a_max] with
+    a_max = pi/2 - |lambda| and the azimuth about H uniform; two draws per target
+    (sin alpha first, azimuth second).
+    """
+    lam, _ = sensor_angles(sigma_b)
+    a_max = np.pi / 2 - np.abs(float(np.asarray(lam).reshape(-1)[0]))
+    frame = target_frame(h_n, _perpendicular(h_n))
+    draws = rng.random((n, 2))
+    s = (2.0 * draws[:, 0] - 1.0) * np.sin(a_max)
+    beta = 2.0 * np.pi * draws[:, 1]
+    c = np.sqrt(np.clip(1.0 - s * s, 0.0, None))
+    tau_i = np.stack([c * np.cos(beta), c * np.sin(beta), s], axis=-1)
+    return tau_i @ frame  # I -> N components: v_N = C_IN^T v_I
+
+
+def _perpendicular(v: ArrayLike) -> FloatArray:
+    """Some unit vector normal to v (used only to fix a frame about H)."""
+    u = _unit(v, "h_n")
+    ref = np.array([1.0, 0.0, 0.0]) if abs(u[..., 0].reshape(-1)[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    p = ref - np.dot(u, ref) * u
+    return p / np.linalg.norm(p)

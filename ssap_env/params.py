@@ -1,0 +1,153 @@
+"""Physical parameters of the spacecraft, its two reaction wheels and the integrator.
+
+Conventions (stated once for the whole package):
+
+* SI units and radians everywhere inside; degrees only at the user-facing edges
+  (names ending in ``_deg``).
+* Body frame B: principal axes of inertia e1, e2, e3. The two working wheels spin
+  about e1 and e2; the failed wheel is the one about e3 (wheel-axis matrix
+  ``S = [e1 e2]``, shape 3x2).
+* ``h`` is the wheel momentum *relative to the body*, ``h_i = Jw * Omega_i``.
+* The motor torque ``g`` acts on the wheel: ``d/dt(h_i + Jw w_i) = g_i``; the body
+  feels ``-g_i`` about ``e_i``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["SpacecraftParams", "PARAM_INDEX", "N_PARAMS"]
+
+#: Column of each quantity in the packed float64 parameter row used by the kernels.
+PARAM_INDEX = {
+    "J1": 0,
+    "J2": 1,
+    "J3": 2,
+    "Jw": 3,
+    "g_max": 4,
+    "h_max": 5,
+    "tau_h": 6,
+    "H0": 7,
+    "dt": 8,
+    # inverse of the coupled inertia M = J - Jw S S^T (diagonal)
+    "Minv1": 9,
+    "Minv2": 10,
+    "Minv3": 11,
+}
+N_PARAMS = len(PARAM_INDEX)
+
+
+def _check_positive_finite(name: str, value: float, upper: float | None = None) -> None:
+    if not (isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)):
+        raise TypeError(f"{name} must be a real number, got {value!r} ({type(value).__name__})")
+    if not math.isfinite(value) or value <= 0.0:
+        rng = f"(0, {upper:g}]" if upper is not None else "(0, inf)"
+        raise ValueError(f"{name} must be finite and in {rng}, got {value!r}")
+    if upper is not None and value > upper:
+        raise ValueError(f"{name} must be in (0, {upper:g}], got {value!r}")
+
+
+@dataclass(frozen=True)
+class SpacecraftParams:
+    """Rigid spacecraft with two working reaction wheels (body e1, e2; e3 has failed).
+
+    Defaults are the paper's Section 4 (Avanzini et al. 2022).
+
+    Attributes:
+        inertia: principal moments (J1, J2, J3) in kg m^2, *total* inertia with the
+            wheels at rest (the paper's J). Each must be positive, finite and obey the
+            triangle inequality J_i <= J_j + J_k of a real rigid body.
+        wheel_inertia: wheel spin inertia Jw in kg m^2; 0 < Jw <= 0.05 min(J1, J2)
+            (a wheel is a small part of the spacecraft).
+        max_torque: motor torque limit g_max in N m (each wheel).
+        max_wheel_momentum: wheel momentum limit h_max in N m s (each wheel). The
+            default 3 N m s is above anything the paper's runs reach: over the five
+            Table 1 campaigns (50,000 runs) the analytic controller peaks below
+            it (``python -m baselines.paper --table1`` prints the peak).
+        wheel_time_constant: wheel servo time constant tau_h in s (paper Eq. 22).
+        residual_momentum: magnitude H0 of the total angular momentum, N m s; must be
+            below h_max (one wheel has to be able to store all of it at rest).
+        integration_step: largest RK4 step in s (the paper's 50 ms maximum step);
+            at most tau_h / 2 so that the wheel servo pole is resolved.
+    """
+
+    inertia: tuple[float, float, float] = (10.0, 9.0, 8.0)
+    wheel_inertia: float = 1.0e-3
+    max_torque: float = 0.05
+    max_wheel_momentum: float = 3.0
+    wheel_time_constant: float = 0.2
+    residual_momentum: float = 0.85
+    integration_step: float = 0.05
+    _row: NDArray[np.float64] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        inertia = self.inertia
+        if not isinstance(inertia, (tuple, list, np.ndarray)) or len(inertia) != 3:
+            raise ValueError(f"inertia must be three principal moments (J1, J2, J3) in kg m^2, got {inertia!r}")
+        inertia = tuple(float(v) for v in inertia)
+        for i, v in enumerate(inertia):
+            _check_positive_finite(f"inertia[{i}]", v)
+        for i in range(3):
+            others = sum(inertia) - inertia[i]
+            if inertia[i] > others:
+                raise ValueError(
+                    f"inertia {inertia} is not a rigid body: J{i + 1} = {inertia[i]:g} exceeds the sum of the "
+                    f"other two ({others:g}); allowed range J{i + 1} <= J_j + J_k"
+                )
+        object.__setattr__(self, "inertia", inertia)
+        jw_max = 0.05 * min(inertia[0], inertia[1])
+        _check_positive_finite("wheel_inertia", self.wheel_inertia, jw_max)
+        _check_positive_finite("max_torque", self.max_torque)
+        _check_positive_finite("max_wheel_momentum", self.max_wheel_momentum)
+        _check_positive_finite("wheel_time_constant", self.wheel_time_constant)
+        _check_positive_finite("residual_momentum", self.residual_momentum)
+        if self.residual_momentum >= self.max_wheel_momentum:
+            raise ValueError(
+                f"residual_momentum must be below max_wheel_momentum = {self.max_wheel_momentum:g} N m s "
+                f"(one wheel must store it at rest), got {self.residual_momentum!r}"
+            )
+        _check_positive_finite("integration_step", self.integration_step, self.wheel_time_constant / 2)
+        if self.max_torque * self.integration_step > 0.05 * self.max_wheel_momentum:
+            # A wheel may overshoot h_max by up to one step of full torque; keep that small
+            # so the observation bound on h (1.1 h_max) always holds.
+            raise ValueError(
+                f"max_torque * integration_step must be <= 0.05 * max_wheel_momentum = "
+                f"{0.05 * self.max_wheel_momentum:g} N m s, got {self.max_torque * self.integration_step:g}"
+            )
+        j1, j2, j3 = inertia
+        jw = float(self.wheel_inertia)
+        row = np.array(
+            [j1, j2, j3, jw, self.max_torque, self.max_wheel_momentum, self.wheel_time_constant,
+             self.residual_momentum, self.integration_step, 1.0 / (j1 - jw), 1.0 / (j2 - jw), 1.0 / j3],
+            dtype=np.float64,
+        )
+        row.setflags(write=False)
+        object.__setattr__(self, "_row", row)
+
+    @property
+    def wheel_axes(self) -> NDArray[np.float64]:
+        """Wheel spin axes in body components as columns, S = [e1 e2] (3x2)."""
+        return np.array([[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]])
+
+    @property
+    def inertia_matrix(self) -> NDArray[np.float64]:
+        """Principal inertia J as a 3x3 diagonal matrix, kg m^2."""
+        return np.diag(self.inertia)
+
+    def as_row(self) -> NDArray[np.float64]:
+        """Packed read-only float64 row (see ``PARAM_INDEX``) for the compiled kernels."""
+        return self._row
+
+    def replace(self, **changes: Any) -> SpacecraftParams:
+        """A copy with some fields changed (validated again)."""
+        values = {k: v for k, v in asdict(self).items() if k != "_row"}
+        unknown = set(changes) - set(values)
+        if unknown:
+            raise TypeError(f"unknown SpacecraftParams field(s) {sorted(unknown)}; allowed: {sorted(values)}")
+        values.update(changes)
+        return SpacecraftParams(**values)

@@ -1,0 +1,57 @@
+"""``rgb_array`` picture: body axes, sensor axis sigma, target tau and H, in inertial axes."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ssap_env.attitude import dcm_from_quat
+from ssap_env.transition import C_IN, SIGMA, TAU_I
+
+# Fixed oblique view of the inertial frame: azimuth 35 deg, elevation 20 deg.
+_AZ, _EL = np.radians(35.0), np.radians(20.0)
+_VIEW = np.array([
+    [-np.sin(_AZ), np.cos(_AZ), 0.0],
+    [-np.sin(_EL) * np.cos(_AZ), -np.sin(_EL) * np.sin(_AZ), np.cos(_EL)],
+])
+
+
+def render_frame(x: NDArray[np.float64], task: NDArray[np.float64], time: float, pointing_deg: float,
+                 attitude_deg: float, size: int = 400) -> NDArray[np.uint8]:
+    """Draw one state as an (size, size, 3) uint8 image."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    c_nb = dcm_from_quat(x[0:4])
+    c_in = task[C_IN:C_IN + 9].reshape(3, 3)
+    sigma_n = c_nb @ task[SIGMA:SIGMA + 3]
+    tau_n = c_in.T @ task[TAU_I:TAU_I + 3]
+    h_n = c_in[2]
+    fig = Figure(figsize=(size / 100, size / 100), dpi=100)
+    canvas = FigureCanvasAgg(fig)
+    ax = fig.add_axes((0, 0, 1, 1))
+    ax.set_xlim(-1.35, 1.35)
+    ax.set_ylim(-1.35, 1.35)
+    ax.set_aspect("equal")
+    ax.axis("off")
+    circle = np.linspace(0, 2 * np.pi, 100)
+    ax.plot(np.cos(circle), np.sin(circle), color="0.85", lw=0.8)
+    for vec, color, label, style in [
+        (c_nb[:, 0], "tab:red", "e1 (wheel)", "-"),
+        (c_nb[:, 1], "tab:green", "e2 (wheel)", "-"),
+        (c_nb[:, 2], "0.5", "e3 (failed)", "-"),
+        (h_n, "tab:purple", "H", ":"),
+        (tau_n, "black", "target", "--"),
+        (sigma_n, "tab:blue", "sensor", "-"),
+    ]:
+        p2 = _VIEW @ vec
+        ax.annotate("", xy=(p2[0], p2[1]), xytext=(0, 0),
+                    arrowprops={"arrowstyle": "->", "color": color, "lw": 2.2, "linestyle": style})
+        ax.text(1.08 * p2[0], 1.08 * p2[1], label, color=color, fontsize=9, ha="center", va="center")
+    ax.text(-1.3, 1.25, f"t = {time:7.1f} s", fontsize=9, family="monospace")
+    ax.text(-1.3, 1.12, f"pointing error  {pointing_deg:7.2f} deg", fontsize=9, family="monospace")
+    ax.text(-1.3, 0.99, f"attitude error  {attitude_deg:7.2f} deg", fontsize=9, family="monospace")
+    w = np.degrees(np.linalg.norm(x[4:7]))
+    ax.text(-1.3, 0.86, f"|w|             {w:7.3f} deg/s", fontsize=9, family="monospace")
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[..., :3].copy()

@@ -1,0 +1,253 @@
+"""Episode set-up shared by the single and the vector env: configuration and reset draws.
+
+A :class:`Scenario` validates the env keywords once and then, for each reset, draws
+the parameters (domain randomization), the initial state and the target, and packs the
+per-episode constants for the compiled transition (:mod:`ssap_env.transition`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ssap_env.attitude import dcm_from_quat
+from ssap_env.dynamics import MODES
+from ssap_env.geometry import rest_attitudes, sample_admissible_targets, sensor_axis, target_frame
+from ssap_env.initial_states import (
+    H_DIRECTION,
+    paper_states,
+    rates_for_momentum,
+    rest_states,
+    shoemake_quaternions,
+    state_from_parts,
+)
+from ssap_env.params import SpacecraftParams
+from ssap_env.transition import (
+    N_REWARD_CONFIG,
+    RW_ANGLE,
+    RW_ATT,
+    RW_BONUS,
+    RW_DT,
+    RW_EFFORT,
+    RW_RATE,
+    RW_RATE_TOL,
+    task_rows,
+)
+
+__all__ = ["Scenario", "PAPER_SENSOR_ELEVATION", "PAPER_TARGET_ELEVATION", "RESET_OPTION_KEYS", "RANDOMIZABLE"]
+
+FloatArray = NDArray[np.float64]
+PAPER_SENSOR_ELEVATION = math.pi / 9  # lambda, paper Section 4
+PAPER_TARGET_ELEVATION = math.pi / 6  # alpha, paper Section 4
+RESET_OPTION_KEYS = ("attitude", "rates", "wheel_momentum", "target")
+RANDOMIZABLE = ("residual_momentum", "max_torque", "inertia")
+TARGETS = ("paper", "random")
+INITIAL_STATES = ("paper", "rest")
+
+
+def _real(name: str, value: Any, low: float, high: float, *, low_open: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a real number, got {value!r}")
+    v = float(value)
+    ok = math.isfinite(v) and (v > low if low_open else v >= low) and v <= high
+    if not ok:
+        lo = "(" if low_open else "["
+        raise ValueError(f"{name} must be in {lo}{low:g}, {high:g}], got {value!r}")
+    return v
+
+
+def _vector3(name: str, value: Any) -> FloatArray:
+    try:
+        v = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be 3 real numbers, got {value!r}") from exc
+    if v.shape != (3,) or not np.all(np.isfinite(v)) or np.linalg.norm(v) < 1e-12:
+        raise ValueError(f"{name} must be a finite 3-vector of nonzero length, got {value!r}")
+    return v / np.linalg.norm(v)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Validated env configuration (see the env docstring for each keyword)."""
+
+    params: SpacecraftParams = field(default_factory=SpacecraftParams)
+    action_mode: str = "momentum"
+    control_period: float = 0.5
+    sensor_axis: Sequence[float] | None = None
+    target: str | Sequence[float] = "paper"
+    initial_state: str = "paper"
+    randomize: Mapping[str, float] | None = None
+    attitude_weight: float = 1.0
+    rate_weight: float = 1.0
+    effort_weight: float = 0.0
+    success_bonus: float = 10.0
+    success_angle_deg: float = 0.1
+    success_rate_deg_s: float = 0.01
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.params, SpacecraftParams):
+            raise TypeError(f"params must be a SpacecraftParams, got {type(self.params).__name__}")
+        if self.action_mode not in MODES:
+            raise ValueError(f"action_mode must be one of {sorted(MODES)}, got {self.action_mode!r}")
+        dt = self.params.integration_step
+        period = _real("control_period", self.control_period, 0.0, 3600.0, low_open=True)
+        n_sub = round(period / dt)
+        if n_sub < 1 or abs(n_sub * dt - period) > 1e-9 * period:
+            raise ValueError(
+                f"control_period must be a positive multiple of params.integration_step = {dt:g} s, got {period!r}"
+            )
+        object.__setattr__(self, "control_period", period)
+        object.__setattr__(self, "n_substeps", n_sub)
+        sigma = (np.array([math.cos(PAPER_SENSOR_ELEVATION), 0.0, math.sin(PAPER_SENSOR_ELEVATION)])
+                 if self.sensor_axis is None else _vector3("sensor_axis", self.sensor_axis))
+        object.__setattr__(self, "sigma_b", sigma)
+        if isinstance(self.target, str):
+            if self.target not in TARGETS:
+                raise ValueError(f"target must be one of {TARGETS} or a unit 3-vector, got {self.target!r}")
+        else:
+            tau = _vector3("target", self.target)
+            rest_attitudes(sigma, H_DIRECTION, tau)  # raises if infeasible for H along N3
+            object.__setattr__(self, "target", tuple(tau))
+        if self.initial_state not in INITIAL_STATES:
+            raise ValueError(f"initial_state must be one of {INITIAL_STATES}, got {self.initial_state!r}")
+        spread = dict(self.randomize or {})
+        unknown = set(spread) - set(RANDOMIZABLE)
+        if unknown:
+            raise ValueError(f"randomize keys must be among {RANDOMIZABLE}, got {sorted(unknown)}")
+        for k, v in spread.items():
+            spread[k] = _real(f"randomize[{k!r}]", v, 0.0, 0.9)
+        self._check_randomization(spread)
+        object.__setattr__(self, "spread", spread)
+        for name in ("attitude_weight", "rate_weight", "effort_weight", "success_bonus"):
+            _real(name, getattr(self, name), 0.0, 1e6)
+        _real("success_angle_deg", self.success_angle_deg, 0.0, 180.0, low_open=True)
+        _real("success_rate_deg_s", self.success_rate_deg_s, 0.0, 1e3, low_open=True)
+        rw = np.zeros(N_REWARD_CONFIG)
+        rw[RW_ATT], rw[RW_RATE], rw[RW_EFFORT] = self.attitude_weight, self.rate_weight, self.effort_weight
+        rw[RW_BONUS] = self.success_bonus
+        rw[RW_ANGLE] = math.radians(self.success_angle_deg)
+        rw[RW_RATE_TOL] = math.radians(self.success_rate_deg_s)
+        rw[RW_DT] = period
+        rw.setflags(write=False)
+        object.__setattr__(self, "reward_config", rw)
+        jmin = min(self.params.inertia) * (1.0 - spread.get("inertia", 0.0))
+        object.__setattr__(self, "w_scale", 2.6 * self.params.max_wheel_momentum / jmin)
+
+    def _check_randomization(self, spread: Mapping[str, float]) -> None:
+        p = self.params
+        r_h = spread.get("residual_momentum", 0.0)
+        if p.residual_momentum * (1 + r_h) >= p.max_wheel_momentum:
+            raise ValueError(
+                f"randomize['residual_momentum'] = {r_h:g} lets H0 reach {p.residual_momentum * (1 + r_h):g} N m s, "
+                f"not below max_wheel_momentum = {p.max_wheel_momentum:g}; allowed range [0, "
+                f"{p.max_wheel_momentum / p.residual_momentum - 1:.4g})"
+            )
+        r_j = spread.get("inertia", 0.0)
+        j = np.array(p.inertia)
+        for i in range(3):
+            if j[i] * (1 + r_j) > (j.sum() - j[i]) * (1 - r_j):
+                raise ValueError(f"randomize['inertia'] = {r_j:g} can break the triangle inequality of J = {p.inertia}")
+        if p.wheel_inertia > 0.05 * min(j[:2]) * (1 - r_j):
+            raise ValueError(f"randomize['inertia'] = {r_j:g} makes wheel_inertia too large against J")
+
+    # ------------------------------------------------------------------ per-episode draws
+    def draw_params(self, rng: np.random.Generator) -> SpacecraftParams:
+        """Parameters of one episode: nominal, or uniformly spread (3 + 1 + 1 draws)."""
+        if not self.spread:
+            return self.params
+        p = self.params
+        d = rng.random(5) * 2.0 - 1.0
+        changes: dict[str, Any] = {}
+        if "inertia" in self.spread:
+            changes["inertia"] = tuple(float(v) for v in np.array(p.inertia) * (1 + self.spread["inertia"] * d[:3]))
+        if "residual_momentum" in self.spread:
+            changes["residual_momentum"] = p.residual_momentum * (1 + self.spread["residual_momentum"] * d[3])
+        if "max_torque" in self.spread:
+            changes["max_torque"] = p.max_torque * (1 + self.spread["max_torque"] * d[4])
+        return p.replace(**changes)
+
+    def draw_state(self, rng: np.random.Generator, params: SpacecraftParams,
+                   options: Mapping[str, Any]) -> FloatArray:
+        """Initial state row (9,): explicit parts from ``options``, the rest drawn."""
+        j = np.array(params.inertia)
+        h0 = params.residual_momentum
+        explicit = [k for k in ("attitude", "rates", "wheel_momentum") if k in options]
+        if not explicit:
+            if self.initial_state == "rest":
+                return rest_states(rng, 1, self.sigma_b, h0)[0]
+            return paper_states(rng, 1, j, h0)[0]
+        # Draw what is missing the way the paper's distribution would.
+        draws = rng.random(5)
+        q = options.get("attitude")
+        if q is None:
+            q = shoemake_quaternions(draws[None, 0:3])[0]
+        h = options.get("wheel_momentum")
+        if h is None:
+            h = (2.0 * draws[3:5] - 1.0) * h0
+        w = options.get("rates")
+        if w is None:
+            q_unit = state_from_parts(q, np.zeros(3), np.zeros(2))[0:4]
+            w = rates_for_momentum(q_unit, np.asarray(h, dtype=np.float64), h0 * H_DIRECTION, j)
+        return state_from_parts(q, w, h)
+
+    def draw_target(self, rng: np.random.Generator, h_n: FloatArray, options: Mapping[str, Any]) -> FloatArray:
+        """Target tau_N: explicit (options or keyword), the paper's alpha, or admissible random."""
+        if "target" in options:
+            return _vector3("reset option 'target'", options["target"])
+        if isinstance(self.target, tuple):
+            return np.array(self.target)
+        if self.target == "random":
+            return sample_admissible_targets(rng, self.sigma_b, h_n, 1)[0]
+        frame = target_frame(h_n, np.array([1.0, 0.0, 0.0]) if abs(h_n[0]) < 0.9 * np.linalg.norm(h_n)
+                             else np.array([0.0, 1.0, 0.0]))
+        a = PAPER_TARGET_ELEVATION
+        return frame.T @ np.array([math.cos(a), 0.0, math.sin(a)])
+
+    def reset_draw(self, rng: np.random.Generator, options: Mapping[str, Any] | None) -> dict[str, Any]:
+        """All per-episode arrays for one reset: state, parameter row, task row and info."""
+        options = {} if options is None else options
+        if not isinstance(options, Mapping):
+            raise TypeError(f"reset options must be a dict, got {type(options).__name__}")
+        unknown = set(options) - set(RESET_OPTION_KEYS)
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed keys: {RESET_OPTION_KEYS}")
+        params = self.draw_params(rng)
+        x = self.draw_state(rng, params, options)
+        hb = np.array(params.inertia) * x[4:7]
+        hb[0:2] += x[7:9]
+        h_n = dcm_from_quat(x[0:4]) @ hb
+        h_norm = float(np.linalg.norm(h_n))
+        if not (1e-9 < h_norm < params.max_wheel_momentum):
+            raise ValueError(
+                f"the initial state has total angular momentum |H| = {h_norm:.6g} N m s; allowed range "
+                f"(1e-9, max_wheel_momentum = {params.max_wheel_momentum:g}) so that the wheels can hold it at rest"
+            )
+        if np.any(np.abs(x[7:9]) > params.max_wheel_momentum):
+            raise ValueError(
+                f"reset option 'wheel_momentum' = {x[7:9].tolist()} exceeds max_wheel_momentum = "
+                f"{params.max_wheel_momentum:g} N m s"
+            )
+        tau = self.draw_target(rng, h_n, options)
+        geo = rest_attitudes(self.sigma_b, h_n, tau)
+        nominal = self.params
+        param_obs = np.array([
+            params.inertia[0] / nominal.inertia[0], params.inertia[1] / nominal.inertia[1],
+            params.inertia[2] / nominal.inertia[2], h_norm / params.max_wheel_momentum,
+            params.max_torque / nominal.max_torque,
+        ])
+        task = task_rows(geo.c_in, geo.quat, self.sigma_b[None], geo.alpha, param_obs[None],
+                         np.array([self.w_scale]))[0]
+        info = {
+            "target": tau,
+            "residual_momentum": h_norm,
+            "max_torque": params.max_torque,
+            "inertia": params.inertia,
+            "feasibility_margin_deg": float(np.degrees(geo.margin[0])),
+            "rest_attitudes": geo.quat[0],
+        }
+        return {"x": x, "params": params, "p": params.as_row(), "task": task, "info": info, "geometry": geo}

@@ -1,0 +1,205 @@
+"""Native vector env: one compiled call steps every copy (adapter for SB3: :mod:`ssap_env.sb3`).
+
+Same physics, observations, rewards and reset draws as the single env: copy i seeded
+with ``seed + i`` follows exactly the trajectory of ``UnderactuatedPointingEnv``
+reset with ``seed + i`` and driven by the same actions (tested bit for bit).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numba
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from numpy.typing import NDArray
+
+from ssap_env.dynamics import MODES
+from ssap_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT
+from ssap_env.params import N_PARAMS, SpacecraftParams
+from ssap_env.scenario import Scenario
+from ssap_env.transition import OBS_HIGH, OBS_LOW, OBS_SIZE, TASK_SIZE, TERM_SIZE, T, observe, step, step_parallel
+
+__all__ = ["UnderactuatedPointingVectorEnv"]
+
+# Below this many copies the thread start-up of the parallel kernel costs more than it saves.
+_PARALLEL_MIN_ENVS = 64
+
+
+class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
+    """``num_envs`` copies of :class:`~ssap_env.env.UnderactuatedPointingEnv` stepped together.
+
+    Takes the single env's keywords plus ``num_envs``, ``max_episode_steps`` (default
+    ``time_limit / control_period``; copies are truncated there) and ``autoreset_mode``:
+
+    * ``AutoresetMode.NEXT_STEP`` (default, Gymnasium's convention): the step after an
+      episode ends resets that copy, ignores its action and returns reward 0.
+    * ``AutoresetMode.SAME_STEP``: a copy that ends is reset in the same step; the
+      returned observation is the new episode's first, and the last one is in
+      ``info["final_obs"]`` (its info in ``info["final_info"]``). Used by
+      :class:`SB3VecEnv`.
+
+    ``info`` holds arrays over the copies: ``is_success``, ``attitude_error_deg``,
+    ``pointing_error_deg``, ``time``, ``torque_limited``, ``momentum_limited``,
+    ``action_clipped`` (each with its ``_key`` mask, all True).
+    """
+
+    metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        *,
+        max_episode_steps: int | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        params: SpacecraftParams | None = None,
+        action_mode: str = "momentum",
+        control_period: float = DEFAULT_CONTROL_PERIOD,
+        time_limit: float = DEFAULT_TIME_LIMIT,
+        **scenario_kwargs: Any,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if "render_mode" in scenario_kwargs and scenario_kwargs.pop("render_mode") is not None:
+            raise ValueError("the native vector env does not render; use gym.make for pictures")
+        self.scenario = Scenario(params=SpacecraftParams() if params is None else params, action_mode=action_mode,
+                                 control_period=control_period, **scenario_kwargs)
+        mode = AutoresetMode(autoreset_mode) if isinstance(autoreset_mode, str) else autoreset_mode
+        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise ValueError(f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {autoreset_mode!r}")
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
+        if max_episode_steps is None:
+            max_episode_steps = int(np.ceil(time_limit / self.scenario.control_period - 1e-9))
+        if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) \
+                or max_episode_steps < 1:
+            raise ValueError(f"max_episode_steps must be a positive integer, got {max_episode_steps!r}")
+        self.max_episode_steps = int(max_episode_steps)
+        self.num_envs = int(num_envs)
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.single_observation_space = spaces.Box(OBS_LOW, OBS_HIGH, shape=(OBS_SIZE,), dtype=np.float32)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        n = self.num_envs
+        self._mode = MODES[action_mode]
+        self._parallel = n >= _PARALLEL_MIN_ENVS
+        self._x = np.zeros((n, 9))
+        self._p = np.zeros((n, N_PARAMS))
+        self._task = np.zeros((n, TASK_SIZE))
+        self._obs = np.zeros((n, OBS_SIZE), dtype=np.float32)
+        self._terms = np.zeros((n, TERM_SIZE))
+        self._clip = np.zeros(n)
+        self._steps = np.zeros(n, dtype=np.int64)
+        self._needs_reset = np.zeros(n, dtype=bool)
+        self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n)]
+        self._mask = np.ones(n, dtype=bool)
+        self._started = False
+
+    # ------------------------------------------------------------------ resets
+    def _reset_one(self, i: int, options: dict[str, Any] | None) -> None:
+        d = self.scenario.reset_draw(self._rngs[i], options)
+        self._x[i] = d["x"]
+        self._p[i] = d["p"]
+        self._task[i] = d["task"]
+        self._steps[i] = 0
+
+    def _observe(self, idx: NDArray[np.intp]) -> None:
+        obs = np.empty((len(idx), OBS_SIZE), dtype=np.float32)
+        terms = np.empty((len(idx), TERM_SIZE))
+        observe(self._x[idx], self._p[idx], self._task[idx], self.scenario.reward_config, obs, terms)
+        self._obs[idx] = obs
+        self._terms[idx] = terms
+
+    def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        """Reset every copy (copy i seeded with ``seed + i``), or those in ``options["reset_mask"]``."""
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        idx = np.arange(self.num_envs) if mask is None else np.flatnonzero(np.asarray(mask, dtype=bool))
+        if seed is not None:
+            seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, (int, np.integer)) else list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"seed must be an int or a list of {self.num_envs} seeds, got {len(seeds)}")
+            for i in idx:
+                if seeds[i] is not None:
+                    self._rngs[i] = np.random.default_rng(seeds[i])
+        for i in idx:
+            self._reset_one(int(i), options)
+        self._observe(idx)
+        self._needs_reset[idx] = False
+        self._started = True
+        self._clip[:] = 0.0
+        return self._obs.copy(), self._info()
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, actions: Any) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_],
+                                          NDArray[np.bool_], dict[str, Any]]:
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (self.num_envs, 2):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {a.shape}")
+        a = np.ascontiguousarray(a)
+        pending = np.flatnonzero(self._needs_reset)
+        if len(pending):
+            a = a.copy()
+            a[pending] = 0.0  # ignored: these copies are reset below instead of stepped
+        saved = self._x[pending].copy()
+        args = (self._x, a, self._mode, self._p, self._task, self.scenario.reward_config,
+                self.scenario.n_substeps, self._obs, self._terms, self._clip)
+        bad = step_parallel(*args, 4 * numba.get_num_threads()) if self._parallel else step(*args)
+        if bad >= 0:
+            raise ValueError(f"actions must be finite (allowed range [-1, 1]); row {bad} is {a[bad].tolist()}")
+        self._steps += 1
+        rewards = self._terms[:, T["reward"]].copy()
+        terminated = self._terms[:, T["is_success"]] > 0
+        truncated = (self._steps >= self.max_episode_steps) & ~terminated
+        if len(pending):
+            self._x[pending] = saved
+            for i in pending:
+                self._reset_one(int(i), None)
+            self._observe(pending)
+            rewards[pending] = 0.0
+            terminated[pending] = False
+            truncated[pending] = False
+            self._needs_reset[pending] = False
+            self._clip[pending] = 0.0
+        info = self._info()
+        done = np.flatnonzero(terminated | truncated)
+        if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP:
+            obs = self._obs.copy()
+            if len(done):
+                info["final_obs"] = np.array([obs[i] if i in done else None for i in range(self.num_envs)],
+                                             dtype=object)
+                info["_final_obs"] = terminated | truncated
+                info["final_info"] = self._info()
+                info["_final_info"] = terminated | truncated
+                for i in done:
+                    self._reset_one(int(i), None)
+                self._observe(done)
+                obs = self._obs.copy()
+            return obs, rewards, terminated, truncated, info
+        self._needs_reset[done] = True
+        return self._obs.copy(), rewards, terminated, truncated, info
+
+    def _info(self) -> dict[str, Any]:
+        t = self._terms
+        info: dict[str, Any] = {
+            "is_success": t[:, T["is_success"]] > 0,
+            "attitude_error_deg": np.degrees(t[:, T["attitude_error"]]),
+            "pointing_error_deg": np.degrees(t[:, T["pointing_error"]]),
+            "time": self._steps * self.scenario.control_period,
+            "torque_limited": t[:, T["torque_limited"]] > 0,
+            "momentum_limited": t[:, T["momentum_limited"]] > 0,
+            "action_clipped": self._clip > 0,
+        }
+        for key in list(info):
+            info["_" + key] = self._mask
+        return info
+
+    @property
+    def states(self) -> NDArray[np.float64]:
+        """Copy of the true states, (num_envs, 9)."""
+        return self._x.copy()

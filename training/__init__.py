@@ -1,0 +1,1 @@
+"""Training and comparison of learned agents on ``UnderactuatedPointing-v0``."""
