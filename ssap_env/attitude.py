@@ -45,7 +45,7 @@ FloatArray = NDArray[np.float64]
 
 
 # ----------------------------------------------------------------------------- compiled scalar helpers
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _qmul(a0: float, a1: float, a2: float, a3: float, b0: float, b1: float, b2: float, b3: float):  # type: ignore[no-untyped-def]
     """Hamilton product a (x) b, scalar first."""
     return (
@@ -56,7 +56,7 @@ def _qmul(a0: float, a1: float, a2: float, a3: float, b0: float, b1: float, b2: 
     )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _dcm(q0: float, q1: float, q2: float, q3: float, out: FloatArray) -> None:
     """Write C_NB(q) (body -> inertial) into the 3x3 array ``out``."""
     out[0, 0] = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
@@ -70,7 +70,7 @@ def _dcm(q0: float, q1: float, q2: float, q3: float, out: FloatArray) -> None:
     out[2, 2] = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _angle(q0: float, q1: float, q2: float, q3: float) -> float:
     """Eigenaxis angle in [0, pi] of a unit quaternion (q and -q alike).
 
@@ -80,7 +80,7 @@ def _angle(q0: float, q1: float, q2: float, q3: float) -> float:
     return 2.0 * math.atan2(math.sqrt(q1 * q1 + q2 * q2 + q3 * q3), abs(q0))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _quat_from_dcm_row(c: FloatArray, out: FloatArray) -> None:
     """Shepperd's method (largest pivot) for C_NB -> q, scalar first, q0 >= 0."""
     tr = c[0, 0] + c[1, 1] + c[2, 2]
@@ -107,7 +107,7 @@ def _quat_from_dcm_row(c: FloatArray, out: FloatArray) -> None:
     out[0], out[1], out[2], out[3] = q0 * n, q1 * n, q2 * n, q3 * n
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _euler313(t: FloatArray) -> tuple[float, float, float]:
     """(Psi, Theta, Phi) from T_BN (paper Section 2.2).
 
@@ -121,32 +121,32 @@ def _euler313(t: FloatArray) -> tuple[float, float, float]:
 
 
 # ----------------------------------------------------------------------------- batched loops
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _quat_multiply_batch(a: FloatArray, b: FloatArray, out: FloatArray) -> None:
     for i in range(a.shape[0]):
         r = _qmul(a[i, 0], a[i, 1], a[i, 2], a[i, 3], b[i, 0], b[i, 1], b[i, 2], b[i, 3])
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = r
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _dcm_batch(q: FloatArray, out: FloatArray) -> None:
     for i in range(q.shape[0]):
         _dcm(q[i, 0], q[i, 1], q[i, 2], q[i, 3], out[i])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _quat_from_dcm_batch(c: FloatArray, out: FloatArray) -> None:
     for i in range(c.shape[0]):
         _quat_from_dcm_row(c[i], out[i])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _euler313_batch(t: FloatArray, out: FloatArray) -> None:
     for i in range(t.shape[0]):
         out[i, 0], out[i, 1], out[i, 2] = _euler313(t[i])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _angle_batch(q: FloatArray, out: FloatArray) -> None:
     for i in range(q.shape[0]):
         out[i] = _angle(q[i, 0], q[i, 1], q[i, 2], q[i, 3])

@@ -32,6 +32,7 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from ssap_env.attitude import _qmul
+from ssap_env.params import N_PARAMS
 
 __all__ = [
     "STATE_SIZE",
@@ -53,10 +54,10 @@ FloatArray = NDArray[np.float64]
 STATE_SIZE = 9
 
 # parameter row columns (see ssap_env.params.PARAM_INDEX)
-_J1, _J2, _J3, _JW, _GMAX, _HMAX, _TAUH, _H0, _DT, _MI1, _MI2, _MI3 = range(12)
+_J1, _J2, _J3, _JW, _GMAX, _HMAX, _TAUH, _H0, _DT, _MI1, _MI2, _MI3, _JI1, _JI2, _ITAUH, _IGMAX = range(16)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _rate_derivative(x: FloatArray, g1: float, g2: float, p: FloatArray) -> tuple[float, float, float]:
     """dw/dt from (J - Jw S S^T) dw/dt = -S g - w x (J w + S h)."""
     w1, w2, w3 = x[4], x[5], x[6]
@@ -70,7 +71,7 @@ def _rate_derivative(x: FloatArray, g1: float, g2: float, p: FloatArray) -> tupl
     )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def limit_torque(x: FloatArray, g1: float, g2: float, p: FloatArray) -> tuple[float, float, float, float]:
     """Apply the actuator limits; returns (g1, g2, torque_limited, momentum_limited).
 
@@ -95,7 +96,7 @@ def limit_torque(x: FloatArray, g1: float, g2: float, p: FloatArray) -> tuple[fl
     return g1, g2, tsat, hsat
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def servo_torque(x: FloatArray, hdot1: float, hdot2: float, p: FloatArray) -> tuple[float, float]:
     """Motor torque that makes dh/dt equal (hdot1, hdot2) exactly, before limits.
 
@@ -106,26 +107,26 @@ def servo_torque(x: FloatArray, hdot1: float, hdot2: float, p: FloatArray) -> tu
     hb1 = p[_J1] * w1 + x[7]
     hb2 = p[_J2] * w2 + x[8]
     hb3 = p[_J3] * w3
-    wd1 = (-hdot1 - (w2 * hb3 - w3 * hb2)) / p[_J1]
-    wd2 = (-hdot2 - (w3 * hb1 - w1 * hb3)) / p[_J2]
+    wd1 = (-hdot1 - (w2 * hb3 - w3 * hb2)) * p[_JI1]
+    wd2 = (-hdot2 - (w3 * hb1 - w1 * hb3)) * p[_JI2]
     return hdot1 + p[_JW] * wd1, hdot2 + p[_JW] * wd2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def torque_law(x: FloatArray, u: FloatArray, p: FloatArray) -> tuple[float, float, float, float]:
     """Zero-order-hold motor torque: u = (g1, g2) in N m."""
     return limit_torque(x, u[0], u[1], p)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def momentum_law(x: FloatArray, u: FloatArray, p: FloatArray) -> tuple[float, float, float, float]:
     """Wheel servo of paper Eq. 22: dh/dt = (h_cmd - h) / tau_h, u = h_cmd in N m s."""
-    inv_tau = 1.0 / p[_TAUH]
+    inv_tau = p[_ITAUH]
     g1, g2 = servo_torque(x, (u[0] - x[7]) * inv_tau, (u[1] - x[8]) * inv_tau, p)
     return limit_torque(x, g1, g2, p)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def derivatives(x: FloatArray, g1: float, g2: float, p: FloatArray, dx: FloatArray) -> None:
     """Write dx/dt for motor torque (g1, g2) (already limited) into ``dx``."""
     wd1, wd2, wd3 = _rate_derivative(x, g1, g2, p)
@@ -145,7 +146,7 @@ _RK4_OFFSETS = (0.0, 0.5, 0.5, 1.0)
 _RK4_WEIGHTS = (1.0, 2.0, 2.0, 1.0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def rk4_stage_state(x: FloatArray, work: FloatArray, s: int, dt: float) -> FloatArray:
     """State at RK4 stage ``s`` (0..3) into ``work[1]``, which it returns.
 
@@ -175,7 +176,7 @@ def rk4_stage_state(x: FloatArray, work: FloatArray, s: int, dt: float) -> Float
     return xs
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def rk4_stage_update(xs: FloatArray, g1: float, g2: float, f1: float, f2: float, p: FloatArray,
                      work: FloatArray, s: int, dt: float, acc: FloatArray) -> None:
     """Derivative at the stage state for the (limited) torque, and the bookkeeping.
@@ -196,7 +197,7 @@ def rk4_stage_update(xs: FloatArray, g1: float, g2: float, f1: float, f2: float,
     acc[4] = max(acc[4], f2)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def rk4_finish(x: FloatArray, work: FloatArray, dt: float) -> None:
     """Complete the step in place and renormalize the quaternion (RK4 does not keep its norm)."""
     for j in range(STATE_SIZE):
@@ -206,7 +207,7 @@ def rk4_finish(x: FloatArray, work: FloatArray, dt: float) -> None:
         x[j] *= n
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rk4_step(x: FloatArray, u: FloatArray, p: FloatArray, dt: float, mode: int, work: FloatArray,
              acc: FloatArray) -> None:
     """One RK4 step in place with a held command: mode 0 = torque_law, 1 = momentum_law."""
@@ -220,7 +221,7 @@ def rk4_step(x: FloatArray, u: FloatArray, p: FloatArray, dt: float, mode: int, 
     rk4_finish(x, work, dt)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def _propagate(x: FloatArray, u: FloatArray, p: FloatArray, n_sub: int, dt: float, mode: int,
                acc: FloatArray) -> None:
     for i in prange(x.shape[0]):
@@ -240,7 +241,7 @@ def propagate(x: FloatArray, command: FloatArray, params: FloatArray, duration: 
         x: states, shape (N, 9) (see module docstring); not modified.
         command: (N, 2) motor torques in N m (``mode="torque"``) or commanded wheel
             momenta in N m s (``mode="momentum"``), held constant.
-        params: (N, 12) or (12,) packed parameter rows (``SpacecraftParams.as_row()``).
+        params: (N, N_PARAMS) or (N_PARAMS,) packed parameter rows (``SpacecraftParams.as_row()``).
         duration: propagation time, s; split into equal RK4 steps no longer than the
             parameters' integration step (or ``integration_step``).
 
@@ -252,7 +253,7 @@ def propagate(x: FloatArray, command: FloatArray, params: FloatArray, duration: 
     if x.ndim != 2 or x.shape[1] != STATE_SIZE:
         raise ValueError(f"Expected `x` to have shape (N, {STATE_SIZE}), got {x.shape}.")
     u = np.ascontiguousarray(np.broadcast_to(np.asarray(command, dtype=np.float64), (x.shape[0], 2)))
-    p = np.ascontiguousarray(np.broadcast_to(np.asarray(params, dtype=np.float64), (x.shape[0], 12)))
+    p = np.ascontiguousarray(np.broadcast_to(np.asarray(params, dtype=np.float64), (x.shape[0], N_PARAMS)))
     if mode not in MODES:
         raise ValueError(f"mode must be one of {sorted(MODES)}, got {mode!r}")
     if not (duration > 0 and math.isfinite(duration)):
@@ -269,7 +270,7 @@ def total_momentum_inertial(x: FloatArray, params: FloatArray) -> FloatArray:
     from ssap_env.attitude import rotate
 
     x = np.asarray(x, dtype=np.float64)
-    p = np.broadcast_to(np.asarray(params, dtype=np.float64), (*x.shape[:-1], 12))
+    p = np.broadcast_to(np.asarray(params, dtype=np.float64), (*x.shape[:-1], N_PARAMS))
     hb = p[..., 0:3] * x[..., 4:7]
     hb = hb + np.concatenate([x[..., 7:9], np.zeros((*x.shape[:-1], 1))], axis=-1)
     return rotate(x[..., 0:4], hb)
@@ -278,7 +279,7 @@ def total_momentum_inertial(x: FloatArray, params: FloatArray) -> FloatArray:
 def kinetic_energy(x: FloatArray, params: FloatArray) -> FloatArray:
     """T = 1/2 w^T J w + h . (S^T w) + |h|^2 / (2 Jw), J (constant when g = 0)."""
     x = np.asarray(x, dtype=np.float64)
-    p = np.broadcast_to(np.asarray(params, dtype=np.float64), (*x.shape[:-1], 12))
+    p = np.broadcast_to(np.asarray(params, dtype=np.float64), (*x.shape[:-1], N_PARAMS))
     w = x[..., 4:7]
     h = x[..., 7:9]
     return (0.5 * np.sum(p[..., 0:3] * w * w, axis=-1) + np.sum(h * w[..., 0:2], axis=-1)

@@ -38,6 +38,11 @@ PARAM_INDEX = {
     "Minv1": 9,
     "Minv2": 10,
     "Minv3": 11,
+    # reciprocals used on the hot path (a multiply is cheaper than a divide)
+    "Jinv1": 12,
+    "Jinv2": 13,
+    "inv_tau_h": 14,
+    "inv_g_max": 15,
 }
 N_PARAMS = len(PARAM_INDEX)
 
@@ -66,9 +71,9 @@ class SpacecraftParams:
             (a wheel is a small part of the spacecraft).
         max_torque: motor torque limit g_max in N m (each wheel).
         max_wheel_momentum: wheel momentum limit h_max in N m s (each wheel). The
-            default 3 N m s is above anything the paper's runs reach: over the five
-            Table 1 campaigns (50,000 runs) the analytic controller peaks below
-            it (``python -m baselines.paper --table1`` prints the peak).
+            default 2 N m s is above anything the paper's runs reach: the analytic
+            controller peaks at about 1.1 N m s in the nominal campaign and 1.5 N m s
+            with H0 + 50 % (``python -m baselines.paper --table1`` prints the peaks).
         wheel_time_constant: wheel servo time constant tau_h in s (paper Eq. 22).
         residual_momentum: magnitude H0 of the total angular momentum, N m s; must be
             below h_max (one wheel has to be able to store all of it at rest).
@@ -79,7 +84,7 @@ class SpacecraftParams:
     inertia: tuple[float, float, float] = (10.0, 9.0, 8.0)
     wheel_inertia: float = 1.0e-3
     max_torque: float = 0.05
-    max_wheel_momentum: float = 3.0
+    max_wheel_momentum: float = 2.0
     wheel_time_constant: float = 0.2
     residual_momentum: float = 0.85
     integration_step: float = 0.05
@@ -123,7 +128,8 @@ class SpacecraftParams:
         jw = float(self.wheel_inertia)
         row = np.array(
             [j1, j2, j3, jw, self.max_torque, self.max_wheel_momentum, self.wheel_time_constant,
-             self.residual_momentum, self.integration_step, 1.0 / (j1 - jw), 1.0 / (j2 - jw), 1.0 / j3],
+             self.residual_momentum, self.integration_step, 1.0 / (j1 - jw), 1.0 / (j2 - jw), 1.0 / j3,
+             1.0 / j1, 1.0 / j2, 1.0 / self.wheel_time_constant, 1.0 / self.max_torque],
             dtype=np.float64,
         )
         row.setflags(write=False)

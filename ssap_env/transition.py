@@ -66,7 +66,7 @@ RW_ATT, RW_RATE, RW_EFFORT, RW_BONUS, RW_ANGLE, RW_RATE_TOL, RW_DT = range(7)
 N_REWARD_CONFIG = 7
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, acc: FloatArray,
               obs: FloatArray, terms: FloatArray, a_sq: float) -> None:
     """Write the observation and reward terms of one state row (``acc`` already accumulated).
@@ -155,7 +155,7 @@ def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, ac
     terms[13] = acc[2]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def observe(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, obs: FloatArray,
             terms: FloatArray) -> None:
     """Observation and terms of a batch without moving it (used at reset; reward 0)."""
@@ -166,7 +166,7 @@ def observe(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, obs:
             terms[i, j] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _step_rows(lo: int, hi: int, x: FloatArray, actions: FloatArray, mode: int, p: FloatArray,
                task: FloatArray, rw: FloatArray, n_sub: int, obs: FloatArray, terms: FloatArray,
                clipped: FloatArray) -> None:
@@ -189,7 +189,7 @@ def _step_rows(lo: int, hi: int, x: FloatArray, actions: FloatArray, mode: int, 
         _evaluate(xi, pi, task[i], rw, acc, obs[i], terms[i], a1 * a1 + a2 * a2)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _first_nonfinite(actions: FloatArray) -> int:
     for i in range(actions.shape[0]):
         if not (math.isfinite(actions[i, 0]) and math.isfinite(actions[i, 1])):
@@ -197,7 +197,7 @@ def _first_nonfinite(actions: FloatArray) -> int:
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def step(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray, rw: FloatArray,
          n_sub: int, obs: FloatArray, terms: FloatArray, clipped: FloatArray) -> int:
     """Apply normalized actions in [-1, 1]^2 for one control period, in place (serial).
@@ -214,7 +214,7 @@ def step(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: Flo
     return -1
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def step_parallel(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray,
                   rw: FloatArray, n_sub: int, obs: FloatArray, terms: FloatArray, clipped: FloatArray,
                   n_chunks: int) -> int:

@@ -133,7 +133,7 @@ def test_start_at_rest_attitude_succeeds_at_once(k):
     env = gym.make(ENV_ID)
     _, info = env.reset(seed=0, options=_rest_options(k))
     assert info["attitude_error_deg"] < 1e-9 and info["pointing_error_deg"] < 1e-9
-    _, r, term, trunc, info = env.step(np.array(_rest_options(k)["wheel_momentum"] / 3.0, dtype=np.float32))
+    _, r, term, trunc, info = env.step(np.array(_rest_options(k)["wheel_momentum"] / 2.0, dtype=np.float32))
     assert term and not trunc and info["is_success"]
     assert r == pytest.approx(10.0, abs=1e-6)
 

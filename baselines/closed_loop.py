@@ -1,0 +1,227 @@
+"""The analytic controller in continuous time: the law evaluated inside every RK4 stage.
+
+This is the paper's set-up (Section 4: the controller is part of the integrated
+dynamics, maximum step 50 ms) and the engine of the Monte Carlo tools. The physics is
+:mod:`ssap_env.dynamics` (its RK4 stage helpers and the wheel-servo law); only the
+torque law differs from the env's: at every stage the wheel-momentum command of
+:func:`baselines.law.wheel_momentum_command` is recomputed and fed to the servo.
+
+A run ends at t_f, the first step end where the eigenaxis error to the target rest
+attitude is below ``angle_tol`` and |w| below ``rate_tol`` (paper: 0.1 deg and
+0.01 deg/s), or at ``t_max`` (t_f = NaN: not converged).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from numba import njit, prange
+from numpy.typing import NDArray
+
+from baselines.law import ControllerParams, wheel_momentum_command
+from ssap_env.attitude import _angle, _qmul
+from ssap_env.params import N_PARAMS
+from ssap_env.dynamics import STATE_SIZE, momentum_law, rk4_finish, rk4_stage_state, rk4_stage_update
+
+__all__ = ["stage_command", "CampaignResult", "run_closed_loop", "simulate_history", "N_RUN_STATS"]
+
+FloatArray = NDArray[np.float64]
+# per-run statistics columns
+T_F, FINAL_ATT, FINAL_RATE, MAX_H, INIT_ATT, TORQUE_TIME = range(6)
+N_RUN_STATS = 6
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def stage_command(xs: FloatArray, p: FloatArray, cin: FloatArray, psi_f: float, phi_f: float,
+                  c: FloatArray, h0: float) -> tuple[float, float]:
+    """Wheel-momentum command for the state row ``xs`` (target frame rows ``cin``, (9,)).
+
+    ``h0`` = |H|, constant along a run (computed once by :func:`momentum_norm`).
+    """
+    q0, q1, q2, q3 = xs[0], xs[1], xs[2], xs[3]
+    n00 = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
+    n01 = 2.0 * (q1 * q2 - q0 * q3)
+    n02 = 2.0 * (q1 * q3 + q0 * q2)
+    n10 = 2.0 * (q1 * q2 + q0 * q3)
+    n11 = q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3
+    n12 = 2.0 * (q2 * q3 - q0 * q1)
+    n20 = 2.0 * (q1 * q3 - q0 * q2)
+    n21 = 2.0 * (q2 * q3 + q0 * q1)
+    n22 = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3
+    # C_IB = C_IN C_NB; T_BI = C_IB^T, so t_ij = C_IB[j, i]
+    t11 = cin[0] * n00 + cin[1] * n10 + cin[2] * n20
+    t12 = cin[3] * n00 + cin[4] * n10 + cin[5] * n20
+    t13 = cin[6] * n00 + cin[7] * n10 + cin[8] * n20
+    t23 = cin[6] * n01 + cin[7] * n11 + cin[8] * n21
+    t31 = cin[0] * n02 + cin[1] * n12 + cin[2] * n22
+    t32 = cin[3] * n02 + cin[4] * n12 + cin[5] * n22
+    t33 = cin[6] * n02 + cin[7] * n12 + cin[8] * n22
+    return wheel_momentum_command(t11, t12, t13, t23, t31, t32, t33, xs[7], xs[8], p[0], p[1], p[2], h0,
+                                  p[4], p[6], psi_f, phi_f, c)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def momentum_norm(x: FloatArray, p: FloatArray) -> float:
+    """|H| = |J w + S h| of a state row, N m s."""
+    hb1 = p[0] * x[4] + x[7]
+    hb2 = p[1] * x[5] + x[8]
+    hb3 = p[2] * x[6]
+    return math.sqrt(hb1 * hb1 + hb2 * hb2 + hb3 * hb3)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _closed_loop_step(x: FloatArray, p: FloatArray, cin: FloatArray, psi_f: float, phi_f: float, c: FloatArray,
+                      h0: float, dt: float, work: FloatArray, acc: FloatArray, u: FloatArray) -> None:
+    for s in range(4):
+        xs = rk4_stage_state(x, work, s, dt)
+        u[0], u[1] = stage_command(xs, p, cin, psi_f, phi_f, c, h0)
+        g1, g2, f1, f2 = momentum_law(xs, u, p)
+        rk4_stage_update(xs, g1, g2, f1, f2, p, work, s, dt, acc)
+    rk4_finish(x, work, dt)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _error_angle(x: FloatArray, qref: FloatArray) -> float:
+    e = _qmul(qref[0], -qref[1], -qref[2], -qref[3], x[0], x[1], x[2], x[3])
+    return _angle(e[0], e[1], e[2], e[3])
+
+
+@njit(cache=True, error_model="numpy")
+def _run_rows(lo: int, hi: int, x0: FloatArray, p: FloatArray, cin: FloatArray, target: FloatArray,
+              qref: FloatArray, c: FloatArray, t_max: float, dt: float, angle_tol: float, rate_tol: float,
+              stats: FloatArray, final: FloatArray) -> None:
+    work = np.empty((3, STATE_SIZE))
+    acc = np.zeros(5)
+    u = np.empty(2)
+    x = np.empty(STATE_SIZE)
+    n_steps = int(math.ceil(t_max / dt - 1e-9))
+    for i in range(lo, hi):
+        for j in range(STATE_SIZE):
+            x[j] = x0[i, j]
+        stats[i, INIT_ATT] = _error_angle(x, qref[i])
+        stats[i, T_F] = np.nan
+        max_h = max(abs(x[7]), abs(x[8]))
+        torque_time = 0.0
+        h0 = momentum_norm(x, p[i])
+        rate_tol_sq = rate_tol * rate_tol
+        for k in range(n_steps):
+            acc[3] = 0.0
+            _closed_loop_step(x, p[i], cin[i], target[i, 0], target[i, 1], c, h0, dt, work, acc, u)
+            max_h = max(max_h, abs(x[7]), abs(x[8]))
+            torque_time += acc[3] * dt
+            # the attitude error costs an atan2: test the (cheap) rate first
+            if x[4] * x[4] + x[5] * x[5] + x[6] * x[6] < rate_tol_sq and _error_angle(x, qref[i]) < angle_tol:
+                stats[i, T_F] = (k + 1) * dt
+                break
+        att = _error_angle(x, qref[i])
+        rate = math.sqrt(x[4] * x[4] + x[5] * x[5] + x[6] * x[6])
+        stats[i, FINAL_ATT] = att
+        stats[i, FINAL_RATE] = rate
+        stats[i, MAX_H] = max_h
+        stats[i, TORQUE_TIME] = torque_time
+        for j in range(STATE_SIZE):
+            final[i, j] = x[j]
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _run_parallel(x0: FloatArray, p: FloatArray, cin: FloatArray, target: FloatArray, qref: FloatArray,
+                  c: FloatArray, t_max: float, dt: float, angle_tol: float, rate_tol: float, stats: FloatArray,
+                  final: FloatArray, n_chunks: int) -> None:
+    n = x0.shape[0]
+    for k in prange(n_chunks):
+        _run_rows(k * n // n_chunks, (k + 1) * n // n_chunks, x0, p, cin, target, qref, c, t_max, dt,
+                  angle_tol, rate_tol, stats, final)
+
+
+@dataclass(frozen=True)
+class CampaignResult:
+    """Per-run outcome of a batch of closed-loop runs (arrays over runs).
+
+    t_f is in s (NaN where the run did not converge by t_max); angles in rad,
+    rates in rad/s, max_wheel_momentum in N m s, torque_limited_time in s.
+    """
+
+    t_f: FloatArray
+    initial_attitude_error: FloatArray
+    final_attitude_error: FloatArray
+    final_rate: FloatArray
+    max_wheel_momentum: FloatArray
+    torque_limited_time: FloatArray
+    final_state: FloatArray
+
+    @property
+    def converged(self) -> NDArray[np.bool_]:
+        return np.isfinite(self.t_f)
+
+
+def run_closed_loop(x0: FloatArray, params: FloatArray, c_in: FloatArray, target_euler: FloatArray,
+                    target_quat: FloatArray, controller: ControllerParams | None = None, *, t_max: float = 1500.0,
+                    angle_tol_deg: float = 0.1, rate_tol_deg_s: float = 0.01, chunks: int | None = None
+                    ) -> CampaignResult:
+    """Run the continuous-time closed loop from each initial state until convergence.
+
+    Args:
+        x0: (N, 9) initial states. params: (N, 12) or (12,) parameter rows.
+        c_in: (N, 3, 3) target frames F_I. target_euler: (N, 2) (Psi_f, Phi_f) of the
+            target rest attitude. target_quat: (N, 4) the same attitude (for Delta-theta).
+        chunks: work split for the cores (default 8 per thread). Results do not depend on it.
+    """
+    x0 = np.ascontiguousarray(x0, dtype=np.float64)
+    n = x0.shape[0]
+    p = np.ascontiguousarray(np.broadcast_to(params, (n, N_PARAMS)), dtype=np.float64)
+    cin = np.ascontiguousarray(np.asarray(c_in, dtype=np.float64).reshape(n, 9))
+    tgt = np.ascontiguousarray(target_euler, dtype=np.float64).reshape(n, 2)
+    qref = np.ascontiguousarray(target_quat, dtype=np.float64).reshape(n, 4)
+    c = (controller or ControllerParams()).as_row()
+    stats = np.empty((n, N_RUN_STATS))
+    final = np.empty((n, STATE_SIZE))
+    n_chunks = max(1, min(n, chunks or 8 * numba.get_num_threads()))
+    dt = float(p[0, 8])
+    _run_parallel(x0, p, cin, tgt, qref, c, float(t_max), dt, math.radians(angle_tol_deg),
+                  math.radians(rate_tol_deg_s), stats, final, n_chunks)
+    return CampaignResult(t_f=stats[:, T_F], initial_attitude_error=stats[:, INIT_ATT],
+                          final_attitude_error=stats[:, FINAL_ATT], final_rate=stats[:, FINAL_RATE],
+                          max_wheel_momentum=stats[:, MAX_H], torque_limited_time=stats[:, TORQUE_TIME],
+                          final_state=final)
+
+
+@njit(cache=True, error_model="numpy")
+def _history(x0: FloatArray, p: FloatArray, cin: FloatArray, psi_f: float, phi_f: float, c: FloatArray,
+             n_steps: int, dt: float, every: int, out_x: FloatArray, out_u: FloatArray, out_g: FloatArray) -> None:
+    work = np.empty((3, STATE_SIZE))
+    acc = np.zeros(5)
+    u = np.empty(2)
+    x = x0.copy()
+    h0 = momentum_norm(x, p)
+    r = 0
+    for k in range(n_steps + 1):
+        if k % every == 0:
+            out_x[r] = x
+            out_u[r, 0], out_u[r, 1] = stage_command(x, p, cin, psi_f, phi_f, c, h0)
+            g1, g2, _, _ = momentum_law(x, out_u[r], p)
+            out_g[r, 0], out_g[r, 1] = g1, g2
+            r += 1
+        if k < n_steps:
+            _closed_loop_step(x, p, cin, psi_f, phi_f, c, h0, dt, work, acc, u)
+
+
+def simulate_history(x0: FloatArray, params: FloatArray, c_in: FloatArray, target_euler: FloatArray,
+                     controller: ControllerParams | None = None, *, duration: float = 600.0,
+                     every: int = 1) -> dict[str, FloatArray]:
+    """Time history of one closed-loop run (every ``every`` integration steps).
+
+    Returns ``t`` (s), ``x`` (states), ``h_cmd`` (wheel-momentum command, N m s) and
+    ``torque`` (motor torque, N m) at the sample instants.
+    """
+    p = np.ascontiguousarray(params, dtype=np.float64)
+    dt = float(p[8])
+    n_steps = int(math.ceil(duration / dt - 1e-9))
+    rows = n_steps // every + 1
+    out_x, out_u, out_g = np.empty((rows, STATE_SIZE)), np.empty((rows, 2)), np.empty((rows, 2))
+    c = (controller or ControllerParams()).as_row()
+    _history(np.asarray(x0, dtype=np.float64), p, np.ascontiguousarray(c_in, dtype=np.float64).reshape(9),
+             float(target_euler[0]), float(target_euler[1]), c, n_steps, dt, every, out_x, out_u, out_g)
+    return {"t": np.arange(rows) * dt * every, "x": out_x, "h_cmd": out_u, "torque": out_g}
