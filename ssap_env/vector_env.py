@@ -21,6 +21,8 @@ from ssap_env.dynamics import MODES
 from ssap_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT
 from ssap_env.params import N_PARAMS, SpacecraftParams
 from ssap_env.scenario import Scenario
+
+RESET_OPTION_SIZES = {"attitude": 4, "rates": 3, "wheel_momentum": 2, "target": 3}
 from ssap_env.transition import OBS_HIGH, OBS_LOW, OBS_SIZE, TASK_SIZE, TERM_SIZE, T, observe, step, step_parallel
 
 __all__ = ["UnderactuatedPointingVectorEnv"]
@@ -114,9 +116,19 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None
               ) -> tuple[NDArray[np.float32], dict[str, Any]]:
-        """Reset every copy (copy i seeded with ``seed + i``), or those in ``options["reset_mask"]``."""
+        """Reset every copy (copy i seeded with ``seed + i``), or those in ``options["reset_mask"]``.
+
+        ``options`` takes the single env's keys; a value with one row per copy (e.g.
+        ``attitude`` of shape (num_envs, 4)) gives each copy its own.
+        """
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
+        per_env = {k: np.asarray(v) for k, v in options.items()
+                   if k in RESET_OPTION_SIZES and np.ndim(v) == 2}
+        for k, v in per_env.items():
+            if v.shape != (self.num_envs, RESET_OPTION_SIZES[k]):
+                raise ValueError(f"reset option {k!r} must have shape ({RESET_OPTION_SIZES[k]},) or "
+                                 f"({self.num_envs}, {RESET_OPTION_SIZES[k]}), got {v.shape}")
         idx = np.arange(self.num_envs) if mask is None else np.flatnonzero(np.asarray(mask, dtype=bool))
         if seed is not None:
             seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, (int, np.integer)) else list(seed)
@@ -126,7 +138,7 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
                 if seeds[i] is not None:
                     self._rngs[i] = np.random.default_rng(seeds[i])
         for i in idx:
-            self._reset_one(int(i), options)
+            self._reset_one(int(i), {**options, **{k: v[i] for k, v in per_env.items()}})
         self._observe(idx)
         self._needs_reset[idx] = False
         self._started = True

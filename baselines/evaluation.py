@@ -1,0 +1,89 @@
+"""Run any policy with SB3's ``predict`` through the native vector env from given starts.
+
+Used for the analytic policy at several control periods (``python -m baselines.paper``)
+and for the agent comparison (``python -m training.compare``): every policy sees the
+same explicit initial states, each copy runs one episode, and per-run figures and
+per-step error traces are returned.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ssap_env.vector_env import UnderactuatedPointingVectorEnv
+
+__all__ = ["rollout_from_states"]
+
+FloatArray = NDArray[np.float64]
+
+
+def rollout_from_states(policy_factory: Callable[[UnderactuatedPointingVectorEnv], Any], x0: FloatArray, *,
+                        env_kwargs: dict[str, Any] | None = None, time_limit: float = 1500.0, batch: int = 1000,
+                        seed: int = 0, progress: Callable[[int], None] | None = None) -> dict[str, FloatArray]:
+    """One episode per initial state (rows of ``x0``), in batches of ``batch`` copies.
+
+    Returns per-run arrays: ``t_f`` (s, NaN if the paper's criterion was not met),
+    ``final_attitude_error`` and ``final_pointing_error`` (rad), ``effort_abs`` and
+    ``effort_sq`` (integrals of |g| and |g|^2, N m s and N^2 m^2 s), ``peak_wheel_momentum``
+    (N m s), ``torque_limited_fraction``; and per-step traces ``attitude_error`` and
+    ``rate`` (rad, rad/s; NaN after the episode ended), shape (runs, steps).
+    """
+    kwargs = dict(env_kwargs or {})
+    period = float(kwargs.get("control_period", 0.5))
+    steps = int(np.ceil(time_limit / period - 1e-9))
+    n = len(x0)
+    out: dict[str, FloatArray] = {
+        "t_f": np.full(n, np.nan), "final_attitude_error": np.zeros(n), "final_pointing_error": np.zeros(n),
+        "effort_abs": np.zeros(n), "effort_sq": np.zeros(n), "peak_wheel_momentum": np.zeros(n),
+        "torque_limited_fraction": np.zeros(n), "attitude_error": np.full((n, steps + 1), np.nan, np.float32),
+        "rate": np.full((n, steps + 1), np.nan, np.float32),
+    }
+    from ssap_env.transition import T
+
+    for lo in range(0, n, batch):
+        hi = min(n, lo + batch)
+        m = hi - lo
+        venv = UnderactuatedPointingVectorEnv(m, max_episode_steps=steps, **kwargs)
+        policy = policy_factory(venv)
+        xs = x0[lo:hi]
+        obs, info = venv.reset(seed=seed + lo, options={"attitude": xs[:, 0:4], "rates": xs[:, 4:7],
+                                                        "wheel_momentum": xs[:, 7:9]})
+        active = np.ones(m, dtype=bool)
+        starts = np.ones(m, dtype=bool)
+        state = None
+        sl = slice(lo, hi)
+        out["attitude_error"][sl, 0] = np.radians(info["attitude_error_deg"])
+        out["rate"][sl, 0] = np.linalg.norm(venv.states[:, 4:7], axis=1)
+        peak = np.abs(xs[:, 7:9]).max(axis=1)
+        limited = np.zeros(m)
+        for k in range(steps):
+            actions, state = policy.predict(obs, state=state, episode_start=starts, deterministic=True)
+            starts = np.zeros(m, dtype=bool)
+            obs, _, term, trunc, info = venv.step(actions)
+            terms = venv._terms
+            idx = np.flatnonzero(active)
+            out["effort_abs"][lo + idx] += terms[idx, T["effort_abs_1"]] + terms[idx, T["effort_abs_2"]]
+            out["effort_sq"][lo + idx] += terms[idx, T["effort_sq"]]
+            limited[idx] += terms[idx, T["torque_limited"]]
+            peak[idx] = np.maximum(peak[idx], np.abs(venv.states[idx, 7:9]).max(axis=1))
+            out["attitude_error"][lo + idx, k + 1] = terms[idx, T["attitude_error"]]
+            out["rate"][lo + idx, k + 1] = terms[idx, T["rate_norm"]]
+            ended = active & (term | trunc)
+            for i in np.flatnonzero(ended):
+                if term[i]:
+                    out["t_f"][lo + i] = (k + 1) * period
+                out["final_attitude_error"][lo + i] = terms[i, T["attitude_error"]]
+                out["final_pointing_error"][lo + i] = terms[i, T["pointing_error"]]
+                out["torque_limited_fraction"][lo + i] = limited[i] / (k + 1)
+            active &= ~ended
+            if progress is not None and ended.any():
+                progress(int(ended.sum()))
+            if not active.any():
+                break
+        out["peak_wheel_momentum"][sl] = peak
+        venv.close()
+    return out
