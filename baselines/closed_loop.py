@@ -23,8 +23,8 @@ from numpy.typing import NDArray
 
 from baselines.law import ControllerParams, wheel_momentum_command
 from ssap_env.attitude import _angle, _qmul
-from ssap_env.params import N_PARAMS
 from ssap_env.dynamics import STATE_SIZE, momentum_law, rk4_finish, rk4_stage_state, rk4_stage_update
+from ssap_env.params import N_PARAMS
 
 __all__ = ["stage_command", "CampaignResult", "run_closed_loop", "simulate_history", "N_RUN_STATS"]
 

@@ -22,15 +22,21 @@ FloatArray = NDArray[np.float64]
 
 
 def rollout_from_states(policy_factory: Callable[[UnderactuatedPointingVectorEnv], Any], x0: FloatArray, *,
-                        env_kwargs: dict[str, Any] | None = None, time_limit: float = 1500.0, batch: int = 1000,
-                        seed: int = 0, progress: Callable[[int], None] | None = None) -> dict[str, FloatArray]:
+                        targets: FloatArray | None = None, env_kwargs: dict[str, Any] | None = None,
+                        time_limit: float = 1500.0, batch: int = 1000, seed: int = 0,
+                        progress: Callable[[int], None] | None = None) -> dict[str, FloatArray]:
     """One episode per initial state (rows of ``x0``), in batches of ``batch`` copies.
+
+    ``targets`` (N, 3) gives each run its inertial target (default: the env's). Copy
+    ``i`` is seeded with ``seed + i``, as ``env.reset(seed=seed + i)`` of a single env
+    would be, so randomized parameters are drawn alike.
 
     Returns per-run arrays: ``t_f`` (s, NaN if the paper's criterion was not met),
     ``final_attitude_error`` and ``final_pointing_error`` (rad), ``effort_abs`` and
     ``effort_sq`` (integrals of |g| and |g|^2, N m s and N^2 m^2 s), ``peak_wheel_momentum``
-    (N m s), ``torque_limited_fraction``; and per-step traces ``attitude_error`` and
-    ``rate`` (rad, rad/s; NaN after the episode ended), shape (runs, steps).
+    (N m s), ``torque_limited_fraction``; and per-step traces ``attitude_error``,
+    ``pointing_error`` and ``rate`` (rad, rad/s; NaN after the episode ended), shape
+    (runs, steps + 1).
     """
     kwargs = dict(env_kwargs or {})
     period = float(kwargs.get("control_period", 0.5))
@@ -41,6 +47,7 @@ def rollout_from_states(policy_factory: Callable[[UnderactuatedPointingVectorEnv
         "effort_abs": np.zeros(n), "effort_sq": np.zeros(n), "peak_wheel_momentum": np.zeros(n),
         "torque_limited_fraction": np.zeros(n), "attitude_error": np.full((n, steps + 1), np.nan, np.float32),
         "rate": np.full((n, steps + 1), np.nan, np.float32),
+        "pointing_error": np.full((n, steps + 1), np.nan, np.float32),
     }
     from ssap_env.transition import T
 
@@ -50,14 +57,17 @@ def rollout_from_states(policy_factory: Callable[[UnderactuatedPointingVectorEnv
         venv = UnderactuatedPointingVectorEnv(m, max_episode_steps=steps, **kwargs)
         policy = policy_factory(venv)
         xs = x0[lo:hi]
-        obs, info = venv.reset(seed=seed + lo, options={"attitude": xs[:, 0:4], "rates": xs[:, 4:7],
-                                                        "wheel_momentum": xs[:, 7:9]})
+        options = {"attitude": xs[:, 0:4], "rates": xs[:, 4:7], "wheel_momentum": xs[:, 7:9]}
+        if targets is not None:
+            options["target"] = np.asarray(targets, dtype=np.float64)[lo:hi]
+        obs, info = venv.reset(seed=seed + lo, options=options)
         active = np.ones(m, dtype=bool)
         starts = np.ones(m, dtype=bool)
         state = None
         sl = slice(lo, hi)
         out["attitude_error"][sl, 0] = np.radians(info["attitude_error_deg"])
         out["rate"][sl, 0] = np.linalg.norm(venv.states[:, 4:7], axis=1)
+        out["pointing_error"][sl, 0] = np.radians(info["pointing_error_deg"])
         peak = np.abs(xs[:, 7:9]).max(axis=1)
         limited = np.zeros(m)
         for k in range(steps):
@@ -72,6 +82,7 @@ def rollout_from_states(policy_factory: Callable[[UnderactuatedPointingVectorEnv
             peak[idx] = np.maximum(peak[idx], np.abs(venv.states[idx, 7:9]).max(axis=1))
             out["attitude_error"][lo + idx, k + 1] = terms[idx, T["attitude_error"]]
             out["rate"][lo + idx, k + 1] = terms[idx, T["rate_norm"]]
+            out["pointing_error"][lo + idx, k + 1] = terms[idx, T["pointing_error"]]
             ended = active & (term | trunc)
             for i in np.flatnonzero(ended):
                 if term[i]:

@@ -94,7 +94,8 @@ class ControllerParams:
 
     def as_row(self) -> FloatArray:
         """Packed float64 row for the compiled law (time constants as their reciprocals)."""
-        return np.array([1.0 / self.tau_psi, 1.0 / self.tau_theta, 1.0 / self.tau_phi, math.sin(math.radians(self.eps_max_deg)),
+        return np.array([1.0 / self.tau_psi, 1.0 / self.tau_theta, 1.0 / self.tau_phi,
+                         math.sin(math.radians(self.eps_max_deg)),
                          self.k_psi, self.kappa, 1.0 if self.wrap_errors else 0.0])
 
 

@@ -122,7 +122,7 @@ def section_table1(args: argparse.Namespace, rep: Report) -> None:
             + markdown_table(header, table1_rows(stats)))
     peaks = [[CASES[n].label, f"{float(r['max_wheel_momentum'].max()):.3f}"] for n, r in results.items()]
     rep.add("Peak wheel momentum over each campaign (N m s; the default h_max is "
-            f"{SpacecraftParams().max_wheel_momentum:g}):\n\n" + markdown_table(["case", "max |h_i|"], peaks))
+            f"{SpacecraftParams().max_wheel_momentum:g}):\n\n" + markdown_table(["case", "max abs(h_i)"], peaks))
     labels = {n: CASES[n].label for n in CASES}
     out = args.out
     pdf_figure({n: results[n]["t_f"] for n in ("h0_minus", "nominal", "h0_plus")}, labels, out / "fig7_pdf_h0.png",
@@ -181,12 +181,13 @@ def section_rest_to_rest(args: argparse.Namespace, rep: Report) -> None:
                            f"Case {case_name}, reading '{reading}': t_f = {rc.t_f[0]:.1f} s (paper {paper_tf:g} s)")
             rep.image(fig, f"Fig. {5 if case_name == 'A' else 6}: case {case_name}, reading '{reading}'")
         finite = grid[np.isfinite(grid)]
-        rows.append([reading, "map", "all", "all", float(np.median(finite)), "250-500", f"{np.isfinite(grid).mean():.0%}"
-                     " converged"])
+        converged = f"{np.isfinite(grid).mean():.0%} converged"
+        rows.append([reading, "map (median)", "all", "all", float(np.median(finite)), "250-500", converged])
     rep.add("## Rest-to-rest maneuvers (Section 4.1)\n\n"
             "Reading 'precession' is the text as printed (Psi0 = Psi* + beta0, Phi0 = Phi*); reading 'spin' adds beta0 "
             "to the spin angle instead (NOTES.md item 9). Neither reproduces the paper's A = 438 s and B = 67 s with "
-            "the Table 1 controller settings; the table shows what each gives. 'spin change' is |Phi_f - Phi0| (deg).\n\n"
+            "the Table 1 controller settings; the table shows what each gives. 'spin change' is abs(Phi_f - Phi0) "
+            "(deg).\n\n"
             + markdown_table(["reading", "case", "alpha0", "beta0", "t_f (s)", "paper t_f (s)", "spin change"], rows))
 
 

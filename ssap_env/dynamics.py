@@ -27,6 +27,8 @@ batch may mix parameter values).
 from __future__ import annotations
 
 import math
+
+import numba
 import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
@@ -221,13 +223,25 @@ def rk4_step(x: FloatArray, u: FloatArray, p: FloatArray, dt: float, mode: int, 
     rk4_finish(x, work, dt)
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def _propagate(x: FloatArray, u: FloatArray, p: FloatArray, n_sub: int, dt: float, mode: int,
-               acc: FloatArray) -> None:
-    for i in prange(x.shape[0]):
-        work = np.empty((3, STATE_SIZE))
+@njit(cache=True, error_model="numpy")
+def _propagate_rows(lo: int, hi: int, x: FloatArray, u: FloatArray, p: FloatArray, n_sub: int, dt: float,
+                    mode: int, acc: FloatArray) -> None:
+    work = np.empty((3, STATE_SIZE))
+    for i in range(lo, hi):
         for _ in range(n_sub):
             rk4_step(x[i], u[i], p[i], dt, mode, work, acc[i])
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _propagate_parallel(x: FloatArray, u: FloatArray, p: FloatArray, n_sub: int, dt: float, mode: int,
+                        acc: FloatArray, n_chunks: int) -> None:
+    n = x.shape[0]
+    for c in prange(n_chunks):
+        _propagate_rows(c * n // n_chunks, (c + 1) * n // n_chunks, x, u, p, n_sub, dt, mode, acc)
+
+
+# Below this many rows the thread start-up of a parallel kernel costs more than it saves.
+PARALLEL_MIN_ROWS = 64
 
 
 MODES = {"torque": 0, "momentum": 1}
@@ -261,7 +275,10 @@ def propagate(x: FloatArray, command: FloatArray, params: FloatArray, duration: 
     h = float(p[0, _DT]) if integration_step is None else integration_step
     n_sub = max(1, math.ceil(duration / h - 1e-9))
     acc = np.zeros((x.shape[0], 5))
-    _propagate(x, u, p, n_sub, duration / n_sub, MODES[mode], acc)
+    if x.shape[0] >= PARALLEL_MIN_ROWS:
+        _propagate_parallel(x, u, p, n_sub, duration / n_sub, MODES[mode], acc, 4 * numba.get_num_threads())
+    else:
+        _propagate_rows(0, x.shape[0], x, u, p, n_sub, duration / n_sub, MODES[mode], acc)
     return x, acc
 
 

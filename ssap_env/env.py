@@ -82,13 +82,17 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     ## Rewards
     Per step of length dt = control_period::
 
-        r = -dt (w_att Delta-theta / pi + w_rate |w| + w_eff |a|^2 / 2) + bonus * success
+        r = -dt (w_att Delta-theta / pi + w_rate |w| + w_eff |a|^2 / 2 + w_time) + bonus * success
 
     Delta-theta (rad) is the eigenaxis angle to the nearer of the two rest attitudes
     (paper's Delta-theta = 2 acos q_e, computed as 2 atan2(|q_v|, |q0|)), |w| in rad/s.
-    Defaults w_att = 1, w_rate = 1 s/rad, w_eff = 0, bonus = 10. The terms are in
-    ``info`` as ``reward_attitude``, ``reward_rate``, ``reward_effort``,
-    ``reward_success`` and sum to the reward.
+    Defaults w_att = 1, w_rate = 1 s/rad, w_eff = 0, w_time = 0.1 1/s
+    (``time_penalty``), bonus = 10. The time penalty makes the return grow with an
+    earlier success: without it, hovering a few tenths of a degree off the target
+    costs almost nothing and agents learned to approach fast but never meet the
+    paper's tight criterion. The terms are in ``info`` as ``reward_attitude``,
+    ``reward_rate``, ``reward_effort``, ``reward_time``, ``reward_success`` and sum
+    to the reward.
 
     ## Starting State
     ``initial_state="paper"`` (default): the paper's Monte Carlo distribution (Section
@@ -119,7 +123,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     multiple of the integration step), ``time_limit`` (s, sets ``max_episode_steps``),
     ``sensor_axis`` (body 3-vector, default elevation pi/9 over the wheel plane at
     azimuth 0), ``target``, ``initial_state``, ``randomize``, ``attitude_weight``,
-    ``rate_weight``, ``effort_weight``, ``success_bonus``, ``success_angle_deg``,
+    ``rate_weight``, ``effort_weight``, ``success_bonus``, ``time_penalty``, ``success_angle_deg``,
     ``success_rate_deg_s``, ``render_mode`` (None or ``"rgb_array"``).
 
     ## Info
@@ -151,6 +155,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         rate_weight: float = 1.0,
         effort_weight: float = 0.0,
         success_bonus: float = 10.0,
+        time_penalty: float = 0.1,
         success_angle_deg: float = 0.1,
         success_rate_deg_s: float = 0.01,
         render_mode: str | None = None,
@@ -159,7 +164,8 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
             params=SpacecraftParams() if params is None else params, action_mode=action_mode,
             control_period=control_period, sensor_axis=sensor_axis, target=target, initial_state=initial_state,
             randomize=randomize, attitude_weight=attitude_weight, rate_weight=rate_weight,
-            effort_weight=effort_weight, success_bonus=success_bonus, success_angle_deg=success_angle_deg,
+            effort_weight=effort_weight, success_bonus=success_bonus, time_penalty=time_penalty,
+            success_angle_deg=success_angle_deg,
             success_rate_deg_s=success_rate_deg_s,
         )
         if isinstance(time_limit, bool) or not isinstance(time_limit, (int, float)) or not (
@@ -242,6 +248,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
             "reward_rate": float(t[2]),
             "reward_effort": float(t[3]),
             "reward_success": float(t[4]),
+            "reward_time": float(t[14]),
             "torque_limited": bool(t[9] > 0),
             "momentum_limited": bool(t[10] > 0),
             "action_clipped": bool(clipped),

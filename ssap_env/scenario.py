@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from ssap_env.attitude import dcm_from_quat
 from ssap_env.dynamics import MODES
-from ssap_env.geometry import rest_attitudes, sample_admissible_targets, sensor_axis, target_frame
+from ssap_env.geometry import rest_attitudes, sample_admissible_targets, target_frame
 from ssap_env.initial_states import (
     H_DIRECTION,
     paper_states,
@@ -36,6 +36,7 @@ from ssap_env.transition import (
     RW_EFFORT,
     RW_RATE,
     RW_RATE_TOL,
+    RW_TIME,
     task_rows,
 )
 
@@ -86,6 +87,7 @@ class Scenario:
     rate_weight: float = 1.0
     effort_weight: float = 0.0
     success_bonus: float = 10.0
+    time_penalty: float = 0.1
     success_angle_deg: float = 0.1
     success_rate_deg_s: float = 0.01
 
@@ -123,7 +125,7 @@ class Scenario:
             spread[k] = _real(f"randomize[{k!r}]", v, 0.0, 0.9)
         self._check_randomization(spread)
         object.__setattr__(self, "spread", spread)
-        for name in ("attitude_weight", "rate_weight", "effort_weight", "success_bonus"):
+        for name in ("attitude_weight", "rate_weight", "effort_weight", "success_bonus", "time_penalty"):
             _real(name, getattr(self, name), 0.0, 1e6)
         _real("success_angle_deg", self.success_angle_deg, 0.0, 180.0, low_open=True)
         _real("success_rate_deg_s", self.success_rate_deg_s, 0.0, 1e3, low_open=True)
@@ -133,6 +135,7 @@ class Scenario:
         rw[RW_ANGLE] = math.radians(self.success_angle_deg)
         rw[RW_RATE_TOL] = math.radians(self.success_rate_deg_s)
         rw[RW_DT] = period
+        rw[RW_TIME] = self.time_penalty
         rw.setflags(write=False)
         object.__setattr__(self, "reward_config", rw)
         jmin = min(self.params.inertia) * (1.0 - spread.get("inertia", 0.0))

@@ -56,14 +56,14 @@ TASK_SIZE = 29
 TERM_NAMES = (
     "reward", "reward_attitude", "reward_rate", "reward_effort", "reward_success",
     "attitude_error", "pointing_error", "rate_norm", "is_success",
-    "torque_limited", "momentum_limited", "effort_abs_1", "effort_abs_2", "effort_sq",
+    "torque_limited", "momentum_limited", "effort_abs_1", "effort_abs_2", "effort_sq", "reward_time",
 )
 TERM_SIZE = len(TERM_NAMES)
 T = {name: i for i, name in enumerate(TERM_NAMES)}
 
 # reward-config vector layout
-RW_ATT, RW_RATE, RW_EFFORT, RW_BONUS, RW_ANGLE, RW_RATE_TOL, RW_DT = range(7)
-N_REWARD_CONFIG = 7
+RW_ATT, RW_RATE, RW_EFFORT, RW_BONUS, RW_ANGLE, RW_RATE_TOL, RW_DT, RW_TIME = range(8)
+N_REWARD_CONFIG = 8
 
 
 @njit(cache=True, error_model="numpy")
@@ -139,7 +139,8 @@ def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, ac
     r_rate = -rw[RW_RATE] * rate * dt
     r_eff = -rw[RW_EFFORT] * 0.5 * a_sq * dt
     r_suc = rw[RW_BONUS] * success
-    terms[0] = r_att + r_rate + r_eff + r_suc
+    r_time = -rw[RW_TIME] * dt
+    terms[0] = r_att + r_rate + r_eff + r_suc + r_time
     terms[1] = r_att
     terms[2] = r_rate
     terms[3] = r_eff
@@ -153,17 +154,19 @@ def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, ac
     terms[11] = acc[0]
     terms[12] = acc[1]
     terms[13] = acc[2]
+    terms[14] = r_time
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def observe(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, obs: FloatArray,
             terms: FloatArray) -> None:
-    """Observation and terms of a batch without moving it (used at reset; reward 0)."""
-    for i in prange(x.shape[0]):
+    """Observation and terms of a batch without moving it (used at reset; reward 0; serial: cheap)."""
+    for i in range(x.shape[0]):
         acc = np.zeros(5)
         _evaluate(x[i], p[i], task[i], rw, acc, obs[i], terms[i], 0.0)
         for j in range(5):
             terms[i, j] = 0.0
+        terms[i, 14] = 0.0
 
 
 @njit(cache=True, error_model="numpy")

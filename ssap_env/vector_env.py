@@ -17,18 +17,16 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from ssap_env.dynamics import MODES
+from ssap_env.dynamics import MODES, PARALLEL_MIN_ROWS
 from ssap_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT
 from ssap_env.params import N_PARAMS, SpacecraftParams
 from ssap_env.scenario import Scenario
-
-RESET_OPTION_SIZES = {"attitude": 4, "rates": 3, "wheel_momentum": 2, "target": 3}
 from ssap_env.transition import OBS_HIGH, OBS_LOW, OBS_SIZE, TASK_SIZE, TERM_SIZE, T, observe, step, step_parallel
 
 __all__ = ["UnderactuatedPointingVectorEnv"]
 
-# Below this many copies the thread start-up of the parallel kernel costs more than it saves.
-_PARALLEL_MIN_ENVS = 64
+RESET_OPTION_SIZES = {"attitude": 4, "rates": 3, "wheel_momentum": 2, "target": 3}
+
 
 
 class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
@@ -86,7 +84,7 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         n = self.num_envs
         self._mode = MODES[action_mode]
-        self._parallel = n >= _PARALLEL_MIN_ENVS
+        self._parallel = n >= PARALLEL_MIN_ROWS
         self._x = np.zeros((n, 9))
         self._p = np.zeros((n, N_PARAMS))
         self._task = np.zeros((n, TASK_SIZE))

@@ -4,8 +4,8 @@ import json
 
 import numpy as np
 import pytest
-
 from conftest import DATA
+
 from ssap_env.attitude import eigenaxis_angle, quat_conjugate, quat_multiply
 from ssap_env.dynamics import kinetic_energy, propagate, total_momentum_inertial
 from ssap_env.params import SpacecraftParams

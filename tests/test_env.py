@@ -83,7 +83,8 @@ def test_observations_stay_in_space_and_reward_is_sum_of_terms(env_id, mode):
     for _ in range(300):
         assert env.observation_space.contains(obs), obs
         obs, r, term, trunc, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
-        parts = info["reward_attitude"] + info["reward_rate"] + info["reward_effort"] + info["reward_success"]
+        parts = (info["reward_attitude"] + info["reward_rate"] + info["reward_effort"] + info["reward_success"]
+                 + info["reward_time"])
         assert r == pytest.approx(parts, rel=1e-12, abs=1e-15)
         assert info["reward_attitude"] <= 0 and info["reward_rate"] <= 0
         if term or trunc:
@@ -135,7 +136,7 @@ def test_start_at_rest_attitude_succeeds_at_once(k):
     assert info["attitude_error_deg"] < 1e-9 and info["pointing_error_deg"] < 1e-9
     _, r, term, trunc, info = env.step(np.array(_rest_options(k)["wheel_momentum"] / 2.0, dtype=np.float32))
     assert term and not trunc and info["is_success"]
-    assert r == pytest.approx(10.0, abs=1e-6)
+    assert r == pytest.approx(10.0 - 0.1 * 0.5, abs=1e-6)
 
 
 def test_step_never_truncates_and_time_limit_wrapper_does():

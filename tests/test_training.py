@@ -1,0 +1,264 @@
+"""Training side: CLI smoke runs (PPO, SAC, residual), resume, loading agents, residual wrappers, config errors."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import ssap_env  # noqa: F401
+from baselines.policy import AnalyticPolicy
+from ssap_env.sb3 import SB3VecEnv
+from training.agents import Agent, load_agent
+from training.callbacks import TqdmProgress, progress_callback
+from training.config import HYPERPARAMS_DIR, ConfigError, load_hyperparams, parse_env_kwargs, prepare, safe_literal
+from training.envs import FixedStartsVecEnv
+from training.residual import ResidualActionWrapper, ResidualVecEnvWrapper, residual_action, zero_init_actor
+from training.train import main
+
+ENV_ID = "UnderactuatedPointing-v0"
+ROOT = Path(__file__).resolve().parent.parent
+# Short episodes (20 steps) keep evaluations and checkpoints cheap.
+FAST = ["--env-kwargs", "time_limit:10", "--eval-episodes", "2", "--no-progress-bar"]
+
+TINY = {
+    "ppo": """
+UnderactuatedPointing-v0:
+  n_envs: 4
+  n_timesteps: 256
+  policy: MlpPolicy
+  normalize: true
+  n_steps: 32
+  batch_size: 64
+  n_epochs: 1
+  policy_kwargs: "dict(net_arch=[16])"
+""",
+    "sac": """
+UnderactuatedPointing-v0:
+  n_envs: 2
+  n_timesteps: 200
+  policy: MlpPolicy
+  normalize: "dict(norm_obs=True, norm_reward=False)"
+  buffer_size: 1000
+  learning_starts: 50
+  batch_size: 32
+  train_freq: 1
+  gradient_steps: 1
+  policy_kwargs: "dict(net_arch=[16])"
+""",
+}
+
+
+def _hp(tmp_path: Path, algo: str, text: str | None = None) -> str:
+    path = tmp_path / f"{algo}.yml"
+    path.write_text(TINY[algo] if text is None else text)
+    return str(path)
+
+
+def _step_agent(agent: Agent, steps: int = 30) -> None:
+    env = agent.make_env()
+    obs, _ = env.reset(seed=5)
+    for _ in range(steps):
+        action, _ = agent.predict(obs)
+        assert action.shape == (2,) and np.all(np.abs(action) <= 1)
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            obs, _ = env.reset()
+    batch, _ = agent.predict(np.stack([obs, obs]))
+    assert batch.shape == (2, 2)
+
+
+@pytest.mark.parametrize("algo, first, total", [("ppo", 256, 512), ("sac", 100, 200)])
+def test_smoke_train_resume_and_load(tmp_path, algo, first, total):
+    out = tmp_path / "run"
+    common = ["--algo", algo, "--out", str(out), "--hyperparams", _hp(tmp_path, algo), "--seed", "3",
+              "--eval-freq", str(first // 2), "--checkpoint-freq", str(first // 2), *FAST]
+    card = main([*common, "--timesteps", str(first)])
+    for name in ("model.zip", "vecnormalize.pkl", "card.json", "evaluations.npz", "best/best_model.zip",
+                 "best/vecnormalize.pkl", f"checkpoints/ckpt_{first}_steps.zip"):
+        assert (out / name).exists(), name
+    if algo == "sac":
+        assert (out / f"checkpoints/ckpt_replay_buffer_{first}_steps.pkl").exists()
+        assert len(list(out.glob("checkpoints/ckpt_replay_buffer_*"))) == 1  # older buffers are pruned
+    on_disk = json.loads((out / "card.json").read_text())
+    assert on_disk["num_timesteps"] == card["num_timesteps"] == first
+    assert on_disk["seed"] == 3 and on_disk["algo"] == algo and on_disk["env_kwargs"] == {"time_limit": 10}
+    assert on_disk["command"].startswith("python -m training.train --algo " + algo)
+    assert on_disk["git_commit"] and on_disk["hyperparams"]["policy_kwargs"] == "dict(net_arch=[16])"
+    ev = on_disk["evaluation"]
+    assert ev["n_episodes"] == 2 and 0 <= ev["success_rate"] <= 1 and ev["mean_episode_length"] <= 20
+    assert on_disk["throughput"]["fps"] > 0 and 0 <= on_disk["throughput"]["env_step_fraction"] <= 1
+
+    with pytest.raises(ConfigError, match="--resume"):  # no silent overwrite of a finished run
+        main([*common, "--timesteps", str(total)])
+    resumed = main([*common, "--timesteps", str(total), "--resume"])
+    assert resumed["resumed_from"] == f"ckpt_{first}_steps.zip"
+    assert resumed["num_timesteps"] == total  # continued from `first`, not restarted
+    assert resumed["wall_time_s"] > card["wall_time_s"]  # includes the first invocation's
+    assert (out / f"logs/progress_{first}.csv").exists()
+    steps = np.load(out / "evaluations.npz")["timesteps"]
+    assert steps[0] <= first < steps[-1]  # the evaluation history spans both invocations
+
+    agent = load_agent(out)
+    assert agent.model.num_timesteps == total and agent.vec_normalize is not None and agent.residual_scale is None
+    _step_agent(agent)
+    load_agent(out / "best")  # the best evaluation's model loads too
+
+
+def test_residual_training_and_agent(tmp_path):
+    out = tmp_path / "res"
+    card = main(["--algo", "ppo", "--residual", "--out", str(out), "--hyperparams", _hp(tmp_path, "ppo"),
+                 "--timesteps", "128", "--eval-freq", "64", *FAST])
+    assert card["residual"] and card["residual_kwargs"] == {}
+    agent = load_agent(out)
+    assert agent.residual_scale == 0.2
+    obs = SB3VecEnv(3, seed=8).reset()
+    raw, _ = agent.model.predict(agent.vec_normalize.normalize_obs(obs), deterministic=True)
+    analytic, _ = AnalyticPolicy(SB3VecEnv(1)).predict(obs)
+    np.testing.assert_array_equal(agent.predict(obs)[0], residual_action(analytic, raw, 0.2))
+    _step_agent(agent)
+
+
+def test_untrained_residual_agent_is_the_analytic_policy():
+    venv = SB3VecEnv(4, seed=2)
+    from stable_baselines3 import PPO, SAC
+
+    for model in (PPO("MlpPolicy", venv, policy_kwargs={"net_arch": [16]}, n_steps=8, batch_size=8),
+                  SAC("MlpPolicy", venv, policy_kwargs={"net_arch": [16]}, buffer_size=100)):
+        zero_init_actor(model)
+        agent = Agent(model, {"algo": "ppo", "residual": True, "residual_kwargs": {"residual_scale": 0.5}})
+        obs = venv.reset()
+        np.testing.assert_array_equal(agent.predict(obs)[0], AnalyticPolicy(venv).predict(obs)[0])
+
+
+def test_residual_vec_wrapper_adds_the_analytic_action():
+    n, steps, scale = 3, 40, 0.3
+    wrapped = ResidualVecEnvWrapper(SB3VecEnv(n, seed=11, time_limit=10.0), residual_scale=scale)
+    raw = SB3VecEnv(n, seed=11, time_limit=10.0)  # same starts, driven by the analytic policy directly
+    policy = AnalyticPolicy(raw)
+    obs_w, obs_r = wrapped.reset(), raw.reset()
+    for _ in range(steps):  # crosses episode ends (20 steps): autoreset keeps both in step
+        analytic, _ = policy.predict(obs_r)
+        obs_w, rew_w, done_w, _ = wrapped.step(np.zeros((n, 2), dtype=np.float32))
+        np.testing.assert_array_equal(wrapped.last_env_actions, analytic)  # exactly the analytic action
+        obs_r, rew_r, done_r, _ = raw.step(analytic)
+        np.testing.assert_array_equal(obs_w, obs_r)
+        np.testing.assert_array_equal(rew_w, rew_r)
+    agent_action = np.array([[1.0, -1.0], [0.5, 0.0], [-3.0, 0.2]], dtype=np.float32)  # -3 is clipped to -1 first
+    analytic, _ = wrapped.analytic.predict(obs_w)
+    wrapped.step(agent_action)
+    expected = np.clip(analytic + scale * np.clip(agent_action, -1, 1), -1, 1)
+    np.testing.assert_allclose(wrapped.last_env_actions, expected, atol=1e-7)
+
+
+def test_residual_gym_wrapper_on_gym_make():
+    env = ResidualActionWrapper(gym.make(ENV_ID), residual_scale=0.2)
+    raw = gym.make(ENV_ID)
+    policy = AnalyticPolicy(raw)
+    obs, _ = env.reset(seed=4)
+    obs_r, _ = raw.reset(seed=4)
+    for _ in range(25):
+        analytic, _ = policy.predict(obs_r)
+        obs, _, _, _, info = env.step(np.zeros(2, dtype=np.float32))
+        np.testing.assert_array_equal(info["env_action"], analytic)
+        obs_r, *_ = raw.step(analytic)
+        np.testing.assert_array_equal(obs, obs_r)
+    _, _, _, _, info = env.step(np.array([1.0, 1.0]))
+    np.testing.assert_allclose(info["env_action"], np.clip(info["analytic_action"] + 0.2, -1, 1), atol=1e-7)
+    with pytest.raises(ValueError, match="residual_scale"):
+        ResidualActionWrapper(gym.make(ENV_ID), residual_scale=-1)
+
+
+def test_evaluation_env_replays_the_same_starts():
+    env = FixedStartsVecEnv(4, seed=99)
+    first = env.reset()
+    env.step(np.zeros((4, 2)))
+    np.testing.assert_array_equal(env.reset(), first)
+    assert not np.array_equal(FixedStartsVecEnv(4, seed=100).reset(), first)
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--algo", "dqn"], r"unknown --algo 'dqn': choose one of ppo, sac"),
+    (["--algo", "ppo", "--env", "CartPole-v1"], r"unknown --env 'CartPole-v1'"),
+    (["--algo", "ppo", "--env-kwargs", "time_limit"], r"key:value"),
+    (["--algo", "ppo", "--env-kwargs", "bogus_keyword:1"], r"cannot build env"),
+])
+def test_bad_command_lines_name_the_problem(tmp_path, argv, match):
+    with pytest.raises(ConfigError, match=match):
+        main([*argv, "--out", str(tmp_path / "x"), "--hyperparams", _hp(tmp_path, "ppo"), "--timesteps", "64",
+              *FAST[2:]])
+
+
+@pytest.mark.parametrize("text, match", [
+    ("UnderactuatedPointing-v0: {n_envs: 2\n  bad", r"malformed YAML in .*ppo\.yml"),
+    ("- just\n- a list\n", r"expected a mapping of env ids"),
+    ("Pendulum-v1: {n_timesteps: 10}\n", r"no entry for 'UnderactuatedPointing-v0'"),
+    ("UnderactuatedPointing-v0: {n_timesteps: 10, policy_kwargs: \"__import__('os').system('true')\"}\n",
+     r"not a literal"),
+    ("UnderactuatedPointing-v0: {n_timesteps: 10, learning_rate: 3e-4}\n", r"!!float 3e-4"),
+    ("UnderactuatedPointing-v0: {n_timesteps: 10, frame_stack: 4}\n", r"unsupported zoo keys.*frame_stack"),
+    ("UnderactuatedPointing-v0: {n_timesteps: 10, vec_env_wrapper: os.system}\n", r"vec_env_wrapper: only"),
+    ("UnderactuatedPointing-v0: {n_timesteps: 10, not_a_ppo_argument: 1}\n", r"bad hyperparameter for PPO"),
+    ("UnderactuatedPointing-v0: {n_envs: 2}\n", r"n_timesteps is required"),
+])
+def test_bad_hyperparameter_files_name_the_problem(tmp_path, text, match):
+    with pytest.raises(ConfigError, match=match):
+        main(["--algo", "ppo", "--out", str(tmp_path / "x"), "--hyperparams", _hp(tmp_path, "ppo", text),
+              "--timesteps", "64", *FAST])
+
+
+def test_safe_literal_and_env_kwargs():
+    assert safe_literal("dict(net_arch=dict(pi=[64, 64], vf=[64]), activation_fn=nn.ReLU, log_std_init=-1)") == {
+        "net_arch": {"pi": [64, 64], "vf": [64]}, "activation_fn": torch.nn.ReLU, "log_std_init": -1}
+    for evil in ("__import__('os')", "open('x')", "nn.Module", "dict(**x)", "[1] * 10**9", "lambda: 0"):
+        with pytest.raises(ConfigError):
+            safe_literal(evil)
+    assert parse_env_kwargs(["time_limit:600", "action_mode:torque", "randomize:{'inertia': 0.1}", "flag:True",
+                             "sensor_axis:[0, 0.5, 1]"]) == {
+        "time_limit": 600, "action_mode": "torque", "randomize": {"inertia": 0.1}, "flag": True,
+        "sensor_axis": [0, 0.5, 1]}
+
+
+@pytest.mark.parametrize("name", ["ppo", "sac", "residual_ppo", "residual_sac"])
+def test_shipped_hyperparameter_files_parse(name):
+    prep = prepare(load_hyperparams(HYPERPARAMS_DIR / f"{name}.yml", ENV_ID))
+    assert prep.policy == "MlpPolicy" and prep.n_timesteps >= 100_000
+    assert (prep.residual is not None) == name.startswith("residual_")
+    for env_id in ssap_env.ENV_IDS:  # every registered id has an entry
+        load_hyperparams(HYPERPARAMS_DIR / f"{name}.yml", env_id)
+
+
+def test_progress_bar_falls_back_to_tqdm_without_rich(monkeypatch):
+    monkeypatch.setitem(sys.modules, "rich", None)  # makes `import rich` raise ImportError
+    assert isinstance(progress_callback(), TqdmProgress)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("rl_zoo3") is None, reason="rl_zoo3 not installed (optional extra)")
+@pytest.mark.parametrize("name, algo", [("ppo", "ppo"), ("residual_ppo", "ppo")])
+def test_rl_zoo3_trains_from_the_same_files(tmp_path, name, algo):
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", algo, "--env", ENV_ID, "--gym-packages", "ssap_env",
+           "--conf-file", f"training/hyperparams/{name}.yml", "-n", "128", "--eval-freq", "-1", "-f", str(tmp_path),
+           "--seed", "0", "--env-kwargs", "time_limit:10", "--n-eval-envs", "1",
+           "-params", "n_envs:2", "n_steps:32", "batch_size:32", "n_epochs:1", "policy_kwargs:dict(net_arch=[16])"]
+    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert list(tmp_path.glob(f"{algo}/{ENV_ID}_1/{ENV_ID}.zip"))
+
+
+def test_resume_refuses_a_changed_setup(tmp_path):
+    out = tmp_path / "run"
+    common = ["--algo", "ppo", "--out", str(out), "--hyperparams", _hp(tmp_path, "ppo"), "--timesteps", "128",
+              "--eval-freq", "0", *FAST]
+    main(common)
+    with pytest.raises(ConfigError, match=r"seed differ from the run"):
+        main([*common[:-len(FAST)], "--seed", "7", "--resume", *FAST])
+    with pytest.raises(ConfigError, match=r"no complete checkpoint"):
+        main(["--algo", "ppo", "--out", str(tmp_path / "empty"), "--hyperparams", _hp(tmp_path, "ppo"),
+              "--resume", *FAST])

@@ -1,0 +1,140 @@
+"""Load a trained agent (run folder or shipped name) as a policy acting on raw env observations.
+
+::
+
+    from training.agents import load_agent
+    agent = load_agent("runs/ppo")            # or a name under training/agents/, e.g. load_agent("ppo")
+    env = agent.make_env()                    # gym.make with the env id and keywords it was trained on
+    obs, _ = env.reset(seed=0)
+    action, _ = agent.predict(obs)            # same signature as baselines.policy.AnalyticPolicy.predict
+
+**Only load trusted files**: ``model.zip`` and ``vecnormalize.pkl`` are unpickled, and
+unpickling can run arbitrary code.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["AGENTS_DIR", "Agent", "load_agent"]
+
+#: Where shipped agents live, one folder per name.
+AGENTS_DIR = Path(__file__).parent / "agents"
+_MODEL_NAMES = ("model.zip", "best_model.zip")
+# Inference needs no schedules: replacing them avoids unpickling closures saved by another Python.
+_CUSTOM_OBJECTS = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
+
+
+class Agent:
+    """A trained SB3 model behind ``predict(raw_obs, state, episode_start, deterministic)``.
+
+    Applies the saved observation normalization itself, and for residual agents adds
+    the analytic action: ``clip(a_analytic + residual_scale * a_agent, -1, 1)``.
+    ``state`` is the analytic policy's (None unless its ``target_solution`` is
+    ``"nearest"``); the MLP policies keep none.
+
+    Attributes: ``model`` (the SB3 algorithm), ``card`` (the run's card.json),
+    ``env_id``, ``env_kwargs``, ``residual_scale`` (None for pure agents), ``folder``.
+    """
+
+    def __init__(self, model: Any, card: dict[str, Any], vec_normalize: Any = None, folder: Path | None = None
+                 ) -> None:
+        self.model = model
+        self.card = card
+        self.vec_normalize = vec_normalize
+        self.folder = folder
+        self.env_id: str = card.get("env_id", "UnderactuatedPointing-v0")
+        self.env_kwargs: dict[str, Any] = dict(card.get("env_kwargs") or {})
+        residual = card.get("residual_kwargs") if card.get("residual") else None
+        self.analytic = None
+        self.residual_scale: float | None = None
+        if residual is not None:
+            from baselines.policy import AnalyticPolicy
+            from ssap_env.env import UnderactuatedPointingEnv
+            from training.residual import DEFAULT_RESIDUAL_SCALE
+
+            self.residual_scale = float(residual.get("residual_scale", DEFAULT_RESIDUAL_SCALE))
+            self.gate_deg = float(residual.get("gate_deg", 0.0))
+            self.analytic = AnalyticPolicy(UnderactuatedPointingEnv(**self._scenario_kwargs()))
+
+    def _scenario_kwargs(self) -> dict[str, Any]:
+        return {k: v for k, v in self.env_kwargs.items() if k not in ("max_episode_steps", "autoreset_mode")}
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[NDArray[np.float32], Any]:
+        """Actions for a raw observation (30,) or a batch (N, 30)."""
+        obs = np.asarray(observation, dtype=np.float32)
+        model_obs = obs if self.vec_normalize is None else self.vec_normalize.normalize_obs(obs)
+        actions, _ = self.model.predict(model_obs, deterministic=deterministic)
+        actions = np.asarray(actions, dtype=np.float32)
+        if self.analytic is None:
+            return actions, state
+        from training.residual import residual_action
+
+        analytic, state = self.analytic.predict(obs, state, episode_start)
+        assert self.residual_scale is not None
+        return residual_action(analytic, actions, self.residual_scale, obs, self.gate_deg), state
+
+    def make_env(self, **overrides: Any) -> gym.Env[Any, Any]:
+        """``gym.make`` of the training env (its keywords, then ``overrides``), truncated as in training."""
+        import ssap_env  # noqa: F401  (registers the ids)
+        from ssap_env.env import UnderactuatedPointingEnv
+
+        kwargs = {**self._scenario_kwargs(), **overrides}
+        max_steps = kwargs.pop("max_episode_steps", None) or UnderactuatedPointingEnv(**kwargs).max_episode_steps
+        return gym.make(self.env_id, max_episode_steps=max_steps, **kwargs)
+
+
+def _resolve(path_or_name: str | Path) -> Path:
+    path = Path(path_or_name)
+    if path.exists():
+        return path
+    shipped = AGENTS_DIR / str(path_or_name)
+    if shipped.exists():
+        return shipped
+    names = sorted(p.name for p in AGENTS_DIR.iterdir() if p.is_dir()) if AGENTS_DIR.is_dir() else []
+    raise FileNotFoundError(f"no agent at {path_or_name!r}: not a path, and not a shipped agent "
+                            f"(available in {AGENTS_DIR}: {', '.join(names) or 'none'})")
+
+
+def load_agent(path_or_name: str | Path, device: str = "cpu") -> Agent:
+    """Load a run folder written by :mod:`training.train` (or its ``best/``), or a shipped agent by name.
+
+    The folder holds ``model.zip`` (or ``best_model.zip``), ``card.json`` and, when the
+    agent was trained with normalization, ``vecnormalize.pkl``. **Unpickles** the model
+    and statistics: load only files you trust.
+    """
+    folder = _resolve(path_or_name)
+    if folder.is_file():  # a model zip: take its folder's card and statistics
+        model_path, folder = folder, folder.parent
+    else:
+        model_path = next((folder / n for n in _MODEL_NAMES if (folder / n).exists()), folder / _MODEL_NAMES[0])
+    if not model_path.exists():
+        raise FileNotFoundError(f"{folder}: no {' or '.join(_MODEL_NAMES)}")
+    card_path = folder / "card.json"
+    if not card_path.exists():
+        raise FileNotFoundError(f"{folder}: no card.json (needed for the algorithm, env and residual settings)")
+    card = json.loads(card_path.read_text())
+    from stable_baselines3 import PPO, SAC
+
+    algos = {"ppo": PPO, "sac": SAC}
+    algo = str(card.get("algo", "")).lower()
+    if algo not in algos:
+        raise ValueError(f"{card_path}: unknown algo {card.get('algo')!r} (expected one of {', '.join(algos)})")
+    model = algos[algo].load(str(model_path), device=device, custom_objects=_CUSTOM_OBJECTS)
+    vec_normalize = None
+    stats = folder / "vecnormalize.pkl"
+    if stats.exists():
+        with stats.open("rb") as f:
+            vec_normalize = pickle.load(f)  # trusted files only (see the docstring)
+    elif card.get("normalize"):
+        raise FileNotFoundError(f"{folder}: the card says the agent was trained with normalization, "
+                                "but vecnormalize.pkl is missing")
+    return Agent(model, card, vec_normalize, folder)

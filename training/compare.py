@@ -1,0 +1,216 @@
+"""Compare the analytic policy and the shipped agents on the same starts.
+
+``python -m training.compare --episodes 1000 --seed 12345 --out results/compare``
+
+Every policy runs one episode from each of the same seeded initial conditions (drawn
+by ``env.reset(seed=seed + i)`` of the env configured by ``--env-kwargs``: the paper's
+Monte Carlo distribution by default), batched through the native vector env. Prints
+and writes (``OUT/report.md``) a table of success rates at the paper's criterion and
+at looser ones with 95 % bootstrap intervals, t_f statistics, final errors and wheel
+effort, and PNG plots: CDF of t_f, median pointing error against time with a 10-90 %
+band, and one trajectory per policy from the same start.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from tqdm import tqdm
+
+from baselines.evaluation import rollout_from_states
+from baselines.paper import _write_atomic, markdown_table
+from baselines.policy import AnalyticPolicy
+from ssap_env.env import UnderactuatedPointingEnv
+
+__all__ = ["main", "initial_conditions", "summarize", "CRITERIA"]
+
+FloatArray = NDArray[np.float64]
+AGENTS_DIR = Path(__file__).parent / "agents"
+#: success criteria: (name, attitude error deg, rate deg/s); the first is the paper's
+CRITERIA = (("paper (0.1 deg, 0.01 deg/s)", 0.1, 0.01), ("1 deg, 0.1 deg/s", 1.0, 0.1), ("5 deg, 0.5 deg/s", 5.0, 0.5))
+
+
+def initial_conditions(episodes: int, seed: int, env_kwargs: dict[str, Any]) -> tuple[FloatArray, FloatArray]:
+    """States (N, 9) and targets (N, 3) of ``env.reset(seed=seed + i)``, i < episodes."""
+    env = UnderactuatedPointingEnv(**env_kwargs)
+    states, targets = np.empty((episodes, 9)), np.empty((episodes, 3))
+    for i in range(episodes):
+        _, info = env.reset(seed=seed + i)
+        states[i] = env.state
+        targets[i] = info["target"]
+    return states, targets
+
+
+def _bootstrap(flags: NDArray[np.bool_], rng: np.random.Generator, n_boot: int = 2000) -> tuple[float, float]:
+    idx = rng.integers(0, len(flags), size=(n_boot, len(flags)))
+    rates = flags[idx].mean(axis=1)
+    lo, hi = np.percentile(rates, [2.5, 97.5])
+    return float(lo), float(hi)
+
+
+def _reached(out: dict[str, FloatArray], angle_deg: float, rate_deg_s: float) -> NDArray[np.bool_]:
+    ok = (out["attitude_error"] < math.radians(angle_deg)) & (out["rate"] < math.radians(rate_deg_s))
+    return np.asarray(ok.any(axis=1))
+
+
+def summarize(out: dict[str, FloatArray], seed: int) -> dict[str, Any]:
+    """Table figures of one policy (success rates with 95 % bootstrap intervals, t_f, errors, effort)."""
+    rng = np.random.default_rng(seed)
+    s: dict[str, Any] = {}
+    for name, angle, rate in CRITERIA:
+        flags = np.isfinite(out["t_f"]) if angle == 0.1 else _reached(out, angle, rate)
+        s[name] = (float(flags.mean()), *_bootstrap(flags, rng))
+    t = out["t_f"][np.isfinite(out["t_f"])]
+    if len(t):
+        p10, p50, p90 = np.percentile(t, [10, 50, 90])
+        s["t_f"] = (float(t.mean()), float(p10), float(p50), float(p90), float(t.max()))
+    else:
+        s["t_f"] = (math.nan,) * 5
+    s["final_pointing_deg"] = (float(np.degrees(np.median(out["final_pointing_error"]))),
+                               float(np.degrees(out["final_pointing_error"].max())))
+    s["final_attitude_deg"] = (float(np.degrees(np.median(out["final_attitude_error"]))),
+                               float(np.degrees(out["final_attitude_error"].max())))
+    s["effort_abs"] = float(out["effort_abs"].mean())
+    s["effort_sq"] = float(out["effort_sq"].mean())
+    s["peak_h"] = float(out["peak_wheel_momentum"].max())
+    s["torque_limited"] = float(out["torque_limited_fraction"].mean())
+    return s
+
+
+def _table(summaries: dict[str, dict[str, Any]]) -> str:
+    header = ["policy", *[f"success {c[0]}" for c in CRITERIA], "t_f mean", "t_f p10", "t_f p50", "t_f p90",
+              "t_f worst", "final pointing err (deg, median / max)", "final attitude err (deg, median / max)",
+              "int abs(g) dt (N m s)", "int g^2 dt (N^2 m^2 s)", "peak abs(h) (N m s)", "time at torque limit"]
+    rows = []
+    for name, s in summaries.items():
+        row: list[Any] = [name]
+        for c in CRITERIA:
+            m, lo, hi = s[c[0]]
+            row.append(f"{100 * m:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]")
+        row += [f"{v:.1f}" for v in s["t_f"]]
+        row += [f"{s['final_pointing_deg'][0]:.3g} / {s['final_pointing_deg'][1]:.3g}",
+                f"{s['final_attitude_deg'][0]:.3g} / {s['final_attitude_deg'][1]:.3g}",
+                f"{s['effort_abs']:.3g}", f"{s['effort_sq']:.3g}", f"{s['peak_h']:.3g}",
+                f"{100 * s['torque_limited']:.1f} %"]
+        rows.append(row)
+    return markdown_table(header, rows)
+
+
+def _filled(trace: FloatArray) -> FloatArray:
+    """Carry each run's last value forward past the end of its episode (for bands)."""
+    t = np.array(trace, dtype=np.float64)
+    for j in range(1, t.shape[1]):
+        nan = np.isnan(t[:, j])
+        t[nan, j] = t[nan, j - 1]
+    return t
+
+
+def _plots(outs: dict[str, dict[str, FloatArray]], period: float, out_dir: Path) -> list[tuple[str, str]]:
+    from baselines.plots import plt, save_figure
+
+    figs = []
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for name, out in outs.items():
+        t = np.sort(out["t_f"][np.isfinite(out["t_f"])])
+        ax.step(np.concatenate([[0], t]), np.arange(len(t) + 1) / len(out["t_f"]), where="post", label=name)
+    ax.set_xlabel("t_f (s)")
+    ax.set_ylabel("fraction of starts converged")
+    ax.set_title("CDF of t_f (paper's criterion)")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    save_figure(fig, out_dir / "cdf_tf.png")
+    figs.append(("cdf_tf.png", "CDF of t_f per policy"))
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for name, out in outs.items():
+        err = np.degrees(_filled(out["pointing_error"]))
+        tt = np.arange(err.shape[1]) * period
+        p10, p50, p90 = np.nanpercentile(err, [10, 50, 90], axis=0)
+        (line,) = ax.semilogy(tt, np.maximum(p50, 1e-4), label=name)
+        ax.fill_between(tt, np.maximum(p10, 1e-4), np.maximum(p90, 1e-4), color=line.get_color(), alpha=0.2)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("pointing error (deg)")
+    ax.set_title("median pointing error, 10-90 % band")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend()
+    save_figure(fig, out_dir / "pointing_error_band.png")
+    figs.append(("pointing_error_band.png", "Median pointing error against time with the 10-90 % band"))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for name, out in outs.items():
+        k = int(np.isfinite(out["pointing_error"][0]).sum())
+        tt = np.arange(k) * period
+        axes[0].semilogy(tt, np.maximum(np.degrees(out["pointing_error"][0, :k]), 1e-5), label=name)
+        axes[1].semilogy(tt, np.maximum(np.degrees(out["rate"][0, :k]), 1e-6), label=name)
+    axes[0].set_ylabel("pointing error (deg)")
+    axes[1].set_ylabel("body rate (deg/s)")
+    for ax in axes:
+        ax.set_xlabel("t (s)")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend()
+    fig.suptitle("one trajectory per policy from the same start (episode 0)")
+    save_figure(fig, out_dir / "trajectory.png")
+    figs.append(("trajectory.png", "One trajectory per policy from the same start"))
+    return figs
+
+
+def _policies(agent_paths: list[Path]) -> dict[str, Callable[[Any], Any]]:
+    from training.agents import load_agent
+
+    policies: dict[str, Callable[[Any], Any]] = {"analytic": lambda env: AnalyticPolicy(env)}
+    for path in agent_paths:
+        agent = load_agent(path)
+        policies[path.name] = lambda env, a=agent: a.for_env(env) if hasattr(a, "for_env") else a
+    return policies
+
+
+def main(argv: list[str] | None = None) -> int:
+    from training.config import parse_env_kwargs
+
+    parser = argparse.ArgumentParser(prog="python -m training.compare", description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=1000, help="starts per policy (default 1000)")
+    parser.add_argument("--seed", type=int, default=12345, help="seed of the starts (default 12345)")
+    parser.add_argument("--agents", type=Path, nargs="*", default=None,
+                        help="agent folders (default: every folder in training/agents/)")
+    parser.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY:VALUE",
+                        help="env keywords, e.g. target:'random' (must match the agents' env)")
+    parser.add_argument("--time-limit", type=float, default=1500.0, help="simulated time per episode, s")
+    parser.add_argument("--out", type=Path, default=Path("results/compare"), help="report folder")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    if args.episodes < 1:
+        parser.error(f"--episodes must be a positive integer, got {args.episodes}")
+    env_kwargs = parse_env_kwargs(args.env_kwargs)
+    agent_paths = sorted(p for p in AGENTS_DIR.iterdir() if (p / "card.json").exists()) \
+        if args.agents is None and AGENTS_DIR.exists() else list(args.agents or [])
+    policies = _policies(agent_paths)
+    t0 = time.perf_counter()
+    states, targets = initial_conditions(args.episodes, args.seed, env_kwargs)
+    outs: dict[str, dict[str, FloatArray]] = {}
+    with tqdm(total=args.episodes * len(policies), desc="episodes", unit="ep", disable=args.quiet) as bar:
+        for name, factory in policies.items():
+            outs[name] = rollout_from_states(factory, states, targets=targets, env_kwargs=env_kwargs,
+                                             time_limit=args.time_limit, seed=args.seed, progress=bar.update)
+    summaries = {name: summarize(out, args.seed) for name, out in outs.items()}
+    table = _table(summaries)
+    print(table)
+    args.out.mkdir(parents=True, exist_ok=True)
+    period = float(env_kwargs.get("control_period", 0.5))
+    figs = _plots(outs, period, args.out)
+    text = (f"# Analytic policy and agents on the same starts\n\nCommand: `python -m training.compare "
+            f"{' '.join(argv if argv is not None else [])}`; {args.episodes} episodes per policy, seed {args.seed}, "
+            f"env kwargs {env_kwargs or 'default'}; wall time {time.perf_counter() - t0:.0f} s. Success rates with "
+            "95 % bootstrap intervals; t_f statistics over the successful runs (s).\n\n" + table + "\n\n"
+            + "\n\n".join(f"![{c}]({f})\n\n*{c}*" for f, c in figs) + "\n")
+    _write_atomic(args.out / "report.md", text)
+    print(f"report: {args.out / 'report.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

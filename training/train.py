@@ -1,0 +1,338 @@
+"""Train PPO or SAC (pure or residual) on an ssap env and write a run folder.
+
+Usage::
+
+    python -m training.train --algo ppo --env UnderactuatedPointing-v0 --seed 0 --out runs/ppo
+    python -m training.train --algo sac --out runs/sac --timesteps 1000000
+    python -m training.train --algo ppo --residual --out runs/residual_ppo
+    python -m training.train --algo ppo --out runs/ppo --timesteps 20000000 --resume   # continue a run
+
+Hyperparameters come from ``training/hyperparams/{algo}.yml`` (``residual_{algo}.yml``
+with ``--residual``), or ``--hyperparams PATH``: rl-baselines3-zoo's format, keyed by
+env id (``default`` as fallback), read with ``yaml.safe_load``; strings such as
+``policy_kwargs: "dict(net_arch=[64, 64])"`` are parsed by a restricted literal
+parser, never ``eval``. The same files work with
+``python -m rl_zoo3.train --algo ppo --env UnderactuatedPointing-v0 --gym-packages ssap_env
+--conf-file training/hyperparams/ppo.yml``. A residual entry names its wrapper as the
+zoo does (``vec_env_wrapper: training.residual.ResidualVecEnvWrapper``, optionally with
+``{residual_scale: ...}``), which makes the run residual; ``--residual`` picks the residual
+file by default (and adds the wrapper with its default scale if the chosen entry lacks it).
+
+Env keywords: the registered id's, then the entry's ``env_kwargs``, then
+``--env-kwargs key:value ...`` (literals; e.g. ``time_limit:600 action_mode:torque``).
+Episodes are truncated at ``time_limit / control_period`` steps.
+
+Run folder ``--out``: ``model.zip``, ``vecnormalize.pkl`` (when normalizing),
+``card.json`` (command, commit, seed, timesteps, wall time, env, hyperparameters,
+final evaluation, throughput), ``setup.json`` (what ``--resume`` must not change),
+``best/`` (best evaluation's model, statistics and card), ``checkpoints/`` (model,
+statistics, SAC replay buffer, wall time; ``--resume`` continues from the last one up
+to ``--timesteps`` in total), ``logs/`` (CSV, and TensorBoard when installed) and
+``evaluations.npz``. Evaluations use a fixed seeded set of starts (``--eval-seed``,
+``--eval-episodes``), the same at every evaluation; SB3's ``EvalCallback`` logs the
+success rate (``is_success``), mean reward and episode length, and keeps the best model.
+
+New residual models start with a zeroed actor output (``training.residual.zero_init_actor``),
+i.e. exactly at the analytic policy. The closing throughput line reports training FPS
+and the share of wall time spent in env stepping (``SB3VecEnv.step_wait``), also in the card.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from training.config import HYPERPARAMS_DIR, ConfigError, load_hyperparams, parse_env_kwargs, prepare
+
+__all__ = ["ALGOS", "main", "parse_args"]
+
+ALGOS = ("ppo", "sac")
+DEFAULT_EVAL_SEED = 1_000_003  # far from the training seeds: evaluation starts are held out
+_MAX_EVAL_COPIES = 256
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="python -m training.train", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--algo", required=True, help=f"one of {', '.join(ALGOS)}")
+    p.add_argument("--env", default="UnderactuatedPointing-v0", help="registered ssap env id")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--timesteps", type=int, default=None, help="total env steps (default: the entry's n_timesteps)")
+    p.add_argument("--out", required=True, type=Path, help="run folder")
+    p.add_argument("--env-kwargs", nargs="+", default=None, metavar="KEY:VALUE", help="env keyword overrides")
+    p.add_argument("--hyperparams", type=Path, default=None, help="zoo-style YAML file")
+    p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
+    p.add_argument("--residual", action="store_true", help="residual agent: action added to the analytic policy's")
+    p.add_argument("--eval-episodes", type=int, default=100, help="episodes per evaluation (fixed starts)")
+    p.add_argument("--eval-freq", type=int, default=None,
+                   help="env steps between evaluations (default: 1/20 of --timesteps; 0: final evaluation only)")
+    p.add_argument("--eval-seed", type=int, default=DEFAULT_EVAL_SEED)
+    p.add_argument("--checkpoint-freq", type=int, default=None,
+                   help="env steps between checkpoints (default: 1/10 of --timesteps; one is always saved at the end)")
+    p.add_argument("--torch-threads", type=int, default=1,
+                   help="torch CPU threads (1 is fastest for small MLPs on 2 cores)")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--no-progress-bar", action="store_true")
+    p.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (1: log tables)")
+    return p.parse_args(argv)
+
+
+def _git_commit() -> tuple[str, bool | None]:
+    root = Path(__file__).resolve().parent.parent
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True,
+                                timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain"], cwd=root, capture_output=True, text=True,
+                               check=True, timeout=10).stdout.strip() != ""
+        return commit, dirty
+    except (OSError, subprocess.SubprocessError):
+        return "unknown", None
+
+
+def _logger(folder: Path, start: int, verbose: int) -> Any:
+    from stable_baselines3.common.logger import CSVOutputFormat, Logger, make_output_format
+
+    folder.mkdir(parents=True, exist_ok=True)
+    # One CSV per invocation so a resumed run does not overwrite the earlier curve.
+    formats: list[Any] = [CSVOutputFormat(str(folder / f"progress_{start}.csv"))]
+    try:
+        import torch.utils.tensorboard  # noqa: F401  (needs the tensorboard package)
+
+        formats.append(make_output_format("tensorboard", str(folder)))
+    except ImportError:
+        pass
+    if verbose:
+        formats.append(make_output_format("stdout", str(folder)))
+    return Logger(str(folder), formats)
+
+
+def _versions() -> dict[str, str]:
+    import numpy
+    import stable_baselines3
+    import torch
+
+    import ssap_env
+
+    return {"python": platform.python_version(), "stable_baselines3": stable_baselines3.__version__,
+            "torch": torch.__version__, "numpy": numpy.__version__, "ssap_env": ssap_env.__version__}
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Run the command; returns the card (also written to ``--out/card.json``). Bad input raises ConfigError."""
+    t_start = time.perf_counter()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = parse_args(argv)
+    algo = args.algo.lower()
+    if algo not in ALGOS:
+        raise ConfigError(f"unknown --algo {args.algo!r}: choose one of {', '.join(ALGOS)}")
+
+    import ssap_env
+
+    if args.env not in ssap_env.ENV_IDS:
+        raise ConfigError(f"unknown --env {args.env!r}: choose one of {', '.join(ssap_env.ENV_IDS)}")
+    hp_path = args.hyperparams or HYPERPARAMS_DIR / f"{'residual_' if args.residual else ''}{algo}.yml"
+    entry = load_hyperparams(hp_path, args.env)
+    prep = prepare(entry)
+    if args.residual and prep.residual is None:
+        prep.residual = {}
+    env_kwargs = {**ssap_env.ENV_IDS[args.env], **prep.env_kwargs, **parse_env_kwargs(args.env_kwargs)}
+    total = prep.n_timesteps if args.timesteps is None else args.timesteps
+    eval_freq = max(total // 20, 1) if args.eval_freq is None else args.eval_freq
+    checkpoint_freq = max(total // 10, 1) if args.checkpoint_freq is None else args.checkpoint_freq
+    if total < 1 or args.eval_episodes < 1 or checkpoint_freq < 1 or eval_freq < 0:
+        raise ConfigError("--timesteps, --eval-episodes and --checkpoint-freq must be >= 1, --eval-freq >= 0")
+
+    out: Path = args.out
+    ckpt_dir = out / "checkpoints"
+    if not args.resume and ((out / "model.zip").exists() or ckpt_dir.exists()):
+        raise ConfigError(f"{out} already holds a run: pass --resume to continue it or choose another --out")
+    # What a resumed invocation must share with the first one (SB3 restores the model's own settings anyway).
+    setup = {"algo": algo, "env_id": args.env, "env_kwargs": env_kwargs, "residual_kwargs": prep.residual,
+             "hyperparams": entry, "seed": args.seed, "eval_seed": args.eval_seed,
+             "eval_episodes": args.eval_episodes}
+    setup = json.loads(json.dumps(setup, default=str))  # as it reads back from disk
+    resume_from = None
+    if args.resume:
+        resume_from = _last_checkpoint(ckpt_dir)
+        if resume_from is None:
+            raise ConfigError(f"--resume: no complete checkpoint in {ckpt_dir}")
+        saved = json.loads((out / "setup.json").read_text()) if (out / "setup.json").exists() else setup
+        changed = sorted(k for k in setup if setup[k] != saved.get(k))
+        if changed:
+            raise ConfigError(f"--resume: {', '.join(changed)} differ from the run in {out} "
+                              f"({'; '.join(f'{k}: {saved.get(k)!r}' for k in changed)})")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "setup.json").write_text(json.dumps(setup, indent=2) + "\n")
+
+    import torch
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.utils import set_random_seed
+
+    from training.callbacks import (
+        ResumableCheckpoint,
+        ResumableEval,
+        TorchThreads,
+        checkpoint_file,
+        evaluate,
+        progress_callback,
+    )
+    from training.envs import make_vec_env
+
+    torch.set_num_threads(args.torch_threads)
+    set_random_seed(args.seed)
+    algo_cls = {"ppo": PPO, "sac": SAC}[algo]
+    try:
+        stats = None
+        if resume_from is not None and prep.normalize is not None:
+            stats = checkpoint_file(resume_from[0], "vecnormalize")
+        env, base = make_vec_env(prep.n_envs, args.seed, env_kwargs, prep.residual, prep.normalize, stats=stats)
+        n_eval = min(args.eval_episodes, _MAX_EVAL_COPIES)
+        eval_env, _ = make_vec_env(n_eval, args.eval_seed, env_kwargs, prep.residual, prep.normalize,
+                                   evaluation=True)
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"cannot build env {args.env} with env kwargs {env_kwargs}: {e}") from e
+
+    wall_before = 0.0
+    if resume_from is None:
+        try:
+            model = algo_cls(prep.policy, env, seed=args.seed, device=args.device, verbose=args.verbose,
+                             **prep.model_kwargs)
+        except TypeError as e:
+            raise ConfigError(f"{hp_path}: bad hyperparameter for {algo.upper()}: {e}") from e
+        if prep.residual is not None:
+            from training.residual import zero_init_actor
+
+            zero_init_actor(model)  # start exactly at the analytic policy
+    else:
+        ckpt, meta = resume_from
+        model = algo_cls.load(str(ckpt), env=env, device=args.device, verbose=args.verbose)
+        model.set_random_seed(args.seed + int(meta["num_timesteps"]))  # fresh randomness, not a replay of the start
+        buffer = checkpoint_file(ckpt, "replay_buffer")
+        if algo == "sac" and buffer.exists():
+            model.load_replay_buffer(str(buffer))  # type: ignore[attr-defined]
+        wall_before = float(meta["wall_time_s"])
+    start = model.num_timesteps
+    model.set_logger(_logger(out / "logs", start, args.verbose))
+
+    eval_cb = ResumableEval(eval_env, best_dir=out / "best", log_dir=out, history_until=None if resume_from is None
+                            else start, n_eval_episodes=args.eval_episodes,
+                            eval_freq=max(eval_freq // prep.n_envs, 1) if eval_freq else 0,
+                            deterministic=True, verbose=args.verbose, warn=False)
+    ckpt_cb = ResumableCheckpoint(max(checkpoint_freq // prep.n_envs, 1), ckpt_dir, wall_before, t_start,
+                                  save_replay_buffer=algo == "sac", verbose=args.verbose)
+    callbacks = [TorchThreads(args.torch_threads), eval_cb, ckpt_cb]
+    callbacks += [] if args.no_progress_bar else [progress_callback()]
+
+    t_learn = time.perf_counter()
+    if total > start:
+        model.learn(total - start, callback=callbacks, reset_num_timesteps=resume_from is None, tb_log_name=algo)
+    learn_time = time.perf_counter() - t_learn
+    trained = model.num_timesteps - start
+
+    model.save(str(out / "model.zip"))
+    if model.get_vec_normalize_env() is not None:
+        model.get_vec_normalize_env().save(str(out / "vecnormalize.pkl"))  # type: ignore[union-attr]
+    if trained > 0:  # learn() ran, so the callback is initialized
+        ckpt_cb.save_now()  # the last checkpoint is the final state: --resume with more --timesteps continues it
+    final_eval = evaluate(model, eval_env, args.eval_episodes)
+
+    throughput = _throughput(trained, learn_time, base.step_time, eval_cb.eval_time, env, prep.residual is not None)
+    commit, dirty = _git_commit()
+    card: dict[str, Any] = {
+        "command": "python -m training.train " + shlex.join(argv),
+        "git_commit": commit,
+        "git_dirty": dirty,
+        "algo": algo,
+        "residual": prep.residual is not None,
+        "residual_kwargs": prep.residual,
+        "env_id": args.env,
+        "env_kwargs": env_kwargs,
+        "seed": args.seed,
+        "timesteps": total,
+        "num_timesteps": int(model.num_timesteps),
+        "wall_time_s": round(wall_before + time.perf_counter() - t_start, 2),
+        "resumed_from": None if resume_from is None else resume_from[0].name,
+        "hyperparams_file": _relative(hp_path),
+        "hyperparams": entry,
+        "normalize": prep.normalize is not None,
+        "torch_threads": args.torch_threads,
+        "evaluation": {"seed": args.eval_seed, **final_eval},
+        "best_evaluation": eval_cb.best_figures(),
+        "throughput": throughput,
+        "versions": _versions(),
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+    (out / "card.json").write_text(json.dumps(card, indent=2, default=str) + "\n")
+    if (out / "best" / "best_model.zip").exists():
+        best = eval_cb.best_figures() or {}
+        best_card = {**card, "selected": "best evaluation", "num_timesteps": best.get("num_timesteps"),
+                     "evaluation": {"seed": args.eval_seed, **best}}
+        (out / "best" / "card.json").write_text(json.dumps(best_card, indent=2, default=str) + "\n")
+    env.close()
+    eval_env.close()
+    _print_report(out, card)
+    return card
+
+
+def _relative(path: Path) -> str:
+    """``path`` relative to the repository when inside it (cards stay valid on other machines)."""
+    root = Path(__file__).resolve().parent.parent
+    try:
+        return str(path.resolve().relative_to(root))
+    except ValueError:
+        return str(path)
+
+
+def _last_checkpoint(folder: Path) -> tuple[Path, dict[str, Any]] | None:
+    from training.callbacks import last_checkpoint
+
+    return last_checkpoint(folder) if folder.exists() else None
+
+
+def _throughput(trained: int, learn_time: float, step_time: float, eval_time: float, env: Any,
+                residual: bool) -> dict[str, Any]:
+    from training.residual import ResidualVecEnvWrapper
+
+    analytic_time = 0.0
+    inner = env
+    while hasattr(inner, "venv"):  # find the residual wrapper under VecNormalize/VecMonitor
+        if isinstance(inner, ResidualVecEnvWrapper):
+            analytic_time = inner.analytic_time
+        inner = inner.venv
+    safe = max(learn_time, 1e-9)
+    return {
+        "trained_timesteps": trained,
+        "learn_wall_time_s": round(learn_time, 3),
+        "fps": round(trained / safe, 1),
+        "fps_without_eval": round(trained / max(learn_time - eval_time, 1e-9), 1),
+        "env_step_time_s": round(step_time, 3),
+        "env_step_fraction": round(step_time / safe, 4),
+        "eval_time_s": round(eval_time, 3),
+        "analytic_time_s": round(analytic_time, 3) if residual else None,
+    }
+
+
+def _print_report(out: Path, card: dict[str, Any]) -> None:
+    t, e = card["throughput"], card["evaluation"]
+    print(f"run: {out}  ({card['algo']}{' residual' if card['residual'] else ''}, {card['num_timesteps']} steps, "
+          f"{card['wall_time_s']:.1f} s wall)")
+    print(f"throughput: {t['fps']:.0f} FPS over {t['trained_timesteps']} steps in {t['learn_wall_time_s']:.1f} s; "
+          f"env stepping {100 * t['env_step_fraction']:.1f} % of it ({t['env_step_time_s']:.2f} s), "
+          f"evaluations {t['eval_time_s']:.1f} s, {t['fps_without_eval']:.0f} FPS without them"
+          + (f", analytic policy {t['analytic_time_s']:.2f} s" if t["analytic_time_s"] is not None else ""))
+    print(f"evaluation ({e['n_episodes']} fixed starts, seed {e['seed']}): success {100 * e['success_rate']:.1f} %, "
+          f"mean reward {e['mean_reward']:.2f}, mean episode length {e['mean_episode_length']:.1f}")
+
+
+if __name__ == "__main__":
+    try:
+        main()
+    except ConfigError as err:
+        sys.exit(f"error: {err}")
