@@ -14,6 +14,7 @@ _VIEW = np.array([
     [-np.sin(_AZ), np.cos(_AZ), 0.0],
     [-np.sin(_EL) * np.cos(_AZ), -np.sin(_EL) * np.sin(_AZ), np.cos(_EL)],
 ])
+_TOWARD_VIEWER = np.cross(_VIEW[0], _VIEW[1])
 
 
 def render_frame(x: NDArray[np.float64], task: NDArray[np.float64], time: float, pointing_deg: float,
@@ -31,7 +32,7 @@ def render_frame(x: NDArray[np.float64], task: NDArray[np.float64], time: float,
     canvas = FigureCanvasAgg(fig)
     ax = fig.add_axes((0, 0, 1, 1))
     ax.set_xlim(-1.35, 1.35)
-    ax.set_ylim(-1.35, 1.35)
+    ax.set_ylim(-1.75, 1.35)
     ax.set_aspect("equal")
     ax.axis("off")
     circle = np.linspace(0, 2 * np.pi, 100)
@@ -45,13 +46,16 @@ def render_frame(x: NDArray[np.float64], task: NDArray[np.float64], time: float,
         (sigma_n, "tab:blue", "sensor", "-"),
     ]:
         p2 = _VIEW @ vec
+        # vectors pointing away from the viewer are drawn fainter
+        alpha = 1.0 if vec @ _TOWARD_VIEWER >= 0 else 0.45
         ax.annotate("", xy=(p2[0], p2[1]), xytext=(0, 0),
-                    arrowprops={"arrowstyle": "->", "color": color, "lw": 2.2, "linestyle": style})
-        ax.text(1.08 * p2[0], 1.08 * p2[1], label, color=color, fontsize=9, ha="center", va="center")
-    ax.text(-1.3, 1.25, f"t = {time:7.1f} s", fontsize=9, family="monospace")
-    ax.text(-1.3, 1.12, f"pointing error  {pointing_deg:7.2f} deg", fontsize=9, family="monospace")
-    ax.text(-1.3, 0.99, f"attitude error  {attitude_deg:7.2f} deg", fontsize=9, family="monospace")
+                    arrowprops={"arrowstyle": "->", "color": color, "lw": 2.2, "linestyle": style, "alpha": alpha})
+        ax.text(1.1 * p2[0], 1.1 * p2[1], label, color=color, fontsize=9, ha="center", va="center", alpha=alpha,
+                bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.7, "pad": 1})
     w = np.degrees(np.linalg.norm(x[4:7]))
-    ax.text(-1.3, 0.86, f"|w|             {w:7.3f} deg/s", fontsize=9, family="monospace")
+    info = (f"t = {time:.1f} s   |w| = {w:.3f} deg/s\n"
+            f"pointing error {pointing_deg:.2f} deg\nattitude error {attitude_deg:.2f} deg")
+    ax.text(0.0, -1.55, info, fontsize=8.5, family="monospace", ha="center", va="center")
+    ax.text(-1.3, 1.25, "inertial view (H up); faint = pointing away", fontsize=8, color="0.4")
     canvas.draw()
     return np.asarray(canvas.buffer_rgba())[..., :3].copy()

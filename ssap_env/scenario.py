@@ -90,6 +90,12 @@ class Scenario:
     time_penalty: float = 0.1
     success_angle_deg: float = 0.1
     success_rate_deg_s: float = 0.01
+    # derived in __post_init__
+    n_substeps: int = field(init=False, repr=False)
+    sigma_b: FloatArray = field(init=False, repr=False)
+    spread: dict[str, float] = field(init=False, repr=False)
+    reward_config: FloatArray = field(init=False, repr=False)
+    w_scale: float = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.params, SpacecraftParams):

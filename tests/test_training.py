@@ -262,3 +262,15 @@ def test_resume_refuses_a_changed_setup(tmp_path):
     with pytest.raises(ConfigError, match=r"no complete checkpoint"):
         main(["--algo", "ppo", "--out", str(tmp_path / "empty"), "--hyperparams", _hp(tmp_path, "ppo"),
               "--resume", *FAST])
+
+
+def test_gated_residual_fades_near_the_target():
+    from training.residual import residual_action
+
+    analytic = np.zeros((3, 2), dtype=np.float32)
+    obs = np.zeros((3, 30), dtype=np.float32)
+    obs[:, 23] = np.array([20.0, 7.5, 4.0]) / 180.0  # attitude errors 20, 7.5, 4 deg
+    out = residual_action(analytic, np.ones((3, 2)), 0.2, obs, gate_deg=5.0)
+    np.testing.assert_allclose(out[:, 0], [0.2, 0.1, 0.0], atol=1e-7)
+    with pytest.raises(ValueError, match="raw observation"):
+        residual_action(analytic, np.ones((3, 2)), 0.2, None, gate_deg=10.0)

@@ -42,17 +42,21 @@ def residual_action(analytic: NDArray[Any], agent: Any, residual_scale: float, o
                     gate_deg: float = 0.0) -> NDArray[np.float32]:
     """``clip(analytic + s * clip(agent, -1, 1), -1, 1)`` as float32.
 
-    ``s = residual_scale * min(1, Delta-theta / gate_deg)`` when ``gate_deg > 0``, with
-    Delta-theta the attitude error read from the raw observation (entry 23 = Delta-theta / pi):
-    the agent's authority fades near the target, where the paper's law converges
-    locally and the tight success criterion leaves no room for exploration noise.
+    ``s = residual_scale * clip(Delta-theta / gate_deg - 1, 0, 1)`` when ``gate_deg > 0``,
+    with Delta-theta the attitude error read from the raw observation (entry 23 =
+    Delta-theta / pi): no authority within ``gate_deg`` of the target, full authority
+    beyond twice that. The paper's law alone finishes the maneuver, so the tight success
+    criterion is met as by the analytic policy, and the agent can only change the
+    large-angle part, where the law's saturation management makes it slow. (A gate
+    linear from zero, tried first, left 30 % of the evaluation runs hovering just
+    outside the criterion.)
     """
     scale: Any = residual_scale
     if gate_deg > 0:
         if observation is None:
             raise ValueError("a gated residual needs the raw observation")
         err_deg = 180.0 * np.asarray(observation, dtype=np.float32)[..., 23:24]
-        scale = residual_scale * np.clip(err_deg / gate_deg, 0.0, 1.0)
+        scale = residual_scale * np.clip(err_deg / gate_deg - 1.0, 0.0, 1.0)
     correction = scale * np.clip(np.asarray(agent, dtype=np.float32), -1.0, 1.0)
     return np.clip(analytic + correction, -1.0, 1.0).astype(np.float32)
 

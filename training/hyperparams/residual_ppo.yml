@@ -1,4 +1,4 @@
-# Residual PPO (training.residual): the env receives clip(a_analytic + s * a_agent, -1, 1), s = residual_scale * min(1, error / gate_deg).
+# Residual PPO (training.residual): the env receives clip(a_analytic + s * a_agent, -1, 1), s = residual_scale * clip(error / gate_deg - 1, 0, 1).
 # vec_env_wrapper is the zoo's key for a VecEnvWrapper applied under VecNormalize, so this file also
 # works with `python -m rl_zoo3.train --algo ppo --conf-file training/hyperparams/residual_ppo.yml`.
 # training.train accepts only this wrapper there. Same settings as ppo.yml except the wrapper, a
@@ -12,7 +12,7 @@ UnderactuatedPointing-v0: &residual_ppo
   vec_env_wrapper:
     - training.residual.ResidualVecEnvWrapper:
         residual_scale: 0.2
-        gate_deg: 10.0             # agent authority fades below 10 deg of attitude error (training.residual)
+        gate_deg: 5.0              # no agent authority within 5 deg of the target, full beyond 10 (training.residual)
   n_steps: 128
   batch_size: 4096
   n_epochs: 10

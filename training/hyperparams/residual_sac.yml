@@ -8,7 +8,7 @@ UnderactuatedPointing-v0: &residual_sac
   vec_env_wrapper:
     - training.residual.ResidualVecEnvWrapper:
         residual_scale: 0.2
-        gate_deg: 10.0             # agent authority fades below 10 deg of attitude error (training.residual)
+        gate_deg: 5.0              # no agent authority within 5 deg of the target, full beyond 10 (training.residual)
   learning_rate: !!float 3e-4
   buffer_size: 1000000
   learning_starts: 10000
