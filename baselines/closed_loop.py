@@ -22,7 +22,7 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from baselines.law import ControllerParams, wheel_momentum_command
-from ssap_env.attitude import _angle, _qmul
+from ssap_env.attitude import _angle, _dcm_entries, _qmul
 from ssap_env.dynamics import STATE_SIZE, momentum_law, rk4_finish, rk4_stage_state, rk4_stage_update
 from ssap_env.params import N_PARAMS
 
@@ -42,15 +42,7 @@ def stage_command(xs: FloatArray, p: FloatArray, cin: FloatArray, psi_f: float, 
     ``h0`` = |H|, constant along a run (computed once by :func:`momentum_norm`).
     """
     q0, q1, q2, q3 = xs[0], xs[1], xs[2], xs[3]
-    n00 = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
-    n01 = 2.0 * (q1 * q2 - q0 * q3)
-    n02 = 2.0 * (q1 * q3 + q0 * q2)
-    n10 = 2.0 * (q1 * q2 + q0 * q3)
-    n11 = q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3
-    n12 = 2.0 * (q2 * q3 - q0 * q1)
-    n20 = 2.0 * (q1 * q3 - q0 * q2)
-    n21 = 2.0 * (q2 * q3 + q0 * q1)
-    n22 = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3
+    n00, n01, n02, n10, n11, n12, n20, n21, n22 = _dcm_entries(q0, q1, q2, q3)
     # C_IB = C_IN C_NB; T_BI = C_IB^T, so t_ij = C_IB[j, i]
     t11 = cin[0] * n00 + cin[1] * n10 + cin[2] * n20
     t12 = cin[3] * n00 + cin[4] * n10 + cin[5] * n20

@@ -57,17 +57,21 @@ def _qmul(a0: float, a1: float, a2: float, a3: float, b0: float, b1: float, b2: 
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _dcm_entries(q0: float, q1: float, q2: float, q3: float):  # type: ignore[no-untyped-def]
+    """C_NB(q) (body -> inertial) entries, row-major, as a 9-tuple (allocation-free)."""
+    return (
+        q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3, 2.0 * (q1 * q2 - q0 * q3), 2.0 * (q1 * q3 + q0 * q2),
+        2.0 * (q1 * q2 + q0 * q3), q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3, 2.0 * (q2 * q3 - q0 * q1),
+        2.0 * (q1 * q3 - q0 * q2), 2.0 * (q2 * q3 + q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3,
+    )
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _dcm(q0: float, q1: float, q2: float, q3: float, out: FloatArray) -> None:
     """Write C_NB(q) (body -> inertial) into the 3x3 array ``out``."""
-    out[0, 0] = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
-    out[0, 1] = 2.0 * (q1 * q2 - q0 * q3)
-    out[0, 2] = 2.0 * (q1 * q3 + q0 * q2)
-    out[1, 0] = 2.0 * (q1 * q2 + q0 * q3)
-    out[1, 1] = q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3
-    out[1, 2] = 2.0 * (q2 * q3 - q0 * q1)
-    out[2, 0] = 2.0 * (q1 * q3 - q0 * q2)
-    out[2, 1] = 2.0 * (q2 * q3 + q0 * q1)
-    out[2, 2] = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3
+    e = _dcm_entries(q0, q1, q2, q3)
+    for k in range(9):
+        out[k // 3, k % 3] = e[k]
 
 
 @njit(cache=True, inline="always", error_model="numpy")

@@ -37,7 +37,7 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
 
-from ssap_env.attitude import _angle, _qmul
+from ssap_env.attitude import _angle, _dcm_entries, _qmul
 from ssap_env.dynamics import STATE_SIZE, rk4_step
 
 FloatArray = NDArray[np.float64]
@@ -74,16 +74,7 @@ def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, ac
     Allocation-free: this runs once per env step on the hot path.
     """
     q0, q1, q2, q3 = x[0], x[1], x[2], x[3]
-    # C_NB(q) entries
-    n00 = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
-    n01 = 2.0 * (q1 * q2 - q0 * q3)
-    n02 = 2.0 * (q1 * q3 + q0 * q2)
-    n10 = 2.0 * (q1 * q2 + q0 * q3)
-    n11 = q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3
-    n12 = 2.0 * (q2 * q3 - q0 * q1)
-    n20 = 2.0 * (q1 * q3 - q0 * q2)
-    n21 = 2.0 * (q2 * q3 + q0 * q1)
-    n22 = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3
+    n00, n01, n02, n10, n11, n12, n20, n21, n22 = _dcm_entries(q0, q1, q2, q3)
     ta, tb, tc = task[TAU_I], task[TAU_I + 1], task[TAU_I + 2]
     s0, s1, s2 = task[SIGMA], task[SIGMA + 1], task[SIGMA + 2]
     t0 = 0.0
