@@ -274,3 +274,15 @@ def test_gated_residual_fades_near_the_target():
     np.testing.assert_allclose(out[:, 0], [0.2, 0.1, 0.0], atol=1e-7)
     with pytest.raises(ValueError, match="raw observation"):
         residual_action(analytic, np.ones((3, 2)), 0.2, None, gate_deg=10.0)
+
+
+def test_gate_latches_for_the_rest_of_the_episode():
+    from training.residual import residual_action, update_latch
+
+    obs = np.zeros((2, 30), dtype=np.float32)
+    obs[:, 23] = np.array([4.0, 30.0]) / 180.0
+    latched = update_latch(np.zeros(2, dtype=bool), obs, 5.0)
+    np.testing.assert_array_equal(latched, [True, False])
+    obs[0, 23] = 30.0 / 180.0  # back outside the gate: still no authority
+    out = residual_action(np.zeros((2, 2), np.float32), np.ones((2, 2)), 0.2, obs, 5.0, latched)
+    np.testing.assert_allclose(out[:, 0], [0.0, 0.2], atol=1e-7)

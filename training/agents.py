@@ -76,11 +76,20 @@ class Agent:
         actions = np.asarray(actions, dtype=np.float32)
         if self.analytic is None:
             return actions, state
-        from training.residual import residual_action
+        from training.residual import residual_action, update_latch
 
-        analytic, state = self.analytic.predict(obs, state, episode_start)
+        # state = (analytic policy's state, per-env gate latch); see training.residual
+        analytic_state, latched = state if isinstance(state, tuple) else (None, None)
+        batch = obs.shape[:-1]
+        if latched is None or np.shape(latched) != batch:
+            latched = np.zeros(batch, dtype=bool)
+        if episode_start is not None:
+            latched = latched & ~np.asarray(episode_start, dtype=bool).reshape(batch)
+        analytic, analytic_state = self.analytic.predict(obs, analytic_state, episode_start)
+        latched = update_latch(latched, obs, self.gate_deg)
         assert self.residual_scale is not None
-        return residual_action(analytic, actions, self.residual_scale, obs, self.gate_deg), state
+        action = residual_action(analytic, actions, self.residual_scale, obs, self.gate_deg, latched)
+        return action, (analytic_state, latched)
 
     def make_env(self, **overrides: Any) -> gym.Env[Any, Any]:
         """``gym.make`` of the training env (its keywords, then ``overrides``), truncated as in training."""

@@ -33,13 +33,22 @@ from baselines.law import ControllerParams
 from baselines.policy import AnalyticPolicy
 
 __all__ = ["DEFAULT_RESIDUAL_SCALE", "ResidualActionWrapper", "ResidualVecEnvWrapper", "residual_action",
+           "update_latch",
            "zero_init_actor"]
 
 DEFAULT_RESIDUAL_SCALE = 0.2
 
 
+def update_latch(latched: NDArray[np.bool_], observation: Any, gate_deg: float) -> NDArray[np.bool_]:
+    """Latch per episode: True from the first step the attitude error is below ``gate_deg``."""
+    if gate_deg <= 0:
+        return latched
+    err_deg = 180.0 * np.asarray(observation, dtype=np.float32)[..., 23]
+    return np.asarray(latched | (err_deg < gate_deg))
+
+
 def residual_action(analytic: NDArray[Any], agent: Any, residual_scale: float, observation: Any = None,
-                    gate_deg: float = 0.0) -> NDArray[np.float32]:
+                    gate_deg: float = 0.0, latched: Any = None) -> NDArray[np.float32]:
     """``clip(analytic + s * clip(agent, -1, 1), -1, 1)`` as float32.
 
     ``s = residual_scale * clip(Delta-theta / gate_deg - 1, 0, 1)`` when ``gate_deg > 0``,
@@ -49,7 +58,10 @@ def residual_action(analytic: NDArray[Any], agent: Any, residual_scale: float, o
     criterion is met as by the analytic policy, and the agent can only change the
     large-angle part, where the law's saturation management makes it slow. (A gate
     linear from zero, tried first, left 30 % of the evaluation runs hovering just
-    outside the criterion.)
+    outside the criterion.) With ``latched`` (see :func:`update_latch`), the authority
+    stays zero for the rest of an episode once the error has been within ``gate_deg``:
+    without the latch, agents learned to hover on the gate's edge, where the residual
+    fights the law (30 % of runs never converged).
     """
     scale: Any = residual_scale
     if gate_deg > 0:
@@ -57,6 +69,8 @@ def residual_action(analytic: NDArray[Any], agent: Any, residual_scale: float, o
             raise ValueError("a gated residual needs the raw observation")
         err_deg = 180.0 * np.asarray(observation, dtype=np.float32)[..., 23:24]
         scale = residual_scale * np.clip(err_deg / gate_deg - 1.0, 0.0, 1.0)
+        if latched is not None:
+            scale = np.where(np.asarray(latched)[..., None], 0.0, scale)
     correction = scale * np.clip(np.asarray(agent, dtype=np.float32), -1.0, 1.0)
     return np.clip(analytic + correction, -1.0, 1.0).astype(np.float32)
 
@@ -109,6 +123,7 @@ class ResidualVecEnvWrapper(VecEnvWrapper):
         self._obs: NDArray[Any] | None = None
         self._state: Any = None
         self._starts = np.ones(self.num_envs, dtype=bool)
+        self._latched = np.zeros(self.num_envs, dtype=bool)
         self.analytic_time = 0.0
         self.last_env_actions: NDArray[np.float32] | None = None
 
@@ -116,6 +131,7 @@ class ResidualVecEnvWrapper(VecEnvWrapper):
         obs = self.venv.reset()
         self._obs, self._state = obs, None
         self._starts = np.ones(self.num_envs, dtype=bool)
+        self._latched = np.zeros(self.num_envs, dtype=bool)
         return obs
 
     def step_async(self, actions: NDArray[Any]) -> None:
@@ -125,8 +141,9 @@ class ResidualVecEnvWrapper(VecEnvWrapper):
         analytic, self._state = self.analytic.predict(self._obs, self._state, self._starts)
         self.analytic_time += time.perf_counter() - t0
         self._starts[:] = False
+        self._latched = update_latch(self._latched, self._obs, self.gate_deg)
         self.last_env_actions = residual_action(analytic, np.reshape(actions, analytic.shape), self.residual_scale,
-                                                self._obs, self.gate_deg)
+                                                self._obs, self.gate_deg, self._latched)
         self.venv.step_async(self.last_env_actions)
 
     def step_wait(self) -> Any:
@@ -134,6 +151,7 @@ class ResidualVecEnvWrapper(VecEnvWrapper):
         # After a same-step autoreset obs is the new episode's first observation: the right input for the next action.
         self._obs = obs
         self._starts = np.asarray(dones, dtype=bool).copy()
+        self._latched = self._latched & ~self._starts
         return obs, rewards, dones, infos
 
 
@@ -152,10 +170,12 @@ class ResidualActionWrapper(gym.Wrapper[Any, Any, Any, Any]):
         self._obs: NDArray[Any] | None = None
         self._state: Any = None
         self._start = True
+        self._latched = np.array(False)
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)
         self._obs, self._state, self._start = obs, None, True
+        self._latched = np.array(False)
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
@@ -163,7 +183,8 @@ class ResidualActionWrapper(gym.Wrapper[Any, Any, Any, Any]):
             raise RuntimeError("call reset() before step()")
         analytic, self._state = self.analytic.predict(self._obs, self._state, np.array([self._start]))
         self._start = False
-        env_action = residual_action(analytic, action, self.residual_scale, self._obs, self.gate_deg)
+        self._latched = update_latch(self._latched, self._obs, self.gate_deg)
+        env_action = residual_action(analytic, action, self.residual_scale, self._obs, self.gate_deg, self._latched)
         obs, reward, terminated, truncated, info = self.env.step(env_action)
         self._obs = obs
         info = {**info, "analytic_action": analytic, "env_action": env_action}
