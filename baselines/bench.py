@@ -24,7 +24,7 @@ def main(argv: list[str] | None = None) -> None:
     run_campaign(CASES["nominal"], 16, seed=99)  # compile
     print(f"numba threads: {numba.get_num_threads()}")
     total, runs = 0.0, 0
-    for name, case in CASES.items():
+    for case in CASES.values():
         t0 = time.perf_counter()
         r = run_campaign(case, args.runs, seed=0, chunk_runs=args.runs)
         dt = time.perf_counter() - t0
