@@ -281,6 +281,13 @@ def section_lqr(args: argparse.Namespace, rep: Report) -> None:
         ana = run_states(x0, p, geo, ControllerParams(), t_max=600.0)
         rows.append([angle, f"{100 * np.isfinite(lqr['t_f']).mean():.0f} %", _median(lqr["t_f"]),
                      f"{100 * ana.converged.mean():.0f} %", _median(ana.t_f)])
+    # the paper's Monte Carlo starts: random wheel momenta and tumbling rates
+    x0 = paper_states(np.random.default_rng(args.seed), n, p.inertia, p.residual_momentum)
+    lqr = rollout_from_states(lambda env: LQRPolicy(env), x0, time_limit=600.0,
+                              env_kwargs={"action_mode": "torque", "control_period": 0.1})
+    ana = run_states(x0, p, geo, ControllerParams(), t_max=600.0)
+    rows.append(["paper Monte Carlo starts", f"{100 * np.isfinite(lqr['t_f']).mean():.0f} %", _median(lqr["t_f"]),
+                 f"{100 * ana.converged.mean():.0f} %", _median(ana.t_f)])
     rep.add("## Local LQR (Section 3.1): region of attraction\n\n"
             f"{n} starts per row: the first rest attitude of the paper's problem rotated by the given angle about a "
             "random axis, wheels at their rest momenta, rates set so that H stays along N3 (so the spacecraft "
