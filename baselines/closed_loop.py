@@ -159,7 +159,7 @@ def run_closed_loop(x0: FloatArray, params: FloatArray, c_in: FloatArray, target
         x0: (N, 9) initial states. params: (N, 12) or (12,) parameter rows.
         c_in: (N, 3, 3) target frames F_I. target_euler: (N, 2) (Psi_f, Phi_f) of the
             target rest attitude. target_quat: (N, 4) the same attitude (for Delta-theta).
-        chunks: work split for the cores (default 8 per thread). Results do not depend on it.
+        chunks: work split for the cores (default 32 per thread). Results do not depend on it.
     """
     x0 = np.ascontiguousarray(x0, dtype=np.float64)
     n = x0.shape[0]
@@ -170,10 +170,13 @@ def run_closed_loop(x0: FloatArray, params: FloatArray, c_in: FloatArray, target
     c = (controller or ControllerParams()).as_row()
     stats = np.empty((n, N_RUN_STATS))
     final = np.empty((n, STATE_SIZE))
-    n_chunks = max(1, min(n, chunks or 8 * numba.get_num_threads()))
+    n_chunks = max(1, min(n, chunks or 32 * numba.get_num_threads()))
     dt = float(p[0, 8])
-    _run_parallel(x0, p, cin, tgt, qref, c, float(t_max), dt, math.radians(angle_tol_deg),
-                  math.radians(rate_tol_deg_s), stats, final, n_chunks)
+    # Runs differ in length (100-800 s): hand chunks out one at a time rather than
+    # splitting them statically between the threads, so no core idles at the end.
+    with numba.parallel_chunksize(1):
+        _run_parallel(x0, p, cin, tgt, qref, c, float(t_max), dt, math.radians(angle_tol_deg),
+                      math.radians(rate_tol_deg_s), stats, final, n_chunks)
     return CampaignResult(t_f=stats[:, T_F], initial_attitude_error=stats[:, INIT_ATT],
                           final_attitude_error=stats[:, FINAL_ATT], final_rate=stats[:, FINAL_RATE],
                           max_wheel_momentum=stats[:, MAX_H], torque_limited_time=stats[:, TORQUE_TIME],
