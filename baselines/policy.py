@@ -30,6 +30,9 @@ from ssap_env.params import N_PARAMS, PARAM_INDEX
 __all__ = ["AnalyticPolicy", "analytic_actions", "rest_targets_from_observations"]
 
 FloatArray = NDArray[np.float64]
+# parameter-row columns the torque-mode servo below fills in
+_J1, _J2, _J3, _JW, _GMAX, _HMAX, _JI1, _JI2 = (PARAM_INDEX[k] for k in
+                                                ("J1", "J2", "J3", "Jw", "g_max", "h_max", "Jinv1", "Jinv2"))
 
 
 def _scenario_of(env: Any) -> Any:
@@ -97,9 +100,9 @@ def _actions_kernel(obs: FloatArray, targets: FloatArray, consts: FloatArray, c:
         for k in range(3):
             x[4 + k] = o[9 + k] * w_scale
         x[7], x[8] = h1, h2
-        p[0], p[1], p[2], p[3] = j1, j2, j3, jw
-        p[4], p[5] = g_max, h_max
-        p[12], p[13] = 1.0 / j1, 1.0 / j2
+        p[_J1], p[_J2], p[_J3], p[_JW] = j1, j2, j3, jw
+        p[_GMAX], p[_HMAX] = g_max, h_max
+        p[_JI1], p[_JI2] = 1.0 / j1, 1.0 / j2
         g1, g2 = servo_torque(x, (h1d - h1) / tau_h, (h2d - h2) / tau_h, p)
         g1, g2, _, _ = limit_torque(x, g1, g2, p)
         out[i, 0] = g1 / g_max
@@ -133,7 +136,6 @@ class AnalyticPolicy:
         self._c = self.controller.as_row()
         self._consts = np.array([*p.inertia, p.max_torque, p.max_wheel_momentum, sc.w_scale,
                                  p.wheel_time_constant, p.wheel_inertia])
-        assert PARAM_INDEX["Jinv2"] == 13  # layout used by the torque-mode servo above
 
     def _targets(self, obs: FloatArray, state: Any, episode_start: Any) -> tuple[FloatArray, Any]:
         both = rest_targets_from_observations(obs)

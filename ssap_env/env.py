@@ -17,6 +17,7 @@ from ssap_env.transition import OBS_HIGH, OBS_LOW, OBS_SIZE, TERM_SIZE, T, obser
 
 __all__ = ["UnderactuatedPointingEnv", "DEFAULT_TIME_LIMIT", "DEFAULT_CONTROL_PERIOD"]
 
+_REWARD_TERMS = ("reward_attitude", "reward_rate", "reward_effort", "reward_success", "reward_time")
 DEFAULT_CONTROL_PERIOD = 0.5
 DEFAULT_TIME_LIMIT = 1500.0
 
@@ -241,19 +242,15 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
             "attitude": x[0:4].copy(),
             "rates": x[4:7].copy(),
             "wheel_momentum": x[7:9].copy(),
-            "pointing_error_deg": float(np.degrees(t[6])),
-            "attitude_error_deg": float(np.degrees(t[5])),
-            "is_success": bool(t[8] > 0),
-            "reward_attitude": float(t[1]),
-            "reward_rate": float(t[2]),
-            "reward_effort": float(t[3]),
-            "reward_success": float(t[4]),
-            "reward_time": float(t[14]),
-            "torque_limited": bool(t[9] > 0),
-            "momentum_limited": bool(t[10] > 0),
+            "pointing_error_deg": float(np.degrees(t[T["pointing_error"]])),
+            "attitude_error_deg": float(np.degrees(t[T["attitude_error"]])),
+            "is_success": bool(t[T["is_success"]] > 0),
+            **{name: float(t[T[name]]) for name in _REWARD_TERMS},
+            "torque_limited": bool(t[T["torque_limited"]] > 0),
+            "momentum_limited": bool(t[T["momentum_limited"]] > 0),
             "action_clipped": bool(clipped),
-            "effort_abs": t[11:13].copy(),
-            "effort_sq": float(t[13]),
+            "effort_abs": t[[T["effort_abs_1"], T["effort_abs_2"]]],
+            "effort_sq": float(t[T["effort_sq"]]),
         }
 
     def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
@@ -264,8 +261,9 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
             raise RuntimeError("call reset() before render()")
         from ssap_env.render import render_frame
 
-        return render_frame(self._x[0], self._task[0], self._time, float(np.degrees(self._terms[0, 6])),
-                            float(np.degrees(self._terms[0, 5])))
+        t = self._terms[0]
+        return render_frame(self._x[0], self._task[0], self._time, float(np.degrees(t[T["pointing_error"]])),
+                            float(np.degrees(t[T["attitude_error"]])))
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()

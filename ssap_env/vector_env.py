@@ -184,7 +184,7 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
                 info["final_obs"] = np.array([obs[i] if i in done else None for i in range(self.num_envs)],
                                              dtype=object)
                 info["_final_obs"] = terminated | truncated
-                info["final_info"] = self._info()
+                info["final_info"] = dict(info)  # computed before the resets below
                 info["_final_info"] = terminated | truncated
                 for i in done:
                     self._reset_one(int(i), None)
