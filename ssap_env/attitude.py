@@ -187,7 +187,7 @@ def quat_multiply(a: ArrayLike, b: ArrayLike) -> FloatArray:
 def quat_conjugate(q: ArrayLike) -> FloatArray:
     """Conjugate ``q* = (q0, -q1, -q2, -q3)``: the inverse of a unit quaternion."""
     q2, batch = _as_batch(q, (4,), "q")
-    out = q2 * np.array([1.0, -1.0, -1.0, -1.0])
+    out: FloatArray = q2 * np.array([1.0, -1.0, -1.0, -1.0])
     return out.reshape((*batch, 4))
 
 
@@ -195,7 +195,8 @@ def quat_normalize(q: ArrayLike) -> FloatArray:
     """Unit quaternion along ``q``; raises for zero-norm or non-finite input."""
     q2, batch = _as_batch(q, (4,), "q")
     _check_unit(q2, "q")
-    return (q2 / np.linalg.norm(q2, axis=1, keepdims=True)).reshape((*batch, 4))
+    out: FloatArray = q2 / np.linalg.norm(q2, axis=1, keepdims=True)
+    return out.reshape((*batch, 4))
 
 
 def dcm_from_quat(q: ArrayLike) -> FloatArray:
@@ -217,7 +218,8 @@ def quat_from_dcm(c: ArrayLike) -> FloatArray:
 def rotate(q: ArrayLike, v_body: ArrayLike) -> FloatArray:
     """Inertial components ``v_N = q (x) v_B (x) q*`` of body vectors ``v_B``."""
     c = dcm_from_quat(q)
-    return np.einsum("...ij,...j->...i", c, np.asarray(v_body, dtype=np.float64))
+    out: FloatArray = np.einsum("...ij,...j->...i", c, np.asarray(v_body, dtype=np.float64))
+    return out
 
 
 def euler313_from_dcm(t_bn: ArrayLike) -> FloatArray:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -21,9 +22,9 @@ from ssap_env.env import DEFAULT_CONTROL_PERIOD
 ENV_ID = "UnderactuatedPointing-v0"
 
 
-def _single_env_rate(env: gym.Env, steps: int, repeats: int) -> float:  # type: ignore[type-arg]
+def _single_env_rate(env: gym.Env[Any, Any], steps: int, repeats: int) -> float:
     rng = np.random.default_rng(0)
-    actions = rng.uniform(-1, 1, size=(steps, *env.action_space.shape)).astype(np.float32)
+    actions = rng.uniform(-1, 1, size=(steps, 2)).astype(np.float32)
     env.reset(seed=0)
     best = 0.0
     for _ in range(repeats + 1):  # first run is the warm-up

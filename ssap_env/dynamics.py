@@ -166,7 +166,7 @@ def rk4_stage_state(x: FloatArray, work: FloatArray, s: int, dt: float) -> Float
     ``work`` is scratch of shape (3, 9): stage derivative, stage state, weighted sum.
     """
     k = work[0]
-    xs = work[1]
+    xs: FloatArray = work[1]
     if s == 0:
         for j in range(STATE_SIZE):
             xs[j] = x[j]
@@ -299,5 +299,6 @@ def kinetic_energy(x: FloatArray, params: FloatArray) -> FloatArray:
     p = np.broadcast_to(np.asarray(params, dtype=np.float64), (*x.shape[:-1], N_PARAMS))
     w = x[..., 4:7]
     h = x[..., 7:9]
-    return (0.5 * np.sum(p[..., 0:3] * w * w, axis=-1) + np.sum(h * w[..., 0:2], axis=-1)
-            + np.sum(h * h, axis=-1) / (2.0 * p[..., 3]))
+    energy: FloatArray = (0.5 * np.sum(p[..., 0:3] * w * w, axis=-1) + np.sum(h * w[..., 0:2], axis=-1)
+                          + np.sum(h * h, axis=-1) / (2.0 * p[..., 3]))
+    return energy

@@ -190,10 +190,12 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         self._clip = np.zeros(1)
         self._time = 0.0
         self._renderer: Any = None
+        # Nominal until the first reset draws the episode's (possibly randomized) parameters.
+        self._episode_params: SpacecraftParams = self.scenario.params
 
     @property
     def params(self) -> SpacecraftParams:
-        """Parameters of the current episode (drawn when randomized)."""
+        """Parameters of the current episode (drawn when randomized; nominal before the first reset)."""
         return self._episode_params
 
     @property
@@ -201,7 +203,8 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         """Copy of the true state (q0..q3, w1..w3, h1, h2)."""
         if self._x is None:
             raise RuntimeError("call reset() before reading the state")
-        return self._x[0].copy()
+        row: NDArray[np.float64] = self._x[0].copy()
+        return row
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[NDArray[np.float32], dict[str, Any]]:
@@ -253,7 +256,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
             "effort_sq": float(t[T["effort_sq"]]),
         }
 
-    def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
+    def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode is None:
             gym.logger.warn("render() called without render_mode; pass render_mode='rgb_array' to gym.make")
             return None

@@ -51,7 +51,8 @@ def _unit(v: ArrayLike, name: str) -> FloatArray:
     n = np.linalg.norm(a, axis=-1, keepdims=True)
     if not np.all(np.isfinite(a)) or np.any(n < 1e-12):
         raise ValueError(f"`{name}` must be a finite vector of nonzero length, got {a.tolist()}")
-    return a / n
+    unit: FloatArray = a / n
+    return unit
 
 
 def sensor_axis(elevation: float, azimuth: float = 0.0) -> FloatArray:
@@ -96,7 +97,8 @@ def target_elevation(h_n: ArrayLike, tau_n: ArrayLike) -> FloatArray:
     tau = _unit(tau_n, "tau_n")
     s = np.sum(hh * tau, axis=-1)
     c = np.linalg.norm(np.cross(hh, tau), axis=-1)
-    return np.arctan2(s, c)
+    elevation: FloatArray = np.arctan2(s, c)
+    return elevation
 
 
 def feasibility_margin(sigma_b: ArrayLike, h_n: ArrayLike, tau_n: ArrayLike) -> FloatArray:
@@ -204,5 +206,5 @@ def _perpendicular(v: ArrayLike) -> FloatArray:
     """Some unit vector normal to v (used only to fix a frame about H)."""
     u = _unit(v, "h_n")
     ref = np.array([1.0, 0.0, 0.0]) if abs(u[..., 0].reshape(-1)[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    p = ref - np.dot(u, ref) * u
+    p: FloatArray = ref - np.dot(u, ref) * u
     return p / np.linalg.norm(p)

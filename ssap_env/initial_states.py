@@ -38,7 +38,8 @@ def rates_for_momentum(q: FloatArray, h: FloatArray, h_n: FloatArray, inertia: F
     c_nb = dcm_from_quat(q)
     hb = np.einsum("...ji,...j->...i", c_nb, np.broadcast_to(h_n, q.shape[:-1] + (3,)))
     hb[..., 0:2] -= h
-    return hb / inertia
+    w: FloatArray = hb / inertia
+    return w
 
 
 def paper_states(rng: np.random.Generator, n: int, inertia: ArrayLike, residual_momentum: ArrayLike) -> FloatArray:

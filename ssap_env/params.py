@@ -91,10 +91,10 @@ class SpacecraftParams:
     _row: NDArray[np.float64] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        inertia = self.inertia
-        if not isinstance(inertia, (tuple, list, np.ndarray)) or len(inertia) != 3:
-            raise ValueError(f"inertia must be three principal moments (J1, J2, J3) in kg m^2, got {inertia!r}")
-        inertia = tuple(float(v) for v in inertia)
+        given = self.inertia
+        if not isinstance(given, (tuple, list, np.ndarray)) or len(given) != 3:
+            raise ValueError(f"inertia must be three principal moments (J1, J2, J3) in kg m^2, got {given!r}")
+        inertia = (float(given[0]), float(given[1]), float(given[2]))
         for i, v in enumerate(inertia):
             _check_positive_finite(f"inertia[{i}]", v)
         for i in range(3):

@@ -57,5 +57,5 @@ def render_frame(x: NDArray[np.float64], task: NDArray[np.float64], time: float,
             f"pointing error {pointing_deg:.2f} deg\nattitude error {attitude_deg:.2f} deg")
     ax.text(0.0, -1.55, info, fontsize=8.5, family="monospace", ha="center", va="center")
     ax.text(-1.3, 1.25, "inertial view (H up); faint = pointing away", fontsize=8, color="0.4")
-    canvas.draw()
-    return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+    canvas.draw()  # type: ignore[no-untyped-call]  # matplotlib's Agg canvas is not annotated
+    return np.asarray(canvas.buffer_rgba())[..., :3].copy()  # type: ignore[no-untyped-call]

@@ -188,8 +188,10 @@ class Scenario:
         explicit = [k for k in ("attitude", "rates", "wheel_momentum") if k in options]
         if not explicit:
             if self.initial_state == "rest":
-                return rest_states(rng, 1, self.sigma_b, h0)[0]
-            return paper_states(rng, 1, j, h0)[0]
+                row: FloatArray = rest_states(rng, 1, self.sigma_b, h0)[0]
+            else:
+                row = paper_states(rng, 1, j, h0)[0]
+            return row
         # Draw what is missing the way the paper's distribution would.
         draws = rng.random(5)
         q = options.get("attitude")
@@ -211,11 +213,13 @@ class Scenario:
         if isinstance(self.target, tuple):
             return np.array(self.target)
         if self.target == "random":
-            return sample_admissible_targets(rng, self.sigma_b, h_n, 1)[0]
+            target: FloatArray = sample_admissible_targets(rng, self.sigma_b, h_n, 1)[0]
+            return target
         frame = target_frame(h_n, np.array([1.0, 0.0, 0.0]) if abs(h_n[0]) < 0.9 * np.linalg.norm(h_n)
                              else np.array([0.0, 1.0, 0.0]))
         a = PAPER_TARGET_ELEVATION
-        return frame.T @ np.array([math.cos(a), 0.0, math.sin(a)])
+        paper_target: FloatArray = frame.T @ np.array([math.cos(a), 0.0, math.sin(a)])
+        return paper_target
 
     def reset_draw(self, rng: np.random.Generator, options: Mapping[str, Any] | None) -> dict[str, Any]:
         """All per-episode arrays for one reset: state, parameter row, task row and info."""

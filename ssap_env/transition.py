@@ -41,6 +41,8 @@ from ssap_env.attitude import _angle, _dcm_entries, _qmul
 from ssap_env.dynamics import STATE_SIZE, rk4_step
 
 FloatArray = NDArray[np.float64]
+#: observations are float32 (the Gymnasium space's dtype); everything else is float64
+ObsArray = NDArray[np.float32]
 
 OBS_SIZE = 30
 OBS_LOW = np.full(OBS_SIZE, -1.0, dtype=np.float32)
@@ -68,7 +70,7 @@ N_REWARD_CONFIG = 8
 
 @njit(cache=True, error_model="numpy")
 def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, acc: FloatArray,
-              obs: FloatArray, terms: FloatArray, a_sq: float) -> None:
+              obs: ObsArray, terms: FloatArray, a_sq: float) -> None:
     """Write the observation and reward terms of one state row (``acc`` already accumulated).
 
     Allocation-free: this runs once per env step on the hot path.
@@ -149,7 +151,7 @@ def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, ac
 
 
 @njit(cache=True, error_model="numpy")
-def observe(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, obs: FloatArray,
+def observe(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, obs: ObsArray,
             terms: FloatArray) -> None:
     """Observation and terms of a batch without moving it (used at reset; reward 0; serial: cheap)."""
     for i in range(x.shape[0]):
@@ -162,7 +164,7 @@ def observe(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, obs:
 
 @njit(cache=True, error_model="numpy")
 def _step_rows(lo: int, hi: int, x: FloatArray, actions: FloatArray, mode: int, p: FloatArray,
-               task: FloatArray, rw: FloatArray, n_sub: int, obs: FloatArray, terms: FloatArray,
+               task: FloatArray, rw: FloatArray, n_sub: int, obs: ObsArray, terms: FloatArray,
                clipped: FloatArray) -> None:
     u = np.empty(2)
     work = np.empty((3, STATE_SIZE))
@@ -193,7 +195,7 @@ def _first_nonfinite(actions: FloatArray) -> int:
 
 @njit(cache=True, error_model="numpy")
 def step(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray, rw: FloatArray,
-         n_sub: int, obs: FloatArray, terms: FloatArray, clipped: FloatArray) -> int:
+         n_sub: int, obs: ObsArray, terms: FloatArray, clipped: FloatArray) -> int:
     """Apply normalized actions in [-1, 1]^2 for one control period, in place (serial).
 
     Returns the index of the first row whose action is not finite (nothing is
@@ -210,7 +212,7 @@ def step(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: Flo
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def step_parallel(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray,
-                  rw: FloatArray, n_sub: int, obs: FloatArray, terms: FloatArray, clipped: FloatArray,
+                  rw: FloatArray, n_sub: int, obs: ObsArray, terms: FloatArray, clipped: FloatArray,
                   n_chunks: int) -> int:
     """:func:`step` with the rows split in ``n_chunks`` chunks over the CPU cores (bit-identical)."""
     bad = _first_nonfinite(actions)
