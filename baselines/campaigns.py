@@ -115,6 +115,10 @@ def run_campaign(case: Case, runs: int, *, seed: int = 0, controller: Controller
     With ``work_dir``, each chunk of ``chunk_runs`` is saved there as it finishes, and
     ``resume`` loads the chunks already present (checked against the same seed and runs).
     """
+    if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 1:
+        raise ValueError(f"runs must be a positive integer, got {runs!r}")
+    if chunk_runs < 1:
+        raise ValueError(f"chunk_runs must be a positive integer, got {chunk_runs!r}")
     controller = controller or ControllerParams()
     params = case.params()
     x0 = paper_states(np.random.default_rng(seed), runs, params.inertia, params.residual_momentum)

@@ -33,7 +33,7 @@ for _env_id, _kwargs in ENV_IDS.items():
     if _env_id not in registry:
         register(
             id=_env_id,
-            entry_point="ssap_env.env:UnderactuatedPointingEnv",
+            entry_point="ssap_env.env:make_env",
             vector_entry_point="ssap_env.vector_env:UnderactuatedPointingVectorEnv",
             max_episode_steps=_MAX_STEPS,
             kwargs=dict(_kwargs),

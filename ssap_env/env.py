@@ -11,11 +11,12 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from ssap_env.dynamics import MODES
+from ssap_env.keywords import check_keywords, keyword_names
 from ssap_env.params import SpacecraftParams
 from ssap_env.scenario import Scenario
 from ssap_env.transition import OBS_HIGH, OBS_LOW, OBS_SIZE, TERM_SIZE, T, observe, step
 
-__all__ = ["UnderactuatedPointingEnv", "DEFAULT_TIME_LIMIT", "DEFAULT_CONTROL_PERIOD"]
+__all__ = ["UnderactuatedPointingEnv", "DEFAULT_TIME_LIMIT", "DEFAULT_CONTROL_PERIOD", "make_env"]
 
 _REWARD_TERMS = ("reward_attitude", "reward_rate", "reward_effort", "reward_success", "reward_time")
 DEFAULT_CONTROL_PERIOD = 0.5
@@ -224,7 +225,10 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         if self._x is None:
             raise RuntimeError("call reset() before step()")
-        a = np.asarray(action, dtype=np.float64)
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise TypeError(f"action must be a numeric array of shape (2,) in [-1, 1], got {action!r}") from None
         if a.shape != (2,):
             raise ValueError(f"action must have shape (2,) (one entry per wheel), got shape {a.shape}")
         self._act[0] = a
@@ -272,3 +276,24 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         state = self.__dict__.copy()
         state["_renderer"] = None
         return state
+
+
+class _CheckedEntryPoint:
+    """``gym.make``'s entry point: the env class, but unknown keywords are named against the allowed ones.
+
+    Python's own error names the bad keyword only; a typo in ``gym.make(..., kwarg=...)``
+    deserves the list of what is allowed. ``metadata`` is forwarded because ``gym.make``
+    reads the render modes from its entry point.
+    """
+
+    def __init__(self, cls: type[UnderactuatedPointingEnv]) -> None:
+        self.cls = cls
+        self.metadata = cls.metadata
+        self.allowed = keyword_names(cls.__init__)
+
+    def __call__(self, **kwargs: Any) -> UnderactuatedPointingEnv:
+        check_keywords(self.cls.__name__, kwargs, self.allowed)
+        return self.cls(**kwargs)
+
+
+make_env = _CheckedEntryPoint(UnderactuatedPointingEnv)

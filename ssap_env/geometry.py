@@ -22,6 +22,7 @@ All functions are batched over a leading axis (a single vector also works).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,8 +56,16 @@ def _unit(v: ArrayLike, name: str) -> FloatArray:
     return unit
 
 
+def check_row_count(n: int, name: str = "n") -> None:
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
+        raise ValueError(f"{name} must be a non-negative integer (number of rows), got {n!r}")
+
+
 def sensor_axis(elevation: float, azimuth: float = 0.0) -> FloatArray:
     """sigma_B from its elevation lambda over the wheel plane and azimuth eta (rad)."""
+    if not (math.isfinite(elevation) and abs(elevation) <= math.pi / 2 and math.isfinite(azimuth)):
+        raise ValueError(f"sensor elevation must be in [-pi/2, pi/2] rad and azimuth finite, "
+                         f"got elevation={elevation!r}, azimuth={azimuth!r}")
     return np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
                      np.sin(elevation)])
 
@@ -191,6 +200,7 @@ def sample_admissible_targets(rng: np.random.Generator, sigma_b: ArrayLike, h_n:
     a_max = pi/2 - |lambda| and the azimuth about H uniform; two draws per target
     (sin alpha first, azimuth second).
     """
+    check_row_count(n)
     lam, _ = sensor_angles(sigma_b)
     a_max = np.pi / 2 - np.abs(float(np.asarray(lam).reshape(-1)[0]))
     frame = target_frame(h_n, _perpendicular(h_n))

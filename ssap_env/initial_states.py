@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ssap_env.attitude import dcm_from_quat
 from ssap_env.dynamics import STATE_SIZE
-from ssap_env.geometry import rest_attitudes, sample_admissible_targets
+from ssap_env.geometry import check_row_count, rest_attitudes, sample_admissible_targets
 
 __all__ = ["shoemake_quaternions", "paper_states", "rest_states", "state_from_parts", "rates_for_momentum"]
 
@@ -48,6 +48,7 @@ def paper_states(rng: np.random.Generator, n: int, inertia: ArrayLike, residual_
     Five uniform draws per row: u, v, w (Shoemake), then s1, s2. ``inertia`` is (3,)
     or (n, 3), ``residual_momentum`` a scalar or (n,).
     """
+    check_row_count(n)
     draws = rng.random((n, 5))
     q = shoemake_quaternions(draws[:, 0:3])
     h0 = np.broadcast_to(np.asarray(residual_momentum, dtype=np.float64), (n,))
@@ -62,6 +63,7 @@ def rest_states(rng: np.random.Generator, n: int, sigma_b: ArrayLike, residual_m
     Three draws per row: two for the direction (see ``sample_admissible_targets``),
     one to pick between the two rest attitudes of Eq. 13.
     """
+    check_row_count(n)
     out = np.empty((n, STATE_SIZE))
     h0 = np.broadcast_to(np.asarray(residual_momentum, dtype=np.float64), (n,))
     for i in range(n):

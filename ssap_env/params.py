@@ -47,14 +47,15 @@ PARAM_INDEX = {
 N_PARAMS = len(PARAM_INDEX)
 
 
-def _check_positive_finite(name: str, value: float, upper: float | None = None) -> None:
+def _check_positive_finite(name: str, value: float, upper: float | None = None, why: str = "") -> None:
     if not (isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)):
         raise TypeError(f"{name} must be a real number, got {value!r} ({type(value).__name__})")
+    reason = f" ({why})" if why else ""
     if not math.isfinite(value) or value <= 0.0:
         rng = f"(0, {upper:g}]" if upper is not None else "(0, inf)"
-        raise ValueError(f"{name} must be finite and in {rng}, got {value!r}")
+        raise ValueError(f"{name} must be finite and in {rng}{reason}, got {value!r}")
     if upper is not None and value > upper:
-        raise ValueError(f"{name} must be in (0, {upper:g}], got {value!r}")
+        raise ValueError(f"{name} must be in (0, {upper:g}]{reason}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -106,7 +107,8 @@ class SpacecraftParams:
                 )
         object.__setattr__(self, "inertia", inertia)
         jw_max = 0.05 * min(inertia[0], inertia[1])
-        _check_positive_finite("wheel_inertia", self.wheel_inertia, jw_max)
+        _check_positive_finite("wheel_inertia", self.wheel_inertia, jw_max,
+                               "at most 5 % of min(J1, J2): the model treats the wheels as small against the body")
         _check_positive_finite("max_torque", self.max_torque)
         _check_positive_finite("max_wheel_momentum", self.max_wheel_momentum)
         _check_positive_finite("wheel_time_constant", self.wheel_time_constant)
@@ -116,7 +118,8 @@ class SpacecraftParams:
                 f"residual_momentum must be below max_wheel_momentum = {self.max_wheel_momentum:g} N m s "
                 f"(one wheel must store it at rest), got {self.residual_momentum!r}"
             )
-        _check_positive_finite("integration_step", self.integration_step, self.wheel_time_constant / 2)
+        _check_positive_finite("integration_step", self.integration_step, self.wheel_time_constant / 2,
+                               "at most wheel_time_constant / 2 so that RK4 resolves the wheel servo")
         if self.max_torque * self.integration_step > 0.05 * self.max_wheel_momentum:
             # A wheel may overshoot h_max by up to one step of full torque; keep that small
             # so the observation bound on h (1.1 h_max) always holds.

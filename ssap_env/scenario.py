@@ -242,8 +242,9 @@ class Scenario:
             )
         if np.any(np.abs(x[7:9]) > params.max_wheel_momentum):
             raise ValueError(
-                f"reset option 'wheel_momentum' = {x[7:9].tolist()} exceeds max_wheel_momentum = "
-                f"{params.max_wheel_momentum:g} N m s"
+                f"reset option 'wheel_momentum' = {x[7:9].tolist()} N m s is outside the allowed range "
+                f"[-max_wheel_momentum, max_wheel_momentum] = [-{params.max_wheel_momentum:g}, "
+                f"{params.max_wheel_momentum:g}] N m s per wheel"
             )
         tau = self.draw_target(rng, h_n, options)
         geo = rest_attitudes(self.sigma_b, h_n, tau)

@@ -7,6 +7,7 @@ reset with ``seed + i`` and driven by the same actions (tested bit for bit).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from typing import Any
 
@@ -19,6 +20,7 @@ from numpy.typing import NDArray
 
 from ssap_env.dynamics import MODES, PARALLEL_MIN_ROWS
 from ssap_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT
+from ssap_env.keywords import check_keywords, keyword_names
 from ssap_env.params import N_PARAMS, SpacecraftParams
 from ssap_env.scenario import Scenario
 from ssap_env.transition import OBS_HIGH, OBS_LOW, OBS_SIZE, TASK_SIZE, TERM_SIZE, T, observe, step, step_parallel
@@ -63,13 +65,21 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        scenario_fields = [f.name for f in dataclasses.fields(Scenario) if f.init]
+        own = keyword_names(UnderactuatedPointingVectorEnv.__init__)
+        check_keywords(type(self).__name__, scenario_kwargs, [*own, *scenario_fields, "render_mode"])
         if "render_mode" in scenario_kwargs and scenario_kwargs.pop("render_mode") is not None:
             raise ValueError("the native vector env does not render; use gym.make for pictures")
         self.scenario = Scenario(params=SpacecraftParams() if params is None else params, action_mode=action_mode,
                                  control_period=control_period, **scenario_kwargs)
-        mode = AutoresetMode(autoreset_mode) if isinstance(autoreset_mode, str) else autoreset_mode
-        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
-            raise ValueError(f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {autoreset_mode!r}")
+        allowed_modes = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+        try:
+            mode = AutoresetMode(autoreset_mode) if isinstance(autoreset_mode, str) else autoreset_mode
+        except ValueError:
+            mode = None
+        if mode not in allowed_modes:
+            raise ValueError(f"autoreset_mode must be AutoresetMode.NEXT_STEP or SAME_STEP (or "
+                             f"{[m.value for m in allowed_modes]}), got {autoreset_mode!r}")
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         if max_episode_steps is None:
             max_episode_steps = int(np.ceil(time_limit / self.scenario.control_period - 1e-9))
@@ -127,7 +137,12 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
             if v.shape != (self.num_envs, RESET_OPTION_SIZES[k]):
                 raise ValueError(f"reset option {k!r} must have shape ({RESET_OPTION_SIZES[k]},) or "
                                  f"({self.num_envs}, {RESET_OPTION_SIZES[k]}), got {v.shape}")
-        idx = np.arange(self.num_envs) if mask is None else np.flatnonzero(np.asarray(mask, dtype=bool))
+        if mask is not None:
+            mask = np.asarray(mask)
+            if mask.shape != (self.num_envs,) or mask.dtype != np.bool_:
+                raise ValueError(f"reset option 'reset_mask' must be a bool array of shape ({self.num_envs},), "
+                                 f"got dtype {mask.dtype} and shape {mask.shape}")
+        idx = np.arange(self.num_envs) if mask is None else np.flatnonzero(mask)
         if seed is not None:
             seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, (int, np.integer)) else list(seed)
             if len(seeds) != self.num_envs:
@@ -148,7 +163,11 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
                                           NDArray[np.bool_], dict[str, Any]]:
         if not self._started:
             raise RuntimeError("call reset() before step()")
-        a = np.asarray(actions, dtype=np.float64)
+        try:
+            a = np.asarray(actions, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise TypeError(f"actions must be a numeric array of shape ({self.num_envs}, 2) in [-1, 1], "
+                            f"got {actions!r}") from None
         if a.shape != (self.num_envs, 2):
             raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {a.shape}")
         a = np.ascontiguousarray(a)

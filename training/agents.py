@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import pickle
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -137,12 +138,23 @@ def load_agent(path_or_name: str | Path, device: str = "cpu") -> Agent:
     algo = str(card.get("algo", "")).lower()
     if algo not in algos:
         raise ValueError(f"{card_path}: unknown algo {card.get('algo')!r} (expected one of {', '.join(algos)})")
-    model = algos[algo].load(str(model_path), device=device, custom_objects=_CUSTOM_OBJECTS)
+    if not zipfile.is_zipfile(model_path):
+        raise ValueError(f"{model_path}: not a stable-baselines3 model file (expected a zip archive); "
+                         "the file is corrupt or truncated: re-download or retrain the agent")
+    try:
+        model = algos[algo].load(str(model_path), device=device, custom_objects=_CUSTOM_OBJECTS)
+    except Exception as e:  # SB3 raises AssertionError, KeyError, RuntimeError... on damaged archives
+        raise ValueError(f"{model_path}: cannot load the {algo.upper()} model ({type(e).__name__}: {e}); "
+                         "the file is corrupt or from an incompatible version") from e
     vec_normalize = None
     stats = folder / "vecnormalize.pkl"
     if stats.exists():
-        with stats.open("rb") as f:
-            vec_normalize = pickle.load(f)  # trusted files only (see the docstring)
+        try:
+            with stats.open("rb") as f:
+                vec_normalize = pickle.load(f)  # trusted files only (see the docstring)
+        except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, ValueError) as e:
+            raise ValueError(f"{stats}: cannot read the normalization statistics ({type(e).__name__}: {e}); "
+                             "the file is corrupt or truncated") from e
     elif card.get("normalize"):
         raise FileNotFoundError(f"{folder}: the card says the agent was trained with normalization, "
                                 "but vecnormalize.pkl is missing")

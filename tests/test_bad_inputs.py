@@ -1,0 +1,317 @@
+"""Bad input across the public API: each gets a clear error naming the parameter, the value and the range.
+
+``CASES`` is the single source of the README's bad-input table: ``python tests/test_bad_inputs.py``
+prints the table from the messages the code really raises, and
+``test_readme_table_is_current`` fails when the README's copy is out of date.
+"""
+
+from __future__ import annotations
+
+import shutil
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import ssap_env
+from baselines.campaigns import CASES as CAMPAIGNS
+from baselines.campaigns import run_campaign
+from baselines.law import ControllerParams
+from baselines.policy import AnalyticPolicy
+from ssap_env import SpacecraftParams, UnderactuatedPointingEnv, UnderactuatedPointingVectorEnv
+from ssap_env.attitude import quat_normalize
+from ssap_env.geometry import check_feasible, sample_admissible_targets
+from training.config import ConfigError, load_hyperparams
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+SHIPPED_PPO = ROOT / "training" / "agents" / "ppo"
+BEGIN, END = "<!-- bad-input table: python tests/test_bad_inputs.py -->", "<!-- end of bad-input table -->"
+NAN, INF = float("nan"), float("inf")
+
+
+@dataclass(frozen=True)
+class Case:
+    """One bad input: the call as shown in the docs, the call itself, the error and what its message must name."""
+
+    shown: str
+    call: Callable[[Path], Any]
+    error: type[BaseException] | tuple[type[BaseException], ...]
+    names: tuple[str, ...]  # the parameter, the value and the allowed range (or the allowed choices)
+
+
+def _reset(**options: Any) -> Any:
+    return UnderactuatedPointingEnv().reset(seed=0, options=options)
+
+
+def _step(action: Any) -> Any:
+    env = UnderactuatedPointingEnv()
+    env.reset(seed=0)
+    return env.step(action)
+
+
+def _vector_step(actions: Any) -> Any:
+    env = UnderactuatedPointingVectorEnv(num_envs=2)
+    env.reset(seed=0)
+    return env.step(actions)
+
+
+def _yaml(tmp: Path, text: str) -> Path:
+    path = tmp / "hyper.yml"
+    path.write_text(text)
+    return path
+
+
+def _damaged_agent(tmp: Path, file: str, keep: float) -> Path:
+    """A copy of the shipped PPO agent whose ``file`` keeps only its first ``keep`` fraction."""
+    folder = tmp / "agent"
+    shutil.copytree(SHIPPED_PPO, folder)
+    data = (folder / file).read_bytes()
+    (folder / file).write_bytes(data[: int(len(data) * keep)])
+    return folder
+
+
+def _compare(tmp: Path, *args: str) -> Any:
+    from training import compare
+
+    return compare.main(["--episodes", "2", "--quiet", "--out", str(tmp / "cmp"), *args])
+
+
+def _train(tmp: Path, *args: str) -> Any:
+    from training import train
+
+    return train.main(["--out", str(tmp / "run"), "--timesteps", "8", "--no-progress-bar", *args])
+
+
+CASES: tuple[Case, ...] = (
+    # --- spacecraft parameters
+    Case("SpacecraftParams(inertia=(0.0, 9.0, 8.0))", lambda _: SpacecraftParams(inertia=(0.0, 9.0, 8.0)),
+         ValueError, ("inertia[0]", "0.0", "(0, inf)")),
+    Case("SpacecraftParams(inertia=(-10.0, 9.0, 8.0))", lambda _: SpacecraftParams(inertia=(-10.0, 9.0, 8.0)),
+         ValueError, ("inertia[0]", "-10.0", "(0, inf)")),
+    Case("SpacecraftParams(inertia=(nan, 9.0, 8.0))", lambda _: SpacecraftParams(inertia=(NAN, 9.0, 8.0)),
+         ValueError, ("inertia[0]", "nan", "finite")),
+    Case("SpacecraftParams(inertia=(10.0, inf, 8.0))", lambda _: SpacecraftParams(inertia=(10.0, INF, 8.0)),
+         ValueError, ("inertia[1]", "inf", "finite")),
+    Case("SpacecraftParams(inertia=(10.0, 9.0))",
+         lambda _: SpacecraftParams(inertia=(10.0, 9.0)),  # type: ignore[arg-type]
+         ValueError, ("inertia", "(10.0, 9.0)", "three principal moments")),
+    Case("SpacecraftParams(inertia=(20.0, 9.0, 8.0))  # J1 > J2 + J3",
+         lambda _: SpacecraftParams(inertia=(20.0, 9.0, 8.0)),
+         ValueError, ("inertia", "J1 = 20", "J1 <= J_j + J_k")),
+    Case("SpacecraftParams(wheel_inertia=1.0)  # not small against J", lambda _: SpacecraftParams(wheel_inertia=1.0),
+         ValueError, ("wheel_inertia", "1.0", "(0, 0.45]", "5 %")),
+    Case("SpacecraftParams(wheel_inertia=0.0)", lambda _: SpacecraftParams(wheel_inertia=0.0),
+         ValueError, ("wheel_inertia", "0.0", "(0, 0.45]")),
+    Case("SpacecraftParams(max_torque=-0.05)", lambda _: SpacecraftParams(max_torque=-0.05),
+         ValueError, ("max_torque", "-0.05", "(0, inf)")),
+    Case("SpacecraftParams(max_torque='0.05')",
+         lambda _: SpacecraftParams(max_torque="0.05"),  # type: ignore[arg-type]
+         TypeError, ("max_torque", "'0.05'", "real number")),
+    Case("SpacecraftParams(max_wheel_momentum=0.0)", lambda _: SpacecraftParams(max_wheel_momentum=0.0),
+         ValueError, ("max_wheel_momentum", "0.0", "(0, inf)")),
+    Case("SpacecraftParams(wheel_time_constant=0.0)", lambda _: SpacecraftParams(wheel_time_constant=0.0),
+         ValueError, ("wheel_time_constant", "0.0", "(0, inf)")),
+    Case("SpacecraftParams(residual_momentum=0.0)", lambda _: SpacecraftParams(residual_momentum=0.0),
+         ValueError, ("residual_momentum", "0.0", "(0, inf)")),
+    Case("SpacecraftParams(residual_momentum=2.5)  # above h_max = 2",
+         lambda _: SpacecraftParams(residual_momentum=2.5),
+         ValueError, ("residual_momentum", "2.5", "below max_wheel_momentum = 2")),
+    Case("SpacecraftParams(integration_step=0.0)", lambda _: SpacecraftParams(integration_step=0.0),
+         ValueError, ("integration_step", "0.0", "(0, 0.1]")),
+    Case("SpacecraftParams(integration_step=0.5)", lambda _: SpacecraftParams(integration_step=0.5),
+         ValueError, ("integration_step", "0.5", "(0, 0.1]")),
+    # --- env construction
+    Case("UnderactuatedPointingEnv(sensor_axis=(0, 0, 0))", lambda _: UnderactuatedPointingEnv(sensor_axis=(0, 0, 0)),
+         ValueError, ("sensor_axis", "(0, 0, 0)", "nonzero length")),
+    Case("UnderactuatedPointingEnv(sensor_axis=(nan, 0, 1))",
+         lambda _: UnderactuatedPointingEnv(sensor_axis=(NAN, 0, 1)), ValueError, ("sensor_axis", "nan", "finite")),
+    Case("UnderactuatedPointingEnv(sensor_axis=(1, 0))", lambda _: UnderactuatedPointingEnv(sensor_axis=(1, 0)),
+         ValueError, ("sensor_axis", "(1, 0)", "3-vector")),
+    Case("UnderactuatedPointingEnv(target=(0, 0, 0))", lambda _: UnderactuatedPointingEnv(target=(0, 0, 0)),
+         ValueError, ("target", "(0, 0, 0)", "nonzero length")),
+    Case("UnderactuatedPointingEnv(target='north')", lambda _: UnderactuatedPointingEnv(target="north"),
+         ValueError, ("target", "'north'", "'paper', 'random'")),
+    Case("UnderactuatedPointingEnv(action_mode='force')", lambda _: UnderactuatedPointingEnv(action_mode="force"),
+         ValueError, ("action_mode", "'force'", "'momentum', 'torque'")),
+    Case("UnderactuatedPointingEnv(control_period=0.12)  # not a multiple of 0.05 s",
+         lambda _: UnderactuatedPointingEnv(control_period=0.12),
+         ValueError, ("control_period", "0.12", "multiple of params.integration_step = 0.05")),
+    Case("UnderactuatedPointingEnv(control_period=0.0)", lambda _: UnderactuatedPointingEnv(control_period=0.0),
+         ValueError, ("control_period", "0.0", "(0, 3600]")),
+    Case("UnderactuatedPointingEnv(control_period=-0.5)", lambda _: UnderactuatedPointingEnv(control_period=-0.5),
+         ValueError, ("control_period", "-0.5", "(0, 3600]")),
+    Case("UnderactuatedPointingEnv(time_limit=0.1)  # shorter than one 0.5 s step",
+         lambda _: UnderactuatedPointingEnv(time_limit=0.1),
+         ValueError, ("time_limit", "0.1", ">= control_period = 0.5")),
+    Case("UnderactuatedPointingEnv(initial_state='moving')",
+         lambda _: UnderactuatedPointingEnv(initial_state="moving"),
+         ValueError, ("initial_state", "'moving'", "'paper', 'rest'")),
+    Case("UnderactuatedPointingEnv(randomize={'mass': 0.1})",
+         lambda _: UnderactuatedPointingEnv(randomize={"mass": 0.1}),
+         ValueError, ("randomize", "'mass'", "'residual_momentum', 'max_torque', 'inertia'")),
+    Case("UnderactuatedPointingEnv(randomize={'inertia': 1.5})",
+         lambda _: UnderactuatedPointingEnv(randomize={"inertia": 1.5}),
+         ValueError, ("randomize['inertia']", "1.5", "[0, 0.9]")),
+    Case("UnderactuatedPointingEnv(rate_weight=-1.0)", lambda _: UnderactuatedPointingEnv(rate_weight=-1.0),
+         ValueError, ("rate_weight", "-1.0", "[0, 1e+06]")),
+    Case("UnderactuatedPointingEnv(success_angle_deg=0.0)",
+         lambda _: UnderactuatedPointingEnv(success_angle_deg=0.0),
+         ValueError, ("success_angle_deg", "0.0", "(0, 180]")),
+    Case("UnderactuatedPointingEnv(render_mode='human')", lambda _: UnderactuatedPointingEnv(render_mode="human"),
+         ValueError, ("render_mode", "'human'", "None or 'rgb_array'")),
+    Case("gym.make('UnderactuatedPointing-v0', contol_period=1.0)  # typo",
+         lambda _: gym.make("UnderactuatedPointing-v0", contol_period=1.0),
+         TypeError, ("contol_period=1.0", "did you mean 'control_period'", "allowed: action_mode")),
+    # --- reset options
+    Case("env.reset(options={'target': (0, 0, -1)})  # infeasible (alpha = -90 deg)",
+         lambda _: _reset(target=(0, 0, -1)),
+         ValueError, ("target", "|alpha| = 90 deg", "|alpha| <= 90 - |lambda| = 70 deg")),
+    Case("env.reset(options={'target': (0, 0, 0)})", lambda _: _reset(target=(0, 0, 0)),
+         ValueError, ("'target'", "(0, 0, 0)", "nonzero length")),
+    Case("env.reset(options={'attitude': (0, 0, 0, 0)})", lambda _: _reset(attitude=(0, 0, 0, 0)),
+         ValueError, ("'attitude'", "[0.0, 0.0, 0.0, 0.0]", "nonzero norm")),
+    Case("env.reset(options={'attitude': (1, 0, 0)})", lambda _: _reset(attitude=(1, 0, 0)),
+         ValueError, ("'attitude'", "(3,)", "shape (4,)")),
+    Case("env.reset(options={'rates': (nan, 0, 0)})", lambda _: _reset(rates=(NAN, 0, 0)),
+         ValueError, ("'rates'", "nan", "finite")),
+    Case("env.reset(options={'rates': (1.0, 0, 0)})  # |H| beyond the wheels", lambda _: _reset(rates=(1.0, 0, 0)),
+         ValueError, ("|H| = 9.19", "angular momentum", "(1e-9, max_wheel_momentum = 2)")),
+    Case("env.reset(options={'wheel_momentum': (5.0, 0.0)})", lambda _: _reset(wheel_momentum=(5.0, 0.0)),
+         ValueError, ("'wheel_momentum'", "[5.0, 0.0]", "[-2, 2]")),
+    Case("env.reset(options={'targt': (1, 0, 0)})  # unknown key", lambda _: _reset(targt=(1, 0, 0)),
+         ValueError, ("reset option", "'targt'", "'attitude', 'rates', 'wheel_momentum', 'target'")),
+    # --- actions
+    Case("env.step([nan, 0.0])", lambda _: _step([NAN, 0.0]), ValueError, ("action", "nan", "[-1, 1]")),
+    Case("env.step([inf, 0.0])", lambda _: _step([INF, 0.0]), ValueError, ("action", "inf", "[-1, 1]")),
+    Case("env.step([0.0, 0.0, 0.0])", lambda _: _step([0.0, 0.0, 0.0]), ValueError, ("action", "(3,)", "shape (2,)")),
+    Case("env.step('left')", lambda _: _step("left"), TypeError, ("action", "'left'", "shape (2,)")),
+    Case("UnderactuatedPointingEnv().step([0, 0])  # before reset", lambda _: UnderactuatedPointingEnv().step([0, 0]),
+         RuntimeError, ("reset()", "step()", "before")),
+    # --- vector env
+    Case("UnderactuatedPointingVectorEnv(num_envs=0)", lambda _: UnderactuatedPointingVectorEnv(num_envs=0),
+         ValueError, ("num_envs", "0", "positive integer")),
+    Case("UnderactuatedPointingVectorEnv(num_envs=2, autoreset_mode='disabled')",
+         lambda _: UnderactuatedPointingVectorEnv(num_envs=2, autoreset_mode="disabled"),
+         ValueError, ("autoreset_mode", "'disabled'", "NEXT_STEP or SAME_STEP")),
+    Case("vector_env.step(np.zeros((3, 2)))  # num_envs = 2", lambda _: _vector_step(np.zeros((3, 2))),
+         ValueError, ("actions", "(3, 2)", "shape (2, 2)")),
+    Case("vector_env.step([[0, 0], [inf, 0]])", lambda _: _vector_step(np.array([[0.0, 0.0], [INF, 0.0]])),
+         ValueError, ("actions", "inf", "[-1, 1]")),
+    Case("vector_env.reset(options={'reset_mask': [True]})  # num_envs = 2",
+         lambda _: UnderactuatedPointingVectorEnv(num_envs=2).reset(seed=0, options={"reset_mask": np.array([True])}),
+         ValueError, ("'reset_mask'", "(1,)", "shape (2,)")),
+    Case("vector_env.reset(seed=[1, 2, 3])  # num_envs = 2",
+         lambda _: UnderactuatedPointingVectorEnv(num_envs=2).reset(seed=[1, 2, 3]),
+         ValueError, ("seed", "got 3", "list of 2 seeds")),
+    # --- geometry and attitude helpers
+    Case("quat_normalize([0, 0, 0, 0])", lambda _: quat_normalize([0, 0, 0, 0]),
+         ValueError, ("`q`", "[0.]", "nonzero norm")),
+    Case("check_feasible(sigma_b=(0, 0, 1), h_n=(0, 0, 1), tau_n=(0, 0, 1))  # sigma along e3, tau along H",
+         lambda _: check_feasible((0, 0, 1), (0, 0, 1), (0, 0, 1)),
+         ValueError, ("target", "|alpha| = 90 deg", "<= 90 - |lambda| = 0 deg")),
+    Case("sample_admissible_targets(rng, sigma_b, h_n, n=-1)",
+         lambda _: sample_admissible_targets(np.random.default_rng(0), (1, 0, 0), (0, 0, 1), -1),
+         ValueError, ("n", "-1", "non-negative integer")),
+    # --- controller and Monte Carlo
+    Case("ControllerParams(kappa=1.5)", lambda _: ControllerParams(kappa=1.5), ValueError, ("kappa", "1.5", "(0, 1)")),
+    Case("AnalyticPolicy(env).predict(np.zeros(5))",
+         lambda _: AnalyticPolicy(UnderactuatedPointingEnv()).predict(np.zeros(5)),
+         ValueError, ("observation", "(5,)", "(30,) or (N, 30)")),
+    Case("run_campaign(case, runs=0)", lambda _: run_campaign(next(iter(CAMPAIGNS.values())), 0),
+         ValueError, ("runs", "0", "positive integer")),
+    # --- training
+    Case("python -m training.train --algo dqn", lambda tmp: _train(tmp, "--algo", "dqn"),
+         ConfigError, ("--algo", "'dqn'", "ppo, sac")),
+    Case("python -m training.train --env CartPole-v1", lambda tmp: _train(tmp, "--algo", "ppo", "--env", "CartPole-v1"),
+         ConfigError, ("--env", "'CartPole-v1'", "UnderactuatedPointing-v0")),
+    Case("load_hyperparams(<malformed YAML>)",
+         lambda tmp: load_hyperparams(_yaml(tmp, "UnderactuatedPointing-v0:\n  n_envs: [1, 2\n"),
+                                      "UnderactuatedPointing-v0"),
+         ConfigError, ("malformed YAML", "hyper.yml", "line 2")),
+    Case("load_hyperparams(<YAML with a Python object tag>)",
+         lambda tmp: load_hyperparams(_yaml(tmp, "UnderactuatedPointing-v0: !!python/object/apply:os.system [ls]\n"),
+                                      "UnderactuatedPointing-v0"),
+         ConfigError, ("malformed YAML", "hyper.yml", "python/object/apply")),
+    Case("python -m training.train --env-kwargs foo:1",
+         lambda tmp: _train(tmp, "--algo", "ppo", "--env-kwargs", "foo:1"),
+         ConfigError, ("foo=1", "env kwargs", "allowed: action_mode")),
+    # --- comparison
+    Case("python -m training.compare --agents missing/", lambda tmp: _compare(tmp, "--agents", str(tmp / "missing")),
+         FileNotFoundError, ("no agent", "missing", "available in")),
+    Case("python -m training.compare --agents <agent with a truncated model.zip>",
+         lambda tmp: _compare(tmp, "--agents", str(_damaged_agent(tmp, "model.zip", 0.5))),
+         ValueError, ("model.zip", "cannot load the PPO model", "corrupt")),
+    Case("python -m training.compare --agents <agent with an empty model.zip>",
+         lambda tmp: _compare(tmp, "--agents", str(_damaged_agent(tmp, "model.zip", 0.0))),
+         ValueError, ("model.zip", "not a stable-baselines3 model file", "corrupt")),
+    Case("python -m training.compare --agents <agent with a truncated vecnormalize.pkl>",
+         lambda tmp: _compare(tmp, "--agents", str(_damaged_agent(tmp, "vecnormalize.pkl", 0.5))),
+         ValueError, ("vecnormalize.pkl", "normalization statistics", "corrupt")),
+)
+
+
+def _message(case: Case, tmp: Path) -> tuple[type[BaseException], str]:
+    with pytest.raises(case.error) as info:
+        case.call(tmp)
+    return info.type, str(info.value)
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.shown for c in CASES])
+def test_bad_input_is_named(case: Case, tmp_path: Path) -> None:
+    _, message = _message(case, tmp_path)
+    for fragment in case.names:
+        assert fragment in message, f"{fragment!r} missing from: {message}"
+
+
+def test_at_least_thirty_cases() -> None:
+    assert len(CASES) >= 30
+    assert len({c.shown for c in CASES}) == len(CASES)
+
+
+def test_actions_outside_the_box_are_clipped_and_flagged() -> None:
+    """Not an error (policies with Gaussian heads overshoot): the env clips and says so in the info."""
+    env = UnderactuatedPointingEnv()
+    env.reset(seed=0)
+    inside = env.step([1.0, -1.0])
+    env.reset(seed=0)
+    outside = env.step([3.0, -7.0])
+    assert outside[4]["action_clipped"] and not inside[4]["action_clipped"]
+    np.testing.assert_array_equal(inside[0], outside[0])
+
+
+def _cell(text: str, limit: int = 170) -> str:
+    text = " ".join(text.split()).replace("|", "\\|")
+    return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
+def table(tmp: Path) -> str:
+    """The README's table, from the messages the code raises (``tmp`` shown as ``DIR``)."""
+    rows = [BEGIN, "", "| # | Input | Error |", "|---|---|---|"]
+    for k, case in enumerate(CASES, 1):
+        folder = tmp / f"case{k}"
+        folder.mkdir()
+        kind, message = _message(case, folder)
+        message = message.replace(str(folder), "DIR").replace(str(ROOT), ".")
+        rows.append(f"| {k} | `{_cell(case.shown, 200)}` | {kind.__name__}: {_cell(message)} |")
+    return "\n".join([*rows, "", END])
+
+
+def test_readme_table_is_current(tmp_path: Path) -> None:
+    text = README.read_text()
+    assert BEGIN in text and END in text, "README lacks the bad-input table markers"
+    current = text[text.index(BEGIN): text.index(END) + len(END)]
+    assert current == table(tmp_path), "README's bad-input table is stale: run python tests/test_bad_inputs.py"
+
+
+if __name__ == "__main__":
+    import tempfile
+
+    assert ssap_env.ENV_IDS  # registers the ids for the gym.make row
+    with tempfile.TemporaryDirectory() as d:
+        sys.stdout.write(table(Path(d)) + "\n")
