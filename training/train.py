@@ -26,11 +26,13 @@ Run folder ``--out``: ``model.zip``, ``vecnormalize.pkl`` (when normalizing),
 ``card.json`` (command, commit, seed, timesteps, wall time, env, hyperparameters,
 final evaluation, throughput), ``setup.json`` (what ``--resume`` must not change),
 ``best/`` (best evaluation's model, statistics and card), ``checkpoints/`` (model,
-statistics, SAC replay buffer, wall time; ``--resume`` continues from the last one up
-to ``--timesteps`` in total), ``logs/`` (CSV, and TensorBoard when installed) and
-``evaluations.npz``. Evaluations use a fixed seeded set of starts (``--eval-seed``,
-``--eval-episodes``), the same at every evaluation; SB3's ``EvalCallback`` logs the
-success rate (``is_success``), mean reward and episode length, and keeps the best model.
+statistics, SAC replay buffer, wall time; each file written under a temporary name and
+renamed, the json last; ``--resume`` continues from the newest valid one up to
+``--timesteps`` in total, skipping corrupt or incomplete ones with a warning),
+``logs/`` (CSV, and TensorBoard when installed) and ``evaluations.npz``. Evaluations
+use a fixed seeded set of starts (``--eval-seed``, ``--eval-episodes``), the same at
+every evaluation; SB3's ``EvalCallback`` logs the success rate (``is_success``), mean
+reward and episode length, and keeps the best model.
 
 New residual models start with a zeroed actor output (``training.residual.zero_init_actor``),
 i.e. exactly at the analytic policy. The closing throughput line reports training FPS
@@ -46,6 +48,7 @@ import shlex
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -162,14 +165,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if args.resume:
         resume_from = _last_checkpoint(ckpt_dir)
         if resume_from is None:
-            raise ConfigError(f"--resume: no complete checkpoint in {ckpt_dir}")
+            skipped = len(list(ckpt_dir.glob("ckpt_*_steps.zip"))) if ckpt_dir.exists() else 0
+            raise ConfigError(f"--resume: no complete checkpoint in {ckpt_dir}"
+                              + (f" ({skipped} corrupt or incomplete, skipped: see the warnings)" if skipped else ""))
         saved = json.loads((out / "setup.json").read_text()) if (out / "setup.json").exists() else setup
         changed = sorted(k for k in setup if setup[k] != saved.get(k))
         if changed:
             raise ConfigError(f"--resume: {', '.join(changed)} differ from the run in {out} "
                               f"({'; '.join(f'{k}: {saved.get(k)!r}' for k in changed)})")
     out.mkdir(parents=True, exist_ok=True)
-    (out / "setup.json").write_text(json.dumps(setup, indent=2) + "\n")
+    _write_text(out / "setup.json", json.dumps(setup, indent=2) + "\n")
 
     import torch
     from stable_baselines3 import PPO, SAC
@@ -179,7 +184,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         ResumableCheckpoint,
         ResumableEval,
         TorchThreads,
-        checkpoint_file,
+        atomic_write,
         evaluate,
         progress_callback,
     )
@@ -188,10 +193,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     torch.set_num_threads(args.torch_threads)
     set_random_seed(args.seed)
     algo_cls = {"ppo": PPO, "sac": SAC}[algo]
+    stats = None
+    if resume_from is not None and prep.normalize is not None:
+        if "vecnormalize" not in resume_from[1]["files"]:
+            raise ConfigError(f"--resume: checkpoint {resume_from[0]} has no VecNormalize statistics")
+        stats = resume_from[0].parent / resume_from[1]["files"]["vecnormalize"]
     try:
-        stats = None
-        if resume_from is not None and prep.normalize is not None:
-            stats = checkpoint_file(resume_from[0], "vecnormalize")
         env, base = make_vec_env(prep.n_envs, args.seed, env_kwargs, prep.residual, prep.normalize, stats=stats)
         n_eval = min(args.eval_episodes, _MAX_EVAL_COPIES)
         eval_env, _ = make_vec_env(n_eval, args.eval_seed, env_kwargs, prep.residual, prep.normalize,
@@ -214,9 +221,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         ckpt, meta = resume_from
         model = algo_cls.load(str(ckpt), env=env, device=args.device, verbose=args.verbose)
         model.set_random_seed(args.seed + int(meta["num_timesteps"]))  # fresh randomness, not a replay of the start
-        buffer = checkpoint_file(ckpt, "replay_buffer")
-        if algo == "sac" and buffer.exists():
-            model.load_replay_buffer(str(buffer))  # type: ignore[attr-defined]
+        if algo == "sac" and "replay_buffer" in meta["files"]:
+            model.load_replay_buffer(str(ckpt.parent / meta["files"]["replay_buffer"]))  # type: ignore[attr-defined]
+        elif algo == "sac":  # an older checkpoint (the newest was unusable): its buffer was pruned
+            warnings.warn(f"resuming SAC from {ckpt} without a replay buffer (only the newest checkpoint keeps "
+                          "one): it refills from empty", RuntimeWarning, stacklevel=2)
         wall_before = float(meta["wall_time_s"])
     start = model.num_timesteps
     model.set_logger(_logger(out / "logs", start, args.verbose))
@@ -236,9 +245,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     learn_time = time.perf_counter() - t_learn
     trained = model.num_timesteps - start
 
-    model.save(str(out / "model.zip"))
+    atomic_write(out / "model.zip", model.save)  # a kill mid-save must not leave a truncated model
     if model.get_vec_normalize_env() is not None:
-        model.get_vec_normalize_env().save(str(out / "vecnormalize.pkl"))  # type: ignore[union-attr]
+        atomic_write(out / "vecnormalize.pkl", model.get_vec_normalize_env().save)  # type: ignore[union-attr]
     if trained > 0:  # learn() ran, so the callback is initialized
         ckpt_cb.save_now()  # the last checkpoint is the final state: --resume with more --timesteps continues it
     final_eval = evaluate(model, eval_env, args.eval_episodes)
@@ -269,12 +278,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "versions": _versions(),
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
-    (out / "card.json").write_text(json.dumps(card, indent=2, default=str) + "\n")
+    _write_text(out / "card.json", json.dumps(card, indent=2, default=str) + "\n")
     if (out / "best" / "best_model.zip").exists():
         best = eval_cb.best_figures() or {}
         best_card = {**card, "selected": "best evaluation", "num_timesteps": best.get("num_timesteps"),
                      "evaluation": {"seed": args.eval_seed, **best}}
-        (out / "best" / "card.json").write_text(json.dumps(best_card, indent=2, default=str) + "\n")
+        _write_text(out / "best" / "card.json", json.dumps(best_card, indent=2, default=str) + "\n")
     env.close()
     eval_env.close()
     _print_report(out, card)
@@ -288,6 +297,12 @@ def _relative(path: Path) -> str:
         return str(path.resolve().relative_to(root))
     except ValueError:
         return str(path)
+
+
+def _write_text(path: Path, text: str) -> None:
+    from training.callbacks import atomic_write
+
+    atomic_write(path, lambda tmp: Path(tmp).write_text(text))
 
 
 def _last_checkpoint(folder: Path) -> tuple[Path, dict[str, Any]] | None:
