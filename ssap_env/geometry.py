@@ -31,6 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 from ssap_env.attitude import dcm_from_euler313, quat_from_dcm
 
 __all__ = [
+    "FEASIBILITY_TOL",
     "Geometry",
     "sensor_angles",
     "sensor_axis",
@@ -43,6 +44,10 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+
+
+#: rad: rounding slack of the Eq. 11 check (the angles carry errors of a few ulps of pi/2)
+FEASIBILITY_TOL = 1e-14
 
 
 def _unit(v: ArrayLike, name: str) -> FloatArray:
@@ -117,9 +122,13 @@ def feasibility_margin(sigma_b: ArrayLike, h_n: ArrayLike, tau_n: ArrayLike) -> 
 
 
 def check_feasible(sigma_b: ArrayLike, h_n: ArrayLike, tau_n: ArrayLike, name: str = "target") -> None:
-    """Raise ``ValueError`` naming the bound if the pointing is infeasible (Eq. 11)."""
+    """Raise ``ValueError`` naming the bound if the pointing is infeasible (Eq. 11).
+
+    A margin down to ``-FEASIBILITY_TOL`` counts as on the boundary: a target built
+    exactly on it comes out a few ulps outside about 10 % of the time.
+    """
     margin = np.atleast_1d(feasibility_margin(sigma_b, h_n, tau_n))
-    if np.any(margin < 0):
+    if np.any(margin < -FEASIBILITY_TOL):
         lam, _ = sensor_angles(sigma_b)
         alpha = target_elevation(h_n, tau_n)
         i = int(np.argmin(margin))
@@ -171,11 +180,16 @@ def rest_attitudes(sigma_b: ArrayLike, h_n: ArrayLike, tau_n: ArrayLike) -> Geom
     alpha = target_elevation(h, tau)
     c_in = target_frame(h, tau)
     cos_a = np.cos(alpha)
-    # On the boundary the ratio is 1 up to rounding; tau parallel to H (cos alpha = 0)
-    # is only admissible with lambda = 0, where any Psi works: take Psi* = 0.
-    ratio = np.divide(np.sin(lam), cos_a, out=np.zeros_like(cos_a), where=cos_a > 1e-300)
-    psi = np.arcsin(np.clip(ratio, -1.0, 1.0))
-    phi = np.arctan2(np.sin(alpha), cos_a * np.cos(psi))
+    # sin Psi* = sin(lambda) / cos(alpha). Near the boundary arcsin of that ratio loses
+    # half the digits (a fold), so take cos(alpha) cos(Psi*) = sqrt(cos^2 alpha - sin^2 lambda)
+    # from the margin m: cos|alpha| - sin|lambda| = 2 sin((pi/2 - |lambda| + |alpha|)/2) sin(m/2).
+    # tau parallel to H (cos alpha = 0) is admissible only with lambda = 0, where any Psi
+    # works: atan2(0, 0) takes Psi* = 0.
+    margin = np.pi / 2 - np.abs(lam) - np.abs(alpha)
+    gap = 2.0 * np.sin((np.pi / 2 - np.abs(lam) + np.abs(alpha)) / 2) * np.sin(np.maximum(margin, 0.0) / 2)
+    cos_a_cos_psi = np.sqrt(gap * (cos_a + np.abs(np.sin(lam))))
+    psi = np.arctan2(np.sin(lam), cos_a_cos_psi)
+    phi = np.arctan2(np.sin(alpha), cos_a_cos_psi)
     half_pi = np.full_like(psi, np.pi / 2)
     e1 = np.stack([psi, half_pi, phi - eta], axis=-1)
     e2 = np.stack([np.pi - psi, half_pi, np.pi - phi - eta], axis=-1)
@@ -187,7 +201,6 @@ def rest_attitudes(sigma_b: ArrayLike, h_n: ArrayLike, tau_n: ArrayLike) -> Geom
     quat = quat_from_dcm(c_nb)
     spin = euler[..., 2]
     wheel = h0[:, None, None] * np.stack([np.sin(spin), np.cos(spin)], axis=-1)
-    margin = np.pi / 2 - np.abs(lam) - np.abs(alpha)
     return Geometry(c_in=c_in, alpha=alpha, lam=lam, eta=eta, euler=euler, quat=quat,
                     wheel_momentum=wheel, margin=margin)
 
