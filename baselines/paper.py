@@ -13,20 +13,26 @@ Sections (each a flag; ``--all`` runs every one):
   periods 0.05-1 s beside the continuous-time law, on the same starts.
 * ``--lqr``: region of attraction of the local LQR of Section 3.1.
 
-Writes ``OUT/report.md`` (tables and PNG plots) and prints the tables.
+Writes ``OUT/report.md`` (tables and PNG plots) and prints the tables. ``--workers``
+sets the number of threads; the results do not depend on it (per-run work only, each
+run's arithmetic fixed), and the report keeps the run-dependent lines (``Command:``,
+``Wall time:``) apart from the results.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import numba
 import numpy as np
 from tqdm import tqdm
 
@@ -42,7 +48,8 @@ from ssap_env.initial_states import paper_states, rates_for_momentum
 from ssap_env.params import SpacecraftParams
 from ssap_env.scenario import PAPER_SENSOR_ELEVATION, PAPER_TARGET_ELEVATION
 
-__all__ = ["main", "table1_rows", "markdown_table"]
+__all__ = ["main", "table1_rows", "markdown_table", "add_workers_argument", "check_workers", "max_workers",
+           "parallel_workers"]
 
 STAT_KEYS = ("mean", "std", "p10", "p50", "p90")
 
@@ -57,6 +64,45 @@ def markdown_table(header: list[str], rows: list[list[Any]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(fmt(v) for v in row) + " |" for row in rows]
     return "\n".join(lines)
+
+
+def max_workers() -> int:
+    """NUMBA_NUM_THREADS (default: the cores): numba cannot run more threads than its pool holds."""
+    return int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]  # set by numba at import
+
+
+def add_workers_argument(parser: argparse.ArgumentParser) -> None:
+    """The ``--workers N`` option (default: every core numba may use)."""
+    parser.add_argument("--workers", type=int, default=None, metavar="N",
+                        help=f"parallel worker threads, 1 to NUMBA_NUM_THREADS (default all, {max_workers()} "
+                             "here); results do not depend on it")
+
+
+def check_workers(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    """Fill in the default of ``--workers`` and reject values outside [1, NUMBA_NUM_THREADS]."""
+    most = max_workers()
+    if args.workers is None:
+        args.workers = most
+    elif not 1 <= args.workers <= most:
+        parser.error(f"--workers must be between 1 and {most} (NUMBA_NUM_THREADS), got {args.workers}")
+
+
+@contextlib.contextmanager
+def parallel_workers(n: int, torch_threads: bool = False) -> Iterator[None]:
+    """Run the block with ``n`` numba threads (and ``n`` torch threads), restoring the old counts after."""
+    old, old_torch = numba.get_num_threads(), None
+    if torch_threads:
+        import torch
+
+        old_torch = torch.get_num_threads()
+        torch.set_num_threads(n)
+    numba.set_num_threads(n)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(old)
+        if old_torch is not None:
+            torch.set_num_threads(old_torch)
 
 
 def _write_atomic(path: Path, text: str) -> None:
@@ -107,18 +153,16 @@ def section_table1(args: argparse.Namespace, rep: Report) -> None:
     ctrl = ControllerParams()
     results: dict[str, dict[str, np.ndarray]] = {}
     total = args.runs * len(CASES)
-    t0 = time.perf_counter()
     with tqdm(total=total, desc="Table 1 campaigns", unit="run", disable=args.quiet) as bar:
         for name, case in CASES.items():
             bar.set_postfix_str(case.label)
             results[name] = run_campaign(case, args.runs, seed=args.seed, controller=ctrl, t_max=args.t_max,
                                          work_dir=args.out / "runs", resume=args.resume, progress=bar.update)
-    wall = time.perf_counter() - t0
     stats = {name: tf_statistics(r["t_f"]) for name, r in results.items()}
     header = ["case", *[f"{k} (ours / paper)" for k in STAT_KEYS], "worst", "converged", "runs"]
     rep.add("## Table 1: Monte Carlo campaigns (continuous-time law)\n\n"
-            f"t_f in s; {args.runs} runs per case, seed {args.seed}; wall time {wall:.0f} s "
-            f"for all campaigns (resumed chunks included). Paper worst nominal run: {PAPER_WORST_NOMINAL:g} s.\n\n"
+            f"t_f in s; {args.runs} runs per case, seed {args.seed}. Paper worst nominal run: "
+            f"{PAPER_WORST_NOMINAL:g} s.\n\n"
             + markdown_table(header, table1_rows(stats)))
     peaks = [[CASES[n].label, f"{float(r['max_wheel_momentum'].max()):.3f}"] for n, r in results.items()]
     rep.add("Peak wheel momentum over each campaign (N m s; the default h_max is "
@@ -317,12 +361,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--t-max", type=float, default=1500.0, help="simulated time limit per run, s")
     parser.add_argument("--resume", action="store_true", help="reuse finished campaign chunks in OUT/runs")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_workers_argument(parser)
     args = parser.parse_args(argv)
     for name in ("runs", "env_runs", "boundary_runs", "lqr_runs", "map_points"):
         if getattr(args, name) < 1:
             parser.error(f"--{name.replace('_', '-')} must be a positive integer, got {getattr(args, name)}")
     if not (args.t_max > 0 and math.isfinite(args.t_max)):
         parser.error(f"--t-max must be a positive time in s, got {args.t_max}")
+    check_workers(parser, args)
     sections = {"table1": section_table1, "rest_to_rest": section_rest_to_rest, "boundary": section_boundary,
                 "env_periods": section_env_periods, "lqr": section_lqr}
     chosen = [k for k in sections if args.all or getattr(args, k)]
@@ -331,11 +377,19 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     rep = Report(args.out)
     t0 = time.perf_counter()
-    for k in chosen:
-        sections[k](args, rep)
+    times = []
+    with parallel_workers(args.workers):
+        for k in chosen:
+            t1 = time.perf_counter()
+            sections[k](args, rep)
+            times.append(f"{k.replace('_', '-')} {time.perf_counter() - t1:.0f} s")
+    # Command and timings on lines of their own: everything else is a result, the same for
+    # the same arguments whatever --workers or the machine (tests/test_determinism.py).
+    wall = (f"Wall time: {time.perf_counter() - t0:.0f} s ({', '.join(times)}; workers: {args.workers}"
+            + ("; reused chunks not rerun" if args.resume else "") + ").")
     path = rep.write(f"# Reproduction of Avanzini et al. (2022)\n\nCommand: `python -m baselines.paper "
-                     f"{' '.join(argv if argv is not None else sys.argv[1:])}`; total wall time "
-                     f"{time.perf_counter() - t0:.0f} s.")
+                     f"{' '.join(argv if argv is not None else sys.argv[1:])}`\n\n{wall}")
+    print(wall)
     print(f"report: {path}")
     return 0
 

@@ -8,13 +8,16 @@ Monte Carlo distribution by default), batched through the native vector env. Pri
 and writes (``OUT/report.md``) a table of success rates at the paper's criterion and
 at looser ones with 95 % bootstrap intervals, t_f statistics, final errors and wheel
 effort, and PNG plots: CDF of t_f, median pointing error against time with a 10-90 %
-band, and one trajectory per policy from the same start.
+band, and one trajectory per policy from the same start. ``--workers`` sets the numba
+and torch threads; the report is the same whatever it is, apart from its ``Command:``
+and ``Wall time:`` lines.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -25,7 +28,7 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 from baselines.evaluation import rollout_from_states
-from baselines.paper import _write_atomic, markdown_table
+from baselines.paper import _write_atomic, add_workers_argument, check_workers, markdown_table, parallel_workers
 from baselines.policy import AnalyticPolicy
 from ssap_env.env import UnderactuatedPointingEnv
 
@@ -182,9 +185,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--time-limit", type=float, default=1500.0, help="simulated time per episode, s")
     parser.add_argument("--out", type=Path, default=Path("results/compare"), help="report folder")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_workers_argument(parser)
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes must be a positive integer, got {args.episodes}")
+    check_workers(parser, args)
     env_kwargs = parse_env_kwargs(args.env_kwargs)
     agent_paths = sorted(p for p in AGENTS_DIR.iterdir() if (p / "card.json").exists()) \
         if args.agents is None and AGENTS_DIR.exists() else list(args.agents or [])
@@ -192,7 +197,8 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     states, targets = initial_conditions(args.episodes, args.seed, env_kwargs)
     outs: dict[str, dict[str, FloatArray]] = {}
-    with tqdm(total=args.episodes * len(policies), desc="episodes", unit="ep", disable=args.quiet) as bar:
+    with tqdm(total=args.episodes * len(policies), desc="episodes", unit="ep", disable=args.quiet) as bar, \
+            parallel_workers(args.workers, torch_threads=bool(agent_paths)):
         for name, factory in policies.items():
             outs[name] = rollout_from_states(factory, states, targets=targets, env_kwargs=env_kwargs,
                                              time_limit=args.time_limit, seed=args.seed, progress=bar.update)
@@ -202,10 +208,14 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     period = float(env_kwargs.get("control_period", 0.5))
     figs = _plots(outs, period, args.out)
+    # Command and timing on lines of their own: the rest depends only on the arguments that
+    # choose the runs, not on --workers or the machine (tests/test_determinism.py).
+    wall = f"Wall time: {time.perf_counter() - t0:.0f} s (workers: {args.workers})."
     text = (f"# Analytic policy and agents on the same starts\n\nCommand: `python -m training.compare "
-            f"{' '.join(argv if argv is not None else [])}`; {args.episodes} episodes per policy, seed {args.seed}, "
-            f"env kwargs {env_kwargs or 'default'}; wall time {time.perf_counter() - t0:.0f} s. Success rates with "
-            "95 % bootstrap intervals; t_f statistics over the successful runs (s).\n\n" + table + "\n\n"
+            f"{' '.join(argv if argv is not None else sys.argv[1:])}`\n\n{wall}\n\n"
+            f"{args.episodes} episodes per policy, seed {args.seed}, env kwargs {env_kwargs or 'default'}. "
+            "Success rates with 95 % bootstrap intervals; t_f statistics over the successful runs (s).\n\n"
+            + table + "\n\n"
             + "\n\n".join(f"![{c}]({f})\n\n*{c}*" for f, c in figs) + "\n")
     _write_atomic(args.out / "report.md", text)
     print(f"report: {args.out / 'report.md'}")
