@@ -15,7 +15,13 @@ from baselines.policy import AnalyticPolicy
 from ssap_env import SpacecraftParams, UnderactuatedPointingEnv
 from ssap_env.attitude import rotate
 from ssap_env.dynamics import total_momentum_inertial
-from ssap_env.geometry import check_feasible, rest_attitudes, sample_admissible_targets, sensor_axis
+from ssap_env.geometry import (
+    check_feasible,
+    feasibility_margin,
+    rest_attitudes,
+    sample_admissible_targets,
+    sensor_axis,
+)
 from ssap_env.initial_states import paper_states
 
 H_DIR = np.array([0.0, 0.0, 1.0])
@@ -45,13 +51,15 @@ def _converge(params: SpacecraftParams, sigma, tau, *, t_max: float = 3000.0, n:
 def test_targets_exactly_on_the_boundary_are_admissible_and_aligned():
     """|alpha| = pi/2 - |lambda| built in floating point: never rejected, sigma aligned to rounding."""
     rng = np.random.default_rng(0)
-    worst = 0.0
+    worst, rounded_outside = 0.0, 0
     for _ in range(500):
         lam, eta, beta = rng.uniform(-math.pi / 2, math.pi / 2), rng.uniform(-math.pi, math.pi), rng.uniform(-3, 3)
         sigma, tau = sensor_axis(lam, eta), _tau(math.copysign(math.pi / 2 - abs(lam), rng.uniform(-1, 1)), beta)
+        rounded_outside += int(feasibility_margin(sigma, H_DIR, tau) < 0)
         geo = rest_attitudes(sigma, 0.85 * H_DIR, tau)
         worst = max(worst, _misalignment(geo, sigma, tau))
-    assert worst < 1e-14  # measured 7.7e-16 over 2000 draws
+    assert worst < 1e-14
+    assert rounded_outside > 0  # why check_feasible has its FEASIBILITY_TOL slack
 
 
 @pytest.mark.parametrize("lam", [0.1, LAM20, 1.0, math.radians(89.0)])

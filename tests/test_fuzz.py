@@ -1,6 +1,7 @@
 """Property-based fuzz of the env: random parameters, states and action sequences.
 
-Short version in the default suite; ``-m slow`` runs the long one (10^6 env steps).
+Short version in the default suite (10^4 env steps); ``-m slow`` runs the long one (10^6).
+``python -m ssap_env.reliability`` reports the same checks as figures.
 """
 
 import numpy as np
@@ -11,6 +12,7 @@ from hypothesis import strategies as st
 from ssap_env.dynamics import total_momentum_inertial
 from ssap_env.env import UnderactuatedPointingEnv
 from ssap_env.params import SpacecraftParams
+from ssap_env.reliability import Episode, run_episode
 
 params_strategy = st.builds(
     lambda j1, j2, j3, g, h0, hmax: SpacecraftParams(inertia=(j1, j2, j3), max_torque=g, residual_momentum=h0 * hmax,
@@ -21,23 +23,18 @@ params_strategy = st.builds(
 
 
 def _run(params, seed, mode, steps):
-    env = UnderactuatedPointingEnv(params=params, action_mode=mode, target="random")
-    obs, _ = env.reset(seed=seed)
     rng = np.random.default_rng(seed)
-    h_start = np.linalg.norm(total_momentum_inertial(env.state, params.as_row()))
-    for _ in range(steps):
-        a = rng.uniform(-1.5, 1.5, 2)  # also outside [-1, 1]: clipped and flagged
-        obs, r, term, trunc, info = env.step(a)
-        assert env.observation_space.contains(obs), obs
-        assert np.isfinite(r)
-        assert all(np.all(np.isfinite(v)) for v in info.values() if isinstance(v, (float, np.ndarray)))
-        if term:
-            obs, _ = env.reset()
-            h_start = np.linalg.norm(total_momentum_inertial(env.state, params.as_row()))
-    h_end = np.linalg.norm(total_momentum_inertial(env.state, params.as_row()))
-    # RK4 conserves |H| only to its truncation error; with up to 4x the paper's torque on a
-    # lighter body that reaches ~1e-9 (see test_momentum_drift_is_rk4_truncation_error)
-    assert abs(h_end - h_start) <= 1e-7 * h_start
+    ep = Episode(params, mode, {"attitude": rng.normal(size=4),
+                                "wheel_momentum": rng.uniform(-1, 1, 2) * params.max_wheel_momentum},
+                 seed, rng.uniform(-1.5, 1.5, (steps, 2)))  # also outside [-1, 1]: clipped and flagged
+    nonfinite, outside, drift = run_episode(ep)
+    assert nonfinite == 0 and outside == 0
+    # RK4 keeps |H| only to its truncation error, which grows with the tumble rate: ~5e-10 typically,
+    # 8e-8 worst in 10^6 fuzzed steps, 4e-7 at the corners of the ranges (|w| ~ 1 rad/s). Above 1e-8,
+    # check that it is truncation error: it must shrink at least 8x (4th order: 16x) at half the step.
+    assert drift <= 1e-6
+    if drift > 1e-8:
+        assert run_episode(ep, params.integration_step / 2)[2] < drift / 8
 
 
 def test_momentum_drift_is_rk4_truncation_error():
@@ -68,3 +65,17 @@ def test_fuzz_short(params, seed, mode):
 @given(params=params_strategy, seed=st.integers(0, 2**31 - 1), mode=st.sampled_from(["momentum", "torque"]))
 def test_fuzz_long(params, seed, mode):
     _run(params, seed, mode, 2500)
+
+
+def test_reliability_command_counts_no_failures(capsys):
+    """The figures' command on a small budget: every count zero, drift within RK4 accuracy."""
+    from ssap_env.reliability import fuzz, long_horizon_drift, main
+
+    report = fuzz(3000, seed=1, episode_steps=1000)
+    assert (report.steps, report.episodes, report.nonfinite, report.outside_space) == (3000, 3, 0, 0)
+    assert report.worst_momentum_drift < 1e-7
+    drift = long_horizon_drift(2000.0)
+    assert drift["momentum_drift"] <= 1e-10 and drift["quaternion_norm_error"] <= 1e-12  # the 100,000 s targets
+    main(["--fuzz-steps", "500", "--horizon", "1000"])
+    out = capsys.readouterr().out
+    assert "fuzz: 500 env steps" in out and "non-finite 0, outside the observation space 0" in out
