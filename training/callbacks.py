@@ -72,7 +72,13 @@ class ResumableEval(EvalCallback):
 
     def __init__(self, eval_env: VecEnv, *, best_dir: Path, log_dir: Path, history_until: int | None = None,
                  **kwargs: Any) -> None:
-        super().__init__(eval_env, best_model_save_path=str(best_dir), log_path=str(log_dir), **kwargs)
+        super().__init__(eval_env, best_model_save_path=None, log_path=str(log_dir), **kwargs)
+        # SB3 writes both files in place; a kill mid-write would leave them truncated. It writes
+        # the history to a temporary name instead (renamed in _on_step) and the best model is
+        # saved here through atomic_write.
+        self.log_path = str(log_dir / ".evaluations.tmp")  # np.savez appends .npz
+        self._npz_tmp = log_dir / ".evaluations.tmp.npz"
+        self._npz = log_dir / "evaluations.npz"
         self.best_dir = best_dir
         self.eval_time = 0.0
         self.best_timestep: int | None = None
@@ -104,11 +110,15 @@ class ResumableEval(EvalCallback):
         t0 = time.perf_counter()
         best_before = self.best_mean_reward
         result = super()._on_step()
+        if self._npz_tmp.exists():
+            os.replace(self._npz_tmp, self._npz)
         if self.best_mean_reward > best_before:
             self.best_timestep = self.num_timesteps
+            self.best_dir.mkdir(parents=True, exist_ok=True)
+            atomic_write(self.best_dir / "best_model.zip", self.model.save)
             vec_normalize = self.model.get_vec_normalize_env()
             if vec_normalize is not None:
-                vec_normalize.save(str(self.best_dir / "vecnormalize.pkl"))
+                atomic_write(self.best_dir / "vecnormalize.pkl", vec_normalize.save)
         self.eval_time += time.perf_counter() - t0
         return result
 
