@@ -11,7 +11,7 @@ Two measurements, printed as a table (the README's reliability section quotes it
   of non-finite values, observations outside the space, and the worst relative |H|
   drift over an episode, with the same episode rerun at half the integration step
   (the drift is RK4 truncation error when it shrinks by ~2^4 or more; it grows with
-  the tumble rate, up to ~1 rad/s at the corners of the fuzzed ranges).
+  the tumble rate).
 
 The property-based version of the fuzz (hypothesis, shrinking to a minimal failing
 example) is ``tests/test_fuzz.py``; this command gives the figures.
