@@ -29,8 +29,8 @@ def _run(params, seed, mode, steps):
                  seed, rng.uniform(-1.5, 1.5, (steps, 2)))  # also outside [-1, 1]: clipped and flagged
     nonfinite, outside, drift = run_episode(ep)
     assert nonfinite == 0 and outside == 0
-    # RK4 keeps |H| only to its truncation error, which grows with the tumble rate: ~5e-10 typically,
-    # 8e-8 worst in 10^6 fuzzed steps, 4e-7 at the corners of the ranges (|w| ~ 1 rad/s). Above 1e-8,
+    # RK4 keeps |H| only to its truncation error, which grows with the tumble rate (8e-8 worst over the
+    # 10^6 steps of `python -m ssap_env.reliability`, more at the corners of the ranges). Above 1e-8,
     # check that it is truncation error: it must shrink at least 8x (4th order: 16x) at half the step.
     assert drift <= 1e-6
     if drift > 1e-8:
