@@ -123,6 +123,9 @@ class Scenario:
             object.__setattr__(self, "target", tuple(tau))
         if self.initial_state not in INITIAL_STATES:
             raise ValueError(f"initial_state must be one of {INITIAL_STATES}, got {self.initial_state!r}")
+        if self.randomize is not None and not isinstance(self.randomize, Mapping):
+            raise TypeError(f"randomize must be a mapping of {RANDOMIZABLE} to relative spreads in [0, 0.9], "
+                            f"got {self.randomize!r}")
         spread = dict(self.randomize or {})
         unknown = set(spread) - set(RANDOMIZABLE)
         if unknown:

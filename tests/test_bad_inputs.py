@@ -155,6 +155,9 @@ CASES: tuple[Case, ...] = (
     Case("UnderactuatedPointingEnv(randomize={'mass': 0.1})",
          lambda _: UnderactuatedPointingEnv(randomize={"mass": 0.1}),
          ValueError, ("randomize", "'mass'", "'residual_momentum', 'max_torque', 'inertia'")),
+    Case("UnderactuatedPointingEnv(randomize=['inertia'])",
+         lambda _: UnderactuatedPointingEnv(randomize=["inertia"]),  # type: ignore[arg-type]
+         TypeError, ("randomize", "['inertia']", "[0, 0.9]")),
     Case("UnderactuatedPointingEnv(randomize={'inertia': 1.5})",
          lambda _: UnderactuatedPointingEnv(randomize={"inertia": 1.5}),
          ValueError, ("randomize['inertia']", "1.5", "[0, 0.9]")),
