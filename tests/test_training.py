@@ -226,7 +226,7 @@ def test_safe_literal_and_env_kwargs():
         "sensor_axis": [0, 0.5, 1]}
 
 
-@pytest.mark.parametrize("name", ["ppo", "sac", "residual_ppo", "residual_sac"])
+@pytest.mark.parametrize("name", ["ppo", "sac", "residual_ppo", "residual_sac", "ppo_finetune"])
 def test_shipped_hyperparameter_files_parse(name):
     prep = prepare(load_hyperparams(HYPERPARAMS_DIR / f"{name}.yml", ENV_ID))
     assert prep.policy == "MlpPolicy" and prep.n_timesteps >= 100_000
@@ -286,3 +286,50 @@ def test_gate_latches_for_the_rest_of_the_episode():
     obs[0, 23] = 30.0 / 180.0  # back outside the gate: still no authority
     out = residual_action(np.zeros((2, 2), np.float32), np.ones((2, 2)), 0.2, obs, 5.0, latched)
     np.testing.assert_allclose(out[:, 0], [0.0, 0.2], atol=1e-7)
+
+
+def test_init_from_copies_weights_and_statistics(tmp_path):
+    src = tmp_path / "src"
+    main(["--algo", "ppo", "--out", str(src), "--hyperparams", _hp(tmp_path, "ppo"), "--timesteps", "128",
+          "--eval-freq", "0", *FAST])
+    source = load_agent(src)
+    frozen = _hp(tmp_path, "ppo", TINY["ppo"] + "  learning_rate: 0.0\n")  # updates leave the weights as copied
+    out = tmp_path / "ft"
+    run = ["--algo", "ppo", "--out", str(out), "--hyperparams", frozen, "--eval-freq", "0", *FAST[:2],
+           "success_angle_deg:0.5", *FAST[2:]]
+    card = main([*run, "--timesteps", "1", "--init-from", str(src), "--init-log-std", "-4"])
+    assert card["num_timesteps"] == 128  # a new run counted from 0 (one rollout of 4 x 32 steps)
+    assert card["init_from"]["source"] == str(src) and card["init_from"]["log_std"] == -4
+    assert card["init_from"]["source_num_timesteps"] == 128
+    assert card["env_kwargs"] == {"time_limit": 10, "success_angle_deg": 0.5}
+    assert json.loads((out / "card.json").read_text())["init_from"] == card["init_from"]
+    new = load_agent(out)
+    old_params, new_params = source.model.policy.state_dict(), new.model.policy.state_dict()
+    assert old_params.keys() == new_params.keys()
+    for key in old_params:
+        expected = torch.full_like(old_params[key], -4.0) if key == "log_std" else old_params[key]
+        torch.testing.assert_close(new_params[key], expected, msg=key)
+    # The statistics continue from the source's: its count plus the reset (4 observations) and 128 steps.
+    assert new.vec_normalize.obs_rms.count == pytest.approx(source.vec_normalize.obs_rms.count + 4 + 128)
+
+    resumed = main([*run, "--timesteps", "256", "--resume"])  # the checkpoint holds the weights: no --init-from
+    assert resumed["num_timesteps"] == 256 and resumed["init_from"] == card["init_from"]
+    with pytest.raises(ConfigError, match=r"--resume: init_from differ"):
+        main([*run, "--timesteps", "384", "--resume", "--init-from", "ppo"])
+
+    wide = _hp(tmp_path, "ppo", TINY["ppo"].replace("[16]", "[32]"))
+    with pytest.raises(ConfigError, match=r"--init-from .*network does not match"):
+        main(["--algo", "ppo", "--out", str(tmp_path / "wide"), "--hyperparams", wide, "--timesteps", "64",
+              "--init-from", str(src), *FAST])
+
+
+@pytest.mark.parametrize("extra, match", [
+    (["--init-from", "no/such/run"], r"--init-from 'no/such/run': no agent at"),
+    (["--init-from", "sac"], r"--init-from 'sac': a SAC model, not PPO"),
+    (["--init-from", "residual_ppo"], r"--init-from 'residual_ppo': a residual agent, this run is pure"),
+    (["--init-log-std", "-3"], r"--init-log-std needs --init-from"),
+])
+def test_init_from_rejects_bad_sources(tmp_path, extra, match):
+    with pytest.raises(ConfigError, match=match):
+        main(["--algo", "ppo", "--out", str(tmp_path / "x"), "--hyperparams", _hp(tmp_path, "ppo"),
+              "--timesteps", "64", *extra, *FAST])

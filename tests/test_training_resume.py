@@ -126,7 +126,7 @@ def test_corrupt_newest_checkpoint_falls_back_to_the_previous(run, corruption):
         check_checkpoint(ckpt_dir / f"{NEWEST}.zip")
     with pytest.warns(RuntimeWarning, match=rf"skipping checkpoint .*{NEWEST}\.zip: .*({reason})") as record:
         path, meta = last_checkpoint(ckpt_dir)
-    assert len(record) == 1  # the previous checkpoint is valid
+    assert len(record) == 1, [str(w.message) for w in record]  # the previous checkpoint is valid
     assert path.name == "ckpt_256_steps.zip" and meta["num_timesteps"] == 256
 
 

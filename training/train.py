@@ -6,6 +6,7 @@ Usage::
     python -m training.train --algo sac --out runs/sac --timesteps 1000000
     python -m training.train --algo ppo --residual --out runs/residual_ppo
     python -m training.train --algo ppo --out runs/ppo --timesteps 20000000 --resume   # continue a run
+    python -m training.train --algo ppo --out runs/ppo_ft --init-from ppo --env-kwargs success_angle_deg:0.5
 
 Hyperparameters come from ``training/hyperparams/{algo}.yml`` (``residual_{algo}.yml``
 with ``--residual``), or ``--hyperparams PATH``: rl-baselines3-zoo's format, keyed by
@@ -33,6 +34,16 @@ renamed, the json last; ``--resume`` continues from the newest valid one up to
 use a fixed seeded set of starts (``--eval-seed``, ``--eval-episodes``), the same at
 every evaluation; SB3's ``EvalCallback`` logs the success rate (``is_success``), mean
 reward and episode length, and keeps the best model.
+
+``--init-from RUN_OR_AGENT`` starts a new run (a fresh ``--out``, step count from 0) from
+another model: a run folder, its ``best/`` or a shipped agent name (``training/agents/``).
+The policy's weights (network and ``log_std``) and the VecNormalize statistics are copied;
+the algorithm's settings (learning rate, clip range, ...) and the optimizer start fresh from
+the hyperparameter entry, and the env keywords may differ (e.g. a tighter success
+criterion). The source must have the same algorithm, pure/residual kind, network,
+normalization and observation/action spaces. ``--init-log-std X`` then overwrites the
+copied ``log_std`` (less exploration noise for fine-tuning). The card records both under
+``init_from``.
 
 New residual models start with a zeroed actor output (``training.residual.zero_init_actor``),
 i.e. exactly at the analytic policy. The closing throughput line reports training FPS
@@ -73,6 +84,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--hyperparams", type=Path, default=None, help="zoo-style YAML file")
     p.add_argument("--resume", action="store_true", help="continue from the last checkpoint in --out")
     p.add_argument("--residual", action="store_true", help="residual agent: action added to the analytic policy's")
+    p.add_argument("--init-from", default=None, metavar="RUN_OR_AGENT",
+                   help="new run starting from this run folder's (or shipped agent's) weights and statistics")
+    p.add_argument("--init-log-std", type=float, default=None, metavar="X",
+                   help="with --init-from: set the policy's log_std to X after copying the weights (PPO)")
     p.add_argument("--eval-episodes", type=int, default=100, help="episodes per evaluation (fixed starts)")
     p.add_argument("--eval-freq", type=int, default=None,
                    help="env steps between evaluations (default: 1/20 of --timesteps; 0: final evaluation only)")
@@ -160,6 +175,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     setup = {"algo": algo, "env_id": args.env, "env_kwargs": env_kwargs, "residual_kwargs": prep.residual,
              "hyperparams": entry, "seed": args.seed, "eval_seed": args.eval_seed,
              "eval_episodes": args.eval_episodes}
+    if args.init_from is not None:  # absent otherwise: older runs' setup.json stays comparable
+        setup["init_from"] = {"source": str(args.init_from), "log_std": args.init_log_std}
     setup = json.loads(json.dumps(setup, default=str))  # as it reads back from disk
     resume_from = None
     if args.resume:
@@ -169,10 +186,17 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             raise ConfigError(f"--resume: no complete checkpoint in {ckpt_dir}"
                               + (f" ({skipped} corrupt or incomplete, skipped: see the warnings)" if skipped else ""))
         saved = json.loads((out / "setup.json").read_text()) if (out / "setup.json").exists() else setup
+        if args.init_from is None and "init_from" in saved:  # the checkpoint holds the weights: no need to repeat it
+            setup["init_from"] = saved["init_from"]
         changed = sorted(k for k in setup if setup[k] != saved.get(k))
         if changed:
             raise ConfigError(f"--resume: {', '.join(changed)} differ from the run in {out} "
                               f"({'; '.join(f'{k}: {saved.get(k)!r}' for k in changed)})")
+    init = None
+    if args.init_from is not None and resume_from is None:  # resuming: the checkpoint holds the weights
+        init = _init_source(args.init_from, algo, prep)
+    elif args.init_log_std is not None and args.init_from is None:
+        raise ConfigError("--init-log-std needs --init-from")
     out.mkdir(parents=True, exist_ok=True)
     _write_text(out / "setup.json", json.dumps(setup, indent=2) + "\n")
 
@@ -198,6 +222,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         if "vecnormalize" not in resume_from[1]["files"]:
             raise ConfigError(f"--resume: checkpoint {resume_from[0]} has no VecNormalize statistics")
         stats = resume_from[0].parent / resume_from[1]["files"]["vecnormalize"]
+    if init is not None and prep.normalize is not None:
+        stats = init["stats"]
     try:
         env, base = make_vec_env(prep.n_envs, args.seed, env_kwargs, prep.residual, prep.normalize, stats=stats)
         n_eval = min(args.eval_episodes, _MAX_EVAL_COPIES)
@@ -205,8 +231,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                                    evaluation=True)
     except (TypeError, ValueError) as e:
         raise ConfigError(f"cannot build env {args.env} with env kwargs {env_kwargs}: {e}") from e
+    if init is not None and stats is not None:
+        env.training = True  # type: ignore[attr-defined]  # the copied statistics keep adapting
 
     wall_before = 0.0
+    init_from = setup.get("init_from")  # resumed: the first invocation's (its card has the details, when written)
+    if resume_from is not None and (out / "card.json").exists():
+        init_from = json.loads((out / "card.json").read_text()).get("init_from") or init_from
     if resume_from is None:
         try:
             model = algo_cls(prep.policy, env, seed=args.seed, device=args.device, verbose=args.verbose,
@@ -216,7 +247,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         if prep.residual is not None:
             from training.residual import zero_init_actor
 
-            zero_init_actor(model)  # start exactly at the analytic policy
+            if init is None:
+                zero_init_actor(model)  # start exactly at the analytic policy
+        if init is not None:
+            init_from = _copy_weights(init, model, args.init_from, args.init_log_std)
     else:
         ckpt, meta = resume_from
         model = algo_cls.load(str(ckpt), env=env, device=args.device, verbose=args.verbose)
@@ -240,8 +274,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     callbacks += [] if args.no_progress_bar else [progress_callback()]
 
     t_learn = time.perf_counter()
-    if total > start:
-        model.learn(total - start, callback=callbacks, reset_num_timesteps=resume_from is None, tb_log_name=algo)
+    try:
+        if total > start:
+            model.learn(total - start, callback=callbacks, reset_num_timesteps=resume_from is None,
+                        tb_log_name=algo)
+    finally:
+        model.logger.close()  # the CSV (and TensorBoard) files: closed even if learn() raises
     learn_time = time.perf_counter() - t_learn
     trained = model.num_timesteps - start
 
@@ -268,6 +306,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "num_timesteps": int(model.num_timesteps),
         "wall_time_s": round(wall_before + time.perf_counter() - t_start, 2),
         "resumed_from": None if resume_from is None else resume_from[0].name,
+        "init_from": init_from,
         "hyperparams_file": _relative(hp_path),
         "hyperparams": entry,
         "normalize": prep.normalize is not None,
@@ -288,6 +327,54 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     eval_env.close()
     _print_report(out, card)
     return card
+
+
+def _init_source(source: str, algo: str, prep: Any) -> dict[str, Any]:
+    """Load and check the model ``--init-from`` names (before any env is built)."""
+    from training.agents import load_agent
+
+    try:
+        agent = load_agent(source)
+    except (FileNotFoundError, ValueError) as e:
+        raise ConfigError(f"--init-from {source!r}: {e}") from e
+    card = agent.card
+    if str(card.get("algo", "")).lower() != algo:
+        raise ConfigError(f"--init-from {source!r}: a {str(card.get('algo')).upper()} model, not {algo.upper()}")
+    if bool(card.get("residual")) != (prep.residual is not None):
+        kind = {True: "residual", False: "pure"}
+        raise ConfigError(f"--init-from {source!r}: a {kind[bool(card.get('residual'))]} agent, this run is "
+                          f"{kind[prep.residual is not None]}")
+    if (agent.vec_normalize is not None) != (prep.normalize is not None):
+        raise ConfigError(f"--init-from {source!r}: normalization differs (source "
+                          f"{'has' if agent.vec_normalize is not None else 'has no'} VecNormalize statistics, "
+                          f"the hyperparameters {'do' if prep.normalize is not None else 'do not'} normalize)")
+    assert agent.folder is not None
+    return {"agent": agent, "stats": agent.folder / "vecnormalize.pkl" if agent.vec_normalize is not None else None}
+
+
+def _copy_weights(init: dict[str, Any], model: Any, source: str, log_std: float | None) -> dict[str, Any]:
+    """Copy the source policy into ``model`` (checking spaces and network); the card's ``init_from``."""
+    import torch
+
+    src = init["agent"].model
+    for name in ("observation_space", "action_space"):
+        if getattr(src, name) != getattr(model, name):
+            raise ConfigError(f"--init-from {source!r}: {name} {getattr(src, name)} differs from the env's "
+                              f"{getattr(model, name)}")
+    try:
+        model.policy.load_state_dict(src.policy.state_dict())
+    except RuntimeError as e:
+        raise ConfigError(f"--init-from {source!r}: its network does not match the hyperparameters' "
+                          f"policy_kwargs ({str(e).splitlines()[0]} ...)") from e
+    if log_std is not None:
+        if not hasattr(model.policy, "log_std"):
+            raise ConfigError(f"--init-log-std: the {type(model).__name__} policy has no state-independent log_std")
+        with torch.no_grad():
+            model.policy.log_std.fill_(log_std)
+    folder = init["agent"].folder
+    return {"source": source, "folder": _relative(folder), "source_command": init["agent"].card.get("command"),
+            "source_num_timesteps": int(src.num_timesteps), "source_env_kwargs": init["agent"].card.get("env_kwargs"),
+            "log_std": log_std}
 
 
 def _relative(path: Path) -> str:
