@@ -133,14 +133,8 @@ def test_propagate_rejects_bad_input():
 
 def test_long_horizon_free_motion_drift():
     """100,000 s of free motion: |H| relative drift <= 1e-10, quaternion norm error <= 1e-12."""
-    p = SpacecraftParams()
-    row = p.as_row()
-    x = np.array([[0.5, 0.5, 0.5, 0.5, 0.05, 0.04, -0.06, -0.5, 0.6]])
-    h0 = np.linalg.norm(total_momentum_inertial(x, row)[0])
-    worst_norm = 0.0
-    for _ in range(100):
-        x, _ = propagate(x, np.zeros((1, 2)), row, 1000.0, mode="torque")
-        worst_norm = max(worst_norm, abs(np.linalg.norm(x[0, 0:4]) - 1.0))
-    drift = abs(np.linalg.norm(total_momentum_inertial(x, row)[0]) - h0) / h0
-    assert drift <= 1e-10
-    assert worst_norm <= 1e-12
+    from ssap_env.reliability import long_horizon_drift
+
+    d = long_horizon_drift(100_000.0)
+    assert d["momentum_drift"] <= 1e-10
+    assert d["quaternion_norm_error"] <= 1e-12

@@ -28,32 +28,8 @@ ROOT = Path(__file__).resolve().parent.parent
 # Short episodes (20 steps) keep evaluations and checkpoints cheap.
 FAST = ["--env-kwargs", "time_limit:10", "--eval-episodes", "2", "--no-progress-bar"]
 
-TINY = {
-    "ppo": """
-UnderactuatedPointing-v0:
-  n_envs: 4
-  n_timesteps: 256
-  policy: MlpPolicy
-  normalize: true
-  n_steps: 32
-  batch_size: 64
-  n_epochs: 1
-  policy_kwargs: "dict(net_arch=[16])"
-""",
-    "sac": """
-UnderactuatedPointing-v0:
-  n_envs: 2
-  n_timesteps: 200
-  policy: MlpPolicy
-  normalize: "dict(norm_obs=True, norm_reward=False)"
-  buffer_size: 1000
-  learning_starts: 50
-  batch_size: 32
-  train_freq: 1
-  gradient_steps: 1
-  policy_kwargs: "dict(net_arch=[16])"
-""",
-}
+#: tiny hyperparameter files shared by the training tests
+TINY = {algo: (ROOT / "tests" / "data" / f"tiny_{algo}.yml").read_text() for algo in ("ppo", "sac")}
 
 
 def _hp(tmp_path: Path, algo: str, text: str | None = None) -> str:

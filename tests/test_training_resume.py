@@ -24,30 +24,8 @@ ROOT = Path(__file__).resolve().parent.parent
 # Short episodes (20 steps) keep evaluations and checkpoints cheap; no evaluations but the final one.
 FAST = ["--env-kwargs", "time_limit:10", "--eval-episodes", "2", "--eval-freq", "0", "--no-progress-bar"]
 ROLLOUT = 4 * 32  # PPO below: n_envs x n_steps env steps per rollout
-PPO_YML = """
-UnderactuatedPointing-v0:
-  n_envs: 4
-  n_timesteps: 256
-  policy: MlpPolicy
-  normalize: true
-  n_steps: 32
-  batch_size: 64
-  n_epochs: 1
-  policy_kwargs: "dict(net_arch=[16])"
-"""
-SAC_YML = """
-UnderactuatedPointing-v0:
-  n_envs: 2
-  n_timesteps: 200
-  policy: MlpPolicy
-  normalize: "dict(norm_obs=True, norm_reward=False)"
-  buffer_size: 1000
-  learning_starts: 50
-  batch_size: 32
-  train_freq: 1
-  gradient_steps: 1
-  policy_kwargs: "dict(net_arch=[16])"
-"""
+PPO_YML = (ROOT / "tests" / "data" / "tiny_ppo.yml").read_text()  # 4 envs x 32 steps, as ROLLOUT says
+SAC_YML = (ROOT / "tests" / "data" / "tiny_sac.yml").read_text()
 
 
 def _args(out: Path, hp: Path, algo: str = "ppo") -> list[str]:
