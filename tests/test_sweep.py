@@ -1,0 +1,229 @@
+"""Monte Carlo maps on a real 2-worker local Ray cluster: bit-identity, killed workers, resume, bad input, loopback."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+pytest.importorskip("ray")
+
+from baselines.campaigns import paper_problem, run_states  # noqa: E402
+from baselines.law import ControllerParams  # noqa: E402
+from baselines.sweep import SweepError, main, run_sweep, start_local_ray  # noqa: E402
+from baselines.sweep_engine import METRICS, chunk_path, point_starts, run_direct  # noqa: E402
+from baselines.sweep_spec import SpecError, parse_spec  # noqa: E402
+from ssap_env.params import SpacecraftParams  # noqa: E402
+
+SMALL = {"name": "small", "runs": 20, "seed": 3, "chunk_runs": 7,
+         "parameters": {"residual_momentum": [0.6, 0.85, 1.1], "g_max": [0.04, 0.06]}}
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    import ray
+
+    if ray.is_initialized():
+        ray.shutdown()
+    start_local_ray(2)
+    yield ray
+    ray.shutdown()
+
+
+def _columns(path: Path) -> dict[str, np.ndarray]:
+    t = pq.read_table(path)
+    return {c: t.column(c).to_numpy() for c in t.column_names}
+
+
+def _assert_bitwise(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> None:
+    assert sorted(a) == sorted(b)
+    for k in a:
+        same = a[k].tolist() == b[k].tolist() if a[k].dtype == object else a[k].tobytes() == b[k].tobytes()
+        assert a[k].dtype == b[k].dtype and same, k
+
+
+def test_starts_do_not_depend_on_chunking():
+    spec = parse_spec({**SMALL, "runs": 2500})
+    p = spec.points[4]
+    whole = point_starts(3, False, p, 0, 2500)
+    parts = np.concatenate([point_starts(3, False, p, a, b) for a, b in ((0, 7), (7, 999), (999, 1001), (1001, 2500))])
+    assert whole.tobytes() == parts.tobytes()
+    assert not np.array_equal(whole[:10], point_starts(3, False, spec.points[0], 0, 10))  # per-point streams
+    assert np.array_equal(point_starts(3, True, p, 0, 5)[:, :4], point_starts(3, True, spec.points[1], 0, 5)[:, :4])
+
+
+def test_map_matches_single_process_engine_bit_for_bit(cluster, tmp_path):
+    spec = parse_spec(SMALL)
+    run_sweep(spec, tmp_path / "a", progress=False)
+    ours = _columns(tmp_path / "a" / "results.parquet")
+    direct = run_direct(spec)
+    _assert_bitwise(ours, {c: direct.column(c).to_numpy() for c in direct.column_names})
+    # the same point straight through the campaign engine (paper_problem, run_states), no sweep code but the starts
+    p = spec.points[3]
+    assert p.values["residual_momentum"] == 0.85 and p.values["max_torque"] == 0.06
+    r = run_states(point_starts(3, False, p, 0, 20), SpacecraftParams(max_torque=0.06), paper_problem(0.85),
+                   ControllerParams(), t_max=1500.0)
+    for m in METRICS:
+        assert ours[m][ours["point"] == 3].tobytes() == getattr(r, m).tobytes(), m
+    # other chunking, one task in flight at a time: the same file, byte for byte
+    run_sweep(parse_spec({**SMALL, "chunk_runs": 20}), tmp_path / "b", workers=1, progress=False)
+    assert (tmp_path / "a" / "results.parquet").read_bytes() == (tmp_path / "b" / "results.parquet").read_bytes()
+    assert (tmp_path / "a" / "summary.json").read_text() == (tmp_path / "b" / "summary.json").read_text()
+    assert (tmp_path / "a" / "sweep_small_residual_momentum_max_torque.png").stat().st_size > 1000
+
+
+def _task_pids() -> list[int]:
+    pids = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                if (d / "cmdline").read_bytes().startswith(b"ray::_chunk_task"):
+                    pids.append(int(d.name))
+            except OSError:
+                pass
+    return pids
+
+
+def test_killed_worker_is_retried_with_the_same_result(cluster, tmp_path):
+    raw = {**SMALL, "runs": 40, "chunk_runs": 4, "parameters": {"residual_momentum": [0.6, 1.1]}}
+    killed: list[int] = []
+    stop = threading.Event()
+
+    def killer() -> None:
+        while not stop.is_set() and not killed:
+            for pid in _task_pids():  # a worker process while it runs a chunk
+                os.kill(pid, signal.SIGKILL)
+                killed.append(pid)
+                break
+            time.sleep(0.002)
+
+    thread = threading.Thread(target=killer)
+    thread.start()
+    try:
+        run_sweep(parse_spec(raw), tmp_path / "k", progress=False)
+    finally:
+        stop.set()
+        thread.join()
+    assert killed, "no worker was caught running a task"
+    direct = run_direct(parse_spec(raw))
+    _assert_bitwise(_columns(tmp_path / "k" / "results.parquet"),
+                    {c: direct.column(c).to_numpy() for c in direct.column_names})
+
+
+def test_resume_equals_uninterrupted(cluster, tmp_path):
+    spec = parse_spec(SMALL)
+    full, cut = tmp_path / "full", tmp_path / "cut"
+    run_sweep(spec, full, progress=False)
+    # what an interrupted sweep leaves: spec.json, some finished chunks, a temporary file of an unfinished one
+    (cut / "chunks").mkdir(parents=True)
+    shutil.copy(full / "spec.json", cut / "spec.json")
+    kept = [chunk_path(full, p, c) for p, c in ((0, 0), (0, 2), (3, 1), (5, 2))]
+    for f in kept:
+        shutil.copy(f, cut / "chunks" / f.name)
+    (cut / "chunks" / ".p000001_c000000.parquet.x.tmp").write_bytes(b"PAR1 half")
+    with pytest.raises(SweepError, match="pass --resume"):
+        run_sweep(spec, cut, progress=False)
+    timing = run_sweep(spec, cut, resume=True, progress=False)
+    assert timing["tasks"] == 18 - len(kept)
+    assert (full / "results.parquet").read_bytes() == (cut / "results.parquet").read_bytes()
+    with pytest.raises(SweepError, match="different sweep"):
+        run_sweep(parse_spec({**SMALL, "seed": 4}), cut, resume=True, progress=False)
+
+
+@pytest.mark.parametrize("change, match", [
+    ({"parameters": {"residual_momentun": [1.0]}}, r"unknown parameter 'residual_momentun'; did you mean "
+                                                   r"'residual_momentum'\?"),
+    ({"parameters": {"kapa": [0.1]}}, r"did you mean 'kappa'"),
+    ({"parameters": {"max_torque": [0.05, -1.0]}}, r"grid point 1 \(max_torque=-1.0\): max_torque must be finite "
+                                                   r"and in \(0, inf\)"),
+    ({"parameters": {"H0": [0.85, 2.5]}}, r"grid point 1 \(residual_momentum=2.5\): residual_momentum must be "
+                                          r"below max_wheel_momentum"),
+    ({"parameters": {"kappa": [0.5, 1.5]}}, r"grid point 1 \(kappa=1.5\): kappa must be in \(0, 1\)"),
+    ({"parameters": {"J1": [10, 30]}}, r"grid point 1 \(J1=30\): inertia .* is not a rigid body"),
+    ({"parameters": {"H0": []}}, r"empty list of values: the grid has no points"),
+    ({"parameters": {}}, r"the design is empty"),
+    ({"runs": 0}, r"runs must be an integer >= 1"),
+    ({"chunk_run": 5}, r"unknown key 'chunk_run'; did you mean 'chunk_runs'"),
+    ({"parameters": {"H0": {"linspace": [0.5, 1.0]}}}, r"three numbers"),
+])
+def test_bad_specs_name_the_problem(tmp_path, change, match):
+    spec = tmp_path / "bad.yml"
+    import yaml
+
+    spec.write_text(yaml.safe_dump({**SMALL, **change}))
+    with pytest.raises(SpecError, match=match):
+        main([str(spec), "--out", str(tmp_path / "out"), "--quiet"])
+    assert not (tmp_path / "out").exists()
+
+
+def test_unreachable_address_writes_nothing(tmp_path):
+    import socket
+
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    spec = tmp_path / "s.yml"
+    import yaml
+
+    spec.write_text(yaml.safe_dump(SMALL))
+    with pytest.raises(SweepError, match=rf"cannot reach a Ray cluster at --address 127.0.0.1:{port}"):
+        main([str(spec), "--out", str(tmp_path / "out"), "--address", f"127.0.0.1:{port}", "--quiet"])
+    assert not (tmp_path / "out").exists()
+
+
+def test_infeasible_points_are_kept_without_runs(cluster, tmp_path):
+    raw = {"name": "la", "runs": 4, "parameters": {"sensor_elevation_deg": [20, 60], "target_elevation_deg": [25, 40]}}
+    spec = parse_spec(raw)
+    assert [p.feasible for p in spec.points] == [True, True, True, False]  # 60 + 40 > 90 (Eq. 11)
+    run_sweep(spec, tmp_path / "la", progress=False)
+    cols = _columns(tmp_path / "la" / "results.parquet")
+    assert sorted(set(cols["point"].tolist())) == [0, 1, 2]
+    assert (tmp_path / "la" / "sweep_la_sensor_elevation_deg_target_elevation_deg.png").exists()
+
+
+def _descendants(root: int) -> set[int]:
+    children: dict[int, list[int]] = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+            children.setdefault(ppid, []).append(int(d.name))
+    out, todo = {root}, [root]
+    while todo:
+        for c in children.get(todo.pop(), []):
+            if c not in out:
+                out.add(c)
+                todo.append(c)
+    return out
+
+
+LOOPBACK = re.compile(r"^(127\.\d+\.\d+\.\d+|\[::ffff:127\.\d+\.\d+\.\d+\]|\[::1\]|\*|0\.0\.0\.0|\[::\]):(\d+|\*)$")
+
+
+def test_local_cluster_listens_and_talks_on_loopback_only(cluster):
+    cluster.get([cluster.remote(lambda: 1).remote()])  # workers up
+    pids = _descendants(os.getpid())
+    sockets = []
+    for proto in ("-t", "-u"):
+        out = subprocess.run(["ss", "-anpH", proto], capture_output=True, text=True, check=True).stdout
+        for line in out.splitlines():
+            m = re.search(r"pid=(\d+)", line)
+            if m and int(m.group(1)) in pids:
+                f = line.split()
+                sockets.append((f[0], f[3], f[4]))  # state, local, peer
+    assert len(sockets) > 5, sockets  # gcs, raylet, workers, driver
+    for state, local, peer in sockets:
+        assert re.match(r"^(127\.\d+\.\d+\.\d+|\[::ffff:127\.\d+\.\d+\.\d+\]|\[::1\]):\d+$", local), (state, local)
+        if state not in ("LISTEN", "UNCONN"):
+            assert LOOPBACK.match(peer) and not peer.startswith(("*", "0.0.0.0", "[::]")), (state, peer)
