@@ -70,7 +70,7 @@ class OptimalOptions:
     tol: float = 1e-8
     max_iter: int = 1500
     max_cpu_time: float = 300.0
-    multistart: int = 6
+    multistart: int = 2
     print_level: int = 0
 
     def __post_init__(self) -> None:
@@ -269,7 +269,8 @@ def _solve(x0: FloatArray, q_f: FloatArray, params: SpacecraftParams, options: O
     z = np.asarray(sol["x"]).reshape(-1)
     n = key.intervals
     x = _unscale(z[1:1 + STATE_SIZE * (n + 1)].reshape(n + 1, STATE_SIZE), h_max)
-    g = z[1 + STATE_SIZE * (n + 1):].reshape(n, 2) * params.max_torque
+    # IPOPT may pass a bound by its bound_relax_factor (1e-8); the env would clip it anyway
+    g = np.clip(z[1 + STATE_SIZE * (n + 1):].reshape(n, 2), -1.0, 1.0) * params.max_torque
     return Solve(status=str(stats["return_status"]), iterations=int(stats["iter_count"]), wall_time=wall,
                  t=float(z[0] * T_REF), x=x, g=g, substeps=key.substeps, guess=name)
 

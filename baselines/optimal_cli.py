@@ -160,7 +160,7 @@ def report(records: list[dict[str, Any]], command: str, wall: float, workers: in
     violations = [r["index"] for r in bound if r["t_opt_s"] > r["analytic_t_f_s"]]
     lines = [
         "# Minimum-time maneuvers (the ceiling)", "", f"Command: `{command}`", "",
-        f"Starts: {len(records)}; with a converged bound: {len(bound)}; wall time {wall:.0f} s on {workers} "
+        f"Starts: {len(records)} finished; with a converged bound: {len(bound)}; wall time {wall:.0f} s on {workers} "
         f"worker(s).", "",
         "| quantity | median | p10 | p90 | worst |", "|---|---|---|---|---|",
         f"| t_opt (s) | {_pct(t_opt, 50):.1f} | {_pct(t_opt, 10):.1f} | {_pct(t_opt, 90):.1f} | "
@@ -213,6 +213,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("results/optimal"))
     parser.add_argument("--resume", action="store_true", help="skip starts whose result file exists")
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
+    parser.add_argument("--report-only", action="store_true", help="solve nothing; report the finished starts")
     parser.add_argument("--intervals", type=int, default=OptimalOptions.intervals)
     parser.add_argument("--substeps", type=int, default=OptimalOptions.substeps)
     parser.add_argument("--multistart", type=int, default=OptimalOptions.multistart)
@@ -229,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     x0, tau, sigma = starts(args.starts, args.seed, args.sampler)
     paths = [out / "starts" / f"start_{i:05d}.json" for i in range(args.starts)]
-    todo = [i for i in range(args.starts) if not (args.resume and paths[i].exists())]
+    todo = [] if args.report_only else [i for i in range(args.starts) if not (args.resume and paths[i].exists())]
     jobs = [(i, x0[i], tau[i], sigma, asdict(options), args.seed, str(out)) for i in todo]
     start = time.perf_counter()
     with tqdm(total=args.starts, initial=args.starts - len(todo), desc="starts", file=sys.stderr) as bar:
@@ -245,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
                     fut.result()
                     bar.update()
     wall = time.perf_counter() - start
-    records = [json.loads(p.read_text()) for p in paths]
+    records = [json.loads(p.read_text()) for p in paths if p.exists()]
     for r in records:
         if not np.allclose(r["x0"], x0[r["index"]]):
             raise ValueError(f"{paths[r['index']]} belongs to other starts (different x0); remove it")
