@@ -10,8 +10,6 @@ campaign and gives the same final table) and returns per-run results.
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +20,7 @@ from numpy.typing import NDArray
 
 from baselines.closed_loop import CampaignResult, run_closed_loop
 from baselines.law import ControllerParams
+from ssap_env.files import atomic_write
 from ssap_env.geometry import Geometry, rest_attitudes, sensor_axis
 from ssap_env.initial_states import paper_states
 from ssap_env.params import SpacecraftParams
@@ -80,7 +79,7 @@ def _solution_index(controller: ControllerParams, geo: Geometry, x0: FloatArray)
     from ssap_env.attitude import quat_error_angle
 
     errs = np.stack([quat_error_angle(x0[:, 0:4], geo.quat[0, k]) for k in range(2)], axis=1)
-    return np.argmin(errs, axis=1)
+    return np.asarray(np.argmin(errs, axis=1), dtype=np.int64)
 
 
 def run_states(x0: FloatArray, params: SpacecraftParams, geo: Geometry, controller: ControllerParams, *,
@@ -94,17 +93,13 @@ def run_states(x0: FloatArray, params: SpacecraftParams, geo: Geometry, controll
                            controller, t_max=t_max, chunks=chunks)
 
 
-def _atomic_save(path: Path, **arrays: Any) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp.npz")
-    os.close(fd)
-    np.savez(tmp, **arrays)
-    os.replace(tmp, path)
-
-
 def save_npz(path: Path | str, **arrays: Any) -> None:
-    """Write an NPZ file atomically (temp file + rename): never a half-written file."""
-    _atomic_save(Path(path), **arrays)
+    """Write an NPZ file atomically (:func:`ssap_env.files.atomic_write`): never a half-written file."""
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as f:  # a file object: np.savez would append .npz to a name
+            np.savez(f, **arrays)
+
+    atomic_write(path, write)
 
 
 def run_campaign(case: Case, runs: int, *, seed: int = 0, controller: ControllerParams | None = None,
@@ -138,7 +133,7 @@ def run_campaign(case: Case, runs: int, *, seed: int = 0, controller: Controller
                     "final_attitude_error": r.final_attitude_error, "final_rate": r.final_rate,
                     "max_wheel_momentum": r.max_wheel_momentum, "torque_limited_time": r.torque_limited_time}
             if path is not None:
-                _atomic_save(path, **part)
+                save_npz(path, **part)
         parts.append(part)
         if progress is not None:
             progress(stop - start)

@@ -8,7 +8,7 @@ per-step error traces are returned.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -24,19 +24,24 @@ FloatArray = NDArray[np.float64]
 def rollout_from_states(policy_factory: Callable[[UnderactuatedPointingVectorEnv], Any], x0: FloatArray, *,
                         targets: FloatArray | None = None, env_kwargs: dict[str, Any] | None = None,
                         time_limit: float = 1500.0, batch: int = 1000, seed: int = 0,
-                        progress: Callable[[int], None] | None = None) -> dict[str, FloatArray]:
+                        progress: Callable[[int], None] | None = None,
+                        criteria: Sequence[tuple[float, float]] = ()) -> dict[str, FloatArray]:
     """One episode per initial state (rows of ``x0``), in batches of ``batch`` copies.
 
     ``targets`` (N, 3) gives each run its inertial target (default: the env's). Copy
     ``i`` is seeded with ``seed + i``, as ``env.reset(seed=seed + i)`` of a single env
-    would be, so randomized parameters are drawn alike.
+    would be, so randomized parameters are drawn alike. ``criteria``: success tests
+    (attitude error deg, rate deg/s) checked at every step whatever the env's own
+    success keywords (which end the episode).
 
     Returns per-run arrays: ``t_f`` (s, NaN if the paper's criterion was not met),
     ``final_attitude_error`` and ``final_pointing_error`` (rad), ``effort_abs`` and
     ``effort_sq`` (integrals of |g| and |g|^2, N m s and N^2 m^2 s), ``peak_wheel_momentum``
     (N m s), ``torque_limited_fraction``; and per-step traces ``attitude_error``,
     ``pointing_error`` and ``rate`` (rad, rad/s; NaN after the episode ended), shape
-    (runs, steps + 1).
+    (runs, steps + 1); ``t_reached`` (runs, len(criteria)): the first time each
+    criterion held (s, 0 for the start, NaN if never), tested in float64 as the env
+    tests its own.
     """
     kwargs = dict(env_kwargs or {})
     period = float(kwargs.get("control_period", 0.5))
@@ -48,7 +53,9 @@ def rollout_from_states(policy_factory: Callable[[UnderactuatedPointingVectorEnv
         "torque_limited_fraction": np.zeros(n), "attitude_error": np.full((n, steps + 1), np.nan, np.float32),
         "rate": np.full((n, steps + 1), np.nan, np.float32),
         "pointing_error": np.full((n, steps + 1), np.nan, np.float32),
+        "t_reached": np.full((n, len(criteria)), np.nan),
     }
+    limits = np.radians(np.asarray(criteria, dtype=np.float64).reshape(-1, 2))  # (criteria, [angle, rate])
     from ssap_env.transition import T
 
     for lo in range(0, n, batch):
@@ -68,6 +75,8 @@ def rollout_from_states(policy_factory: Callable[[UnderactuatedPointingVectorEnv
         out["attitude_error"][sl, 0] = np.radians(info["attitude_error_deg"])
         out["rate"][sl, 0] = np.linalg.norm(venv.states[:, 4:7], axis=1)
         out["pointing_error"][sl, 0] = np.radians(info["pointing_error_deg"])
+        _reached(out["t_reached"][sl], np.radians(info["attitude_error_deg"]),
+                 np.linalg.norm(venv.states[:, 4:7], axis=1), limits, 0.0)
         peak = np.abs(xs[:, 7:9]).max(axis=1)
         limited = np.zeros(m)
         for k in range(steps):
@@ -83,6 +92,9 @@ def rollout_from_states(policy_factory: Callable[[UnderactuatedPointingVectorEnv
             out["attitude_error"][lo + idx, k + 1] = terms[idx, T["attitude_error"]]
             out["rate"][lo + idx, k + 1] = terms[idx, T["rate_norm"]]
             out["pointing_error"][lo + idx, k + 1] = terms[idx, T["pointing_error"]]
+            t_reached = out["t_reached"][lo + idx]
+            _reached(t_reached, terms[idx, T["attitude_error"]], terms[idx, T["rate_norm"]], limits, (k + 1) * period)
+            out["t_reached"][lo + idx] = t_reached
             ended = active & (term | trunc)
             for i in np.flatnonzero(ended):
                 if term[i]:
@@ -98,3 +110,10 @@ def rollout_from_states(policy_factory: Callable[[UnderactuatedPointingVectorEnv
         out["peak_wheel_momentum"][sl] = peak
         venv.close()
     return out
+
+
+def _reached(t_reached: FloatArray, attitude_error: FloatArray, rate: FloatArray, limits: FloatArray,
+             t: float) -> None:
+    """Set ``t`` in ``t_reached`` (rows, criteria) where a criterion first holds (strict, as the env's test)."""
+    ok = (attitude_error[:, None] < limits[:, 0]) & (rate[:, None] < limits[:, 1]) & np.isnan(t_reached)
+    t_reached[ok] = t

@@ -6,24 +6,24 @@ the wheel-momentum command h_bar_des of Eq. 28. Everything that uses the control
 calls it: the continuous-time closed loop of :mod:`baselines.closed_loop` (inside
 every RK4 stage) and the observation-driven policy of :mod:`baselines.policy`.
 
-Law, step by step (paper equation numbers; errata from ``shared/paper/NOTES.md``,
+Law, step by step (paper equation numbers; errata in ``docs/errata.md``,
 each checked against Table 1 by ``python -m baselines.paper``):
 
 1. 3-1-3 angles (Psi, Theta, Phi) of B relative to F_I from T_BI (Section 2.2).
 2. Precession: Psi_dot_des = e_Psi / tau_Psi, e_Psi = wrap(Psi_f - Psi) (Eq. 20),
    bounded one-sidedly by k H0 / J3 (Section 3.3) so the denominator below never
    vanishes.
-3. Spin (outer loop, Eq. 27 with the sign of Eq. 19, NOTES item 1):
+3. Spin (outer loop, Eq. 27 with the sign of Eq. 19, docs/errata.md item 1):
    Phi_dot_des = e_Phi / tau_Phi; sin eps = -Phi_dot_des / (H0/J3 - Psi_dot_des)
-   (NOTES item 2), |eps| <= eps_max; Theta* = pi/2 + eps and
+   (docs/errata.md item 2), |eps| <= eps_max; Theta* = pi/2 + eps and
    Theta_dot_des = (Theta* - Theta) / tau_Theta.
 4. Inner loop, Eq. 21: h_des = H0 (sPhi sTheta, cPhi sTheta) + (-J1 (Theta_dot cPhi +
    Psi_dot sPhi sTheta), J2 (Theta_dot sPhi - Psi_dot cPhi sTheta)).
 5. Saturation management (Eqs. 28-29): u_i = (h_des,i - h_i) / tau_h, f = max|u| / g_max;
    if f > 1 the rate terms are scaled by k_sat = K [1 - kappa (1 - exp(-(f-1)^2))],
    K from the most saturated wheel (Section 3.4), clipped to [0, 1] and set to 0 where
-   its denominator vanishes (NOTES item 5).
-6. The wheel servo (Eq. 22, NOTES item 4) then turns h_bar_des into motor torque:
+   its denominator vanishes (docs/errata.md item 5).
+6. The wheel servo (Eq. 22, docs/errata.md item 4) then turns h_bar_des into motor torque:
    that is :func:`ssap_env.dynamics.momentum_law`, followed by the actuator clipping.
 
 Euler singularity (Theta = 0 or pi, end of Section 3.2): Psi and Phi are then not
@@ -60,7 +60,7 @@ class ControllerParams:
         tau_theta: nutation time constant tau_Theta, s (paper: 2 s).
         tau_phi: spin time constant tau_Phi, s (paper: 20 s).
         eps_max_deg: bound on the nutation increment eps_Theta, deg (not given in the
-            paper; 15 deg reproduces Table 1, NOTES item 7).
+            paper; 15 deg reproduces Table 1, docs/errata.md item 7).
         k_psi: the k < 1 of the bound Psi_dot_des <= k H0 / J3 (not given; 0.85).
         kappa: attenuation factor of Eq. 29, 0 < kappa < 1 (paper: 0.1).
         target_solution: which Eq. 13 rest attitude is the target: ``"first"``

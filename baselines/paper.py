@@ -6,7 +6,7 @@ Sections (each a flag; ``--all`` runs every one):
   10,000) with the continuous-time law, beside the paper's numbers; Figs. 7-10 and
   the worst nominal run (Fig. 11). Per-run results: ``OUT/runs/*.npz``.
 * ``--rest-to-rest``: the t_f map over (alpha0, beta0) (Fig. 4) and cases A and B
-  (Figs. 5-6) under both readings of the initial-state recipe (NOTES.md item 9).
+  (Figs. 5-6) under both readings of the initial-state recipe (docs/errata.md item 9).
 * ``--boundary``: targets on the feasibility boundary alpha = pi/2 - lambda (Section
   4.3, Fig. 12) and the admissible regions of Fig. 2.
 * ``--env-periods``: the analytic policy through the env (zero-order hold) at control
@@ -22,17 +22,12 @@ run's arithmetic fixed), and the report keeps the run-dependent lines (``Command
 from __future__ import annotations
 
 import argparse
-import contextlib
 import math
-import os
 import sys
-import tempfile
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import numba
 import numpy as np
 from tqdm import tqdm
 
@@ -43,74 +38,16 @@ from baselines.evaluation import rollout_from_states
 from baselines.law import ControllerParams
 from baselines.lqr import LQRPolicy
 from baselines.policy import AnalyticPolicy
+from baselines.reporting import Report, markdown_table
 from baselines.rest_to_rest import CASE_A, CASE_B, READINGS, rest_state, rest_states_grid
+from baselines.workers import add_workers_argument, check_workers, parallel_workers
 from ssap_env.initial_states import paper_states, rates_for_momentum
 from ssap_env.params import SpacecraftParams
 from ssap_env.scenario import PAPER_SENSOR_ELEVATION, PAPER_TARGET_ELEVATION
 
-__all__ = ["main", "table1_rows", "markdown_table", "add_workers_argument", "check_workers", "max_workers",
-           "parallel_workers"]
+__all__ = ["main", "table1_rows"]
 
 STAT_KEYS = ("mean", "std", "p10", "p50", "p90")
-
-
-def markdown_table(header: list[str], rows: list[list[Any]]) -> str:
-    """A GitHub Markdown table."""
-    def fmt(v: Any) -> str:
-        if isinstance(v, float):
-            return "nan" if math.isnan(v) else f"{v:.1f}" if abs(v) >= 10 else f"{v:.3g}"
-        return str(v)
-
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(fmt(v) for v in row) + " |" for row in rows]
-    return "\n".join(lines)
-
-
-def max_workers() -> int:
-    """NUMBA_NUM_THREADS (default: the cores): numba cannot run more threads than its pool holds."""
-    return int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]  # set by numba at import
-
-
-def add_workers_argument(parser: argparse.ArgumentParser) -> None:
-    """The ``--workers N`` option (default: every core numba may use)."""
-    parser.add_argument("--workers", type=int, default=None, metavar="N",
-                        help=f"parallel worker threads, 1 to NUMBA_NUM_THREADS (default all, {max_workers()} "
-                             "here); results do not depend on it")
-
-
-def check_workers(parser: argparse.ArgumentParser, args: argparse.Namespace) -> None:
-    """Fill in the default of ``--workers`` and reject values outside [1, NUMBA_NUM_THREADS]."""
-    most = max_workers()
-    if args.workers is None:
-        args.workers = most
-    elif not 1 <= args.workers <= most:
-        parser.error(f"--workers must be between 1 and {most} (NUMBA_NUM_THREADS), got {args.workers}")
-
-
-@contextlib.contextmanager
-def parallel_workers(n: int, torch_threads: bool = False) -> Iterator[None]:
-    """Run the block with ``n`` numba threads (and ``n`` torch threads), restoring the old counts after."""
-    old, old_torch = numba.get_num_threads(), None
-    if torch_threads:
-        import torch
-
-        old_torch = torch.get_num_threads()
-        torch.set_num_threads(n)
-    numba.set_num_threads(n)
-    try:
-        yield
-    finally:
-        numba.set_num_threads(old)
-        if old_torch is not None:
-            torch.set_num_threads(old_torch)
-
-
-def _write_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.replace(tmp, path)
 
 
 def table1_rows(stats: dict[str, dict[str, float]]) -> list[list[Any]]:
@@ -124,27 +61,6 @@ def table1_rows(stats: dict[str, dict[str, float]]) -> list[list[Any]]:
         row += [f"{s['worst']:.1f}", f"{100 * s['converged']:.2f} %", int(s["runs"])]
         rows.append(row)
     return rows
-
-
-class Report:
-    """Collects Markdown sections and prints each table as it is made."""
-
-    def __init__(self, out: Path) -> None:
-        self.out = out
-        self.parts: list[str] = []
-
-    def add(self, text: str, echo: bool = True) -> None:
-        self.parts.append(text)
-        if echo:
-            print(text + "\n", flush=True)
-
-    def image(self, name: str, caption: str) -> None:
-        self.parts.append(f"![{caption}]({name})\n\n*{caption}*")
-
-    def write(self, header: str) -> Path:
-        path = self.out / "report.md"
-        _write_atomic(path, header + "\n\n" + "\n\n".join(self.parts) + "\n")
-        return path
 
 
 def section_table1(args: argparse.Namespace, rep: Report) -> None:
@@ -229,9 +145,9 @@ def section_rest_to_rest(args: argparse.Namespace, rep: Report) -> None:
         rows.append([reading, "map (median)", "all", "all", float(np.median(finite)), "250-500", converged])
     rep.add("## Rest-to-rest maneuvers (Section 4.1)\n\n"
             "Reading 'precession' is the text as printed (Psi0 = Psi* + beta0, Phi0 = Phi*); reading 'spin' adds beta0 "
-            "to the spin angle instead (NOTES.md item 9). Neither reproduces the paper's A = 438 s and B = 67 s with "
-            "the Table 1 controller settings; the table shows what each gives. 'spin change' is abs(Phi_f - Phi0) "
-            "(deg).\n\n"
+            "to the spin angle instead (docs/errata.md item 9). Neither reproduces the paper's A = 438 s and "
+            "B = 67 s with the Table 1 controller settings; the table shows what each gives. 'spin change' is "
+            "abs(Phi_f - Phi0) (deg).\n\n"
             + markdown_table(["reading", "case", "alpha0", "beta0", "t_f (s)", "paper t_f (s)", "spin change"], rows))
 
 

@@ -15,20 +15,20 @@ import numpy as np  # noqa: E402
 from numpy.typing import NDArray  # noqa: E402
 
 from ssap_env.attitude import dcm_from_quat, euler313_from_dcm  # noqa: E402
+from ssap_env.files import atomic_write  # noqa: E402
 
 __all__ = ["pdf_figure", "scatter_figure", "history_figure", "tf_map_figure", "admissible_region_figure",
-           "save_figure"]
+           "save_figure", "plt"]
 
 FloatArray = NDArray[np.float64]
 
 
 def save_figure(fig: Any, path: Path) -> None:
-    """Save atomically: render to a temp file beside the target, then rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    tmp.replace(path)
+    """Save as PNG atomically (:func:`ssap_env.files.atomic_write`) and close the figure."""
+    try:
+        atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight"))
+    finally:
+        plt.close(fig)
 
 
 def pdf_figure(results: Mapping[str, FloatArray], labels: Mapping[str, str], path: Path, title: str) -> None:

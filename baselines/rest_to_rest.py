@@ -3,7 +3,7 @@
 The paper builds the initial rest state from the Eq. 13 angles of the initial pointing
 direction (elevation alpha0) and adds the azimuth beta0 to one angle. As printed
 (``reading="precession"``): Psi0 = Psi* + beta0, Theta0 = pi/2, Phi0 = Phi* -- a
-rotation of the whole spacecraft about H, so sigma points at azimuth beta0. NOTES.md
+rotation of the whole spacecraft about H, so sigma points at azimuth beta0. docs/errata.md
 item 9 finds that cases A and B then need the same spin change; with
 ``reading="spin"`` (Psi0 = Psi*, Phi0 = Phi* + beta0) case B starts next to Phi_f, as
 the paper describes. Both are computed and reported.

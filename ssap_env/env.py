@@ -114,7 +114,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     ## Episode End
     ``terminated`` (with ``info["is_success"] = True``) when Delta-theta < 0.1 deg and
     |w| < 0.01 deg/s, the paper's criterion (Section 4; its radian values are 10x off,
-    see NOTES). Truncation comes from the ``TimeLimit`` wrapper of the registered id:
+    see docs/errata.md item 6). Truncation comes from the ``TimeLimit`` wrapper of the registered id:
     ``max_episode_steps = 3000`` = 1500 s at the default period (the paper's slowest
     Table 1 runs take about 1,000 s). When changing ``control_period`` pass
     ``max_episode_steps=env.max_episode_steps`` (``time_limit / control_period``) to

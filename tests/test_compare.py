@@ -30,7 +30,7 @@ def test_compare_runs_writes_report_and_is_deterministic(tmp_path, capsys):
 
 @pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_agent_loads_and_acts(name):
-    from training.agents import load_agent
+    from training.loading import load_agent
 
     agent = load_agent(name)
     env = agent.make_env()

@@ -81,7 +81,7 @@ def test_saturation_keeps_the_most_saturated_wheel_within_g_max(rng):
     """Eqs. 28-29: when the full command saturates, k_sat scales the rate terms so that the
     most saturated wheel asks for at most g_max -- whenever tracking the residual momentum
     alone (k_sat = 0) is within g_max; otherwise the K = 0 phase applies and the
-    actuator clipping takes over (NOTES.md item 5)."""
+    actuator clipping takes over (docs/errata.md item 5)."""
     c = ControllerParams().as_row()
     checked = 0
     for _ in range(2000):

@@ -16,7 +16,7 @@ import torch
 import ssap_env  # noqa: F401
 from baselines.policy import AnalyticPolicy
 from ssap_env.sb3 import SB3VecEnv
-from training.agents import Agent, load_agent
+from training.loading import Agent, load_agent
 from training.callbacks import TqdmProgress, progress_callback
 from training.config import HYPERPARAMS_DIR, ConfigError, load_hyperparams, parse_env_kwargs, prepare, safe_literal
 from training.envs import FixedStartsVecEnv

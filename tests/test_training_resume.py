@@ -16,7 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from training.callbacks import atomic_write, check_checkpoint, last_checkpoint
+from ssap_env.files import atomic_write
+from training.checkpoints import check_checkpoint, last_checkpoint
 from training.config import ConfigError
 from training.train import main
 

@@ -1,45 +1,24 @@
-"""Callbacks: evaluation on fixed starts, checkpoints that resume, a progress bar without rich."""
+"""Callbacks: evaluation on fixed starts, checkpoints that resume, a progress bar that counts from the resumed step."""
 
 from __future__ import annotations
 
-import json
 import os
-import pickle
-import re
 import time
 import warnings
 import zipfile
 import zlib
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback, EvalCallback
 from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.vec_env import VecEnv, VecNormalize, sync_envs_normalization
+from stable_baselines3.common.vec_env import VecEnv, sync_envs_normalization
 
-__all__ = ["CHECKPOINT_PREFIX", "ResumableCheckpoint", "ResumableEval", "TorchThreads", "TqdmProgress",
-           "atomic_write", "check_checkpoint", "checkpoint_file", "evaluate", "last_checkpoint", "progress_callback"]
+from ssap_env.files import atomic_write
+from training.checkpoints import CHECKPOINT_PREFIX, save_checkpoint
 
-CHECKPOINT_PREFIX = "ckpt"
-_CKPT = re.compile(rf"{CHECKPOINT_PREFIX}_(\d+)_steps\.zip$")
-_BUFFER = re.compile(rf"{CHECKPOINT_PREFIX}_replay_buffer_(\d+)_steps\.pkl$")
-_COMPANIONS = ("vecnormalize", "replay_buffer")
-
-
-def atomic_write(path: Path, write: Callable[[str], Any]) -> None:
-    """Write ``path`` by calling ``write`` on a temporary name in the same folder, then ``os.replace``.
-
-    A process killed mid-write leaves the previous file (or none) and a stale
-    ``.<name>.tmp``, never a truncated ``path``.
-    """
-    tmp = path.with_name(f".{path.name}.tmp")  # a suffix, so SB3's savers do not append .zip/.pkl
-    try:
-        write(str(tmp))
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+__all__ = ["ResumableCheckpoint", "ResumableEval", "TorchThreads", "TqdmProgress", "evaluate", "progress_callback"]
 
 
 def evaluate(model: Any, eval_env: VecEnv, n_episodes: int) -> dict[str, Any]:
@@ -57,6 +36,7 @@ def evaluate(model: Any, eval_env: VecEnv, n_episodes: int) -> dict[str, Any]:
 
     rewards, lengths = evaluate_policy(model, eval_env, n_eval_episodes=n_episodes, deterministic=True,
                                        return_episode_rewards=True, callback=record)
+    assert isinstance(rewards, list)  # per-episode lists with return_episode_rewards=True
     return {"n_episodes": len(rewards), "success_rate": float(np.mean(successes)),
             "mean_reward": float(np.mean(rewards)), "std_reward": float(np.std(rewards)),
             "mean_episode_length": float(np.mean(lengths))}
@@ -81,15 +61,13 @@ class ResumableEval(EvalCallback):
         self._npz = log_dir / "evaluations.npz"
         self.best_dir = best_dir
         self.eval_time = 0.0
-        self.best_timestep: int | None = None
-        npz = log_dir / "evaluations.npz"
         data: dict[str, Any] = {}
-        if history_until is not None and npz.exists():
+        if history_until is not None and self._npz.exists():
             try:
-                with np.load(npz) as saved:
+                with np.load(self._npz) as saved:
                     data = dict(saved)
             except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as e:  # killed mid-np.savez
-                warnings.warn(f"unreadable evaluation history {npz} ({e}): starting a new one", RuntimeWarning,
+                warnings.warn(f"unreadable evaluation history {self._npz} ({e}): starting a new one", RuntimeWarning,
                               stacklevel=2)
         if data and history_until is not None:
             # Evaluations after the checkpoint being resumed belong to a lost future: drop them.
@@ -100,9 +78,7 @@ class ResumableEval(EvalCallback):
             if "successes" in data:
                 self.evaluations_successes = [list(data["successes"][k]) for k in keep]
             if self.evaluations_results:
-                means = [float(np.mean(r)) for r in self.evaluations_results]
-                self.best_mean_reward = max(means)
-                self.best_timestep = self.evaluations_timesteps[int(np.argmax(means))]
+                self.best_mean_reward = max(float(np.mean(r)) for r in self.evaluations_results)
 
     def _on_step(self) -> bool:
         if not (self.eval_freq > 0 and self.n_calls % self.eval_freq == 0):
@@ -113,8 +89,6 @@ class ResumableEval(EvalCallback):
         if self._npz_tmp.exists():
             os.replace(self._npz_tmp, self._npz)
         if self.best_mean_reward > best_before:
-            self.best_timestep = self.num_timesteps
-            self.best_dir.mkdir(parents=True, exist_ok=True)
             atomic_write(self.best_dir / "best_model.zip", self.model.save)
             vec_normalize = self.model.get_vec_normalize_env()
             if vec_normalize is not None:
@@ -136,12 +110,10 @@ class ResumableEval(EvalCallback):
 
 
 class ResumableCheckpoint(CheckpointCallback):
-    """``CheckpointCallback`` (model, VecNormalize stats, SAC replay buffer) that also records the wall time so far.
+    """``CheckpointCallback`` saving in :mod:`training.checkpoints`'s format, with the wall time so far.
 
-    Each ``ckpt_<n>_steps.zip`` gets a ``ckpt_<n>_steps.json`` with the timestep count,
-    the cumulative training wall time (so a resumed run's card reports the total) and
-    the companion files saved with it. Every file goes through :func:`atomic_write`
-    and the json comes last, so a json means a complete checkpoint even after SIGKILL.
+    The cumulative training wall time goes into each checkpoint's json, so a resumed
+    run's card reports the total.
     """
 
     def __init__(self, save_freq: int, save_path: Path, wall_time_before: float, t_start: float,
@@ -164,140 +136,8 @@ class ResumableCheckpoint(CheckpointCallback):
         return True
 
     def save_now(self) -> None:
-        self.num_timesteps = self.model.num_timesteps
-        model_zip = Path(self._checkpoint_path(extension="zip"))
-        meta_path = model_zip.with_suffix(".json")
-        # Same step saved again (the final save, a resumed run): incomplete until its new json.
-        meta_path.unlink(missing_ok=True)
-        atomic_write(model_zip, self.model.save)
-        files: dict[str, str] = {}
-        buffer = None
-        if self.save_replay_buffer and getattr(self.model, "replay_buffer", None) is not None:
-            buffer = checkpoint_file(model_zip, "replay_buffer")
-            atomic_write(buffer, self.model.save_replay_buffer)  # type: ignore[attr-defined]
-            files["replay_buffer"] = buffer.name
-        vec_normalize = self.model.get_vec_normalize_env()
-        if vec_normalize is not None:
-            stats = checkpoint_file(model_zip, "vecnormalize")
-            atomic_write(stats, vec_normalize.save)
-            files["vecnormalize"] = stats.name
-        _write_json(meta_path, {"num_timesteps": self.num_timesteps, "wall_time_s": self.wall_time(), "files": files})
-        if buffer is not None:
-            _prune_buffers(buffer)
-
-
-def _write_json(path: Path, obj: Any) -> None:
-    text = json.dumps(obj)
-    atomic_write(path, lambda tmp: Path(tmp).write_text(text))
-
-
-def _prune_buffers(keep: Path) -> None:
-    """Delete the replay buffers other than ``keep``, first dropping them from their checkpoint's json.
-
-    A full buffer is ~250 MB: only the newest complete checkpoint keeps one, the one
-    ``--resume`` normally needs. Pruning after that checkpoint's json is written means
-    a kill never leaves the newest complete checkpoint without its buffer.
-    """
-    for old in keep.parent.glob(f"{CHECKPOINT_PREFIX}_replay_buffer_*_steps.pkl"):
-        match = _BUFFER.search(old.name)
-        if old == keep or match is None:
-            continue
-        meta_path = keep.parent / f"{CHECKPOINT_PREFIX}_{match.group(1)}_steps.json"
-        try:
-            meta = json.loads(meta_path.read_text())
-            meta["files"].pop("replay_buffer", None)
-        except (OSError, ValueError, KeyError, TypeError, AttributeError):
-            meta = None  # no json or an old-style one: nothing names the buffer
-        if meta is not None:
-            _write_json(meta_path, meta)
-        old.unlink(missing_ok=True)
-
-
-def checkpoint_file(model_zip: Path, kind: str) -> Path:
-    """The ``"vecnormalize"`` or ``"replay_buffer"`` file saved with checkpoint ``model_zip``."""
-    match = _CKPT.search(model_zip.name)
-    if match is None:
-        raise ValueError(f"not a checkpoint name: {model_zip.name}")
-    return model_zip.parent / f"{CHECKPOINT_PREFIX}_{kind}_{match.group(1)}_steps.pkl"
-
-
-def check_checkpoint(model_zip: Path) -> dict[str, Any]:
-    """The json metadata of checkpoint ``model_zip`` once its files check out; ValueError says what is wrong.
-
-    Checks that the json parses and matches the file name, that every member of the
-    zip passes its CRC check, and that the companion files the json names exist: the
-    VecNormalize statistics (small) must unpickle, a replay buffer (too big to load
-    twice) must end with pickle's STOP opcode. ``meta["files"]`` maps kind to file
-    name; for jsons older than that key it lists the companions found on disk.
-    """
-    match = _CKPT.search(model_zip.name)
-    if match is None:
-        raise ValueError(f"not a checkpoint name: {model_zip.name}")
-    meta_path = model_zip.with_suffix(".json")
-    if not meta_path.exists():
-        raise ValueError(f"incomplete: no {meta_path.name} (killed while saving?)")
-    try:
-        meta = json.loads(meta_path.read_text())
-    except (OSError, ValueError) as e:
-        raise ValueError(f"unreadable {meta_path.name} ({e})") from None
-    if not isinstance(meta, dict) or not isinstance(meta.get("wall_time_s"), (int, float)) \
-            or meta.get("num_timesteps") != int(match.group(1)):
-        raise ValueError(f"{meta_path.name} does not describe a checkpoint at {match.group(1)} steps: {meta!r}")
-    try:
-        with zipfile.ZipFile(model_zip) as archive:
-            bad = archive.testzip()
-            names = set(archive.namelist())
-    except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as e:
-        raise ValueError(f"unreadable zip ({e})") from None
-    if bad is not None:
-        raise ValueError(f"CRC check failed for zip member {bad!r}")
-    if not {"data", "policy.pth"} <= names:
-        raise ValueError(f"not an SB3 model: members {sorted(names)}")
-    files = meta.get("files")
-    if files is None:
-        files = {k: checkpoint_file(model_zip, k).name for k in _COMPANIONS if checkpoint_file(model_zip, k).exists()}
-    if not isinstance(files, dict) or not set(files) <= set(_COMPANIONS):
-        raise ValueError(f"{meta_path.name}: bad 'files' entry {files!r}")
-    for kind, name in files.items():
-        path = model_zip.parent / name
-        if not path.is_file():
-            raise ValueError(f"missing {kind} file {name}")
-        if kind == "vecnormalize":
-            try:
-                with path.open("rb") as f:
-                    stats = pickle.load(f)
-            except Exception as e:  # garbage unpickles into almost any exception type
-                raise ValueError(f"unreadable {name} ({type(e).__name__}: {e})") from None
-            if not isinstance(stats, VecNormalize):
-                raise ValueError(f"{name} holds a {type(stats).__name__}, not VecNormalize statistics")
-        else:
-            with path.open("rb") as f:
-                f.seek(0, os.SEEK_END)
-                size = f.tell()
-                if size:
-                    f.seek(-1, os.SEEK_END)
-                if size == 0 or f.read(1) != pickle.STOP:
-                    raise ValueError(f"truncated {name} ({size} bytes, no pickle STOP opcode at the end)")
-    return {**meta, "files": files}
-
-
-def last_checkpoint(folder: Path) -> tuple[Path, dict[str, Any]] | None:
-    """The valid checkpoint with the most timesteps (its .zip and json metadata), or None.
-
-    Candidates are checked newest first with :func:`check_checkpoint`; each corrupt or
-    incomplete one is skipped with a ``RuntimeWarning`` naming the file and the reason.
-    """
-    found = []
-    for path in folder.glob(f"{CHECKPOINT_PREFIX}_*_steps.zip"):
-        match = _CKPT.search(path.name)
-        if match:
-            found.append((int(match.group(1)), path))
-    for _, path in sorted(found, reverse=True):
-        try:
-            return path, check_checkpoint(path)
-        except ValueError as e:
-            warnings.warn(f"skipping checkpoint {path}: {e}", RuntimeWarning, stacklevel=2)
-    return None
+        """Save a checkpoint of the model now (see :mod:`training.checkpoints`)."""
+        save_checkpoint(self.model, Path(self.save_path), self.wall_time(), self.save_replay_buffer)
 
 
 class TorchThreads(BaseCallback):
@@ -328,12 +168,25 @@ class TorchThreads(BaseCallback):
 
 
 class TqdmProgress(BaseCallback):
-    """Plain-tqdm progress bar, for when SB3's own (which needs rich) is unavailable."""
+    """Progress bar over the run's total steps, starting at the step a resumed run continues from.
+
+    SB3's own bar counts only this invocation's steps from 0; this one shows e.g.
+    ``384/512`` when a 512-step run resumes at 384. ``rich``: draw it with ``tqdm.rich``
+    (as SB3's bar does).
+    """
+
+    def __init__(self, rich: bool = False) -> None:
+        super().__init__()
+        self.rich = rich
 
     def _on_training_start(self) -> None:
-        from tqdm import tqdm
+        if self.rich:
+            from tqdm.rich import tqdm
+        else:
+            from tqdm import tqdm
 
-        self.pbar = tqdm(total=self.locals["total_timesteps"] - self.model.num_timesteps, unit="step",
+        # SB3 has already added the resumed steps to total_timesteps (reset_num_timesteps=False)
+        self.pbar = tqdm(total=self.locals["total_timesteps"], initial=self.model.num_timesteps, unit="step",
                          dynamic_ncols=True)
 
     def _on_step(self) -> bool:
@@ -341,15 +194,14 @@ class TqdmProgress(BaseCallback):
         return True
 
     def _on_training_end(self) -> None:
+        self.pbar.refresh()
         self.pbar.close()
 
 
-def progress_callback() -> BaseCallback:
-    """SB3's rich progress bar when rich is installed, else :class:`TqdmProgress`."""
+def progress_callback() -> TqdmProgress:
+    """A :class:`TqdmProgress`, drawn with rich when rich is installed."""
     try:
         import rich  # noqa: F401
-        from stable_baselines3.common.callbacks import ProgressBarCallback
-
-        return ProgressBarCallback()
     except ImportError:
         return TqdmProgress()
+    return TqdmProgress(rich=True)

@@ -3,19 +3,24 @@
 ``python -m training.compare --episodes 1000 --seed 12345 --out results/compare``
 
 Every policy runs one episode from each of the same seeded initial conditions (drawn
-by ``env.reset(seed=seed + i)`` of the env configured by ``--env-kwargs``: the paper's
-Monte Carlo distribution by default), batched through the native vector env. Prints
-and writes (``OUT/report.md``) a table of success rates at the paper's criterion and
-at looser ones with 95 % bootstrap intervals, t_f statistics, final errors and wheel
-effort, and PNG plots: CDF of t_f, median pointing error against time with a 10-90 %
-band, and one trajectory per policy from the same start. ``--workers`` sets the numba
-and torch threads; the report is the same whatever it is, apart from its ``Command:``
-and ``Wall time:`` lines.
+by ``env.reset(seed=seed + i)`` of the env ``--env`` configured by ``--env-kwargs``: the
+paper's Monte Carlo distribution by default), batched through the native vector env.
+Prints and writes (``OUT/report.md``) a table of success rates at the paper's criterion
+(0.1 deg, 0.01 deg/s, whatever the env's success keywords) and at looser ones with 95 %
+Wilson score intervals, t_f statistics, final errors and wheel effort, and PNG plots:
+CDF of t_f, median pointing error against time with a 10-90 % band, and one trajectory
+per policy from the same start. An agent whose card names other env settings (id,
+action mode, control period, time limit, other keywords) is refused unless
+``--allow-env-mismatch``; a bare SB3 ``model.zip`` (no card) needs ``--algo`` and is
+taken to be a pure agent of this env. ``--workers`` sets the numba and torch threads;
+the report is the same whatever it is, apart from its ``Command:`` and ``Wall time:`` lines.
 """
 
 from __future__ import annotations
 
 import argparse
+import inspect
+import json
 import math
 import sys
 import time
@@ -28,16 +33,20 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 from baselines.evaluation import rollout_from_states
-from baselines.paper import _write_atomic, add_workers_argument, check_workers, markdown_table, parallel_workers
 from baselines.policy import AnalyticPolicy
-from ssap_env.env import UnderactuatedPointingEnv
+from baselines.reporting import markdown_table, wilson_interval
+from baselines.workers import add_workers_argument, check_workers, parallel_workers
+from ssap_env.env import DEFAULT_TIME_LIMIT, UnderactuatedPointingEnv
+from ssap_env.files import atomic_write_text
 
-__all__ = ["main", "initial_conditions", "summarize", "CRITERIA"]
+__all__ = ["main", "initial_conditions", "summarize", "env_settings", "CRITERIA"]
 
 FloatArray = NDArray[np.float64]
 AGENTS_DIR = Path(__file__).parent / "agents"
-#: success criteria: (name, attitude error deg, rate deg/s); the first is the paper's
+#: success criteria: (name, attitude error deg, rate deg/s); the first is the paper's (docs/errata.md item 6)
 CRITERIA = (("paper (0.1 deg, 0.01 deg/s)", 0.1, 0.01), ("1 deg, 0.1 deg/s", 1.0, 0.1), ("5 deg, 0.5 deg/s", 5.0, 0.5))
+# env keywords that do not change the task an agent was trained on
+_NOT_SETTINGS = ("render_mode", "max_episode_steps", "autoreset_mode")
 
 
 def initial_conditions(episodes: int, seed: int, env_kwargs: dict[str, Any]) -> tuple[FloatArray, FloatArray]:
@@ -51,26 +60,19 @@ def initial_conditions(episodes: int, seed: int, env_kwargs: dict[str, Any]) -> 
     return states, targets
 
 
-def _bootstrap(flags: NDArray[np.bool_], rng: np.random.Generator, n_boot: int = 2000) -> tuple[float, float]:
-    idx = rng.integers(0, len(flags), size=(n_boot, len(flags)))
-    rates = flags[idx].mean(axis=1)
-    lo, hi = np.percentile(rates, [2.5, 97.5])
-    return float(lo), float(hi)
+def summarize(out: dict[str, FloatArray]) -> dict[str, Any]:
+    """Table figures of one policy: success rates with 95 % Wilson intervals, t_f, errors, effort.
 
-
-def _reached(out: dict[str, FloatArray], angle_deg: float, rate_deg_s: float) -> NDArray[np.bool_]:
-    ok = (out["attitude_error"] < math.radians(angle_deg)) & (out["rate"] < math.radians(rate_deg_s))
-    return np.asarray(ok.any(axis=1))
-
-
-def summarize(out: dict[str, FloatArray], seed: int) -> dict[str, Any]:
-    """Table figures of one policy (success rates with 95 % bootstrap intervals, t_f, errors, effort)."""
-    rng = np.random.default_rng(seed)
+    Success and t_f are ``out["t_reached"]`` (rollout with ``criteria`` = :data:`CRITERIA`),
+    so the paper's column uses its thresholds, not the env's success keywords.
+    """
     s: dict[str, Any] = {}
-    for name, angle, rate in CRITERIA:
-        flags = np.isfinite(out["t_f"]) if angle == 0.1 else _reached(out, angle, rate)
-        s[name] = (float(flags.mean()), *_bootstrap(flags, rng))
-    t = out["t_f"][np.isfinite(out["t_f"])]
+    n = len(out["t_reached"])
+    for k, (name, _, _) in enumerate(CRITERIA):
+        hits = int(np.isfinite(out["t_reached"][:, k]).sum())
+        s[name] = (hits / n, *wilson_interval(hits, n))
+    t_paper = out["t_reached"][:, 0]
+    t = t_paper[np.isfinite(t_paper)]
     if len(t):
         p10, p50, p90 = np.percentile(t, [10, 50, 90])
         s["t_f"] = (float(t.mean()), float(p10), float(p50), float(p90), float(t.max()))
@@ -116,13 +118,15 @@ def _filled(trace: FloatArray) -> FloatArray:
 
 
 def _plots(outs: dict[str, dict[str, FloatArray]], period: float, out_dir: Path) -> list[tuple[str, str]]:
+    """The three figures in ``out_dir``; (file name, caption) of each."""
     from baselines.plots import plt, save_figure
 
     figs = []
     fig, ax = plt.subplots(figsize=(6, 4))
     for name, out in outs.items():
-        t = np.sort(out["t_f"][np.isfinite(out["t_f"])])
-        ax.step(np.concatenate([[0], t]), np.arange(len(t) + 1) / len(out["t_f"]), where="post", label=name)
+        t_paper = out["t_reached"][:, 0]
+        t = np.sort(t_paper[np.isfinite(t_paper)])
+        ax.step(np.concatenate([[0], t]), np.arange(len(t) + 1) / len(t_paper), where="post", label=name)
     ax.set_xlabel("t_f (s)")
     ax.set_ylabel("fraction of starts converged")
     ax.set_title("CDF of t_f (paper's criterion)")
@@ -162,62 +166,124 @@ def _plots(outs: dict[str, dict[str, FloatArray]], period: float, out_dir: Path)
     return figs
 
 
-def _policies(agent_paths: list[Path]) -> dict[str, Callable[[Any], Any]]:
-    from training.agents import load_agent
+def env_settings(env_id: str, env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """Every setting of env ``env_id`` made with ``env_kwargs``: the id, then each keyword, defaults filled in.
 
-    policies: dict[str, Callable[[Any], Any]] = {"analytic": lambda env: AnalyticPolicy(env)}
+    Values go through JSON (as cards store them), so ``(1, 2)`` and ``[1, 2]`` compare equal.
+    """
+    import ssap_env
+
+    given = {**ssap_env.ENV_IDS.get(env_id, {}), **env_kwargs}
+    defaults = {p.name: p.default for p in inspect.signature(UnderactuatedPointingEnv.__init__).parameters.values()
+                if p.default is not inspect.Parameter.empty}
+    settings = {k: v for k, v in {**defaults, **given}.items() if k not in _NOT_SETTINGS}
+    return {"env_id": env_id, **json.loads(json.dumps(settings, default=str))}
+
+
+def _env_mismatch(name: str, agent: Any, here: dict[str, Any]) -> str | None:
+    """Why agent ``name`` was trained on other env settings than ``here`` (None if the same)."""
+    if "bare_model" in agent.card:  # no card: nothing to check against
+        return None
+    trained = env_settings(agent.env_id, agent.env_kwargs)
+    diff = sorted(k for k in {**trained, **here} if trained.get(k) != here.get(k))
+    if not diff:
+        return None
+    return (f"agent {name!r} was trained on other env settings than this comparison runs: "
+            + "; ".join(f"{k}: {trained.get(k)!r} (card) vs {here.get(k)!r} (here)" for k in diff)
+            + ". Pass the card's settings (--env, --env-kwargs, --time-limit) or --allow-env-mismatch")
+
+
+def _agent_name(path: Path) -> str:
+    return f"{path.parent.name}/{path.name}" if path.is_file() else path.name
+
+
+def _policies(agent_paths: list[Path], algo: str | None, settings: dict[str, Any] | None
+              ) -> dict[str, Callable[[Any], Any]]:
+    """Policy factories by name: the analytic policy, then each agent (checked against ``settings`` unless None)."""
+    from training.loading import Agent, load_agent
+
+    def analytic(env: Any) -> AnalyticPolicy:
+        return AnalyticPolicy(env)
+
+    def shipped(agent: Agent) -> Callable[[Any], Agent]:
+        return lambda _env: agent
+
+    policies: dict[str, Callable[[Any], Any]] = {"analytic": analytic}
     for path in agent_paths:
-        agent = load_agent(path)
-        policies[path.name] = lambda env, a=agent: a.for_env(env) if hasattr(a, "for_env") else a
+        name = _agent_name(path)
+        agent = load_agent(path, algo=algo if path.is_file() or not (path / "card.json").exists() else None)
+        why = None if settings is None else _env_mismatch(name, agent, settings)
+        if why is not None:
+            raise ValueError(why)
+        policies[name] = shipped(agent)
     return policies
 
 
 def main(argv: list[str] | None = None) -> int:
+    import ssap_env
     from training.config import parse_env_kwargs
 
     parser = argparse.ArgumentParser(prog="python -m training.compare", description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=1000, help="starts per policy (default 1000)")
     parser.add_argument("--seed", type=int, default=12345, help="seed of the starts (default 12345)")
     parser.add_argument("--agents", type=Path, nargs="*", default=None,
-                        help="agent folders (default: every folder in training/agents/)")
+                        help="agent folders or bare SB3 model.zip files (default: every folder in training/agents/)")
+    parser.add_argument("--algo", choices=("ppo", "sac"), default=None,
+                        help="algorithm of the bare models (no card.json) among --agents")
+    parser.add_argument("--env", default="UnderactuatedPointing-v0", choices=list(ssap_env.ENV_IDS),
+                        help="registered env id whose keywords --env-kwargs extends (default %(default)s)")
     parser.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY:VALUE",
-                        help="env keywords, e.g. target:'random' (must match the agents' env)")
-    parser.add_argument("--time-limit", type=float, default=1500.0, help="simulated time per episode, s")
+                        help="env keywords, e.g. target:'random' (must match the agents' cards)")
+    parser.add_argument("--time-limit", type=float, default=DEFAULT_TIME_LIMIT,
+                        help="simulated time per episode, s (default %(default)g)")
+    parser.add_argument("--allow-env-mismatch", action="store_true",
+                        help="run agents whose card names other env settings than this comparison's")
     parser.add_argument("--out", type=Path, default=Path("results/compare"), help="report folder")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     add_workers_argument(parser)
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes must be a positive integer, got {args.episodes}")
+    if not (args.time_limit > 0 and math.isfinite(args.time_limit)):
+        parser.error(f"--time-limit must be a positive time in s, got {args.time_limit}")
     check_workers(parser, args)
-    env_kwargs = parse_env_kwargs(args.env_kwargs)
+    env_kwargs = {**ssap_env.ENV_IDS[args.env], **parse_env_kwargs(args.env_kwargs)}
+    if "time_limit" in env_kwargs and env_kwargs["time_limit"] != args.time_limit:
+        parser.error(f"--env-kwargs time_limit:{env_kwargs['time_limit']} differs from --time-limit "
+                     f"{args.time_limit:g}: give the time limit with --time-limit only")
+    env_kwargs.pop("time_limit", None)  # rollout_from_states sets the episode length from --time-limit
     agent_paths = sorted(p for p in AGENTS_DIR.iterdir() if (p / "card.json").exists()) \
         if args.agents is None and AGENTS_DIR.exists() else list(args.agents or [])
-    policies = _policies(agent_paths)
+    settings = None if args.allow_env_mismatch else \
+        env_settings(args.env, {**env_kwargs, "time_limit": args.time_limit})
+    policies = _policies(agent_paths, args.algo, settings)
     t0 = time.perf_counter()
     states, targets = initial_conditions(args.episodes, args.seed, env_kwargs)
+    criteria = [(angle, rate) for _, angle, rate in CRITERIA]
     outs: dict[str, dict[str, FloatArray]] = {}
     with tqdm(total=args.episodes * len(policies), desc="episodes", unit="ep", disable=args.quiet) as bar, \
             parallel_workers(args.workers, torch_threads=bool(agent_paths)):
         for name, factory in policies.items():
             outs[name] = rollout_from_states(factory, states, targets=targets, env_kwargs=env_kwargs,
-                                             time_limit=args.time_limit, seed=args.seed, progress=bar.update)
-    summaries = {name: summarize(out, args.seed) for name, out in outs.items()}
+                                             time_limit=args.time_limit, seed=args.seed, progress=bar.update,
+                                             criteria=criteria)
+    summaries = {name: summarize(out) for name, out in outs.items()}
     table = _table(summaries)
     print(table)
     args.out.mkdir(parents=True, exist_ok=True)
-    period = float(env_kwargs.get("control_period", 0.5))
+    period = float(env_kwargs.get("control_period", UnderactuatedPointingEnv().scenario.control_period))
     figs = _plots(outs, period, args.out)
     # Command and timing on lines of their own: the rest depends only on the arguments that
     # choose the runs, not on --workers or the machine (tests/test_determinism.py).
     wall = f"Wall time: {time.perf_counter() - t0:.0f} s (workers: {args.workers})."
     text = (f"# Analytic policy and agents on the same starts\n\nCommand: `python -m training.compare "
             f"{' '.join(argv if argv is not None else sys.argv[1:])}`\n\n{wall}\n\n"
-            f"{args.episodes} episodes per policy, seed {args.seed}, env kwargs {env_kwargs or 'default'}. "
-            "Success rates with 95 % bootstrap intervals; t_f statistics over the successful runs (s).\n\n"
+            f"{args.episodes} episodes per policy, seed {args.seed}, env {args.env}, env kwargs "
+            f"{env_kwargs or 'default'}, time limit {args.time_limit:g} s. Success rates with 95 % Wilson score "
+            "intervals; t_f: the first time the paper's criterion held, over the runs that met it (s).\n\n"
             + table + "\n\n"
             + "\n\n".join(f"![{c}]({f})\n\n*{c}*" for f, c in figs) + "\n")
-    _write_atomic(args.out / "report.md", text)
+    atomic_write_text(args.out / "report.md", text)
     print(f"report: {args.out / 'report.md'}")
     return 0
 

@@ -50,9 +50,10 @@ def _eval_node(node: ast.AST, text: str) -> Any:
     if isinstance(node, ast.Tuple):
         return tuple(_eval_node(e, text) for e in node.elts)
     if isinstance(node, ast.Dict):
-        if any(k is None for k in node.keys):
+        keys = [k for k in node.keys if k is not None]
+        if len(keys) < len(node.keys):  # a None key is a '**' unpacking
             raise ConfigError(f"'**' unpacking is not allowed in {text!r}")
-        return {_eval_node(k, text): _eval_node(v, text) for k, v in zip(node.keys, node.values, strict=True)}
+        return {_eval_node(k, text): _eval_node(v, text) for k, v in zip(keys, node.values, strict=True)}
     if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
         value = _eval_node(node.operand, text)
         if isinstance(value, bool) or not isinstance(value, (int, float)):

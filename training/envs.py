@@ -28,13 +28,11 @@ class TimedVecEnv(SB3VecEnv):
     def __init__(self, num_envs: int = 1, seed: int | None = None, **env_kwargs: Any) -> None:
         super().__init__(num_envs, seed=seed, **env_kwargs)
         self.step_time = 0.0
-        self.step_calls = 0
 
     def step_wait(self) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any], list[dict[str, Any]]]:
         t0 = time.perf_counter()
         out = super().step_wait()
         self.step_time += time.perf_counter() - t0
-        self.step_calls += 1
         return out
 
 

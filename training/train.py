@@ -60,16 +60,20 @@ import subprocess
 import sys
 import time
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from training.config import HYPERPARAMS_DIR, ConfigError, load_hyperparams, parse_env_kwargs, prepare
+from ssap_env.files import atomic_write, atomic_write_text
+from training.checkpoints import last_checkpoint
+from training.config import HYPERPARAMS_DIR, ConfigError, Prepared, load_hyperparams, parse_env_kwargs, prepare
 
 __all__ = ["ALGOS", "main", "parse_args"]
 
 ALGOS = ("ppo", "sac")
 DEFAULT_EVAL_SEED = 1_000_003  # far from the training seeds: evaluation starts are held out
 _MAX_EVAL_COPIES = 256
+_EVAL_BUDGET = 1 / 3  # default evaluations step at most this fraction of the training's env steps
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -88,9 +92,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                    help="new run starting from this run folder's (or shipped agent's) weights and statistics")
     p.add_argument("--init-log-std", type=float, default=None, metavar="X",
                    help="with --init-from: set the policy's log_std to X after copying the weights (PPO)")
-    p.add_argument("--eval-episodes", type=int, default=100, help="episodes per evaluation (fixed starts)")
+    p.add_argument("--eval-episodes", type=int, default=None,
+                   help="episodes per evaluation, fixed starts (default 100, fewer for short runs)")
     p.add_argument("--eval-freq", type=int, default=None,
-                   help="env steps between evaluations (default: 1/20 of --timesteps; 0: final evaluation only)")
+                   help="env steps between evaluations (default: 1/20 of --timesteps, fewer evaluations for short "
+                        "runs; 0: final evaluation only)")
     p.add_argument("--eval-seed", type=int, default=DEFAULT_EVAL_SEED)
     p.add_argument("--checkpoint-freq", type=int, default=None,
                    help="env steps between checkpoints (default: 1/10 of --timesteps; one is always saved at the end)")
@@ -103,6 +109,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 
 def _git_commit() -> tuple[str, bool | None]:
+    """HEAD and whether the work tree has changes ("unknown", None outside a git checkout)."""
     root = Path(__file__).resolve().parent.parent
     try:
         commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True,
@@ -125,7 +132,8 @@ def _logger(folder: Path, start: int, verbose: int) -> Any:
 
         formats.append(make_output_format("tensorboard", str(folder)))
     except ImportError:
-        pass
+        print("TensorBoard logs skipped: tensorboard is not installed (pip install 'ssap[tb]'); CSV logs in "
+              f"{folder}", file=sys.stderr)
     if verbose:
         formats.append(make_output_format("stdout", str(folder)))
     return Logger(str(folder), formats)
@@ -142,16 +150,54 @@ def _versions() -> dict[str, str]:
             "torch": torch.__version__, "numpy": numpy.__version__, "ssap_env": ssap_env.__version__}
 
 
-def main(argv: list[str] | None = None) -> dict[str, Any]:
-    """Run the command; returns the card (also written to ``--out/card.json``). Bad input raises ConfigError."""
-    t_start = time.perf_counter()
-    argv = list(sys.argv[1:] if argv is None else argv)
-    args = parse_args(argv)
+@dataclass
+class Plan:
+    """What a run will do, checked before anything heavy is imported or built."""
+
+    algo: str
+    hp_path: Path
+    entry: dict[str, Any]
+    prep: Prepared
+    env_kwargs: dict[str, Any]
+    total: int
+    eval_episodes: int
+    eval_freq: int
+    checkpoint_freq: int
+    setup: dict[str, Any]
+    resume_from: tuple[Path, dict[str, Any]] | None
+    init: dict[str, Any] | None
+    scaled_evaluations: bool
+
+    @property
+    def start(self) -> int:
+        """The step this invocation starts from (the resumed checkpoint's, else 0)."""
+        return 0 if self.resume_from is None else int(self.resume_from[1]["num_timesteps"])
+
+
+def _evaluation_plan(total: int, episode_steps: int, episodes: int | None, freq: int | None) -> tuple[int, int]:
+    """``--eval-episodes`` and ``--eval-freq``, defaults filled in.
+
+    By default 20 evaluations of 100 episodes, scaled down (to 10 episodes, then fewer
+    evaluations) so that they step at most ``_EVAL_BUDGET`` times the training's env
+    steps, counting each episode at its full length: a short run is not mostly evaluation.
+    """
+    budget = total * _EVAL_BUDGET
+    if episodes is None:
+        episodes = int(min(100, max(10, budget // (20 * episode_steps))))
+    if freq is None:
+        n_evals = int(min(20, budget // (episodes * episode_steps)))
+        freq = max(total // n_evals, 1) if n_evals else 0
+    return episodes, freq
+
+
+def plan_run(args: argparse.Namespace) -> Plan:
+    """Check the arguments, the hyperparameters and a resumed run's folder; ConfigError says what is wrong."""
     algo = args.algo.lower()
     if algo not in ALGOS:
         raise ConfigError(f"unknown --algo {args.algo!r}: choose one of {', '.join(ALGOS)}")
 
     import ssap_env
+    from ssap_env.env import UnderactuatedPointingEnv
 
     if args.env not in ssap_env.ENV_IDS:
         raise ConfigError(f"unknown --env {args.env!r}: choose one of {', '.join(ssap_env.ENV_IDS)}")
@@ -162,30 +208,41 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         prep.residual = {}
     env_kwargs = {**ssap_env.ENV_IDS[args.env], **prep.env_kwargs, **parse_env_kwargs(args.env_kwargs)}
     total = prep.n_timesteps if args.timesteps is None else args.timesteps
-    eval_freq = max(total // 20, 1) if args.eval_freq is None else args.eval_freq
     checkpoint_freq = max(total // 10, 1) if args.checkpoint_freq is None else args.checkpoint_freq
-    if total < 1 or args.eval_episodes < 1 or checkpoint_freq < 1 or eval_freq < 0:
-        raise ConfigError("--timesteps, --eval-episodes and --checkpoint-freq must be >= 1, --eval-freq >= 0")
+    for name, value, least in (("--timesteps", total, 1), ("--eval-episodes", args.eval_episodes, 1),
+                               ("--checkpoint-freq", checkpoint_freq, 1), ("--eval-freq", args.eval_freq, 0)):
+        if value is not None and value < least:
+            raise ConfigError(f"{name} must be an integer >= {least}, got {value}")
+    try:
+        episode_steps = UnderactuatedPointingEnv(**{k: v for k, v in env_kwargs.items()
+                                                    if k not in ("max_episode_steps", "autoreset_mode")}
+                                                 ).max_episode_steps
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"cannot build env {args.env} with env kwargs {env_kwargs}: {e}") from e
 
     out: Path = args.out
     ckpt_dir = out / "checkpoints"
     if not args.resume and ((out / "model.zip").exists() or ckpt_dir.exists()):
         raise ConfigError(f"{out} already holds a run: pass --resume to continue it or choose another --out")
+    saved = json.loads((out / "setup.json").read_text()) if args.resume and (out / "setup.json").exists() else None
+    eval_episodes = args.eval_episodes
+    if eval_episodes is None and saved is not None:  # the default scales with --timesteps: keep the first run's
+        eval_episodes = saved.get("eval_episodes")
+    eval_episodes, eval_freq = _evaluation_plan(total, episode_steps, eval_episodes, args.eval_freq)
     # What a resumed invocation must share with the first one (SB3 restores the model's own settings anyway).
     setup = {"algo": algo, "env_id": args.env, "env_kwargs": env_kwargs, "residual_kwargs": prep.residual,
-             "hyperparams": entry, "seed": args.seed, "eval_seed": args.eval_seed,
-             "eval_episodes": args.eval_episodes}
+             "hyperparams": entry, "seed": args.seed, "eval_seed": args.eval_seed, "eval_episodes": eval_episodes}
     if args.init_from is not None:  # absent otherwise: older runs' setup.json stays comparable
         setup["init_from"] = {"source": str(args.init_from), "log_std": args.init_log_std}
     setup = json.loads(json.dumps(setup, default=str))  # as it reads back from disk
     resume_from = None
     if args.resume:
-        resume_from = _last_checkpoint(ckpt_dir)
+        resume_from = last_checkpoint(ckpt_dir)
         if resume_from is None:
             skipped = len(list(ckpt_dir.glob("ckpt_*_steps.zip"))) if ckpt_dir.exists() else 0
             raise ConfigError(f"--resume: no complete checkpoint in {ckpt_dir}"
                               + (f" ({skipped} corrupt or incomplete, skipped: see the warnings)" if skipped else ""))
-        saved = json.loads((out / "setup.json").read_text()) if (out / "setup.json").exists() else setup
+        saved = setup if saved is None else saved
         if args.init_from is None and "init_from" in saved:  # the checkpoint holds the weights: no need to repeat it
             setup["init_from"] = saved["init_from"]
         changed = sorted(k for k in setup if setup[k] != saved.get(k))
@@ -197,26 +254,39 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         init = _init_source(args.init_from, algo, prep)
     elif args.init_log_std is not None and args.init_from is None:
         raise ConfigError("--init-log-std needs --init-from")
-    out.mkdir(parents=True, exist_ok=True)
-    _write_text(out / "setup.json", json.dumps(setup, indent=2) + "\n")
+    return Plan(algo=algo, hp_path=hp_path, entry=entry, prep=prep, env_kwargs=env_kwargs, total=total,
+                eval_episodes=eval_episodes, eval_freq=eval_freq, checkpoint_freq=checkpoint_freq, setup=setup,
+                resume_from=resume_from, init=init,
+                scaled_evaluations=(args.eval_episodes, args.eval_freq) == (None, None)
+                and (eval_episodes, eval_freq) != (100, max(total // 20, 1)))
 
+
+@dataclass
+class Built:
+    """The model and its envs, ready to learn."""
+
+    model: Any
+    env: Any
+    base: Any  # the innermost timed env (env stepping time)
+    eval_env: Any
+    wall_before: float  # training wall time of the earlier invocations (resumed run)
+    init_from: dict[str, Any] | None
+
+
+def build(plan: Plan, args: argparse.Namespace) -> Built:
+    """Seed, build the training and evaluation envs, and make, resume or initialize the model."""
     import torch
     from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.base_class import BaseAlgorithm
     from stable_baselines3.common.utils import set_random_seed
 
-    from training.callbacks import (
-        ResumableCheckpoint,
-        ResumableEval,
-        TorchThreads,
-        atomic_write,
-        evaluate,
-        progress_callback,
-    )
     from training.envs import make_vec_env
 
     torch.set_num_threads(args.torch_threads)
     set_random_seed(args.seed)
-    algo_cls = {"ppo": PPO, "sac": SAC}[algo]
+    algos: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
+    algo_cls = algos[plan.algo]
+    prep, resume_from, init = plan.prep, plan.resume_from, plan.init
     stats = None
     if resume_from is not None and prep.normalize is not None:
         if "vecnormalize" not in resume_from[1]["files"]:
@@ -225,17 +295,17 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if init is not None and prep.normalize is not None:
         stats = init["stats"]
     try:
-        env, base = make_vec_env(prep.n_envs, args.seed, env_kwargs, prep.residual, prep.normalize, stats=stats)
-        n_eval = min(args.eval_episodes, _MAX_EVAL_COPIES)
-        eval_env, _ = make_vec_env(n_eval, args.eval_seed, env_kwargs, prep.residual, prep.normalize,
-                                   evaluation=True)
+        env, base = make_vec_env(prep.n_envs, args.seed, plan.env_kwargs, prep.residual, prep.normalize, stats=stats)
+        eval_env, _ = make_vec_env(min(plan.eval_episodes, _MAX_EVAL_COPIES), args.eval_seed, plan.env_kwargs,
+                                   prep.residual, prep.normalize, evaluation=True)
     except (TypeError, ValueError) as e:
-        raise ConfigError(f"cannot build env {args.env} with env kwargs {env_kwargs}: {e}") from e
+        raise ConfigError(f"cannot build env {args.env} with env kwargs {plan.env_kwargs}: {e}") from e
     if init is not None and stats is not None:
         env.training = True  # type: ignore[attr-defined]  # the copied statistics keep adapting
 
     wall_before = 0.0
-    init_from = setup.get("init_from")  # resumed: the first invocation's (its card has the details, when written)
+    out: Path = args.out
+    init_from = plan.setup.get("init_from")  # resumed: the first invocation's (its card has the details, when written)
     if resume_from is not None and (out / "card.json").exists():
         init_from = json.loads((out / "card.json").read_text()).get("init_from") or init_from
     if resume_from is None:
@@ -243,95 +313,164 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             model = algo_cls(prep.policy, env, seed=args.seed, device=args.device, verbose=args.verbose,
                              **prep.model_kwargs)
         except TypeError as e:
-            raise ConfigError(f"{hp_path}: bad hyperparameter for {algo.upper()}: {e}") from e
-        if prep.residual is not None:
+            raise ConfigError(f"{plan.hp_path}: bad hyperparameter for {plan.algo.upper()}: {e}") from e
+        if prep.residual is not None and init is None:
             from training.residual import zero_init_actor
 
-            if init is None:
-                zero_init_actor(model)  # start exactly at the analytic policy
+            zero_init_actor(model)  # start exactly at the analytic policy
         if init is not None:
             init_from = _copy_weights(init, model, args.init_from, args.init_log_std)
     else:
         ckpt, meta = resume_from
         model = algo_cls.load(str(ckpt), env=env, device=args.device, verbose=args.verbose)
         model.set_random_seed(args.seed + int(meta["num_timesteps"]))  # fresh randomness, not a replay of the start
-        if algo == "sac" and "replay_buffer" in meta["files"]:
+        if plan.algo == "sac" and "replay_buffer" in meta["files"]:
             model.load_replay_buffer(str(ckpt.parent / meta["files"]["replay_buffer"]))  # type: ignore[attr-defined]
-        elif algo == "sac":  # an older checkpoint (the newest was unusable): its buffer was pruned
+        elif plan.algo == "sac":  # an older checkpoint (the newest was unusable): its buffer was pruned
             warnings.warn(f"resuming SAC from {ckpt} without a replay buffer (only the newest checkpoint keeps "
                           "one): it refills from empty", RuntimeWarning, stacklevel=2)
         wall_before = float(meta["wall_time_s"])
-    start = model.num_timesteps
-    model.set_logger(_logger(out / "logs", start, args.verbose))
+    return Built(model=model, env=env, base=base, eval_env=eval_env, wall_before=wall_before, init_from=init_from)
 
-    eval_cb = ResumableEval(eval_env, best_dir=out / "best", log_dir=out, history_until=None if resume_from is None
-                            else start, n_eval_episodes=args.eval_episodes,
-                            eval_freq=max(eval_freq // prep.n_envs, 1) if eval_freq else 0,
+
+def learn(plan: Plan, built: Built, args: argparse.Namespace, t_start: float) -> dict[str, Any]:
+    """Train up to ``plan.total`` steps with evaluations and checkpoints, save the model, evaluate it.
+
+    Returns the figures the card needs (final and best evaluation, throughput).
+    """
+    from training.callbacks import ResumableCheckpoint, ResumableEval, TorchThreads, evaluate, progress_callback
+
+    model, out, start = built.model, Path(args.out), plan.start
+    n_envs = plan.prep.n_envs
+    model.set_logger(_logger(out / "logs", start, args.verbose))
+    eval_cb = ResumableEval(built.eval_env, best_dir=out / "best", log_dir=out,
+                            history_until=None if plan.resume_from is None else start,
+                            n_eval_episodes=plan.eval_episodes,
+                            eval_freq=max(plan.eval_freq // n_envs, 1) if plan.eval_freq else 0,
                             deterministic=True, verbose=args.verbose, warn=False)
-    ckpt_cb = ResumableCheckpoint(max(checkpoint_freq // prep.n_envs, 1), ckpt_dir, wall_before, t_start,
-                                  save_replay_buffer=algo == "sac", verbose=args.verbose)
+    ckpt_cb = ResumableCheckpoint(max(plan.checkpoint_freq // n_envs, 1), out / "checkpoints", built.wall_before,
+                                  t_start, save_replay_buffer=plan.algo == "sac", verbose=args.verbose)
     callbacks = [TorchThreads(args.torch_threads), eval_cb, ckpt_cb]
     callbacks += [] if args.no_progress_bar else [progress_callback()]
 
     t_learn = time.perf_counter()
     try:
-        if total > start:
-            model.learn(total - start, callback=callbacks, reset_num_timesteps=resume_from is None,
-                        tb_log_name=algo)
+        if plan.total > start:
+            model.learn(plan.total - start, callback=callbacks, reset_num_timesteps=plan.resume_from is None,
+                        tb_log_name=plan.algo)
     finally:
         model.logger.close()  # the CSV (and TensorBoard) files: closed even if learn() raises
     learn_time = time.perf_counter() - t_learn
     trained = model.num_timesteps - start
 
     atomic_write(out / "model.zip", model.save)  # a kill mid-save must not leave a truncated model
-    if model.get_vec_normalize_env() is not None:
-        atomic_write(out / "vecnormalize.pkl", model.get_vec_normalize_env().save)  # type: ignore[union-attr]
+    vec_normalize = model.get_vec_normalize_env()
+    if vec_normalize is not None:
+        atomic_write(out / "vecnormalize.pkl", vec_normalize.save)
     if trained > 0:  # learn() ran, so the callback is initialized
         ckpt_cb.save_now()  # the last checkpoint is the final state: --resume with more --timesteps continues it
-    final_eval = evaluate(model, eval_env, args.eval_episodes)
+    return {"evaluation": evaluate(model, built.eval_env, plan.eval_episodes),
+            "best_evaluation": eval_cb.best_figures(),
+            "throughput": _throughput(trained, learn_time, built.base.step_time, eval_cb.eval_time, built.env,
+                                      plan.prep.residual is not None)}
 
-    throughput = _throughput(trained, learn_time, base.step_time, eval_cb.eval_time, env, prep.residual is not None)
-    commit, dirty = _git_commit()
+
+def write_card(plan: Plan, built: Built, figures: dict[str, Any], args: argparse.Namespace, argv: list[str],
+               invocations: list[dict[str, Any]], t_start: float) -> dict[str, Any]:
+    """Write ``card.json`` (and ``best/card.json``); returns the card.
+
+    ``git_commit`` and ``git_dirty`` are the code that started the run (its first
+    invocation, read before training); ``invocations`` lists every invocation's.
+    """
+    out: Path = args.out
+    first = invocations[0] if invocations and invocations[0]["from_step"] == 0 else None
     card: dict[str, Any] = {
         "command": "python -m training.train " + shlex.join(argv),
-        "git_commit": commit,
-        "git_dirty": dirty,
-        "algo": algo,
-        "residual": prep.residual is not None,
-        "residual_kwargs": prep.residual,
+        "git_commit": "unknown" if first is None else first["git_commit"],
+        "git_dirty": None if first is None else first["git_dirty"],
+        "git_commit_read": "when training started (the first invocation, before learning)",
+        "invocations": invocations,
+        "algo": plan.algo,
+        "residual": plan.prep.residual is not None,
+        "residual_kwargs": plan.prep.residual,
         "env_id": args.env,
-        "env_kwargs": env_kwargs,
+        "env_kwargs": plan.env_kwargs,
         "seed": args.seed,
-        "timesteps": total,
-        "num_timesteps": int(model.num_timesteps),
-        "wall_time_s": round(wall_before + time.perf_counter() - t_start, 2),
-        "resumed_from": None if resume_from is None else resume_from[0].name,
-        "init_from": init_from,
-        "hyperparams_file": _relative(hp_path),
-        "hyperparams": entry,
-        "normalize": prep.normalize is not None,
+        "timesteps": plan.total,
+        "num_timesteps": int(built.model.num_timesteps),
+        "wall_time_s": round(built.wall_before + time.perf_counter() - t_start, 2),
+        "resumed_from": None if plan.resume_from is None else plan.resume_from[0].name,
+        "init_from": built.init_from,
+        "hyperparams_file": _relative(plan.hp_path),
+        "hyperparams": plan.entry,
+        "normalize": plan.prep.normalize is not None,
         "torch_threads": args.torch_threads,
-        "evaluation": {"seed": args.eval_seed, **final_eval},
-        "best_evaluation": eval_cb.best_figures(),
-        "throughput": throughput,
+        "evaluation": {"seed": args.eval_seed, **figures["evaluation"]},
+        "best_evaluation": figures["best_evaluation"],
+        "throughput": figures["throughput"],
         "versions": _versions(),
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
-    _write_text(out / "card.json", json.dumps(card, indent=2, default=str) + "\n")
+    _write_json(out / "card.json", card)
     if (out / "best" / "best_model.zip").exists():
-        best = eval_cb.best_figures() or {}
-        best_card = {**card, "selected": "best evaluation", "num_timesteps": best.get("num_timesteps"),
-                     "evaluation": {"seed": args.eval_seed, **best}}
-        _write_text(out / "best" / "card.json", json.dumps(best_card, indent=2, default=str) + "\n")
-    env.close()
-    eval_env.close()
+        best = figures["best_evaluation"] or {}
+        _write_json(out / "best" / "card.json", {**card, "selected": "best evaluation",
+                                                 "num_timesteps": best.get("num_timesteps"),
+                                                 "evaluation": {"seed": args.eval_seed, **best}})
+    return card
+
+
+def _record_invocation(out: Path, start: int, argv: list[str], commit: tuple[str, bool | None]
+                       ) -> list[dict[str, Any]]:
+    """Append this invocation (its first step, the commit read at its start) to ``invocations.json``."""
+    path = out / "invocations.json"
+    try:
+        earlier = json.loads(path.read_text()) if path.exists() else []
+    except (OSError, ValueError):
+        earlier = []
+    # a resumed run drops the invocations whose steps it retrains
+    kept = [i for i in earlier if isinstance(i, dict) and int(i.get("from_step", -1)) < start]
+    entry = {"from_step": start, "git_commit": commit[0], "git_dirty": commit[1],
+             "command": "python -m training.train " + shlex.join(argv)}
+    invocations = [*kept, entry]
+    _write_json(path, invocations)
+    return invocations
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    """Run the command; returns the card (also written to ``--out/card.json``). Bad input raises ConfigError."""
+    t_start = time.perf_counter()
+    commit = _git_commit()  # the code that trains: read before training, not after
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = parse_args(argv)
+    plan = plan_run(args)
+    out: Path = args.out
+    if plan.start >= plan.total and (out / "card.json").exists():
+        print(f"{out}: already complete ({plan.start} steps >= --timesteps {plan.total}); nothing to do. "
+              "Pass a larger --timesteps with --resume to train on.")
+        card: dict[str, Any] = json.loads((out / "card.json").read_text())
+        return card
+    if plan.scaled_evaluations:
+        print(f"evaluations scaled down for a short run: {plan.eval_episodes} episodes "
+              + (f"every {plan.eval_freq} steps" if plan.eval_freq else "at the end only")
+              + " (--eval-episodes, --eval-freq to choose)")
+    if plan.resume_from is not None:
+        print(f"resuming {out} from {plan.resume_from[0].name} ({plan.start} of {plan.total} steps)")
+    out.mkdir(parents=True, exist_ok=True)
+    _write_json(out / "setup.json", plan.setup)
+    invocations = _record_invocation(out, plan.start, argv, commit)
+    built = build(plan, args)
+    figures = learn(plan, built, args, t_start)
+    card = write_card(plan, built, figures, args, argv, invocations, t_start)
+    built.env.close()
+    built.eval_env.close()
     _print_report(out, card)
     return card
 
 
 def _init_source(source: str, algo: str, prep: Any) -> dict[str, Any]:
     """Load and check the model ``--init-from`` names (before any env is built)."""
-    from training.agents import load_agent
+    from training.loading import load_agent
 
     try:
         agent = load_agent(source)
@@ -386,16 +525,8 @@ def _relative(path: Path) -> str:
         return str(path)
 
 
-def _write_text(path: Path, text: str) -> None:
-    from training.callbacks import atomic_write
-
-    atomic_write(path, lambda tmp: Path(tmp).write_text(text))
-
-
-def _last_checkpoint(folder: Path) -> tuple[Path, dict[str, Any]] | None:
-    from training.callbacks import last_checkpoint
-
-    return last_checkpoint(folder) if folder.exists() else None
+def _write_json(path: Path, obj: Any) -> None:
+    atomic_write_text(path, json.dumps(obj, indent=2, default=str) + "\n")
 
 
 def _throughput(trained: int, learn_time: float, step_time: float, eval_time: float, env: Any,

@@ -2,7 +2,7 @@
 
 ::
 
-    from training.agents import load_agent
+    from training.loading import load_agent
     agent = load_agent("runs/ppo")            # or a name under training/agents/, e.g. load_agent("ppo")
     env = agent.make_env()                    # gym.make with the env id and keywords it was trained on
     obs, _ = env.reset(seed=0)
@@ -114,12 +114,15 @@ def _resolve(path_or_name: str | Path) -> Path:
                             f"(available in {AGENTS_DIR}: {', '.join(names) or 'none'})")
 
 
-def load_agent(path_or_name: str | Path, device: str = "cpu") -> Agent:
+def load_agent(path_or_name: str | Path, device: str = "cpu", algo: str | None = None) -> Agent:
     """Load a run folder written by :mod:`training.train` (or its ``best/``), or a shipped agent by name.
 
     The folder holds ``model.zip`` (or ``best_model.zip``), ``card.json`` and, when the
-    agent was trained with normalization, ``vecnormalize.pkl``. **Unpickles** the model
-    and statistics: load only files you trust.
+    agent was trained with normalization, ``vecnormalize.pkl``. A bare SB3 model (a
+    ``.zip`` file or a folder without ``card.json``) loads with ``algo`` (``"ppo"`` or
+    ``"sac"``), as a pure agent of the default env, normalized by a ``vecnormalize.pkl``
+    beside it if there is one. **Unpickles** the model and statistics: load only files
+    you trust.
     """
     folder = _resolve(path_or_name)
     if folder.is_file():  # a model zip: take its folder's card and statistics
@@ -129,22 +132,31 @@ def load_agent(path_or_name: str | Path, device: str = "cpu") -> Agent:
     if not model_path.exists():
         raise FileNotFoundError(f"{folder}: no {' or '.join(_MODEL_NAMES)}")
     card_path = folder / "card.json"
-    if not card_path.exists():
-        raise FileNotFoundError(f"{folder}: no card.json (needed for the algorithm, env and residual settings)")
-    card = json.loads(card_path.read_text())
+    if card_path.exists():
+        card = json.loads(card_path.read_text())
+    elif algo is not None:
+        card = {"algo": algo, "bare_model": str(model_path)}  # no card: the default env, a pure agent
+    else:
+        raise FileNotFoundError(f"{folder}: no card.json (needed for the algorithm, env and residual settings; "
+                                "for a bare SB3 model give the algorithm: algo='ppo' or 'sac', --algo on the "
+                                "command line)")
     from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.base_class import BaseAlgorithm
 
-    algos = {"ppo": PPO, "sac": SAC}
-    algo = str(card.get("algo", "")).lower()
-    if algo not in algos:
-        raise ValueError(f"{card_path}: unknown algo {card.get('algo')!r} (expected one of {', '.join(algos)})")
+    algos: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
+    name = str(card.get("algo", "")).lower()
+    if name not in algos:
+        where = card_path if card_path.exists() else "algo"
+        raise ValueError(f"{where}: unknown algo {card.get('algo')!r} (expected one of {', '.join(algos)})")
+    if algo is not None and algo.lower() != name:
+        raise ValueError(f"{card_path}: the card says algo {name!r}, but {algo!r} was asked for")
     if not zipfile.is_zipfile(model_path):
         raise ValueError(f"{model_path}: not a stable-baselines3 model file (expected a zip archive); "
                          "the file is corrupt or truncated: re-download or retrain the agent")
     try:
-        model = algos[algo].load(str(model_path), device=device, custom_objects=_CUSTOM_OBJECTS)
+        model = algos[name].load(str(model_path), device=device, custom_objects=_CUSTOM_OBJECTS)
     except Exception as e:  # SB3 raises AssertionError, KeyError, RuntimeError... on damaged archives
-        raise ValueError(f"{model_path}: cannot load the {algo.upper()} model ({type(e).__name__}: {e}); "
+        raise ValueError(f"{model_path}: cannot load the {name.upper()} model ({type(e).__name__}: {e}); "
                          "the file is corrupt or from an incompatible version") from e
     vec_normalize = None
     stats = folder / "vecnormalize.pkl"
