@@ -17,7 +17,11 @@ def keyword_names(func: Callable[..., Any]) -> list[str]:
 
 
 def check_keywords(owner: str, given: Mapping[str, Any], allowed: Iterable[str]) -> None:
-    """Raise ``TypeError`` naming each unknown keyword in ``given``, its value and the allowed names."""
+    """Raise ``TypeError`` naming each unknown keyword in ``given``, its value and the allowed names.
+
+    Each is named in Python's own words (``unexpected keyword argument 'k'``), which
+    wrappers such as torchrl's ``GymEnv`` match to drop keywords they try speculatively.
+    """
     allowed = sorted(set(allowed))
     unknown = [k for k in given if k not in allowed]
     if not unknown:
@@ -25,6 +29,6 @@ def check_keywords(owner: str, given: Mapping[str, Any], allowed: Iterable[str])
     parts = []
     for k in unknown:
         close = difflib.get_close_matches(k, allowed, n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
-        parts.append(f"{k}={given[k]!r}{hint}")
-    raise TypeError(f"{owner} got unknown keyword argument(s) {', '.join(parts)}; allowed: {', '.join(allowed)}")
+        hint = f", did you mean {close[0]!r}?" if close else ""
+        parts.append(f"an unexpected keyword argument {k!r} ({k}={given[k]!r}{hint})")
+    raise TypeError(f"{owner} got {' and '.join(parts)}; allowed: {', '.join(allowed)}")
