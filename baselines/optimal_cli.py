@@ -157,7 +157,16 @@ def report(records: list[dict[str, Any]], command: str, wall: float, workers: in
     per_start_wall = [r["wall_time_s"] for r in records]
     solve_wall = [s["wall_time_s"] for s in solves]
     bound = [r for r in records if math.isfinite(r["t_opt_s"])]
-    violations = [r["index"] for r in bound if r["t_opt_s"] > r["analytic_t_f_s"]]
+    violations = [(r["index"], rest["rest"]) for r in records for rest in r["rests"]
+                  if rest["t_opt_s"] > rest["analytic_t_f_s"]]  # NaN (no bound / analytic failed) compares False
+    # what the guesses beyond the analytic warm start bought: relative gain of the best N-interval solve
+    gains = []
+    for r in records:
+        for rest in r["rests"]:
+            ok = [s for s in rest["solves"] if s["status"] == "Solve_Succeeded" and s["guess"] != "refined"]
+            ana = [s["t_s"] for s in ok if s["guess"] == "analytic"]
+            if ok and ana:
+                gains.append((ana[0] - min(s["t_s"] for s in ok)) / ana[0])
     lines = [
         "# Minimum-time maneuvers (the ceiling)", "", f"Command: `{command}`", "",
         f"Starts: {len(records)} finished; with a converged bound: {len(bound)}; wall time {wall:.0f} s on {workers} "
@@ -196,7 +205,11 @@ def report(records: list[dict[str, Any]], command: str, wall: float, workers: in
             f"{sum(r['fine_meets_criterion'] for r in bound)} / {len(bound)} |", "",
             f"Starts needing the LQR to close: {sum(c > 0 for c in closing)} (closing time max "
             f"{max(closing):.1f} s); closing failures: {sum(not r['closing_success'] for r in bound)}.",
-            f"Starts where t_opt > analytic t_f (a bug if any): {violations or 'none'}.",
+            f"(start, rest attitude) pairs where t_opt > the analytic law's t_f to the same rest attitude "
+            f"(a bug if any): {violations or 'none'}.",
+            f"Other guesses than the analytic warm start found a faster local optimum (> 0.1 %) in "
+            f"{sum(g > 1e-3 for g in gains)} of {len(gains)} (start, rest attitude) pairs; gain median "
+            f"{_pct(gains, 50):.1%}, p90 {_pct(gains, 90):.1%}, max {max(gains, default=math.nan):.1%}.",
             f"Fraction of control intervals at |g_i| > 0.99 g_max: median "
             f"{_pct([r['saturated_fraction'] for r in bound], 50):.2f}; peak |h| median "
             f"{_pct([r['peak_wheel_momentum'] for r in bound], 50):.2f} N m s, max "
