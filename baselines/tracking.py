@@ -46,6 +46,7 @@ class TrackingOptions:
         replan_angle_deg: re-plan when the attitude deviates from the plan by more (deg, > 0).
         replan_rate_deg_s: re-plan when the rate deviates from the plan by more (deg/s, > 0).
         min_replan_horizon: no re-plan with less plan time left than this, s (>= 0); the LQR takes it.
+        retry_period: when no plan converged, the analytic law flies and planning is retried after this, s (> 0).
     """
 
     plan: OptimalOptions = OptimalOptions(intervals=40, substeps=4, refine=False, multistart=0)
@@ -53,12 +54,15 @@ class TrackingOptions:
     replan_angle_deg: float = 0.02
     replan_rate_deg_s: float = 0.002
     min_replan_horizon: float = 3.0
+    retry_period: float = 10.0
 
     def __post_init__(self) -> None:
         for name in ("replan_angle_deg", "replan_rate_deg_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a positive finite number, got {v!r}")
+        if not (math.isfinite(self.retry_period) and self.retry_period > 0):
+            raise ValueError(f"retry_period must be a positive finite time in s, got {self.retry_period!r}")
         if not (math.isfinite(self.min_replan_horizon) and self.min_replan_horizon >= 0):
             raise ValueError(f"min_replan_horizon must be a finite time >= 0 s, got {self.min_replan_horizon!r}")
 
@@ -155,7 +159,12 @@ class TrackingPolicy:
         sc = _scenario(env)
         if sc.action_mode != "torque":
             raise ValueError(f"TrackingPolicy needs action_mode='torque', the env has {sc.action_mode!r}")
+        from baselines.law import ControllerParams
+        from baselines.policy import AnalyticPolicy
+
         self.options = options or TrackingOptions()
+        # flies when no plan converged (never seen on the paper's starts; kept so the policy always acts)
+        self._fallback = AnalyticPolicy(env, ControllerParams(target_solution="nearest"))
         self.nominal: SpacecraftParams = sc.params
         self.w_scale = float(sc.w_scale)
         self.period = float(sc.control_period)
@@ -166,8 +175,10 @@ class TrackingPolicy:
         self._plan: _Plan | None = None
         self._time = 0.0
         self._gain: tuple[FloatArray, Any, FloatArray, float] | None = None
+        self._fallback_state: Any = None
+        self._next_attempt = 0.0
         self.stats: dict[str, Any] = {"plan_t": [], "statuses": [], "replans": 0, "solver_wall_s": 0.0,
-                                      "handover_time": math.nan}
+                                      "handover_time": math.nan, "fallback_steps": 0}
 
     def _first_plan(self, d: dict[str, Any]) -> None:
         start = time.perf_counter()
@@ -230,8 +241,15 @@ class TrackingPolicy:
         if episode_start is not None and bool(np.asarray(episode_start).reshape(-1)[0]):
             self.reset()
         d = decode_observation(obs.reshape(-1), self.nominal, self.w_scale)
-        if self._plan is None and self._gain is None:
+        if self._plan is None and self._gain is None and self._time >= self._next_attempt:
             self._first_plan(d)
+            if self._plan is None:
+                self._next_attempt = self._time + self.options.retry_period
+        if self._plan is None and self._gain is None:
+            self.stats["fallback_steps"] += 1
+            self._time += self.period
+            action, self._fallback_state = self._fallback.predict(obs, self._fallback_state)
+            return action, None
         plan = self._plan
         g: FloatArray
         if plan is not None:
@@ -288,7 +306,8 @@ def evaluate(episodes: int, seed: int, *, control_period: float = 0.1, time_limi
                     "t_plan_s": policy.stats["plan_t"][0] if policy.stats["plan_t"] else math.nan,
                     "replans": policy.stats["replans"], "handover_time_s": policy.stats["handover_time"],
                     "solver_wall_s": policy.stats["solver_wall_s"], "wall_s": time.perf_counter() - start,
-                    "statuses": policy.stats["statuses"], "final_attitude_error_deg": info["attitude_error_deg"],
+                    "statuses": policy.stats["statuses"], "fallback_steps": policy.stats["fallback_steps"],
+                    "final_attitude_error_deg": info["attitude_error_deg"],
                     "final_rate_deg_s": math.degrees(float(np.linalg.norm(info["rates"])))})
         if progress is not None:
             progress(1)

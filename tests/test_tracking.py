@@ -59,7 +59,7 @@ def test_tracking_policy_needs_torque_mode() -> None:
 
 
 @pytest.mark.parametrize(("field", "value"), [("replan_angle_deg", 0.0), ("replan_rate_deg_s", math.nan),
-                                              ("min_replan_horizon", -1.0)])
+                                              ("min_replan_horizon", -1.0), ("retry_period", 0.0)])
 def test_bad_options_name_the_parameter(field: str, value: float) -> None:
     with pytest.raises(ValueError, match=field):
         TrackingOptions(**{field: value})
@@ -68,3 +68,18 @@ def test_bad_options_name_the_parameter(field: str, value: float) -> None:
 def test_bad_observation_is_rejected() -> None:
     with pytest.raises(ValueError, match="observation"):
         decode_observation(np.zeros(29), SpacecraftParams(), 1.0)
+
+
+def test_analytic_fallback_when_no_plan_converges() -> None:
+    from baselines.optimal import OptimalOptions
+
+    env = gym.make("UnderactuatedPointing-v0", action_mode="torque", control_period=0.1)
+    bad = OptimalOptions(intervals=10, substeps=1, refine=False, multistart=0, max_iter=1)
+    policy = TrackingPolicy(env, TrackingOptions(plan=bad, retry_period=1000.0))
+    obs, _ = env.reset(seed=12346)
+    for _ in range(3):
+        action, _ = policy.predict(obs)
+        assert action.shape == (2,) and np.all(np.abs(action) <= 1.0)
+        obs, *_ = env.step(action)
+    assert policy.stats["fallback_steps"] == 3
+    assert "Solve_Succeeded" not in policy.stats["statuses"]
