@@ -97,6 +97,14 @@ def _slice(spec: SweepSpec, x: str, y: str, rows: list[dict[str, Any]]) -> tuple
     return xs, ys, {"at": at, "cells": sel}
 
 
+#: axis labels with units (other names are shown as they are)
+LABELS = {"residual_momentum": "H0 (N m s)", "max_torque": "g_max (N m)", "max_wheel_momentum": "h_max (N m s)",
+          "sensor_elevation_deg": "sensor elevation lambda (deg)",
+          "target_elevation_deg": "target elevation alpha (deg)",
+          "sensor_azimuth_deg": "sensor azimuth eta (deg)", "J1": "J1 (kg m^2)", "J2": "J2 (kg m^2)",
+          "J3": "J3 (kg m^2)", "eps_max_deg": "eps_max (deg)", "k_psi": "k", "kappa": "kappa"}
+
+
 def _edges(v: list[float]) -> np.ndarray:
     a = np.asarray(v, dtype=float)
     if len(a) == 1:
@@ -107,21 +115,23 @@ def _edges(v: list[float]) -> np.ndarray:
 
 def heat_maps(spec: SweepSpec, rows: list[dict[str, Any]], out: Path, x: str, y: str) -> Path:
     """One PNG: t_f median, p90 and convergence over x-y (grid) or a scatter (random design)."""
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.4), layout="constrained")
     if spec.design == "grid":
         xs, ys, s = _slice(spec, x, y, rows)
         title_at = ", ".join(f"{k}={_fmt(v)}" for k, v in s["at"].items())
         for ax, (col, label) in zip(axes, PANELS, strict=True):
             z = np.full((len(ys), len(xs)), np.nan)
-            infeasible = np.zeros_like(z, dtype=bool)
             for (vx, vy), r in s["cells"].items():
                 z[ys.index(vy), xs.index(vx)] = r[col]
-                infeasible[ys.index(vy), xs.index(vx)] = not r["feasible"]
             cmap = plt.get_cmap("viridis").with_extremes(bad="0.85")
-            m = ax.pcolormesh(_edges(xs), _edges(ys), np.ma.masked_invalid(z), cmap=cmap, shading="flat")
-            if infeasible.any():
-                ax.pcolormesh(_edges(xs), _edges(ys), np.ma.masked_where(~infeasible, infeasible), hatch="//",
-                              alpha=0.0, shading="flat")
+            lim = {"vmin": 0.0, "vmax": 1.0} if col == "converged" else {}
+            m = ax.pcolormesh(_edges(xs), _edges(ys), np.ma.masked_invalid(z), cmap=cmap, shading="flat", **lim)
+            if z.size <= 120:  # small grids: the numbers too
+                for (i, j), v in np.ndenumerate(z):
+                    if np.isfinite(v):
+                        ax.text(xs[j], ys[i], f"{v:.2f}" if col == "converged" else f"{v:.0f}", ha="center",
+                                va="center", fontsize=6, color="w" if (v < 0.5 if col == "converged" else
+                                                                      v < np.nanmean(z)) else "k")
             fig.colorbar(m, ax=ax, label=label)
             if {x, y} == {"sensor_elevation_deg", "target_elevation_deg"}:
                 lam = np.linspace(min(xs + ys), max(xs + ys), 200)
@@ -131,18 +141,18 @@ def heat_maps(spec: SweepSpec, rows: list[dict[str, Any]], out: Path, x: str, y:
                 ax.set_xlim(_edges(xs)[[0, -1]])
                 ax.set_ylim(_edges(ys)[[0, -1]])
                 ax.legend(loc="lower left", fontsize=7)
-            ax.set_xlabel(x)
-            ax.set_ylabel(y)
+            ax.set_xlabel(LABELS.get(x, x))
+            ax.set_ylabel(LABELS.get(y, y))
         fig.suptitle(f"{spec.name}: {spec.runs} runs per point" + (f"; slice {title_at}" if title_at else "")
-                     + "; grey = no converged run / infeasible (hatched)", fontsize=9)
+                     + "; grey: infeasible (Eq. 11, no runs) or no converged run", fontsize=9)
     else:
         vx = [spec.points[r["point"]].values[x] for r in rows]
         vy = [spec.points[r["point"]].values[y] for r in rows]
         for ax, (col, label) in zip(axes, PANELS, strict=True):
             m = ax.scatter(vx, vy, c=[r[col] for r in rows], cmap="viridis", s=25)
             fig.colorbar(m, ax=ax, label=label)
-            ax.set_xlabel(x)
-            ax.set_ylabel(y)
+            ax.set_xlabel(LABELS.get(x, x))
+            ax.set_ylabel(LABELS.get(y, y))
         fig.suptitle(f"{spec.name}: random design, {len(rows)} points x {spec.runs} runs", fontsize=9)
     path = out / f"sweep_{spec.name}_{x}_{y}.png"
     atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=80, bbox_inches="tight"))
