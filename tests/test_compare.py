@@ -46,3 +46,65 @@ def test_shipped_agent_loads_and_acts(name):
 def test_compare_rejects_a_missing_agent(tmp_path):
     with pytest.raises((FileNotFoundError, ValueError), match="nope"):
         main(["--episodes", "1", "--quiet", "--agents", str(Path(tmp_path) / "nope"), "--out", str(tmp_path)])
+
+
+def test_wilson_interval_stays_meaningful_at_0_and_100_percent():
+    from scipy.stats import binomtest
+
+    from baselines.reporting import wilson_interval
+
+    assert wilson_interval(0, 50) == (0.0, pytest.approx(0.0713, abs=1e-4))
+    assert wilson_interval(50, 50) == (pytest.approx(0.9287, abs=1e-4), 1.0)
+    ci = binomtest(43, 50).proportion_ci(method="wilson")
+    assert wilson_interval(43, 50) == (pytest.approx(ci.low), pytest.approx(ci.high))
+    with pytest.raises(ValueError, match="successes=3, n=2"):
+        wilson_interval(3, 2)
+
+
+def test_paper_column_uses_the_papers_thresholds_not_the_envs(tmp_path, capsys):
+    # the env's success keywords end episodes at 5 deg: the paper's column must not count them
+    assert main(["--episodes", "2", "--time-limit", "600", "--quiet", "--agents", "--out", str(tmp_path),
+                 "--env-kwargs", "success_angle_deg:5", "success_rate_deg_s:0.5"]) == 0
+    row = next(line for line in _table(capsys).splitlines() if line.startswith("| analytic"))
+    cells = [c.strip() for c in row.split("|")[1:-1]]
+    assert cells[1].startswith("0.0 % [0.0, ") and cells[3].startswith("100.0 % [")  # paper 0 %, 5 deg 100 %
+    assert cells[4] == "nan"  # t_f: the paper's criterion never held
+
+
+@pytest.mark.skipif("ppo" not in SHIPPED, reason="no shipped ppo agent")
+def test_compare_refuses_an_agent_trained_on_other_env_settings(tmp_path, capsys):
+    argv = ["--episodes", "1", "--time-limit", "20", "--quiet", "--out", str(tmp_path), "--agents",
+            str(AGENTS_DIR / "ppo")]
+    with pytest.raises(ValueError) as err:
+        main(argv)
+    message = str(err.value)
+    assert "'ppo'" in message and "time_limit: 1500.0 (card) vs 20.0 (here)" in message
+    assert "--allow-env-mismatch" in message
+    with pytest.raises(ValueError, match=r"action_mode: 'momentum' \(card\) vs 'torque' \(here\)"):
+        main([*argv[:-2], "--env-kwargs", "action_mode:torque", "--agents", str(AGENTS_DIR / "ppo")])
+    assert main([*argv, "--allow-env-mismatch"]) == 0
+    assert "| ppo |" in capsys.readouterr().out
+
+
+@pytest.mark.skipif("ppo" not in SHIPPED, reason="no shipped ppo agent")
+def test_compare_takes_a_bare_sb3_model_with_algo(tmp_path, capsys):
+    import shutil
+
+    bare = tmp_path / "mine"
+    bare.mkdir()
+    for name in ("model.zip", "vecnormalize.pkl"):
+        shutil.copy(AGENTS_DIR / "ppo" / name, bare / name)
+    argv = ["--episodes", "1", "--time-limit", "20", "--quiet", "--out", str(tmp_path / "out"),
+            "--agents", str(bare / "model.zip")]
+    with pytest.raises(FileNotFoundError, match="--algo"):
+        main(argv)
+    assert main([*argv, "--algo", "ppo"]) == 0
+    assert "| mine/model.zip |" in capsys.readouterr().out
+
+
+def test_shipped_cards_say_their_training_commit_is_unknown():
+    import json
+
+    for name in SHIPPED:
+        card = json.loads((AGENTS_DIR / name / "card.json").read_text())
+        assert card["training_commit_known"] is False and "unknown" in card["git_commit_note"]

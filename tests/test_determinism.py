@@ -294,16 +294,16 @@ def test_comparison_does_not_depend_on_workers(tmp_path, worker_counts, monkeypa
     outs: list[dict[str, np.ndarray]] = []
     summarize = compare.summarize
 
-    def recording_summarize(out: dict[str, np.ndarray], seed: int) -> dict[str, Any]:
+    def recording_summarize(out: dict[str, np.ndarray]) -> dict[str, Any]:
         outs.append(out)  # every policy's raw per-run results, which the table rounds
-        return summarize(out, seed)
+        return summarize(out)
 
     monkeypatch.setattr(compare, "summarize", recording_summarize)
     threads = torch.get_num_threads()
     for w in worker_counts:
         # 70 episodes: above PARALLEL_MIN_ROWS, so the env steps with the chunked parallel kernel
         argv = ["--episodes", "70", "--time-limit", "300", "--quiet", "--agents", str(compare.AGENTS_DIR / "ppo"),
-                "--workers", str(w), "--out", str(tmp_path / f"w{w}")]
+                "--allow-env-mismatch", "--workers", str(w), "--out", str(tmp_path / f"w{w}")]
         assert compare.main(argv) == 0
     assert torch.get_num_threads() == threads  # restored
     assert sorted(set(seen)) == [(w, 4 * w) for w in worker_counts]

@@ -215,3 +215,69 @@ def test_atomic_write_keeps_the_old_file_when_interrupted(tmp_path):
     assert target.read_text() == "old" and list(tmp_path.iterdir()) == [target]
     atomic_write(target, lambda tmp: Path(tmp).write_text("new"))
     assert target.read_text() == "new" and list(tmp_path.iterdir()) == [target]
+
+
+def test_resumed_run_progress_bar_starts_at_the_resumed_step(run, capsys, monkeypatch):
+    out, hp = run
+    monkeypatch.setitem(sys.modules, "rich", None)  # plain tqdm, which writes to stderr
+    args = [a for a in _args(out, hp) if a != "--no-progress-bar"]
+    main([*args, "--timesteps", str(4 * ROLLOUT), "--resume"])
+    bars = capsys.readouterr().err.replace(" ", "")
+    assert f"{3 * ROLLOUT}/{4 * ROLLOUT}" in bars and f"{4 * ROLLOUT}/{4 * ROLLOUT}" in bars  # from 384 of 512
+    assert f"0/{ROLLOUT}" not in bars
+
+
+def test_resuming_a_complete_run_says_so_and_changes_nothing(run, capsys):
+    out, hp = run
+    before = (out / "card.json").read_text()
+    card = main([*_args(out, hp), "--timesteps", str(3 * ROLLOUT), "--resume"])
+    assert "already complete (384 steps >= --timesteps 384)" in capsys.readouterr().out
+    assert (out / "card.json").read_text() == before and card["num_timesteps"] == 3 * ROLLOUT
+
+
+def test_card_records_the_commit_read_when_training_started(run, monkeypatch):
+    from training import train
+
+    out, hp = run
+    first = json.loads((out / "card.json").read_text())
+    assert first["invocations"][0]["from_step"] == 0
+    assert first["git_commit"] == first["invocations"][0]["git_commit"]
+    calls: list[str] = []
+
+    def later_commit() -> tuple[str, bool]:
+        calls.append("git")
+        return "f" * 40, True
+
+    learn = train.learn
+
+    def recording_learn(*a, **k):
+        calls.append("learn")
+        return learn(*a, **k)
+
+    monkeypatch.setattr(train, "_git_commit", later_commit)
+    monkeypatch.setattr(train, "learn", recording_learn)
+    card = main([*_args(out, hp), "--timesteps", str(4 * ROLLOUT), "--resume"])
+    assert calls == ["git", "learn"]  # read before training, not after
+    # the card names the code that started the run; each invocation's commit is listed
+    assert card["git_commit"] == first["git_commit"] and card["git_dirty"] == first["git_dirty"]
+    assert [(i["from_step"], i["git_commit"], i["git_dirty"]) for i in card["invocations"]] == [
+        (0, first["git_commit"], first["git_dirty"]), (3 * ROLLOUT, "f" * 40, True)]
+
+
+def test_tensorboard_skipped_says_so(tmp_path, monkeypatch, capsys):
+    from training import train
+
+    monkeypatch.setitem(sys.modules, "torch.utils.tensorboard", None)  # `import` raises ImportError
+    train._logger(tmp_path, 0, 0).close()
+    err = capsys.readouterr().err
+    assert "TensorBoard logs skipped" in err and "pip install 'ssap[tb]'" in err
+
+
+def test_evaluations_scale_down_for_short_runs():
+    from training.train import _evaluation_plan
+
+    assert _evaluation_plan(20_000_000, 3000, None, None) == (100, 1_000_000)  # the full runs: as before
+    episodes, freq = _evaluation_plan(1_000_000, 3000, None, None)
+    assert episodes == 10 and 1_000_000 // freq == 11  # 11 evaluations of 10 episodes <= 1/3 of the steps
+    assert _evaluation_plan(1000, 3000, None, None) == (10, 0)  # the final evaluation only
+    assert _evaluation_plan(1000, 3000, 7, 100) == (7, 100)  # given values win

@@ -180,14 +180,15 @@ class TqdmProgress(BaseCallback):
         self.rich = rich
 
     def _on_training_start(self) -> None:
-        if self.rich:
-            from tqdm.rich import tqdm
-        else:
-            from tqdm import tqdm
+        from tqdm import TqdmExperimentalWarning, tqdm
 
-        # SB3 has already added the resumed steps to total_timesteps (reset_num_timesteps=False)
-        self.pbar = tqdm(total=self.locals["total_timesteps"], initial=self.model.num_timesteps, unit="step",
-                         dynamic_ncols=True)
+        if self.rich:
+            from tqdm.rich import tqdm_rich as tqdm  # type: ignore[no-redef]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", TqdmExperimentalWarning)  # "rich is experimental": SB3's bar uses it too
+            # SB3 has already added the resumed steps to total_timesteps (reset_num_timesteps=False)
+            self.pbar = tqdm(total=self.locals["total_timesteps"], initial=self.model.num_timesteps, unit="step",
+                             dynamic_ncols=True)
 
     def _on_step(self) -> bool:
         self.pbar.update(self.training_env.num_envs)

@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import platform
 import shlex
 import subprocess
@@ -197,7 +198,7 @@ def plan_run(args: argparse.Namespace) -> Plan:
         raise ConfigError(f"unknown --algo {args.algo!r}: choose one of {', '.join(ALGOS)}")
 
     import ssap_env
-    from ssap_env.env import UnderactuatedPointingEnv
+    from ssap_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT
 
     if args.env not in ssap_env.ENV_IDS:
         raise ConfigError(f"unknown --env {args.env!r}: choose one of {', '.join(ssap_env.ENV_IDS)}")
@@ -213,12 +214,11 @@ def plan_run(args: argparse.Namespace) -> Plan:
                                ("--checkpoint-freq", checkpoint_freq, 1), ("--eval-freq", args.eval_freq, 0)):
         if value is not None and value < least:
             raise ConfigError(f"{name} must be an integer >= {least}, got {value}")
-    try:
-        episode_steps = UnderactuatedPointingEnv(**{k: v for k, v in env_kwargs.items()
-                                                    if k not in ("max_episode_steps", "autoreset_mode")}
-                                                 ).max_episode_steps
-    except (TypeError, ValueError) as e:
-        raise ConfigError(f"cannot build env {args.env} with env kwargs {env_kwargs}: {e}") from e
+    try:  # the longest episode, for the evaluation plan (bad values are named when the envs are built)
+        episode_steps = max(1, math.ceil(float(env_kwargs.get("time_limit", DEFAULT_TIME_LIMIT))
+                                         / float(env_kwargs.get("control_period", DEFAULT_CONTROL_PERIOD)) - 1e-9))
+    except (TypeError, ValueError, ZeroDivisionError, OverflowError):
+        episode_steps = math.ceil(DEFAULT_TIME_LIMIT / DEFAULT_CONTROL_PERIOD)
 
     out: Path = args.out
     ckpt_dir = out / "checkpoints"
