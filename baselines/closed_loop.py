@@ -23,8 +23,32 @@ from numpy.typing import NDArray
 
 from baselines.law import ControllerParams, wheel_momentum_command
 from ssap_env.attitude import _angle, _dcm_entries, _qmul
-from ssap_env.dynamics import STATE_SIZE, momentum_law, rk4_finish, rk4_stage_state, rk4_stage_update
-from ssap_env.params import N_PARAMS
+from ssap_env.dynamics import (
+    MOMENTUM,
+    RK4_ZERO,
+    body_momentum,
+    held_law,
+    rk4_finish,
+    rk4_point,
+    rk4_sum,
+    state_derivative,
+)
+from ssap_env.layout import (
+    N_PARAMS,
+    P_DT,
+    P_GMAX,
+    P_HMAX,
+    P_ITAUH,
+    P_J,
+    P_JINV,
+    P_JW,
+    P_MINV,
+    P_TAUH,
+    STATE_SIZE,
+    X_H,
+    X_Q,
+    X_W,
+)
 
 __all__ = ["stage_command", "CampaignResult", "run_closed_loop", "simulate_history", "N_RUN_STATS"]
 
@@ -35,14 +59,13 @@ N_RUN_STATS = 6
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def stage_command(xs: FloatArray, p: FloatArray, cin: FloatArray, psi_f: float, phi_f: float,
+def stage_command(x, p: FloatArray, cin: FloatArray, psi_f: float, phi_f: float,  # type: ignore[no-untyped-def]
                   c: FloatArray, h0: float) -> tuple[float, float]:
-    """Wheel-momentum command for the state row ``xs`` (target frame rows ``cin``, (9,)).
+    """Wheel-momentum command for the state 9-tuple ``x`` (target frame rows ``cin``, (9,)).
 
     ``h0`` = |H|, constant along a run (computed once by :func:`momentum_norm`).
     """
-    q0, q1, q2, q3 = xs[0], xs[1], xs[2], xs[3]
-    n00, n01, n02, n10, n11, n12, n20, n21, n22 = _dcm_entries(q0, q1, q2, q3)
+    n00, n01, n02, n10, n11, n12, n20, n21, n22 = _dcm_entries(x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3])
     # C_IB = C_IN C_NB; T_BI = C_IB^T, so t_ij = C_IB[j, i]
     t11 = cin[0] * n00 + cin[1] * n10 + cin[2] * n20
     t12 = cin[3] * n00 + cin[4] * n10 + cin[5] * n20
@@ -51,33 +74,58 @@ def stage_command(xs: FloatArray, p: FloatArray, cin: FloatArray, psi_f: float, 
     t31 = cin[0] * n02 + cin[1] * n12 + cin[2] * n22
     t32 = cin[3] * n02 + cin[4] * n12 + cin[5] * n22
     t33 = cin[6] * n02 + cin[7] * n12 + cin[8] * n22
-    return wheel_momentum_command(t11, t12, t13, t23, t31, t32, t33, xs[7], xs[8], p[0], p[1], p[2], h0,
-                                  p[4], p[6], psi_f, phi_f, c)
+    return wheel_momentum_command(t11, t12, t13, t23, t31, t32, t33, x[X_H], x[X_H + 1], p[P_J], p[P_J + 1],
+                                  p[P_J + 2], h0, p[P_GMAX], p[P_TAUH], psi_f, phi_f, c)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
 def momentum_norm(x: FloatArray, p: FloatArray) -> float:
     """|H| = |J w + S h| of a state row, N m s."""
-    hb1 = p[0] * x[4] + x[7]
-    hb2 = p[1] * x[5] + x[8]
-    hb3 = p[2] * x[6]
+    hb1, hb2, hb3 = body_momentum(x[X_W], x[X_W + 1], x[X_W + 2], x[X_H], x[X_H + 1], p[P_J], p[P_J + 1],
+                                  p[P_J + 2])
     return math.sqrt(hb1 * hb1 + hb2 * hb2 + hb3 * hb3)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _closed_loop_step(x: FloatArray, p: FloatArray, cin: FloatArray, psi_f: float, phi_f: float, c: FloatArray,
-                      h0: float, dt: float, work: FloatArray, acc: FloatArray, u: FloatArray) -> None:
-    for s in range(4):
-        xs = rk4_stage_state(x, work, s, dt)
-        u[0], u[1] = stage_command(xs, p, cin, psi_f, phi_f, c, h0)
-        g1, g2, f1, f2 = momentum_law(xs, u, p)
-        rk4_stage_update(xs, g1, g2, f1, f2, p, work, s, dt, acc)
-    rk4_finish(x, work, dt)
+def _stage(xs, p: FloatArray, cin: FloatArray, psi_f: float, phi_f: float,  # type: ignore[no-untyped-def]
+           c: FloatArray, h0: float):
+    """The law at one RK4 stage: command, servo torque, limits, derivative; returns (k, torque flag)."""
+    u1, u2 = stage_command(xs, p, cin, psi_f, phi_f, c, h0)
+    j1, j2, j3, jw = p[P_J], p[P_J + 1], p[P_J + 2], p[P_JW]
+    g1, g2, tsat, _ = held_law(xs, u1, u2, MOMENTUM, j1, j2, j3, jw, p[P_GMAX], p[P_HMAX], p[P_JINV],
+                               p[P_JINV + 1], p[P_ITAUH])
+    k = state_derivative(xs, g1, g2, j1, j2, j3, jw, p[P_MINV], p[P_MINV + 1], p[P_MINV + 2])
+    return k, tsat
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _error_angle(x: FloatArray, qref: FloatArray) -> float:
-    e = _qmul(qref[0], -qref[1], -qref[2], -qref[3], x[0], x[1], x[2], x[3])
+def _closed_loop_step(x, p: FloatArray, cin: FloatArray, psi_f: float, phi_f: float,  # type: ignore[no-untyped-def]
+                      c: FloatArray, h0: float, dt: float):
+    """One RK4 step of the closed loop (the law in every stage); returns (x, torque-limit flag)."""
+    half = 0.5 * dt
+    k, f = _stage(x, p, cin, psi_f, phi_f, c, h0)
+    s = rk4_sum(RK4_ZERO, k, 1.0)
+    k, f2 = _stage(rk4_point(x, k, half), p, cin, psi_f, phi_f, c, h0)
+    s = rk4_sum(s, k, 2.0)
+    f = max(f, f2)
+    k, f2 = _stage(rk4_point(x, k, half), p, cin, psi_f, phi_f, c, h0)
+    s = rk4_sum(s, k, 2.0)
+    f = max(f, f2)
+    k, f2 = _stage(rk4_point(x, k, dt), p, cin, psi_f, phi_f, c, h0)
+    s = rk4_sum(s, k, 1.0)
+    f = max(f, f2)
+    return rk4_finish(x, s, dt), f
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _row(x: FloatArray):  # type: ignore[no-untyped-def]
+    return (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8])
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _error_angle(x, qref: FloatArray) -> float:  # type: ignore[no-untyped-def]
+    """Eigenaxis angle between the attitude of ``x`` and ``qref``, rad."""
+    e = _qmul(qref[0], -qref[1], -qref[2], -qref[3], x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3])
     return _angle(e[0], e[1], e[2], e[3])
 
 
@@ -85,33 +133,26 @@ def _error_angle(x: FloatArray, qref: FloatArray) -> float:
 def _run_rows(lo: int, hi: int, x0: FloatArray, p: FloatArray, cin: FloatArray, target: FloatArray,
               qref: FloatArray, c: FloatArray, t_max: float, dt: float, angle_tol: float, rate_tol: float,
               stats: FloatArray, final: FloatArray) -> None:
-    work = np.empty((3, STATE_SIZE))
-    acc = np.zeros(5)
-    u = np.empty(2)
-    x = np.empty(STATE_SIZE)
     n_steps = int(math.ceil(t_max / dt - 1e-9))
     for i in range(lo, hi):
-        for j in range(STATE_SIZE):
-            x[j] = x0[i, j]
+        x = _row(x0[i])
         stats[i, INIT_ATT] = _error_angle(x, qref[i])
         stats[i, T_F] = np.nan
-        max_h = max(abs(x[7]), abs(x[8]))
+        max_h = max(abs(x[X_H]), abs(x[X_H + 1]))
         torque_time = 0.0
         h0 = momentum_norm(x, p[i])
         rate_tol_sq = rate_tol * rate_tol
         for k in range(n_steps):
-            acc[3] = 0.0
-            _closed_loop_step(x, p[i], cin[i], target[i, 0], target[i, 1], c, h0, dt, work, acc, u)
-            max_h = max(max_h, abs(x[7]), abs(x[8]))
-            torque_time += acc[3] * dt
+            x, tsat = _closed_loop_step(x, p[i], cin[i], target[i, 0], target[i, 1], c, h0, dt)
+            max_h = max(max_h, abs(x[X_H]), abs(x[X_H + 1]))
+            torque_time += tsat * dt
             # the attitude error costs an atan2: test the (cheap) rate first
-            if x[4] * x[4] + x[5] * x[5] + x[6] * x[6] < rate_tol_sq and _error_angle(x, qref[i]) < angle_tol:
+            if (x[X_W] * x[X_W] + x[X_W + 1] * x[X_W + 1] + x[X_W + 2] * x[X_W + 2] < rate_tol_sq
+                    and _error_angle(x, qref[i]) < angle_tol):
                 stats[i, T_F] = (k + 1) * dt
                 break
-        att = _error_angle(x, qref[i])
-        rate = math.sqrt(x[4] * x[4] + x[5] * x[5] + x[6] * x[6])
-        stats[i, FINAL_ATT] = att
-        stats[i, FINAL_RATE] = rate
+        stats[i, FINAL_ATT] = _error_angle(x, qref[i])
+        stats[i, FINAL_RATE] = math.sqrt(x[X_W] * x[X_W] + x[X_W + 1] * x[X_W + 1] + x[X_W + 2] * x[X_W + 2])
         stats[i, MAX_H] = max_h
         stats[i, TORQUE_TIME] = torque_time
         for j in range(STATE_SIZE):
@@ -156,7 +197,7 @@ def run_closed_loop(x0: FloatArray, params: FloatArray, c_in: FloatArray, target
     """Run the continuous-time closed loop from each initial state until convergence.
 
     Args:
-        x0: (N, 9) initial states. params: (N, 12) or (12,) parameter rows.
+        x0: (N, 9) initial states. params: (N, N_PARAMS) or (N_PARAMS,) parameter rows.
         c_in: (N, 3, 3) target frames F_I. target_euler: (N, 2) (Psi_f, Phi_f) of the
             target rest attitude. target_quat: (N, 4) the same attitude (for Delta-theta).
         chunks: work split for the cores (default 32 per thread). Results do not depend on it.
@@ -171,7 +212,7 @@ def run_closed_loop(x0: FloatArray, params: FloatArray, c_in: FloatArray, target
     stats = np.empty((n, N_RUN_STATS))
     final = np.empty((n, STATE_SIZE))
     n_chunks = max(1, min(n, chunks or 32 * numba.get_num_threads()))
-    dt = float(p[0, 8])
+    dt = float(p[0, P_DT])
     # Runs differ in length (100-800 s): hand chunks out one at a time rather than
     # splitting them statically between the threads, so no core idles at the end.
     with numba.parallel_chunksize(1):
@@ -186,21 +227,21 @@ def run_closed_loop(x0: FloatArray, params: FloatArray, c_in: FloatArray, target
 @njit(cache=True, error_model="numpy")
 def _history(x0: FloatArray, p: FloatArray, cin: FloatArray, psi_f: float, phi_f: float, c: FloatArray,
              n_steps: int, dt: float, every: int, out_x: FloatArray, out_u: FloatArray, out_g: FloatArray) -> None:
-    work = np.empty((3, STATE_SIZE))
-    acc = np.zeros(5)
-    u = np.empty(2)
-    x = x0.copy()
+    x = _row(x0)
     h0 = momentum_norm(x, p)
     r = 0
     for k in range(n_steps + 1):
         if k % every == 0:
-            out_x[r] = x
-            out_u[r, 0], out_u[r, 1] = stage_command(x, p, cin, psi_f, phi_f, c, h0)
-            g1, g2, _, _ = momentum_law(x, out_u[r], p)
+            for j in range(STATE_SIZE):
+                out_x[r, j] = x[j]
+            u1, u2 = stage_command(x, p, cin, psi_f, phi_f, c, h0)
+            out_u[r, 0], out_u[r, 1] = u1, u2
+            g1, g2, _, _ = held_law(x, u1, u2, MOMENTUM, p[P_J], p[P_J + 1], p[P_J + 2], p[P_JW], p[P_GMAX],
+                                    p[P_HMAX], p[P_JINV], p[P_JINV + 1], p[P_ITAUH])
             out_g[r, 0], out_g[r, 1] = g1, g2
             r += 1
         if k < n_steps:
-            _closed_loop_step(x, p, cin, psi_f, phi_f, c, h0, dt, work, acc, u)
+            x, _ = _closed_loop_step(x, p, cin, psi_f, phi_f, c, h0, dt)
 
 
 def simulate_history(x0: FloatArray, params: FloatArray, c_in: FloatArray, target_euler: FloatArray,
@@ -212,7 +253,7 @@ def simulate_history(x0: FloatArray, params: FloatArray, c_in: FloatArray, targe
     ``torque`` (motor torque, N m) at the sample instants.
     """
     p = np.ascontiguousarray(params, dtype=np.float64)
-    dt = float(p[8])
+    dt = float(p[P_DT])
     n_steps = int(math.ceil(duration / dt - 1e-9))
     rows = n_steps // every + 1
     out_x, out_u, out_g = np.empty((rows, STATE_SIZE)), np.empty((rows, 2)), np.empty((rows, 2))

@@ -56,7 +56,6 @@ def rollout_from_states(policy_factory: Callable[[UnderactuatedPointingVectorEnv
         "t_reached": np.full((n, len(criteria)), np.nan),
     }
     limits = np.radians(np.asarray(criteria, dtype=np.float64).reshape(-1, 2))  # (criteria, [angle, rate])
-    from ssap_env.transition import T
 
     for lo in range(0, n, batch):
         hi = min(n, lo + batch)
@@ -83,24 +82,25 @@ def rollout_from_states(policy_factory: Callable[[UnderactuatedPointingVectorEnv
             actions, state = policy.predict(obs, state=state, episode_start=starts, deterministic=True)
             starts = np.zeros(m, dtype=bool)
             obs, _, term, trunc, info = venv.step(actions)
-            terms = venv._terms
             idx = np.flatnonzero(active)
-            out["effort_abs"][lo + idx] += terms[idx, T["effort_abs_1"]] + terms[idx, T["effort_abs_2"]]
-            out["effort_sq"][lo + idx] += terms[idx, T["effort_sq"]]
-            limited[idx] += terms[idx, T["torque_limited"]]
+            effort = info["effort_abs"]
+            out["effort_abs"][lo + idx] += effort[idx, 0] + effort[idx, 1]
+            out["effort_sq"][lo + idx] += info["effort_sq"][idx]
+            limited[idx] += info["torque_limited"][idx]
             peak[idx] = np.maximum(peak[idx], np.abs(venv.states[idx, 7:9]).max(axis=1))
-            out["attitude_error"][lo + idx, k + 1] = terms[idx, T["attitude_error"]]
-            out["rate"][lo + idx, k + 1] = terms[idx, T["rate_norm"]]
-            out["pointing_error"][lo + idx, k + 1] = terms[idx, T["pointing_error"]]
+            att, rate, pointing = info["attitude_error"], info["rate_norm"], info["pointing_error"]
+            out["attitude_error"][lo + idx, k + 1] = att[idx]
+            out["rate"][lo + idx, k + 1] = rate[idx]
+            out["pointing_error"][lo + idx, k + 1] = pointing[idx]
             t_reached = out["t_reached"][lo + idx]
-            _reached(t_reached, terms[idx, T["attitude_error"]], terms[idx, T["rate_norm"]], limits, (k + 1) * period)
+            _reached(t_reached, att[idx], rate[idx], limits, (k + 1) * period)
             out["t_reached"][lo + idx] = t_reached
             ended = active & (term | trunc)
             for i in np.flatnonzero(ended):
                 if term[i]:
                     out["t_f"][lo + i] = (k + 1) * period
-                out["final_attitude_error"][lo + i] = terms[i, T["attitude_error"]]
-                out["final_pointing_error"][lo + i] = terms[i, T["pointing_error"]]
+                out["final_attitude_error"][lo + i] = att[i]
+                out["final_pointing_error"][lo + i] = pointing[i]
                 out["torque_limited_fraction"][lo + i] = limited[i] / (k + 1)
             active &= ~ended
             if progress is not None and ended.any():

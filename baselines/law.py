@@ -41,7 +41,9 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = ["ControllerParams", "wheel_momentum_command", "euler_from_tbi", "CTRL_SIZE"]
+from ssap_env.attitude import euler313_entries
+
+__all__ = ["ControllerParams", "wheel_momentum_command", "CTRL_SIZE"]
 
 FloatArray = NDArray[np.float64]
 TARGET_SOLUTIONS = ("first", "second", "nearest")
@@ -106,25 +108,6 @@ def _wrap(a: float) -> float:
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def euler_from_tbi(t11: float, t12: float, t13: float, t23: float, t31: float, t32: float, t33: float
-                   ) -> tuple[float, float, float, float, float, float]:
-    """(Psi, Theta, Phi, sin Theta, sin Phi, cos Phi) from entries of T_BI (paper Section 2.2).
-
-    At the singularity (sin Theta < 1e-12) Psi = 0 and Phi is the combined angle.
-    """
-    sth = math.sqrt(t13 * t13 + t23 * t23)
-    theta = math.atan2(sth, t33)
-    if sth < 1e-12:
-        psi = 0.0
-        phi = math.atan2(t12, t11) if t33 > 0 else math.atan2(-t12, t11)
-        return psi, theta, phi, sth, math.sin(phi), math.cos(phi)
-    psi = math.atan2(t31, -t32)
-    phi = math.atan2(t13, t23)
-    inv = 1.0 / sth
-    return psi, theta, phi, sth, t13 * inv, t23 * inv
-
-
-@njit(cache=True, inline="always", error_model="numpy")
 def wheel_momentum_command(t11: float, t12: float, t13: float, t23: float, t31: float, t32: float, t33: float,
                            h1: float, h2: float, j1: float, j2: float, j3: float, h0: float, g_max: float,
                            tau_h: float, psi_f: float, phi_f: float, c: FloatArray) -> tuple[float, float]:
@@ -134,7 +117,7 @@ def wheel_momentum_command(t11: float, t12: float, t13: float, t23: float, t31: 
     principal inertia (kg m^2), h0 = |H| (N m s), g_max (N m), tau_h (s), (psi_f,
     phi_f) the target rest angles (rad) and ``c`` the ``ControllerParams.as_row()``.
     """
-    psi, theta, phi, sth, sph, cph = euler_from_tbi(t11, t12, t13, t23, t31, t32, t33)
+    psi, theta, phi, sth, sph, cph = euler313_entries(t11, t12, t13, t23, t31, t32, t33)
     e_psi = psi_f - psi
     e_phi = phi_f - phi
     if c[_WRAP] > 0.0:

@@ -28,7 +28,9 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
-from baselines.policy import _scenario_of, rest_targets_from_observations
+from baselines.policy import rest_targets_from_observations, scenario_of
+from ssap_env.attitude import euler313_from_dcm
+from ssap_env.layout import decode_observation
 
 __all__ = ["LinearModel", "linear_model", "controllability_matrix", "lqr_design", "LQRPolicy"]
 
@@ -104,11 +106,11 @@ class LQRPolicy:
     """
 
     def __init__(self, env: Any, *, q_diag: Any = None, r_diag: Any = None) -> None:
-        sc = _scenario_of(env)
+        sc = scenario_of(env)
         if sc.action_mode != "torque":
             raise ValueError(f"LQRPolicy needs action_mode='torque', the env has {sc.action_mode!r}")
         self.params = sc.params
-        self.w_scale = sc.w_scale
+        self.scales = sc.observation_scales
         self.q_diag, self.r_diag = q_diag, r_diag
         self._gains: dict[tuple[float, float], tuple[FloatArray, LinearModel]] = {}
 
@@ -119,12 +121,13 @@ class LQRPolicy:
         obs2 = obs[None] if single else obs
         targets = rest_targets_from_observations(obs2)[:, 0]
         p = self.params
-        h0 = obs2[:, 28] * p.max_wheel_momentum
+        o = decode_observation(obs2, self.scales)
+        h0 = o.residual_momentum
         h_f = h0[:, None] * np.stack([np.sin(targets[:, 1]), np.cos(targets[:, 1])], axis=-1)
-        psi = np.arctan2(obs2[:, 2], -obs2[:, 5])  # Psi = atan2(t31, -t32), t_ij = C_IB[j, i]
+        psi = euler313_from_dcm(o.t_bi)[:, 0]
         e_psi = (psi - targets[:, 0] + np.pi) % (2 * np.pi) - np.pi
-        w = obs2[:, 9:12] * self.w_scale
-        h = obs2[:, 12:14] * p.max_wheel_momentum
+        w = o.rates
+        h = o.wheel_momentum
         out = np.empty((len(obs2), 2), dtype=np.float32)
         keys = [(round(float(a), 9), round(float(b), 9)) for a, b in h_f]
         for key in set(keys):

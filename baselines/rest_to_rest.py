@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ssap_env.attitude import dcm_from_euler313, quat_from_dcm
+from ssap_env.geometry import rest_angles
 from ssap_env.scenario import PAPER_SENSOR_ELEVATION
 
 __all__ = ["READINGS", "rest_state", "rest_states_grid", "CASE_A", "CASE_B"]
@@ -37,8 +38,7 @@ def rest_state(alpha0: FloatArray, beta0: FloatArray, reading: str, residual_mom
     lam = sensor_elevation
     if np.any(np.abs(a) > math.pi / 2 - abs(lam)):
         raise ValueError(f"alpha0 must satisfy |alpha0| <= 90 - lambda = {90 - math.degrees(lam):g} deg")
-    psi = np.arcsin(np.clip(math.sin(lam) / np.cos(a), -1, 1))
-    phi = np.arctan2(np.sin(a), np.cos(a) * np.cos(psi))
+    psi, phi = rest_angles(np.full_like(a, lam), a)
     if reading == "precession":
         psi = psi + b
     else:

@@ -9,14 +9,12 @@ from __future__ import annotations
 
 from gymnasium.envs.registration import register, registry
 
-from ssap_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT, UnderactuatedPointingEnv
+from ssap_env.env import UnderactuatedPointingEnv
 from ssap_env.params import SpacecraftParams
 from ssap_env.vector_env import UnderactuatedPointingVectorEnv
 
 __all__ = ["ENV_IDS", "SpacecraftParams", "UnderactuatedPointingEnv", "UnderactuatedPointingVectorEnv"]
 __version__ = "0.1.0"
-
-_MAX_STEPS = round(DEFAULT_TIME_LIMIT / DEFAULT_CONTROL_PERIOD)
 
 #: Registered ids and their keyword arguments (built in one loop, tests iterate over it).
 ENV_IDS: dict[str, dict[str, object]] = {
@@ -35,6 +33,7 @@ for _env_id, _kwargs in ENV_IDS.items():
             id=_env_id,
             entry_point="ssap_env.env:make_env",
             vector_entry_point="ssap_env.vector_env:UnderactuatedPointingVectorEnv",
-            max_episode_steps=_MAX_STEPS,
+            # No max_episode_steps here: the entry point (and the vector env) truncate at ``time_limit`` seconds
+            # whatever the control period (see ssap_env.env._CheckedEntryPoint).
             kwargs=dict(_kwargs),
         )

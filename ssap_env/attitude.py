@@ -11,7 +11,7 @@ Conventions, used throughout the package:
 * 3-1-3 Euler angles (precession Psi, nutation Theta, spin Phi) of B relative to N:
   ``T_BN = R3(Phi) R1(Theta) R3(Psi)`` with passive elementary rotations, extracted as
   in the paper's Section 2.2: Psi = atan2(t31, -t32), Theta = acos(t33),
-  Phi = atan2(t13, t23). (SciPy: ``Rotation.from_euler('ZXZ', [Psi, Theta, Phi])``
+  Phi = atan2(t13, t23) (:func:`euler313_entries`). (SciPy: ``Rotation.from_euler('ZXZ', [Psi, Theta, Phi])``
   is C_NB.)
 
 Every public function takes arrays with any leading batch shape, ``(..., 4)`` for
@@ -112,16 +112,32 @@ def _quat_from_dcm_row(c: FloatArray, out: FloatArray) -> None:
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _euler313(t: FloatArray) -> tuple[float, float, float]:
-    """(Psi, Theta, Phi) from T_BN (paper Section 2.2).
+def euler313_entries(t11: float, t12: float, t13: float, t23: float, t31: float, t32: float, t33: float
+                     ) -> tuple[float, float, float, float, float, float]:
+    """(Psi, Theta, Phi, sin Theta, sin Phi, cos Phi) from entries t_ij of T_BN (paper Section 2.2).
 
-    Theta uses atan2(sqrt(t31^2 + t32^2), t33), equal to acos(t33) for an exact
-    rotation matrix but accurate near the singular attitudes Theta = 0, pi.
+    Theta = atan2(sin Theta, t33), equal to acos(t33) for an exact rotation matrix but
+    accurate near the singular attitudes Theta = 0, pi. There (sin Theta < 1e-12) Psi and
+    Phi are not separately defined: Psi = 0 and Phi is the combined angle, which keeps
+    the kinematics exact (the analytic controller relies on it).
     """
-    psi = math.atan2(t[2, 0], -t[2, 1])
-    theta = math.atan2(math.sqrt(t[2, 0] * t[2, 0] + t[2, 1] * t[2, 1]), t[2, 2])
-    phi = math.atan2(t[0, 2], t[1, 2])
-    return psi, theta, phi
+    sth = math.sqrt(t13 * t13 + t23 * t23)
+    theta = math.atan2(sth, t33)
+    if sth < 1e-12:
+        psi = 0.0
+        phi = math.atan2(t12, t11) if t33 > 0 else math.atan2(-t12, t11)
+        return psi, theta, phi, sth, math.sin(phi), math.cos(phi)
+    psi = math.atan2(t31, -t32)
+    phi = math.atan2(t13, t23)
+    inv = 1.0 / sth
+    return psi, theta, phi, sth, t13 * inv, t23 * inv
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _euler313(t: FloatArray) -> tuple[float, float, float]:
+    """(Psi, Theta, Phi) from the matrix T_BN (see :func:`euler313_entries`)."""
+    e = euler313_entries(t[0, 0], t[0, 1], t[0, 2], t[1, 2], t[2, 0], t[2, 1], t[2, 2])
+    return e[0], e[1], e[2]
 
 
 # ----------------------------------------------------------------------------- batched loops

@@ -1,8 +1,8 @@
-"""Exact coupled body/wheel dynamics and the RK4 integrator (compiled, batched).
+"""Exact coupled body/wheel dynamics and the RK4 integrator (compiled, batched, SIMD).
 
-State row ``x`` (float64, 9): ``q0 q1 q2 q3 | w1 w2 w3 | h1 h2`` -- attitude
-quaternion of B relative to N (scalar first, see :mod:`ssap_env.attitude`), body rate
-in rad/s (body components), wheel momenta relative to the body in N m s.
+State row ``x`` (float64, :data:`ssap_env.layout.STATE`): ``q0 q1 q2 q3 | w1 w2 w3 | h1 h2``
+-- attitude quaternion of B relative to N (scalar first, see :mod:`ssap_env.attitude`),
+body rate in rad/s (body components), wheel momenta relative to the body in N m s.
 
 Equations (paper Eqs. 1-4 with the wheel inertia coupling solved exactly)::
 
@@ -11,15 +11,34 @@ Equations (paper Eqs. 1-4 with the wheel inertia coupling solved exactly)::
     dh/dt = g - Jw S^T dw/dt                         (so d/dt(h_i + Jw w_i) = g_i)
     dq/dt = 1/2 q (x) (0, w)
 
-A *law* turns the state and a command row ``u`` into the motor torque ``g``:
-``torque_law`` (u = motor torque, N m, zero-order hold), ``momentum_law`` (u =
-commanded wheel momentum, N m s, tracked by the wheel servo of paper Eq. 22) or any
-compiled function of the same signature (the analytic controller of
-:mod:`baselines` plugs in here). Every law goes through :func:`limit_torque`:
-``|g_i| <= g_max`` and a wheel at ``|h_i| >= h_max`` is not driven further outward.
-Laws are evaluated at every RK4 stage.
+A *law* turns the state and a command into the motor torque ``g``: zero-order-hold
+motor torque (``mode="torque"``), or a commanded wheel momentum tracked by the wheel
+servo of paper Eq. 22 (``mode="momentum"``); the analytic controller of
+:mod:`baselines.closed_loop` is a third law built from the same helpers. Every law
+goes through :func:`limit_torque`: ``|g_i| <= g_max`` and a wheel at ``|h_i| >= h_max``
+is not driven further outward. Laws are evaluated at every RK4 stage.
 
-All kernels take arrays with a leading batch axis; the parameter rows come from
+How the kernel is laid out, and why (issue "The kernel at the machine's limit"):
+
+* The physics is written once, as scalar functions of scalars (:func:`body_momentum`,
+  :func:`state_derivative`, :func:`servo_torque`, :func:`limit_torque`,
+  :func:`rk4_substep`), inlined by numba into every caller: the env kernel below, the
+  Monte Carlo closed loop and the observation-driven policies. No arrays are passed
+  to them, so the four RK4 stages live in registers instead of a work array, and
+  there are no out-of-line calls or reference counts on the hot path.
+* The env kernel works on *blocks* of :data:`BLOCK` envs gathered into one flat
+  structure-of-arrays buffer (``buf[field * BLOCK + lane]``). Its innermost loop runs
+  over the lanes of a block with a trip count fixed at compile time and every access
+  at a constant offset from one base pointer, so LLVM vectorizes it (one SIMD lane per
+  env) without run-time aliasing checks. The stage loop is written out inside
+  :func:`rk4_substep` for the same reason: a loop over stages would hide the
+  per-stage constants (0.5 dt, dt, the weights 1, 2, 2, 1) from the vectorizer.
+* The last block of a batch is padded with copies of its last env, which are
+  computed and thrown away, so any batch size works.
+* Same arithmetic in the same order as the row-by-row kernel it replaced, no
+  fastmath, no FMA contraction: results are bit-identical (``tests/test_golden.py``).
+
+All public functions take arrays with a leading batch axis; the parameter rows come from
 :meth:`ssap_env.params.SpacecraftParams.as_row` (one row per batch element, so the
 batch may mix parameter values).
 """
@@ -34,217 +53,339 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from ssap_env.attitude import _qmul
-from ssap_env.params import N_PARAMS
+from ssap_env.layout import (
+    N_PARAMS,
+    P_DT,
+    P_GMAX,
+    P_HMAX,
+    P_ITAUH,
+    P_J,
+    P_JINV,
+    P_JW,
+    P_MINV,
+    STATE,
+    STATE_SIZE,
+    X_H,
+    X_Q,
+    X_W,
+)
 
 __all__ = [
     "STATE_SIZE",
-    "derivatives",
+    "MODES",
+    "BLOCK",
+    "body_momentum",
+    "state_derivative",
     "limit_torque",
-    "torque_law",
-    "momentum_law",
     "servo_torque",
-    "rk4_step",
-    "rk4_stage_state",
-    "rk4_stage_update",
+    "held_law",
+    "rk4_point",
+    "rk4_sum",
     "rk4_finish",
+    "rk4_substep",
+    "integrate_block",
     "propagate",
     "total_momentum_inertial",
     "kinetic_energy",
 ]
 
 FloatArray = NDArray[np.float64]
-STATE_SIZE = 9
+#: a state (or its derivative) as nine scalars, the form the inlined stage helpers pass around
+State9 = tuple[float, float, float, float, float, float, float, float, float]
 
-# parameter row columns (see ssap_env.params.PARAM_INDEX)
-_J1, _J2, _J3, _JW, _GMAX, _HMAX, _TAUH, _H0, _DT, _MI1, _MI2, _MI3, _JI1, _JI2, _ITAUH, _IGMAX = range(16)
+#: action modes and their kernel codes; every kernel dispatches on these explicitly
+MODES = {"torque": 0, "momentum": 1}
+TORQUE, MOMENTUM = MODES["torque"], MODES["momentum"]
+
+#: envs per SIMD block: 16 float64 lanes = two AVX-512 or four AVX2 registers per quantity
+BLOCK = 16
+
+# Block buffer fields (each BLOCK floats): the state, the held command, the parameters
+# the stage needs, and the step accumulators.
+B_X = 0
+B_U = B_X + STATE_SIZE
+B_J1, B_J2, B_J3, B_JW, B_GMAX, B_HMAX = B_U + 2, B_U + 3, B_U + 4, B_U + 5, B_U + 6, B_U + 7
+B_MI1, B_MI2, B_MI3, B_JI1, B_JI2, B_ITAU = B_U + 8, B_U + 9, B_U + 10, B_U + 11, B_U + 12, B_U + 13
+B_ACC = B_U + 14
+#: step accumulators: [int |g1| dt, int |g2| dt, int |g|^2 dt, torque-limit flag, momentum-limit flag]
+N_ACC = 5
+B_FIELDS = B_ACC + N_ACC
+BUFFER_SIZE = B_FIELDS * BLOCK
+
+
+# ----------------------------------------------------------------------------- the physics, once
+@njit(cache=True, inline="always", error_model="numpy")
+def body_momentum(w1: float, w2: float, w3: float, h1: float, h2: float, j1: float, j2: float,
+                  j3: float) -> tuple[float, float, float]:
+    """Total angular momentum in body components, H_B = J w + S h, N m s."""
+    return j1 * w1 + h1, j2 * w2 + h2, j3 * w3
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _rate_derivative(x: FloatArray, g1: float, g2: float, p: FloatArray) -> tuple[float, float, float]:
-    """dw/dt from (J - Jw S S^T) dw/dt = -S g - w x (J w + S h)."""
-    w1, w2, w3 = x[4], x[5], x[6]
-    hb1 = p[_J1] * w1 + x[7]
-    hb2 = p[_J2] * w2 + x[8]
-    hb3 = p[_J3] * w3
-    return (
-        (-g1 - (w2 * hb3 - w3 * hb2)) * p[_MI1],
-        (-g2 - (w3 * hb1 - w1 * hb3)) * p[_MI2],
-        (-(w1 * hb2 - w2 * hb1)) * p[_MI3],
-    )
+def limit_torque(h1: float, h2: float, g1: float, g2: float, gmax: float,
+                 hmax: float) -> tuple[float, float, float, float]:
+    """Actuator limits; returns (g1, g2, torque_limited, momentum_limited).
 
-
-@njit(cache=True, inline="always", error_model="numpy")
-def limit_torque(x: FloatArray, g1: float, g2: float, p: FloatArray) -> tuple[float, float, float, float]:
-    """Apply the actuator limits; returns (g1, g2, torque_limited, momentum_limited).
-
-    Flags are 1.0 when the limit changed the torque of at least one wheel.
+    ``torque_limited`` is 1.0 when a wheel's torque is at its limit |g_i| = g_max
+    (clipped there, or commanded exactly there as a full torque-mode action is);
+    ``momentum_limited`` when a wheel at |h_i| >= h_max was stopped from going further.
     """
-    gmax = p[_GMAX]
-    hmax = p[_HMAX]
     tsat = 0.0
-    if g1 > gmax:
+    if g1 >= gmax:
         g1, tsat = gmax, 1.0
-    elif g1 < -gmax:
+    elif g1 <= -gmax:
         g1, tsat = -gmax, 1.0
-    if g2 > gmax:
+    if g2 >= gmax:
         g2, tsat = gmax, 1.0
-    elif g2 < -gmax:
+    elif g2 <= -gmax:
         g2, tsat = -gmax, 1.0
     hsat = 0.0
-    if (x[7] >= hmax and g1 > 0.0) or (x[7] <= -hmax and g1 < 0.0):
+    if (h1 >= hmax and g1 > 0.0) or (h1 <= -hmax and g1 < 0.0):
         g1, hsat = 0.0, 1.0
-    if (x[8] >= hmax and g2 > 0.0) or (x[8] <= -hmax and g2 < 0.0):
+    if (h2 >= hmax and g2 > 0.0) or (h2 <= -hmax and g2 < 0.0):
         g2, hsat = 0.0, 1.0
     return g1, g2, tsat, hsat
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def servo_torque(x: FloatArray, hdot1: float, hdot2: float, p: FloatArray) -> tuple[float, float]:
+def servo_torque(w1: float, w2: float, w3: float, h1: float, h2: float, hdot1: float, hdot2: float,
+                 j1: float, j2: float, j3: float, jw: float, ji1: float, ji2: float) -> tuple[float, float]:
     """Motor torque that makes dh/dt equal (hdot1, hdot2) exactly, before limits.
 
     With dh/dt prescribed the body obeys J dw/dt = -S dh/dt - w x H_B, and then
-    g = dh/dt + Jw S^T dw/dt (NOTES.md item 4: g_em = hdot_cmd + Jw dw/dt).
+    g = dh/dt + Jw S^T dw/dt (docs/errata.md: g_em = hdot_cmd + Jw dw/dt).
+    ``ji1, ji2`` = 1/J1, 1/J2.
     """
-    w1, w2, w3 = x[4], x[5], x[6]
-    hb1 = p[_J1] * w1 + x[7]
-    hb2 = p[_J2] * w2 + x[8]
-    hb3 = p[_J3] * w3
-    wd1 = (-hdot1 - (w2 * hb3 - w3 * hb2)) * p[_JI1]
-    wd2 = (-hdot2 - (w3 * hb1 - w1 * hb3)) * p[_JI2]
-    return hdot1 + p[_JW] * wd1, hdot2 + p[_JW] * wd2
-
-
-@njit(cache=True, error_model="numpy")
-def torque_law(x: FloatArray, u: FloatArray, p: FloatArray) -> tuple[float, float, float, float]:
-    """Zero-order-hold motor torque: u = (g1, g2) in N m."""
-    return limit_torque(x, u[0], u[1], p)
-
-
-@njit(cache=True, error_model="numpy")
-def momentum_law(x: FloatArray, u: FloatArray, p: FloatArray) -> tuple[float, float, float, float]:
-    """Wheel servo of paper Eq. 22: dh/dt = (h_cmd - h) / tau_h, u = h_cmd in N m s."""
-    inv_tau = p[_ITAUH]
-    g1, g2 = servo_torque(x, (u[0] - x[7]) * inv_tau, (u[1] - x[8]) * inv_tau, p)
-    return limit_torque(x, g1, g2, p)
+    hb1, hb2, hb3 = body_momentum(w1, w2, w3, h1, h2, j1, j2, j3)
+    wd1 = (-hdot1 - (w2 * hb3 - w3 * hb2)) * ji1
+    wd2 = (-hdot2 - (w3 * hb1 - w1 * hb3)) * ji2
+    return hdot1 + jw * wd1, hdot2 + jw * wd2
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def derivatives(x: FloatArray, g1: float, g2: float, p: FloatArray, dx: FloatArray) -> None:
-    """Write dx/dt for motor torque (g1, g2) (already limited) into ``dx``."""
-    wd1, wd2, wd3 = _rate_derivative(x, g1, g2, p)
-    qd = _qmul(x[0], x[1], x[2], x[3], 0.0, x[4], x[5], x[6])
-    dx[0] = 0.5 * qd[0]
-    dx[1] = 0.5 * qd[1]
-    dx[2] = 0.5 * qd[2]
-    dx[3] = 0.5 * qd[3]
-    dx[4] = wd1
-    dx[5] = wd2
-    dx[6] = wd3
-    dx[7] = g1 - p[_JW] * wd1
-    dx[8] = g2 - p[_JW] * wd2
+def state_derivative(x: State9, g1: float, g2: float, j1: float, j2: float, j3: float, jw: float, mi1: float,
+                     mi2: float, mi3: float) -> State9:
+    """dx/dt (a 9-tuple) of the state 9-tuple ``x`` for the (already limited) motor torque (g1, g2).
 
-
-_RK4_OFFSETS = (0.0, 0.5, 0.5, 1.0)
-_RK4_WEIGHTS = (1.0, 2.0, 2.0, 1.0)
+    ``mi1..mi3`` = 1 / diag(J - Jw S S^T), the coupled inertia solved exactly.
+    """
+    w1, w2, w3 = x[X_W], x[X_W + 1], x[X_W + 2]
+    hb1, hb2, hb3 = body_momentum(w1, w2, w3, x[X_H], x[X_H + 1], j1, j2, j3)
+    wd1 = (-g1 - (w2 * hb3 - w3 * hb2)) * mi1
+    wd2 = (-g2 - (w3 * hb1 - w1 * hb3)) * mi2
+    wd3 = (-(w1 * hb2 - w2 * hb1)) * mi3
+    qd0, qd1, qd2, qd3 = _qmul(x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3], 0.0, w1, w2, w3)
+    return 0.5 * qd0, 0.5 * qd1, 0.5 * qd2, 0.5 * qd3, wd1, wd2, wd3, g1 - jw * wd1, g2 - jw * wd2
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def rk4_stage_state(x: FloatArray, work: FloatArray, s: int, dt: float) -> FloatArray:
-    """State at RK4 stage ``s`` (0..3) into ``work[1]``, which it returns.
-
-    An RK4 step is written by each integrator as a four-stage loop::
-
-        for s in range(4):
-            xs = rk4_stage_state(x, work, s, dt)
-            g1, g2, f1, f2 = some_law(xs, ...)        # motor torque at this stage
-            rk4_stage_update(xs, g1, g2, f1, f2, p, work, s, dt, acc)
-        rk4_finish(x, work, dt)
-
-    so that the stepping arithmetic and the physics live here once, while each
-    caller (env laws, analytic controller) chooses the torque law at every stage
-    without passing functions around (which numba cannot cache).
-    ``work`` is scratch of shape (3, 9): stage derivative, stage state, weighted sum.
-    """
-    k = work[0]
-    xs: FloatArray = work[1]
-    if s == 0:
-        for j in range(STATE_SIZE):
-            xs[j] = x[j]
-            work[2, j] = 0.0
+def held_law(x: State9, u1: float, u2: float, mode: int, j1: float, j2: float, j3: float, jw: float, gmax: float,
+             hmax: float, ji1: float, ji2: float, itau: float) -> tuple[float, float, float, float]:
+    """Motor torque and limit flags of a held command at state ``x``: ``MOMENTUM`` (servo, Eq. 22) or ``TORQUE``."""
+    h1, h2 = x[X_H], x[X_H + 1]
+    if mode == MOMENTUM:
+        g1, g2 = servo_torque(x[X_W], x[X_W + 1], x[X_W + 2], h1, h2, (u1 - h1) * itau, (u2 - h2) * itau,
+                              j1, j2, j3, jw, ji1, ji2)
     else:
-        c = _RK4_OFFSETS[s] * dt
-        for j in range(STATE_SIZE):
-            xs[j] = x[j] + c * k[j]
-    return xs
+        g1, g2 = u1, u2
+    return limit_torque(h1, h2, g1, g2, gmax, hmax)
+
+
+# RK4, one step = four stages; each caller writes its stages out (the torque law differs) as
+#     xs = rk4_point(x, k, c); (torque law at xs); k = state_derivative(xs, ...); s = rk4_sum(s, k, w)
+# with (c, w) = (0, 1), (dt/2, 2), (dt/2, 2), (dt, 1), the first stage at x itself with s = RK4_ZERO,
+# and finishes with rk4_finish(x, s, dt).
+RK4_ZERO: State9 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def rk4_stage_update(xs: FloatArray, g1: float, g2: float, f1: float, f2: float, p: FloatArray,
-                     work: FloatArray, s: int, dt: float, acc: FloatArray) -> None:
-    """Derivative at the stage state for the (limited) torque, and the bookkeeping.
+def rk4_point(x: State9, k: State9, c: float) -> State9:
+    """Stage state x + c k (9-tuples)."""
+    return (x[0] + c * k[0], x[1] + c * k[1], x[2] + c * k[2], x[3] + c * k[3], x[4] + c * k[4],
+            x[5] + c * k[5], x[6] + c * k[6], x[7] + c * k[7], x[8] + c * k[8])
 
-    ``acc`` (5,) accumulates [int |g1| dt, int |g2| dt, int |g|^2 dt] with the RK4
-    quadrature weights, and the max over stages of the two limit flags.
+
+@njit(cache=True, inline="always", error_model="numpy")
+def rk4_sum(s: State9, k: State9, w: float) -> State9:
+    """Weighted sum of the stage derivatives, s + w k (9-tuples)."""
+    return (s[0] + w * k[0], s[1] + w * k[1], s[2] + w * k[2], s[3] + w * k[3], s[4] + w * k[4],
+            s[5] + w * k[5], s[6] + w * k[6], s[7] + w * k[7], s[8] + w * k[8])
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def rk4_finish(x: State9, s: State9, dt: float) -> State9:
+    """x + dt/6 s, with the quaternion renormalized (RK4 does not keep its norm)."""
+    d6 = dt / 6.0
+    q0, q1, q2, q3 = x[0] + d6 * s[0], x[1] + d6 * s[1], x[2] + d6 * s[2], x[3] + d6 * s[3]
+    n = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    return (q0 * n, q1 * n, q2 * n, q3 * n, x[4] + d6 * s[4], x[5] + d6 * s[5], x[6] + d6 * s[6],
+            x[7] + d6 * s[7], x[8] + d6 * s[8])
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def rk4_substep(x: State9, u1: float, u2: float, mode: int, dt: float, j1: float, j2: float, j3: float, jw: float,
+                gmax: float, hmax: float, mi1: float, mi2: float, mi3: float, ji1: float, ji2: float,
+                itau: float, e1: float, e2: float, e3: float, ft: float,
+                fh: float) -> tuple[State9, float, float, float, float, float]:
+    """One RK4 step of the state 9-tuple ``x`` with a held command, the stages written out.
+
+    ``e1, e2, e3, ft, fh`` are the running accumulators of the env step: the RK4
+    quadrature of int |g1| dt, int |g2| dt, int |g|^2 dt is added to them stage by
+    stage (in that order, so that sums round as they always have), and the two limit
+    flags take the max over the stages. Returns (new state, e1, e2, e3, ft, fh).
     """
-    k = work[0]
-    derivatives(xs, g1, g2, p, k)
-    w = _RK4_WEIGHTS[s]
-    for j in range(STATE_SIZE):
-        work[2, j] += w * k[j]
-    wq = w * dt / 6.0
-    acc[0] += wq * abs(g1)
-    acc[1] += wq * abs(g2)
-    acc[2] += wq * (g1 * g1 + g2 * g2)
-    acc[3] = max(acc[3], f1)
-    acc[4] = max(acc[4], f2)
+    c = 0.5 * dt
+    wq1 = 1.0 * dt / 6.0
+    wq2 = 2.0 * dt / 6.0
+    # stage 1, at x
+    g1, g2, f1, f2 = held_law(x, u1, u2, mode, j1, j2, j3, jw, gmax, hmax, ji1, ji2, itau)
+    ft, fh = max(ft, f1), max(fh, f2)
+    k = state_derivative(x, g1, g2, j1, j2, j3, jw, mi1, mi2, mi3)
+    s = rk4_sum(RK4_ZERO, k, 1.0)
+    e1, e2, e3 = e1 + wq1 * abs(g1), e2 + wq1 * abs(g2), e3 + wq1 * (g1 * g1 + g2 * g2)
+    # stage 2
+    xs = rk4_point(x, k, c)
+    g1, g2, f1, f2 = held_law(xs, u1, u2, mode, j1, j2, j3, jw, gmax, hmax, ji1, ji2, itau)
+    ft, fh = max(ft, f1), max(fh, f2)
+    k = state_derivative(xs, g1, g2, j1, j2, j3, jw, mi1, mi2, mi3)
+    s = rk4_sum(s, k, 2.0)
+    e1, e2, e3 = e1 + wq2 * abs(g1), e2 + wq2 * abs(g2), e3 + wq2 * (g1 * g1 + g2 * g2)
+    # stage 3
+    xs = rk4_point(x, k, c)
+    g1, g2, f1, f2 = held_law(xs, u1, u2, mode, j1, j2, j3, jw, gmax, hmax, ji1, ji2, itau)
+    ft, fh = max(ft, f1), max(fh, f2)
+    k = state_derivative(xs, g1, g2, j1, j2, j3, jw, mi1, mi2, mi3)
+    s = rk4_sum(s, k, 2.0)
+    e1, e2, e3 = e1 + wq2 * abs(g1), e2 + wq2 * abs(g2), e3 + wq2 * (g1 * g1 + g2 * g2)
+    # stage 4
+    xs = rk4_point(x, k, dt)
+    g1, g2, f1, f2 = held_law(xs, u1, u2, mode, j1, j2, j3, jw, gmax, hmax, ji1, ji2, itau)
+    ft, fh = max(ft, f1), max(fh, f2)
+    k = state_derivative(xs, g1, g2, j1, j2, j3, jw, mi1, mi2, mi3)
+    s = rk4_sum(s, k, 1.0)
+    e1, e2, e3 = e1 + wq1 * abs(g1), e2 + wq1 * abs(g2), e3 + wq1 * (g1 * g1 + g2 * g2)
+    return rk4_finish(x, s, dt), e1, e2, e3, ft, fh
+
+
+# ----------------------------------------------------------------------------- blocked SoA integrator
+@njit(cache=True, inline="always", error_model="numpy")
+def gather_block(buf: FloatArray, lo: int, count: int, x: FloatArray, p: FloatArray) -> None:
+    """Copy ``count`` (<= BLOCK) state and parameter rows from ``lo`` into the block buffer.
+
+    Lanes past ``count`` repeat the last row: computed like the others, never stored.
+    The accumulators start at zero; the caller fills the command lanes ``B_U``.
+    """
+    for lane in range(BLOCK):
+        i = lo + min(lane, count - 1)
+        for j in range(STATE_SIZE):
+            buf[(B_X + j) * BLOCK + lane] = x[i, j]
+        pi = p[i]
+        buf[B_J1 * BLOCK + lane] = pi[P_J]
+        buf[B_J2 * BLOCK + lane] = pi[P_J + 1]
+        buf[B_J3 * BLOCK + lane] = pi[P_J + 2]
+        buf[B_JW * BLOCK + lane] = pi[P_JW]
+        buf[B_GMAX * BLOCK + lane] = pi[P_GMAX]
+        buf[B_HMAX * BLOCK + lane] = pi[P_HMAX]
+        buf[B_MI1 * BLOCK + lane] = pi[P_MINV]
+        buf[B_MI2 * BLOCK + lane] = pi[P_MINV + 1]
+        buf[B_MI3 * BLOCK + lane] = pi[P_MINV + 2]
+        buf[B_JI1 * BLOCK + lane] = pi[P_JINV]
+        buf[B_JI2 * BLOCK + lane] = pi[P_JINV + 1]
+        buf[B_ITAU * BLOCK + lane] = pi[P_ITAUH]
+        for j in range(N_ACC):
+            buf[(B_ACC + j) * BLOCK + lane] = 0.0
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def rk4_finish(x: FloatArray, work: FloatArray, dt: float) -> None:
-    """Complete the step in place and renormalize the quaternion (RK4 does not keep its norm)."""
-    for j in range(STATE_SIZE):
-        x[j] += dt / 6.0 * work[2, j]
-    n = 1.0 / math.sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2] + x[3] * x[3])
-    for j in range(4):
-        x[j] *= n
+def _substep_lanes(buf: FloatArray, mode: int, dt: float) -> None:
+    """One RK4 step of every lane of a block; the loop LLVM turns into SIMD."""
+    for lane in range(BLOCK):
+        x = (buf[0 * BLOCK + lane], buf[1 * BLOCK + lane], buf[2 * BLOCK + lane], buf[3 * BLOCK + lane],
+             buf[4 * BLOCK + lane], buf[5 * BLOCK + lane], buf[6 * BLOCK + lane], buf[7 * BLOCK + lane],
+             buf[8 * BLOCK + lane])
+        x, e1, e2, e3, ft, fh = rk4_substep(
+            x, buf[B_U * BLOCK + lane], buf[(B_U + 1) * BLOCK + lane], mode, dt,
+            buf[B_J1 * BLOCK + lane], buf[B_J2 * BLOCK + lane], buf[B_J3 * BLOCK + lane],
+            buf[B_JW * BLOCK + lane], buf[B_GMAX * BLOCK + lane], buf[B_HMAX * BLOCK + lane],
+            buf[B_MI1 * BLOCK + lane], buf[B_MI2 * BLOCK + lane], buf[B_MI3 * BLOCK + lane],
+            buf[B_JI1 * BLOCK + lane], buf[B_JI2 * BLOCK + lane], buf[B_ITAU * BLOCK + lane],
+            buf[B_ACC * BLOCK + lane], buf[(B_ACC + 1) * BLOCK + lane], buf[(B_ACC + 2) * BLOCK + lane],
+            buf[(B_ACC + 3) * BLOCK + lane], buf[(B_ACC + 4) * BLOCK + lane])
+        buf[0 * BLOCK + lane] = x[0]
+        buf[1 * BLOCK + lane] = x[1]
+        buf[2 * BLOCK + lane] = x[2]
+        buf[3 * BLOCK + lane] = x[3]
+        buf[4 * BLOCK + lane] = x[4]
+        buf[5 * BLOCK + lane] = x[5]
+        buf[6 * BLOCK + lane] = x[6]
+        buf[7 * BLOCK + lane] = x[7]
+        buf[8 * BLOCK + lane] = x[8]
+        buf[B_ACC * BLOCK + lane] = e1
+        buf[(B_ACC + 1) * BLOCK + lane] = e2
+        buf[(B_ACC + 2) * BLOCK + lane] = e3
+        buf[(B_ACC + 3) * BLOCK + lane] = ft
+        buf[(B_ACC + 4) * BLOCK + lane] = fh
 
 
-@njit(cache=True, error_model="numpy")
-def rk4_step(x: FloatArray, u: FloatArray, p: FloatArray, dt: float, mode: int, work: FloatArray,
-             acc: FloatArray) -> None:
-    """One RK4 step in place with a held command: mode 0 = torque_law, 1 = momentum_law."""
-    for s in range(4):
-        xs = rk4_stage_state(x, work, s, dt)
-        if mode == 0:
-            g1, g2, f1, f2 = torque_law(xs, u, p)
-        else:
-            g1, g2, f1, f2 = momentum_law(xs, u, p)
-        rk4_stage_update(xs, g1, g2, f1, f2, p, work, s, dt, acc)
-    rk4_finish(x, work, dt)
+@njit(cache=True, inline="always", error_model="numpy")
+def integrate_block(buf: FloatArray, mode: int, n_sub: int, dt: float) -> None:
+    """``n_sub`` RK4 steps of length ``dt`` of a gathered block with its held commands.
 
-
-@njit(cache=True, error_model="numpy")
-def _propagate_rows(lo: int, hi: int, x: FloatArray, u: FloatArray, p: FloatArray, n_sub: int, dt: float,
-                    mode: int, acc: FloatArray) -> None:
-    work = np.empty((3, STATE_SIZE))
-    for i in range(lo, hi):
+    The mode test sits outside the lane loop so that each loop is branch-free in it.
+    """
+    if mode == MOMENTUM:
         for _ in range(n_sub):
-            rk4_step(x[i], u[i], p[i], dt, mode, work, acc[i])
+            _substep_lanes(buf, MOMENTUM, dt)
+    elif mode == TORQUE:
+        for _ in range(n_sub):
+            _substep_lanes(buf, TORQUE, dt)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def scatter_state(buf: FloatArray, lo: int, count: int, x: FloatArray) -> None:
+    """Copy the first ``count`` lanes' states back into rows ``lo...``."""
+    for lane in range(count):
+        for j in range(STATE_SIZE):
+            x[lo + lane, j] = buf[(B_X + j) * BLOCK + lane]
+
+
+@njit(cache=True, error_model="numpy")
+def _propagate_blocks(b_lo: int, b_hi: int, x: FloatArray, u: FloatArray, p: FloatArray, n_sub: int, dt: float,
+                      mode: int, acc: FloatArray) -> None:
+    buf = np.empty(BUFFER_SIZE)
+    n = x.shape[0]
+    for b in range(b_lo, b_hi):
+        lo = b * BLOCK
+        count = min(BLOCK, n - lo)
+        gather_block(buf, lo, count, x, p)
+        for lane in range(BLOCK):
+            i = lo + min(lane, count - 1)
+            buf[B_U * BLOCK + lane] = u[i, 0]
+            buf[(B_U + 1) * BLOCK + lane] = u[i, 1]
+        integrate_block(buf, mode, n_sub, dt)
+        scatter_state(buf, lo, count, x)
+        for lane in range(count):
+            for j in range(N_ACC):
+                acc[lo + lane, j] = buf[(B_ACC + j) * BLOCK + lane]
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def _propagate_parallel(x: FloatArray, u: FloatArray, p: FloatArray, n_sub: int, dt: float, mode: int,
                         acc: FloatArray, n_chunks: int) -> None:
-    n = x.shape[0]
+    n_blocks = (x.shape[0] + BLOCK - 1) // BLOCK
     for c in prange(n_chunks):
-        _propagate_rows(c * n // n_chunks, (c + 1) * n // n_chunks, x, u, p, n_sub, dt, mode, acc)
+        _propagate_blocks(c * n_blocks // n_chunks, (c + 1) * n_blocks // n_chunks, x, u, p, n_sub, dt, mode, acc)
 
 
 # Below this many rows the thread start-up of a parallel kernel costs more than it saves.
 PARALLEL_MIN_ROWS = 64
 
 
-MODES = {"torque": 0, "momentum": 1}
+def check_mode(mode: str) -> int:
+    """Kernel code of an action mode; raises naming the allowed ones."""
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {sorted(MODES)}, got {mode!r}")
+    return MODES[mode]
 
 
 def propagate(x: FloatArray, command: FloatArray, params: FloatArray, duration: float, *,
@@ -268,17 +409,16 @@ def propagate(x: FloatArray, command: FloatArray, params: FloatArray, duration: 
         raise ValueError(f"Expected `x` to have shape (N, {STATE_SIZE}), got {x.shape}.")
     u = np.ascontiguousarray(np.broadcast_to(np.asarray(command, dtype=np.float64), (x.shape[0], 2)))
     p = np.ascontiguousarray(np.broadcast_to(np.asarray(params, dtype=np.float64), (x.shape[0], N_PARAMS)))
-    if mode not in MODES:
-        raise ValueError(f"mode must be one of {sorted(MODES)}, got {mode!r}")
+    code = check_mode(mode)
     if not (duration > 0 and math.isfinite(duration)):
         raise ValueError(f"duration must be a positive finite time in s, got {duration!r}")
-    h = float(p[0, _DT]) if integration_step is None else integration_step
+    h = float(p[0, P_DT]) if integration_step is None else integration_step
     n_sub = max(1, math.ceil(duration / h - 1e-9))
-    acc = np.zeros((x.shape[0], 5))
+    acc = np.zeros((x.shape[0], N_ACC))
     if x.shape[0] >= PARALLEL_MIN_ROWS:
-        _propagate_parallel(x, u, p, n_sub, duration / n_sub, MODES[mode], acc, 4 * numba.get_num_threads())
+        _propagate_parallel(x, u, p, n_sub, duration / n_sub, code, acc, 4 * numba.get_num_threads())
     else:
-        _propagate_rows(0, x.shape[0], x, u, p, n_sub, duration / n_sub, MODES[mode], acc)
+        _propagate_blocks(0, (x.shape[0] + BLOCK - 1) // BLOCK, x, u, p, n_sub, duration / n_sub, code, acc)
     return x, acc
 
 
@@ -288,17 +428,28 @@ def total_momentum_inertial(x: FloatArray, params: FloatArray) -> FloatArray:
 
     x = np.asarray(x, dtype=np.float64)
     p = np.broadcast_to(np.asarray(params, dtype=np.float64), (*x.shape[:-1], N_PARAMS))
-    hb = p[..., 0:3] * x[..., 4:7]
-    hb = hb + np.concatenate([x[..., 7:9], np.zeros((*x.shape[:-1], 1))], axis=-1)
-    return rotate(x[..., 0:4], hb)
+    return rotate(x[..., STATE["attitude"]], momentum_body(x, p))
+
+
+def momentum_body(x: FloatArray, params: FloatArray) -> FloatArray:
+    """Total angular momentum in body components, H_B = J w + S h, N m s (batched)."""
+    x = np.asarray(x, dtype=np.float64)
+    p = np.broadcast_to(np.asarray(params, dtype=np.float64), (*x.shape[:-1], N_PARAMS))
+    hb = p[..., P_J:P_J + 3] * x[..., STATE["rates"]]
+    hb[..., 0:2] += x[..., STATE["wheel_momentum"]]
+    out: FloatArray = hb
+    return out
 
 
 def kinetic_energy(x: FloatArray, params: FloatArray) -> FloatArray:
     """T = 1/2 w^T J w + h . (S^T w) + |h|^2 / (2 Jw), J (constant when g = 0)."""
     x = np.asarray(x, dtype=np.float64)
     p = np.broadcast_to(np.asarray(params, dtype=np.float64), (*x.shape[:-1], N_PARAMS))
-    w = x[..., 4:7]
-    h = x[..., 7:9]
-    energy: FloatArray = (0.5 * np.sum(p[..., 0:3] * w * w, axis=-1) + np.sum(h * w[..., 0:2], axis=-1)
-                          + np.sum(h * h, axis=-1) / (2.0 * p[..., 3]))
+    w = x[..., STATE["rates"]]
+    h = x[..., STATE["wheel_momentum"]]
+    energy: FloatArray = (0.5 * np.sum(p[..., P_J:P_J + 3] * w * w, axis=-1) + np.sum(h * w[..., 0:2], axis=-1)
+                          + np.sum(h * h, axis=-1) / (2.0 * p[..., P_JW]))
     return energy
+
+
+__all__ += ["momentum_body", "check_mode", "PARALLEL_MIN_ROWS", "X_Q", "X_W", "X_H"]

@@ -11,14 +11,15 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from ssap_env.dynamics import MODES
+from ssap_env.info import single_step_info
 from ssap_env.keywords import check_keywords, keyword_names
+from ssap_env.layout import OBS, OBS_HIGH, OBS_LOW, OBS_SIZE, T_ATT, T_POINT, T_REWARD, T_SUCCESS, TERM_SIZE
 from ssap_env.params import SpacecraftParams
 from ssap_env.scenario import Scenario
-from ssap_env.transition import OBS_HIGH, OBS_LOW, OBS_SIZE, TERM_SIZE, T, observe, step
+from ssap_env.transition import observe, step
 
 __all__ = ["UnderactuatedPointingEnv", "DEFAULT_TIME_LIMIT", "DEFAULT_CONTROL_PERIOD", "make_env"]
 
-_REWARD_TERMS = ("reward_attitude", "reward_rate", "reward_effort", "reward_success", "reward_time")
 DEFAULT_CONTROL_PERIOD = 0.5
 DEFAULT_TIME_LIMIT = 1500.0
 
@@ -60,21 +61,9 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     closed by the policy); use ``control_period=0.05`` or ``0.1`` there.
 
     ## Observation Space
-    ``Box(low, high, (30,), float32)``:
+    ``Box(low, high, ({obs_size},), float32)``, the table generated from :data:`ssap_env.layout.OBS`:
 
-    | index | quantity | scaling | bound |
-    |---|---|---|---|
-    | 0-8 | C_IB, body -> target frame F_I rotation matrix (row-major); F_I has o3 along H and tau in the o1-o3 plane (paper Eq. 5) | none | [-1, 1] |
-    | 9-11 | body rate w (body components) | / w_scale = 2.6 h_max / min J | [-1, 1] |
-    | 12-13 | wheel momenta h1, h2 | / h_max | [-1.1, 1.1] |
-    | 14-16 | sensor axis sigma (body) | unit | [-1, 1] |
-    | 17-19 | target tau (body) | unit | [-1, 1] |
-    | 20-22 | direction of H (body) | unit | [-1, 1] |
-    | 23 | attitude error Delta-theta to the nearest rest attitude | / pi | [0, 1] |
-    | 24 | pointing error, angle between sigma and tau | / pi | [0, 1] |
-    | 25-27 | J1, J2, J3 | / nominal | [0, 2] |
-    | 28 | residual momentum H0 | / h_max | [0, 1] |
-    | 29 | torque limit g_max | / nominal | [0, 2] |
+    {observation_table}
 
     With the sensor axis and H0, entries 0-13 are the full state relative to the
     target (the tau elevation alpha is atan2 of entries 17-22), so any policy, analytic
@@ -114,15 +103,20 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     ## Episode End
     ``terminated`` (with ``info["is_success"] = True``) when Delta-theta < 0.1 deg and
     |w| < 0.01 deg/s, the paper's criterion (Section 4; its radian values are 10x off,
-    see docs/errata.md item 6). Truncation comes from the ``TimeLimit`` wrapper of the registered id:
-    ``max_episode_steps = 3000`` = 1500 s at the default period (the paper's slowest
-    Table 1 runs take about 1,000 s). When changing ``control_period`` pass
-    ``max_episode_steps=env.max_episode_steps`` (``time_limit / control_period``) to
-    ``gym.make`` as well. ``step`` itself never truncates.
+    see docs/errata.md item 6). ``truncated`` after ``time_limit`` seconds of simulated time (default
+    1500 s; the paper's slowest Table 1 runs take about 1,000 s), i.e. after
+    ``env.max_episode_steps = ceil(time_limit / control_period)`` steps (3000 at the
+    default 0.5 s), whatever the period and however the env is made: ``gym.make`` (the
+    env comes inside a ``TimeLimit`` of that many steps, and ``env.spec.max_episode_steps``
+    says so), ``gym.make_vec`` in every mode (the native vector env truncates each copy
+    itself), SB3's ``make_vec_env``, torchrl's ``GymEnv``. An explicit
+    ``max_episode_steps=N`` to ``gym.make`` or ``gym.make_vec`` takes precedence over
+    ``time_limit`` (N steps; ``-1`` to ``gym.make``: never truncated). The class
+    constructed directly (``UnderactuatedPointingEnv(...)``) never truncates.
 
     ## Arguments
     ``params`` (:class:`SpacecraftParams`), ``action_mode``, ``control_period`` (s, a
-    multiple of the integration step), ``time_limit`` (s, sets ``max_episode_steps``),
+    multiple of the integration step), ``time_limit`` (s, >= ``control_period``; sets ``max_episode_steps``),
     ``sensor_axis`` (body 3-vector, default elevation pi/9 over the wheel plane at
     azimuth 0), ``target``, ``initial_state``, ``randomize``, ``attitude_weight``,
     ``rate_weight``, ``effort_weight``, ``success_bonus``, ``time_penalty``, ``success_angle_deg``,
@@ -137,6 +131,10 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     ``feasibility_margin_deg``, ``rest_attitudes``.
 
     ## Version History
+    * v0 (ssap_env > 0.1.0): episodes made through ``gym.make``/``gym.make_vec`` end at
+      ``time_limit`` seconds for any ``control_period``; before, ``gym.make`` truncated at
+      3000 steps whatever the period and ignored ``time_limit``, and ``gym.make_vec``'s
+      native vector env did too. Unchanged at the default period.
     * v0: initial release.
     """
 
@@ -239,26 +237,10 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         self._time += self.scenario.control_period
         terms = self._terms[0]
         info = self._info(self._clip[0] > 0)
-        return self._obs[0].copy(), float(terms[0]), bool(terms[T["is_success"]] > 0), False, info
+        return self._obs[0].copy(), float(terms[T_REWARD]), bool(terms[T_SUCCESS] > 0), False, info
 
     def _info(self, clipped: bool) -> dict[str, Any]:
-        x = self._x[0]  # type: ignore[index]
-        t = self._terms[0]
-        return {
-            "time": self._time,
-            "attitude": x[0:4].copy(),
-            "rates": x[4:7].copy(),
-            "wheel_momentum": x[7:9].copy(),
-            "pointing_error_deg": float(np.degrees(t[T["pointing_error"]])),
-            "attitude_error_deg": float(np.degrees(t[T["attitude_error"]])),
-            "is_success": bool(t[T["is_success"]] > 0),
-            **{name: float(t[T[name]]) for name in _REWARD_TERMS},
-            "torque_limited": bool(t[T["torque_limited"]] > 0),
-            "momentum_limited": bool(t[T["momentum_limited"]] > 0),
-            "action_clipped": bool(clipped),
-            "effort_abs": t[[T["effort_abs_1"], T["effort_abs_2"]]],
-            "effort_sq": float(t[T["effort_sq"]]),
-        }
+        return single_step_info(self._terms[0], clipped, self._time, self._x[0])  # type: ignore[index]
 
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode is None:
@@ -269,13 +251,22 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         from ssap_env.render import render_frame
 
         t = self._terms[0]
-        return render_frame(self._x[0], self._task[0], self._time, float(np.degrees(t[T["pointing_error"]])),
-                            float(np.degrees(t[T["attitude_error"]])))
+        return render_frame(self._x[0], self._task[0], self._time, float(np.degrees(t[T_POINT])),
+                            float(np.degrees(t[T_ATT])))
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_renderer"] = None
         return state
+
+
+def _render_manual(doc: str) -> str:
+    """The manual's generated parts: the observation table comes from the layout that the kernel writes."""
+    table = OBS.markdown().replace("\n", "\n    ")
+    return doc.replace("{observation_table}", table).replace("{obs_size}", str(OBS_SIZE))
+
+
+UnderactuatedPointingEnv.__doc__ = _render_manual(UnderactuatedPointingEnv.__doc__ or "")
 
 
 class _CheckedEntryPoint:
@@ -284,6 +275,16 @@ class _CheckedEntryPoint:
     Python's own error names the bad keyword only; a typo in ``gym.make(..., kwarg=...)``
     deserves the list of what is allowed. ``metadata`` is forwarded because ``gym.make``
     reads the render modes from its entry point.
+
+    The time limit follows the env: the ids are registered without ``max_episode_steps``
+    and the env comes back inside ``TimeLimit(env.max_episode_steps)``
+    (``ceil(time_limit / control_period)``), so ``gym.make``, ``gym.make_vec`` in "sync" and
+    "async" modes, SB3's ``make_vec_env`` and torchrl's ``GymEnv`` all truncate at
+    ``time_limit`` seconds, and ``env.spec.max_episode_steps`` reports that count. When
+    ``gym.make`` applies a ``TimeLimit`` of its own (an explicit ``max_episode_steps=N``, or
+    an ``EnvSpec`` that carries one) or none at all (``max_episode_steps=-1``), it is not
+    doubled: ``gym.make`` consumes that keyword before the entry point is called, so it is
+    read from ``gym.make``'s frame. Called any other way, the env is always time-limited.
     """
 
     def __init__(self, cls: type[UnderactuatedPointingEnv]) -> None:
@@ -291,9 +292,19 @@ class _CheckedEntryPoint:
         self.metadata = cls.metadata
         self.allowed = keyword_names(cls.__init__)
 
-    def __call__(self, **kwargs: Any) -> UnderactuatedPointingEnv:
+    def __call__(self, **kwargs: Any) -> gym.Env[NDArray[np.float32], NDArray[np.float32]]:
+        import sys
+
         check_keywords(self.cls.__name__, kwargs, self.allowed)
-        return self.cls(**kwargs)
+        env = self.cls(**kwargs)
+        caller = sys._getframe(1)
+        if caller.f_code.co_name == "make" and caller.f_globals.get("__name__") == "gymnasium.envs.registration":
+            own_limit = caller.f_locals.get("max_episode_steps")
+            if own_limit is None:
+                own_limit = getattr(caller.f_locals.get("env_spec"), "max_episode_steps", None)
+            if own_limit is not None:
+                return env  # gym.make wraps it in TimeLimit(own_limit), or in none for -1
+        return gym.wrappers.TimeLimit(env, env.max_episode_steps)
 
 
 make_env = _CheckedEntryPoint(UnderactuatedPointingEnv)

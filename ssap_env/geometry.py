@@ -39,6 +39,8 @@ __all__ = [
     "target_elevation",
     "feasibility_margin",
     "check_feasible",
+    "rest_angles",
+    "rest_euler_angles",
     "rest_attitudes",
     "sample_admissible_targets",
 ]
@@ -164,6 +166,39 @@ class Geometry:
     margin: FloatArray
 
 
+def rest_angles(lam: ArrayLike, alpha: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """(Psi*, Phi*) of Eq. 13 in rad for sensor elevation lambda and target elevation alpha (feasible).
+
+    sin Psi* = sin(lambda) / cos(alpha). Near the boundary arcsin of that ratio loses
+    half the digits (a fold), so cos(alpha) cos(Psi*) = sqrt(cos^2 alpha - sin^2 lambda)
+    is taken from the margin m: cos|alpha| - sin|lambda| = 2 sin((pi/2 - |lambda| + |alpha|)/2) sin(m/2).
+    tau parallel to H (cos alpha = 0) is admissible only with lambda = 0, where any Psi
+    works: atan2(0, 0) takes Psi* = 0.
+    """
+    lam = np.asarray(lam, dtype=np.float64)
+    alpha = np.asarray(alpha, dtype=np.float64)
+    cos_a = np.cos(alpha)
+    margin = np.pi / 2 - np.abs(lam) - np.abs(alpha)
+    gap = 2.0 * np.sin((np.pi / 2 - np.abs(lam) + np.abs(alpha)) / 2) * np.sin(np.maximum(margin, 0.0) / 2)
+    cos_a_cos_psi = np.sqrt(gap * (cos_a + np.abs(np.sin(lam))))
+    psi: FloatArray = np.arctan2(np.sin(lam), cos_a_cos_psi)
+    phi: FloatArray = np.arctan2(np.sin(alpha), cos_a_cos_psi)
+    return psi, phi
+
+
+def rest_euler_angles(lam: ArrayLike, eta: ArrayLike, alpha: ArrayLike) -> FloatArray:
+    """(N, 2, 3) 3-1-3 angles (Psi, Theta, Phi) of B relative to F_I of both Eq. 13 solutions, wrapped to [-pi, pi]."""
+    psi, phi = rest_angles(lam, alpha)
+    eta = np.asarray(eta, dtype=np.float64)
+    half_pi = np.full_like(psi, np.pi / 2)
+    e1 = np.stack([psi, half_pi, phi - eta], axis=-1)
+    e2 = np.stack([np.pi - psi, half_pi, np.pi - phi - eta], axis=-1)
+    euler = np.stack([e1, e2], axis=-2)
+    wrapped: FloatArray = np.concatenate([np.angle(np.exp(1j * euler[..., :1])), euler[..., 1:2],
+                                          np.angle(np.exp(1j * euler[..., 2:]))], axis=-1)
+    return wrapped
+
+
 def rest_attitudes(sigma_b: ArrayLike, h_n: ArrayLike, tau_n: ArrayLike) -> Geometry:
     """The two rest attitudes of Eq. 13 and the wheel momenta that hold them.
 
@@ -179,23 +214,8 @@ def rest_attitudes(sigma_b: ArrayLike, h_n: ArrayLike, tau_n: ArrayLike) -> Geom
     lam, eta = sensor_angles(sigma)
     alpha = target_elevation(h, tau)
     c_in = target_frame(h, tau)
-    cos_a = np.cos(alpha)
-    # sin Psi* = sin(lambda) / cos(alpha). Near the boundary arcsin of that ratio loses
-    # half the digits (a fold), so take cos(alpha) cos(Psi*) = sqrt(cos^2 alpha - sin^2 lambda)
-    # from the margin m: cos|alpha| - sin|lambda| = 2 sin((pi/2 - |lambda| + |alpha|)/2) sin(m/2).
-    # tau parallel to H (cos alpha = 0) is admissible only with lambda = 0, where any Psi
-    # works: atan2(0, 0) takes Psi* = 0.
+    euler = rest_euler_angles(lam, eta, alpha)
     margin = np.pi / 2 - np.abs(lam) - np.abs(alpha)
-    gap = 2.0 * np.sin((np.pi / 2 - np.abs(lam) + np.abs(alpha)) / 2) * np.sin(np.maximum(margin, 0.0) / 2)
-    cos_a_cos_psi = np.sqrt(gap * (cos_a + np.abs(np.sin(lam))))
-    psi = np.arctan2(np.sin(lam), cos_a_cos_psi)
-    phi = np.arctan2(np.sin(alpha), cos_a_cos_psi)
-    half_pi = np.full_like(psi, np.pi / 2)
-    e1 = np.stack([psi, half_pi, phi - eta], axis=-1)
-    e2 = np.stack([np.pi - psi, half_pi, np.pi - phi - eta], axis=-1)
-    euler = np.stack([e1, e2], axis=1)
-    euler = np.concatenate([np.angle(np.exp(1j * euler[..., :1])), euler[..., 1:2],
-                            np.angle(np.exp(1j * euler[..., 2:]))], axis=-1)  # wrap to [-pi, pi]
     t_bi = dcm_from_euler313(euler)  # (N, 2, 3, 3)
     c_nb = np.einsum("nji,nklj->nkil", c_in, t_bi)  # C_NB = C_IN^T T_BI^T
     quat = quat_from_dcm(c_nb)

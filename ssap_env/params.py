@@ -21,30 +21,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ssap_env.layout import N_PARAMS, PARAMS
+
 __all__ = ["SpacecraftParams", "PARAM_INDEX", "N_PARAMS"]
 
-#: Column of each quantity in the packed float64 parameter row used by the kernels.
-PARAM_INDEX = {
-    "J1": 0,
-    "J2": 1,
-    "J3": 2,
-    "Jw": 3,
-    "g_max": 4,
-    "h_max": 5,
-    "tau_h": 6,
-    "H0": 7,
-    "dt": 8,
-    # inverse of the coupled inertia M = J - Jw S S^T (diagonal)
-    "Minv1": 9,
-    "Minv2": 10,
-    "Minv3": 11,
-    # reciprocals used on the hot path (a multiply is cheaper than a divide)
-    "Jinv1": 12,
-    "Jinv2": 13,
-    "inv_tau_h": 14,
-    "inv_g_max": 15,
-}
-N_PARAMS = len(PARAM_INDEX)
+#: Column of each quantity in the packed float64 parameter row (layout: :data:`ssap_env.layout.PARAMS`).
+PARAM_INDEX = {name: PARAMS.at(name) for name in PARAMS.names}
 
 
 def _check_positive_finite(name: str, value: float, upper: float | None = None, why: str = "") -> None:
@@ -129,12 +111,18 @@ class SpacecraftParams:
             )
         j1, j2, j3 = inertia
         jw = float(self.wheel_inertia)
-        row = np.array(
-            [j1, j2, j3, jw, self.max_torque, self.max_wheel_momentum, self.wheel_time_constant,
-             self.residual_momentum, self.integration_step, 1.0 / (j1 - jw), 1.0 / (j2 - jw), 1.0 / j3,
-             1.0 / j1, 1.0 / j2, 1.0 / self.wheel_time_constant, 1.0 / self.max_torque],
-            dtype=np.float64,
-        )
+        row = np.empty(N_PARAMS)
+        row[PARAMS["inertia"]] = inertia
+        row[PARAMS["wheel_inertia"]] = jw
+        row[PARAMS["max_torque"]] = self.max_torque
+        row[PARAMS["max_wheel_momentum"]] = self.max_wheel_momentum
+        row[PARAMS["wheel_time_constant"]] = self.wheel_time_constant
+        row[PARAMS["residual_momentum"]] = self.residual_momentum
+        row[PARAMS["integration_step"]] = self.integration_step
+        row[PARAMS["inv_coupled_inertia"]] = (1.0 / (j1 - jw), 1.0 / (j2 - jw), 1.0 / j3)
+        row[PARAMS["inv_inertia12"]] = (1.0 / j1, 1.0 / j2)
+        row[PARAMS["inv_wheel_time_constant"]] = 1.0 / self.wheel_time_constant
+        row[PARAMS["inv_max_torque"]] = 1.0 / self.max_torque
         row.setflags(write=False)
         object.__setattr__(self, "_row", row)
 
@@ -149,7 +137,7 @@ class SpacecraftParams:
         return np.diag(self.inertia)
 
     def as_row(self) -> NDArray[np.float64]:
-        """Packed read-only float64 row (see ``PARAM_INDEX``) for the compiled kernels."""
+        """Packed read-only float64 row (:data:`ssap_env.layout.PARAMS`) for the compiled kernels."""
         return self._row
 
     def replace(self, **changes: Any) -> SpacecraftParams:

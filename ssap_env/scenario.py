@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ssap_env.attitude import dcm_from_quat
-from ssap_env.dynamics import MODES
+from ssap_env.dynamics import MODES, momentum_body
 from ssap_env.geometry import rest_attitudes, sample_admissible_targets, target_frame
 from ssap_env.initial_states import (
     H_DIRECTION,
@@ -26,8 +26,7 @@ from ssap_env.initial_states import (
     shoemake_quaternions,
     state_from_parts,
 )
-from ssap_env.params import SpacecraftParams
-from ssap_env.transition import (
+from ssap_env.layout import (
     N_REWARD_CONFIG,
     RW_ANGLE,
     RW_ATT,
@@ -37,8 +36,11 @@ from ssap_env.transition import (
     RW_RATE,
     RW_RATE_TOL,
     RW_TIME,
-    task_rows,
+    STATE,
+    ObservationScales,
 )
+from ssap_env.params import SpacecraftParams
+from ssap_env.transition import task_rows
 
 __all__ = ["Scenario", "PAPER_SENSOR_ELEVATION", "PAPER_TARGET_ELEVATION", "RESET_OPTION_KEYS", "RANDOMIZABLE"]
 
@@ -150,6 +152,13 @@ class Scenario:
         jmin = min(self.params.inertia) * (1.0 - spread.get("inertia", 0.0))
         object.__setattr__(self, "w_scale", 2.6 * self.params.max_wheel_momentum / jmin)
 
+    @property
+    def observation_scales(self) -> ObservationScales:
+        """What turns this configuration's observations into SI units (:func:`ssap_env.layout.decode_observation`)."""
+        p = self.params
+        return ObservationScales(w_scale=self.w_scale, max_wheel_momentum=p.max_wheel_momentum, inertia=p.inertia,
+                                 max_torque=p.max_torque)
+
     def _check_randomization(self, spread: Mapping[str, float]) -> None:
         p = self.params
         r_h = spread.get("residual_momentum", 0.0)
@@ -205,7 +214,7 @@ class Scenario:
             h = (2.0 * draws[3:5] - 1.0) * h0
         w = options.get("rates")
         if w is None:
-            q_unit = state_from_parts(q, np.zeros(3), np.zeros(2))[0:4]
+            q_unit = state_from_parts(q, np.zeros(3), np.zeros(2))[STATE["attitude"]]
             w = rates_for_momentum(q_unit, np.asarray(h, dtype=np.float64), h0 * H_DIRECTION, j)
         return state_from_parts(q, w, h)
 
@@ -234,18 +243,17 @@ class Scenario:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed keys: {RESET_OPTION_KEYS}")
         params = self.draw_params(rng)
         x = self.draw_state(rng, params, options)
-        hb = np.array(params.inertia) * x[4:7]
-        hb[0:2] += x[7:9]
-        h_n = dcm_from_quat(x[0:4]) @ hb
+        h_n = dcm_from_quat(x[STATE["attitude"]]) @ momentum_body(x, params.as_row())
         h_norm = float(np.linalg.norm(h_n))
         if not (1e-9 < h_norm < params.max_wheel_momentum):
             raise ValueError(
                 f"the initial state has total angular momentum |H| = {h_norm:.6g} N m s; allowed range "
                 f"(1e-9, max_wheel_momentum = {params.max_wheel_momentum:g}) so that the wheels can hold it at rest"
             )
-        if np.any(np.abs(x[7:9]) > params.max_wheel_momentum):
+        h = x[STATE["wheel_momentum"]]
+        if np.any(np.abs(h) > params.max_wheel_momentum):
             raise ValueError(
-                f"reset option 'wheel_momentum' = {x[7:9].tolist()} N m s is outside the allowed range "
+                f"reset option 'wheel_momentum' = {h.tolist()} N m s is outside the allowed range "
                 f"[-max_wheel_momentum, max_wheel_momentum] = [-{params.max_wheel_momentum:g}, "
                 f"{params.max_wheel_momentum:g}] N m s per wheel"
             )

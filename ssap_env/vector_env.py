@@ -11,7 +11,6 @@ import dataclasses
 from collections.abc import Sequence
 from typing import Any
 
-import numba
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -20,10 +19,13 @@ from numpy.typing import NDArray
 
 from ssap_env.dynamics import MODES, PARALLEL_MIN_ROWS
 from ssap_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT
+from ssap_env.info import step_info
 from ssap_env.keywords import check_keywords, keyword_names
-from ssap_env.params import N_PARAMS, SpacecraftParams
+from ssap_env.layout import N_PARAMS, OBS_HIGH, OBS_LOW, OBS_SIZE, STATE_SIZE, T_REWARD, T_SUCCESS, TASK_SIZE, TERM_SIZE
+from ssap_env.params import SpacecraftParams
 from ssap_env.scenario import Scenario
-from ssap_env.transition import OBS_HIGH, OBS_LOW, OBS_SIZE, TASK_SIZE, TERM_SIZE, T, observe, step, step_parallel
+from ssap_env.threads import KernelChooser, parse_threads
+from ssap_env.transition import observe, step, step_parallel
 
 __all__ = ["UnderactuatedPointingVectorEnv"]
 
@@ -44,9 +46,14 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
       ``info["final_obs"]`` (its info in ``info["final_info"]``). Used by
       :class:`SB3VecEnv`.
 
-    ``info`` holds arrays over the copies: ``is_success``, ``attitude_error_deg``,
-    ``pointing_error_deg``, ``time``, ``torque_limited``, ``momentum_limited``,
-    ``action_clipped`` (each with its ``_key`` mask, all True).
+    ``info`` holds arrays over the copies with the single env's per-step keys
+    (:mod:`ssap_env.info`: errors, success, the reward terms, limit flags, effort, ``time``),
+    each with its ``_key`` mask (all True); the true states are :attr:`states`.
+
+    ``threads``: ``"auto"`` (default, or the ``SSAP_THREADS`` environment variable) times
+    the serial and the parallel kernel now and then and uses the faster, which keeps the
+    throughput when another process loads a core; ``1`` always serial; ``k`` the parallel
+    kernel on k numba threads (:mod:`ssap_env.threads`). Results are the same bits either way.
     """
 
     metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
@@ -61,6 +68,7 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         action_mode: str = "momentum",
         control_period: float = DEFAULT_CONTROL_PERIOD,
         time_limit: float = DEFAULT_TIME_LIMIT,
+        threads: int | str | None = None,
         **scenario_kwargs: Any,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
@@ -80,9 +88,16 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         if mode not in allowed_modes:
             raise ValueError(f"autoreset_mode must be AutoresetMode.NEXT_STEP or SAME_STEP (or "
                              f"{[m.value for m in allowed_modes]}), got {autoreset_mode!r}")
+        assert isinstance(mode, AutoresetMode)
+        self.autoreset_mode = mode  # Gymnasium >= 1.1 vector envs have it as an attribute (torchrl reads it)
         self.metadata = {**self.metadata, "autoreset_mode": mode}
-        if max_episode_steps is None:
-            max_episode_steps = int(np.ceil(time_limit / self.scenario.control_period - 1e-9))
+        period = self.scenario.control_period
+        if isinstance(time_limit, bool) or not isinstance(time_limit, (int, float, np.integer, np.floating)) or not (
+                np.isfinite(time_limit) and time_limit >= period):
+            raise ValueError(f"time_limit must be a finite time in s >= control_period = {period:g}, "
+                             f"got {time_limit!r}")
+        if max_episode_steps is None:  # an explicit max_episode_steps takes precedence, as in gym.make
+            max_episode_steps = int(np.ceil(time_limit / period - 1e-9))
         if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) \
                 or max_episode_steps < 1:
             raise ValueError(f"max_episode_steps must be a positive integer, got {max_episode_steps!r}")
@@ -94,8 +109,9 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         n = self.num_envs
         self._mode = MODES[action_mode]
-        self._parallel = n >= PARALLEL_MIN_ROWS
-        self._x = np.zeros((n, 9))
+        self.threads = parse_threads(threads)
+        self._kernel = KernelChooser(step, step_parallel, self.threads, enabled=n >= PARALLEL_MIN_ROWS)
+        self._x = np.zeros((n, STATE_SIZE))
         self._p = np.zeros((n, N_PARAMS))
         self._task = np.zeros((n, TASK_SIZE))
         self._obs = np.zeros((n, OBS_SIZE), dtype=np.float32)
@@ -178,12 +194,12 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         saved = self._x[pending].copy()
         args = (self._x, a, self._mode, self._p, self._task, self.scenario.reward_config,
                 self.scenario.n_substeps, self._obs, self._terms, self._clip)
-        bad = step_parallel(*args, 4 * numba.get_num_threads()) if self._parallel else step(*args)
+        bad = self._kernel(*args)
         if bad >= 0:
             raise ValueError(f"actions must be finite (allowed range [-1, 1]); row {bad} is {a[bad].tolist()}")
         self._steps += 1
-        rewards = self._terms[:, T["reward"]].copy()
-        terminated = self._terms[:, T["is_success"]] > 0
+        rewards = self._terms[:, T_REWARD].copy()
+        terminated = self._terms[:, T_SUCCESS] > 0
         truncated = (self._steps >= self.max_episode_steps) & ~terminated
         if len(pending):
             self._x[pending] = saved
@@ -200,8 +216,10 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP:
             obs = self._obs.copy()
             if len(done):
-                info["final_obs"] = np.array([obs[i] if i in done else None for i in range(self.num_envs)],
-                                             dtype=object)
+                final_obs = np.full(self.num_envs, None, dtype=object)  # 1-D even when every copy ends
+                for i in done:
+                    final_obs[i] = obs[i]
+                info["final_obs"] = final_obs
                 info["_final_obs"] = terminated | truncated
                 info["final_info"] = dict(info)  # computed before the resets below
                 info["_final_info"] = terminated | truncated
@@ -214,16 +232,7 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         return self._obs.copy(), rewards, terminated, truncated, info
 
     def _info(self) -> dict[str, Any]:
-        t = self._terms
-        info: dict[str, Any] = {
-            "is_success": t[:, T["is_success"]] > 0,
-            "attitude_error_deg": np.degrees(t[:, T["attitude_error"]]),
-            "pointing_error_deg": np.degrees(t[:, T["pointing_error"]]),
-            "time": self._steps * self.scenario.control_period,
-            "torque_limited": t[:, T["torque_limited"]] > 0,
-            "momentum_limited": t[:, T["momentum_limited"]] > 0,
-            "action_clipped": self._clip > 0,
-        }
+        info = step_info(self._terms, self._clip, self._steps * self.scenario.control_period)
         for key in list(info):
             info["_" + key] = self._mask
         return info

@@ -306,7 +306,9 @@ def test_comparison_does_not_depend_on_workers(tmp_path, worker_counts, monkeypa
                 "--allow-env-mismatch", "--workers", str(w), "--out", str(tmp_path / f"w{w}")]
         assert compare.main(argv) == 0
     assert torch.get_num_threads() == threads  # restored
-    assert sorted(set(seen)) == [(w, 4 * w) for w in worker_counts]
+    from ssap_env.threads import CHUNKS_PER_THREAD
+
+    assert sorted(set(seen)) == [(w, CHUNKS_PER_THREAD * w) for w in worker_counts]
     a, b = (tmp_path / f"w{w}" / "report.md" for w in worker_counts)
     assert _results(a) == _results(b)
     assert "| analytic |" in a.read_text() and "| ppo |" in a.read_text()

@@ -172,7 +172,9 @@ def test_very_small_torque_limit():
         obs, reward, _, _, info = env.step(np.array([1.0, -1.0]))
         assert env.observation_space.contains(obs) and math.isfinite(reward)
         np.testing.assert_allclose(info["effort_abs"], [1e-7 * 0.5, 1e-7 * 0.5], rtol=1e-12)  # |g| dt per step
-        assert not info["torque_limited"]
+        assert info["torque_limited"]  # a full action holds the wheel exactly at g_max: at the limit
+    obs, reward, _, _, info = env.step(np.array([0.5, -0.5]))
+    assert not info["torque_limited"]
     h_n = total_momentum_inertial(env.state[None], env.params.as_row())[0]
     assert np.linalg.norm(h_n) == pytest.approx(env.params.residual_momentum, rel=1e-10)
 

@@ -3,7 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from ssap_env.params import PARAM_INDEX, SpacecraftParams
+from ssap_env.layout import PARAMS
+from ssap_env.params import SpacecraftParams
 
 
 def test_defaults_are_the_papers_section_4():
@@ -15,8 +16,11 @@ def test_defaults_are_the_papers_section_4():
     assert p.residual_momentum == 0.85
     assert p.integration_step == 0.05
     row = p.as_row()
-    assert row[PARAM_INDEX["Minv1"]] == 1.0 / (10.0 - 1e-3)
-    assert row[PARAM_INDEX["Minv3"]] == 1.0 / 8.0
+    minv = row[PARAMS["inv_coupled_inertia"]]
+    assert minv[0] == 1.0 / (10.0 - 1e-3)
+    assert minv[2] == 1.0 / 8.0
+    assert tuple(row[PARAMS["inertia"]]) == p.inertia
+    assert row[PARAMS.at("max_torque")] == p.max_torque
     assert not row.flags.writeable
 
 

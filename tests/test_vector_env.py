@@ -80,3 +80,17 @@ def test_sb3_adapter_runs_and_reports_episode_ends():
     assert dones.all()
     assert all("terminal_observation" in i and i["TimeLimit.truncated"] and "episode" in i for i in infos)
     assert rew.dtype == np.float32
+
+
+def test_final_obs_is_one_row_per_copy_when_every_copy_ends():
+    """SB3 and torchrl index info["final_obs"] per copy: a 1-D object array even when all copies end together."""
+    from gymnasium.vector import AutoresetMode
+
+    from ssap_env import UnderactuatedPointingVectorEnv
+
+    venv = UnderactuatedPointingVectorEnv(3, autoreset_mode=AutoresetMode.SAME_STEP, time_limit=1.0)
+    venv.reset(seed=0)
+    venv.step(np.zeros((3, 2)))
+    _, _, _, trunc, info = venv.step(np.zeros((3, 2)))
+    assert trunc.all()
+    assert info["final_obs"].shape == (3,) and info["final_obs"][0].shape == (30,)

@@ -31,6 +31,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from baselines.law import ControllerParams
 from baselines.policy import AnalyticPolicy
+from ssap_env.layout import O_ATT
 
 __all__ = ["DEFAULT_RESIDUAL_SCALE", "ResidualActionWrapper", "ResidualVecEnvWrapper", "residual_action",
            "update_latch",
@@ -43,7 +44,7 @@ def update_latch(latched: NDArray[np.bool_], observation: Any, gate_deg: float) 
     """Latch per episode: True from the first step the attitude error is below ``gate_deg``."""
     if gate_deg <= 0:
         return latched
-    err_deg = 180.0 * np.asarray(observation, dtype=np.float32)[..., 23]
+    err_deg = 180.0 * np.asarray(observation, dtype=np.float32)[..., O_ATT]
     return np.asarray(latched | (err_deg < gate_deg))
 
 
@@ -52,8 +53,8 @@ def residual_action(analytic: NDArray[Any], agent: Any, residual_scale: float, o
     """``clip(analytic + s * clip(agent, -1, 1), -1, 1)`` as float32.
 
     ``s = residual_scale * clip(Delta-theta / gate_deg - 1, 0, 1)`` when ``gate_deg > 0``,
-    with Delta-theta the attitude error read from the raw observation (entry 23 =
-    Delta-theta / pi): no authority within ``gate_deg`` of the target, full authority
+    with Delta-theta the attitude error read from the raw observation (entry
+    ``attitude_error`` = Delta-theta / pi): no authority within ``gate_deg`` of the target, full authority
     beyond twice that. The paper's law alone finishes the maneuver, so the tight success
     criterion is met as by the analytic policy, and the agent can only change the
     large-angle part, where the law's saturation management makes it slow. (A gate
@@ -67,7 +68,7 @@ def residual_action(analytic: NDArray[Any], agent: Any, residual_scale: float, o
     if gate_deg > 0:
         if observation is None:
             raise ValueError("a gated residual needs the raw observation")
-        err_deg = 180.0 * np.asarray(observation, dtype=np.float32)[..., 23:24]
+        err_deg = 180.0 * np.asarray(observation, dtype=np.float32)[..., O_ATT:O_ATT + 1]
         scale = residual_scale * np.clip(err_deg / gate_deg - 1.0, 0.0, 1.0)
         if latched is not None:
             scale = np.where(np.asarray(latched)[..., None], 0.0, scale)
