@@ -183,7 +183,7 @@ class TqdmProgress(BaseCallback):
         from tqdm import TqdmExperimentalWarning, tqdm
 
         if self.rich:
-            from tqdm.rich import tqdm_rich as tqdm  # type: ignore[no-redef]
+            from tqdm.rich import tqdm_rich as tqdm
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", TqdmExperimentalWarning)  # "rich is experimental": SB3's bar uses it too
             # SB3 has already added the resumed steps to total_timesteps (reset_num_timesteps=False)

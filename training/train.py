@@ -24,16 +24,21 @@ Env keywords: the registered id's, then the entry's ``env_kwargs``, then
 Episodes are truncated at ``time_limit / control_period`` steps.
 
 Run folder ``--out``: ``model.zip``, ``vecnormalize.pkl`` (when normalizing),
-``card.json`` (command, commit, seed, timesteps, wall time, env, hyperparameters,
-final evaluation, throughput), ``setup.json`` (what ``--resume`` must not change),
-``best/`` (best evaluation's model, statistics and card), ``checkpoints/`` (model,
-statistics, SAC replay buffer, wall time; each file written under a temporary name and
-renamed, the json last; ``--resume`` continues from the newest valid one up to
-``--timesteps`` in total, skipping corrupt or incomplete ones with a warning),
-``logs/`` (CSV, and TensorBoard when installed) and ``evaluations.npz``. Evaluations
-use a fixed seeded set of starts (``--eval-seed``, ``--eval-episodes``), the same at
-every evaluation; SB3's ``EvalCallback`` logs the success rate (``is_success``), mean
-reward and episode length, and keeps the best model.
+``card.json`` (command, the commit read when training started and whether the tree was
+dirty, seed, timesteps, wall time, env, hyperparameters, final evaluation, throughput),
+``setup.json`` (what ``--resume`` must not change), ``invocations.json`` (each
+invocation's first step and commit), ``best/`` (best evaluation's model, statistics and
+card), ``checkpoints/`` (:mod:`training.checkpoints`; ``--resume`` continues from the
+newest valid one up to ``--timesteps`` in total, skipping corrupt or incomplete ones with
+a warning, and says so when the run is already complete), ``logs/`` (CSV, and TensorBoard
+with the ``tb`` extra) and ``evaluations.npz``. Evaluations use a fixed seeded set of
+starts (``--eval-seed``, ``--eval-episodes``), the same at every evaluation; SB3's
+``EvalCallback`` logs the success rate (``is_success``), mean reward and episode length,
+and keeps the best model. By default 20 evaluations of 100 episodes, fewer for short runs
+(:func:`_evaluation_plan`).
+
+``main`` runs :func:`plan_run` (checks, before anything heavy), :func:`build` (envs and
+model), :func:`learn` and :func:`write_card`.
 
 ``--init-from RUN_OR_AGENT`` starts a new run (a fresh ``--out``, step count from 0) from
 another model: a run folder, its ``best/`` or a shipped agent name (``training/agents/``).
