@@ -74,7 +74,7 @@ from ssap_env.files import atomic_write, atomic_write_text
 from training.checkpoints import last_checkpoint
 from training.config import HYPERPARAMS_DIR, ConfigError, Prepared, load_hyperparams, parse_env_kwargs, prepare
 
-__all__ = ["ALGOS", "main", "parse_args"]
+__all__ = ["ALGOS", "Built", "Plan", "build", "learn", "main", "parse_args", "plan_run", "write_card"]
 
 ALGOS = ("ppo", "sac")
 DEFAULT_EVAL_SEED = 1_000_003  # far from the training seeds: evaluation starts are held out
