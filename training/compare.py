@@ -36,7 +36,7 @@ from baselines.evaluation import rollout_from_states
 from baselines.policy import AnalyticPolicy
 from baselines.reporting import markdown_table, wilson_interval
 from baselines.workers import add_workers_argument, check_workers, parallel_workers
-from ssap_env.env import DEFAULT_TIME_LIMIT, UnderactuatedPointingEnv
+from ssap_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT, UnderactuatedPointingEnv
 from ssap_env.files import atomic_write_text
 
 __all__ = ["main", "initial_conditions", "summarize", "env_settings", "CRITERIA"]
@@ -271,7 +271,7 @@ def main(argv: list[str] | None = None) -> int:
     table = _table(summaries)
     print(table)
     args.out.mkdir(parents=True, exist_ok=True)
-    period = float(env_kwargs.get("control_period", UnderactuatedPointingEnv().scenario.control_period))
+    period = float(env_kwargs.get("control_period", DEFAULT_CONTROL_PERIOD))
     figs = _plots(outs, period, args.out)
     # Command and timing on lines of their own: the rest depends only on the arguments that
     # choose the runs, not on --workers or the machine (tests/test_determinism.py).
