@@ -153,7 +153,7 @@ def servo_torque(w1: float, w2: float, w3: float, h1: float, h2: float, hdot1: f
     """Motor torque that makes dh/dt equal (hdot1, hdot2) exactly, before limits.
 
     With dh/dt prescribed the body obeys J dw/dt = -S dh/dt - w x H_B, and then
-    g = dh/dt + Jw S^T dw/dt (docs/errata.md: g_em = hdot_cmd + Jw dw/dt).
+    g = dh/dt + Jw S^T dw/dt (docs/errata.md item 4: g_em = hdot_cmd + Jw dw/dt).
     ``ji1, ji2`` = 1/J1, 1/J2.
     """
     hb1, hb2, hb3 = body_momentum(w1, w2, w3, h1, h2, j1, j2, j3)
