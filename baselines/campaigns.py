@@ -24,7 +24,7 @@ from ssap_env.files import atomic_write
 from ssap_env.geometry import Geometry, rest_attitudes, sensor_axis
 from ssap_env.initial_states import paper_states
 from ssap_env.params import SpacecraftParams
-from ssap_env.scenario import PAPER_SENSOR_ELEVATION, PAPER_TARGET_ELEVATION
+from ssap_env.scenario import DEFAULT_TIME_LIMIT, PAPER_SENSOR_ELEVATION, PAPER_TARGET_ELEVATION
 
 __all__ = ["CASES", "PAPER_TABLE1", "Case", "paper_problem", "run_campaign", "statistics", "save_npz"]
 
@@ -103,8 +103,9 @@ def save_npz(path: Path | str, **arrays: Any) -> None:
 
 
 def run_campaign(case: Case, runs: int, *, seed: int = 0, controller: ControllerParams | None = None,
-                 t_max: float = 1500.0, chunk_runs: int = 500, work_dir: Path | None = None, resume: bool = False,
-                 progress: Callable[[int], None] | None = None, chunks: int | None = None) -> dict[str, FloatArray]:
+                 t_max: float = DEFAULT_TIME_LIMIT, chunk_runs: int = 500, work_dir: Path | None = None,
+                 resume: bool = False, progress: Callable[[int], None] | None = None,
+                 chunks: int | None = None) -> dict[str, FloatArray]:
     """All runs of one campaign; per-run arrays (see :class:`CampaignResult`) plus ``x0``.
 
     With ``work_dir``, each chunk of ``chunk_runs`` is saved there as it finishes, and

@@ -22,7 +22,7 @@ from numba import njit, prange
 from numpy.typing import NDArray
 
 from baselines.law import ControllerParams, wheel_momentum_command
-from ssap_env.attitude import _angle, _dcm_entries, _qmul
+from ssap_env.attitude import _dcm_product_entries, _error_angle
 from ssap_env.dynamics import (
     MOMENTUM,
     RK4_ZERO,
@@ -49,6 +49,7 @@ from ssap_env.layout import (
     X_Q,
     X_W,
 )
+from ssap_env.scenario import DEFAULT_TIME_LIMIT
 
 __all__ = ["stage_command", "CampaignResult", "run_closed_loop", "simulate_history", "N_RUN_STATS"]
 
@@ -65,15 +66,9 @@ def stage_command(x, p: FloatArray, cin: FloatArray, psi_f: float, phi_f: float,
 
     ``h0`` = |H|, constant along a run (computed once by :func:`momentum_norm`).
     """
-    n00, n01, n02, n10, n11, n12, n20, n21, n22 = _dcm_entries(x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3])
     # C_IB = C_IN C_NB; T_BI = C_IB^T, so t_ij = C_IB[j, i]
-    t11 = cin[0] * n00 + cin[1] * n10 + cin[2] * n20
-    t12 = cin[3] * n00 + cin[4] * n10 + cin[5] * n20
-    t13 = cin[6] * n00 + cin[7] * n10 + cin[8] * n20
-    t23 = cin[6] * n01 + cin[7] * n11 + cin[8] * n21
-    t31 = cin[0] * n02 + cin[1] * n12 + cin[2] * n22
-    t32 = cin[3] * n02 + cin[4] * n12 + cin[5] * n22
-    t33 = cin[6] * n02 + cin[7] * n12 + cin[8] * n22
+    m = _dcm_product_entries(cin, 0, x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3])
+    t11, t12, t13, t23, t31, t32, t33 = m[0], m[3], m[6], m[7], m[2], m[5], m[8]
     return wheel_momentum_command(t11, t12, t13, t23, t31, t32, t33, x[X_H], x[X_H + 1], p[P_J], p[P_J + 1],
                                   p[P_J + 2], h0, p[P_GMAX], p[P_TAUH], psi_f, phi_f, c)
 
@@ -123,10 +118,9 @@ def _row(x: FloatArray):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _error_angle(x, qref: FloatArray) -> float:  # type: ignore[no-untyped-def]
-    """Eigenaxis angle between the attitude of ``x`` and ``qref``, rad."""
-    e = _qmul(qref[0], -qref[1], -qref[2], -qref[3], x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3])
-    return _angle(e[0], e[1], e[2], e[3])
+def _attitude_error(x, qref: FloatArray) -> float:  # type: ignore[no-untyped-def]
+    """Eigenaxis angle between the attitude of the state ``x`` and ``qref``, rad."""
+    return _error_angle(qref[0], qref[1], qref[2], qref[3], x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3])
 
 
 @njit(cache=True, error_model="numpy")
@@ -136,7 +130,7 @@ def _run_rows(lo: int, hi: int, x0: FloatArray, p: FloatArray, cin: FloatArray, 
     n_steps = int(math.ceil(t_max / dt - 1e-9))
     for i in range(lo, hi):
         x = _row(x0[i])
-        stats[i, INIT_ATT] = _error_angle(x, qref[i])
+        stats[i, INIT_ATT] = _attitude_error(x, qref[i])
         stats[i, T_F] = np.nan
         max_h = max(abs(x[X_H]), abs(x[X_H + 1]))
         torque_time = 0.0
@@ -148,10 +142,10 @@ def _run_rows(lo: int, hi: int, x0: FloatArray, p: FloatArray, cin: FloatArray, 
             torque_time += tsat * dt
             # the attitude error costs an atan2: test the (cheap) rate first
             if (x[X_W] * x[X_W] + x[X_W + 1] * x[X_W + 1] + x[X_W + 2] * x[X_W + 2] < rate_tol_sq
-                    and _error_angle(x, qref[i]) < angle_tol):
+                    and _attitude_error(x, qref[i]) < angle_tol):
                 stats[i, T_F] = (k + 1) * dt
                 break
-        stats[i, FINAL_ATT] = _error_angle(x, qref[i])
+        stats[i, FINAL_ATT] = _attitude_error(x, qref[i])
         stats[i, FINAL_RATE] = math.sqrt(x[X_W] * x[X_W] + x[X_W + 1] * x[X_W + 1] + x[X_W + 2] * x[X_W + 2])
         stats[i, MAX_H] = max_h
         stats[i, TORQUE_TIME] = torque_time
@@ -191,9 +185,9 @@ class CampaignResult:
 
 
 def run_closed_loop(x0: FloatArray, params: FloatArray, c_in: FloatArray, target_euler: FloatArray,
-                    target_quat: FloatArray, controller: ControllerParams | None = None, *, t_max: float = 1500.0,
-                    angle_tol_deg: float = 0.1, rate_tol_deg_s: float = 0.01, chunks: int | None = None
-                    ) -> CampaignResult:
+                    target_quat: FloatArray, controller: ControllerParams | None = None, *,
+                    t_max: float = DEFAULT_TIME_LIMIT, angle_tol_deg: float = 0.1, rate_tol_deg_s: float = 0.01,
+                    chunks: int | None = None) -> CampaignResult:
     """Run the continuous-time closed loop from each initial state until convergence.
 
     Args:
@@ -260,4 +254,5 @@ def simulate_history(x0: FloatArray, params: FloatArray, c_in: FloatArray, targe
     c = (controller or ControllerParams()).as_row()
     _history(np.asarray(x0, dtype=np.float64), p, np.ascontiguousarray(c_in, dtype=np.float64).reshape(9),
              float(target_euler[0]), float(target_euler[1]), c, n_steps, dt, every, out_x, out_u, out_g)
-    return {"t": np.arange(rows) * dt * every, "x": out_x, "h_cmd": out_u, "torque": out_g}
+    t: FloatArray = np.asarray(np.arange(rows) * dt * every, dtype=np.float64)
+    return {"t": t, "x": out_x, "h_cmd": out_u, "torque": out_g}

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ssap_env.scenario import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT
 from ssap_env.vector_env import UnderactuatedPointingVectorEnv
 
 __all__ = ["rollout_from_states"]
@@ -23,7 +24,7 @@ FloatArray = NDArray[np.float64]
 
 def rollout_from_states(policy_factory: Callable[[UnderactuatedPointingVectorEnv], Any], x0: FloatArray, *,
                         targets: FloatArray | None = None, env_kwargs: dict[str, Any] | None = None,
-                        time_limit: float = 1500.0, batch: int = 1000, seed: int = 0,
+                        time_limit: float = DEFAULT_TIME_LIMIT, batch: int = 1000, seed: int = 0,
                         progress: Callable[[int], None] | None = None,
                         criteria: Sequence[tuple[float, float]] = ()) -> dict[str, FloatArray]:
     """One episode per initial state (rows of ``x0``), in batches of ``batch`` copies.
@@ -44,7 +45,7 @@ def rollout_from_states(policy_factory: Callable[[UnderactuatedPointingVectorEnv
     tests its own.
     """
     kwargs = dict(env_kwargs or {})
-    period = float(kwargs.get("control_period", 0.5))
+    period = float(kwargs.get("control_period", DEFAULT_CONTROL_PERIOD))
     steps = int(np.ceil(time_limit / period - 1e-9))
     n = len(x0)
     out: dict[str, FloatArray] = {

@@ -43,7 +43,7 @@ from baselines.rest_to_rest import CASE_A, CASE_B, READINGS, rest_state, rest_st
 from baselines.workers import add_workers_argument, check_workers, parallel_workers
 from ssap_env.initial_states import paper_states, rates_for_momentum
 from ssap_env.params import SpacecraftParams
-from ssap_env.scenario import PAPER_SENSOR_ELEVATION, PAPER_TARGET_ELEVATION
+from ssap_env.scenario import DEFAULT_TIME_LIMIT, PAPER_SENSOR_ELEVATION, PAPER_TARGET_ELEVATION
 
 __all__ = ["main", "table1_rows"]
 
@@ -274,7 +274,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--lqr-runs", type=int, default=200, help="starts per LQR row")
     parser.add_argument("--map-points", type=int, default=72, help="beta0 grid points of the t_f map")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--t-max", type=float, default=1500.0, help="simulated time limit per run, s")
+    parser.add_argument("--t-max", type=float, default=DEFAULT_TIME_LIMIT, help="simulated time limit per run, s")
     parser.add_argument("--resume", action="store_true", help="reuse finished campaign chunks in OUT/runs")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     add_workers_argument(parser)

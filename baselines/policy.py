@@ -80,7 +80,8 @@ def _nearest_solution(o: Observation) -> NDArray[np.int64]:
     t_rest = dcm_from_euler313(rest_euler_from_observations(o))  # (N, 2, 3, 3) T_BI
     q_rest = quat_from_dcm(np.swapaxes(t_rest, -1, -2))
     err = quat_error_angle(q_now[:, None, :], q_rest)
-    return np.argmin(err, axis=1).astype(np.int64)
+    nearest: NDArray[np.int64] = np.argmin(err, axis=1).astype(np.int64)
+    return nearest
 
 
 @njit(cache=True, error_model="numpy")

@@ -67,6 +67,23 @@ def _dcm_entries(q0: float, q1: float, q2: float, q3: float):  # type: ignore[no
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _dcm_product_entries(c: FloatArray, at: int, q0: float, q1: float, q2: float, q3: float):  # type: ignore[no-untyped-def]
+    """Entries (row-major 9-tuple) of C C_NB(q), C the 3x3 matrix stored row-major in ``c[at:at + 9]``.
+
+    With C = C_IN this is C_IB (body -> target frame), whose transpose is the paper's T_BI.
+    """
+    n00, n01, n02, n10, n11, n12, n20, n21, n22 = _dcm_entries(q0, q1, q2, q3)
+    a0, a1, a2 = c[at], c[at + 1], c[at + 2]
+    b0, b1, b2 = c[at + 3], c[at + 4], c[at + 5]
+    d0, d1, d2 = c[at + 6], c[at + 7], c[at + 8]
+    return (
+        a0 * n00 + a1 * n10 + a2 * n20, a0 * n01 + a1 * n11 + a2 * n21, a0 * n02 + a1 * n12 + a2 * n22,
+        b0 * n00 + b1 * n10 + b2 * n20, b0 * n01 + b1 * n11 + b2 * n21, b0 * n02 + b1 * n12 + b2 * n22,
+        d0 * n00 + d1 * n10 + d2 * n20, d0 * n01 + d1 * n11 + d2 * n21, d0 * n02 + d1 * n12 + d2 * n22,
+    )
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _dcm(q0: float, q1: float, q2: float, q3: float, out: FloatArray) -> None:
     """Write C_NB(q) (body -> inertial) into the 3x3 array ``out``."""
     e = _dcm_entries(q0, q1, q2, q3)
@@ -82,6 +99,13 @@ def _angle(q0: float, q1: float, q2: float, q3: float) -> float:
     angles below ~3e-6 deg in float64, atan2 is accurate at every angle.
     """
     return 2.0 * math.atan2(math.sqrt(q1 * q1 + q2 * q2 + q3 * q3), abs(q0))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _error_angle(r0: float, r1: float, r2: float, r3: float, q0: float, q1: float, q2: float, q3: float) -> float:
+    """Eigenaxis angle Delta-theta between attitude q and reference r: angle of r* (x) q."""
+    e = _qmul(r0, -r1, -r2, -r3, q0, q1, q2, q3)
+    return _angle(e[0], e[1], e[2], e[3])
 
 
 @njit(cache=True, error_model="numpy")
@@ -170,6 +194,12 @@ def _euler313_batch(t: FloatArray, out: FloatArray) -> None:
 def _angle_batch(q: FloatArray, out: FloatArray) -> None:
     for i in range(q.shape[0]):
         out[i] = _angle(q[i, 0], q[i, 1], q[i, 2], q[i, 3])
+
+
+@njit(cache=True, error_model="numpy")
+def _error_angle_batch(q: FloatArray, r: FloatArray, out: FloatArray) -> None:
+    for i in range(q.shape[0]):
+        out[i] = _error_angle(r[i, 0], r[i, 1], r[i, 2], r[i, 3], q[i, 0], q[i, 1], q[i, 2], q[i, 3])
 
 
 # ----------------------------------------------------------------------------- public API
@@ -277,5 +307,10 @@ def eigenaxis_angle(q: ArrayLike) -> FloatArray:
 
 
 def quat_error_angle(q: ArrayLike, q_ref: ArrayLike) -> FloatArray:
-    """Eigenaxis angle Delta-theta in [0, pi] rad between two attitudes (paper Section 4)."""
-    return eigenaxis_angle(quat_multiply(quat_conjugate(q_ref), q))
+    """Eigenaxis angle Delta-theta in [0, pi] rad between two attitudes (paper Section 4); shapes broadcast."""
+    a, b = np.broadcast_arrays(np.asarray(q, dtype=np.float64), np.asarray(q_ref, dtype=np.float64))
+    q2, batch = _as_batch(a, (4,), "q")
+    r2, _ = _as_batch(b, (4,), "q_ref")
+    out = np.empty(q2.shape[0])
+    _error_angle_batch(np.ascontiguousarray(q2), np.ascontiguousarray(r2), out)
+    return out.reshape(batch)

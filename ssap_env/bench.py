@@ -1,30 +1,79 @@
-"""Speed benchmark: ``python -m ssap_env.bench``.
+"""Speed benchmark: ``python -m ssap_env.bench [--out DIR] [--load]``.
 
-Prints steps/s of ``gym.make("UnderactuatedPointing-v0")`` beside ``gym.make("Pendulum-v1")``
-and env-steps/s of the native vector env at 1, 64, 1024 and 4096 copies, at a 0.1 s
-control period and at the default period. Each figure is the best of ``--repeats``
-timed runs (after a warm-up that also compiles the kernels), with random actions
-drawn beforehand so that sampling is not timed.
+Prints, and with ``--out`` writes as ``bench.md`` and ``bench.json``:
+
+* this machine's FP64 peak as numba's own code reaches it (a multiply-add microbenchmark
+  that vectorizes like the kernel: separate multiply and add, no FMA, the vector width
+  LLVM picks), per core;
+* ``Pendulum-v1`` and ``gym.make("UnderactuatedPointing-v0")`` steps/s at a 0.1 s control
+  period and at the default period, measured in the same run;
+* the native vector env at 1, 64, 1024 and 4096 copies, on one core (``threads=1``) and
+  on every core (``threads="auto"``), and the bare compiled step (no Python wrapper);
+
+each vector figure with ns per RK4 substep, GFLOP/s (from the flop counts below) and the
+percentage of the measured peak of the cores it used. ``--load`` keeps one core busy with
+another process during the vector figures (the "threads under load" check).
+
+Flop counts, by hand from :func:`ssap_env.dynamics.rk4_substep` (a negation or abs counts
+as one, comparisons as none): per stage the wheel servo 25, the derivative 58, the RK4
+sum 18, the effort quadrature 11, the stage state 18 (stages 2-4); with the step's
+constants and the finish (renormalization included) 539 per substep in momentum mode,
+439 in torque mode (no servo). The observation and reward (:func:`ssap_env.transition._evaluate`)
+take about 240 plus three atan2.
+Each figure is the best of ``--repeats`` timed runs after a warm-up that compiles the kernels.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import multiprocessing as mp
+import platform
 import time
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
+import numba
 import numpy as np
+from numba import njit
 
 import ssap_env
 from ssap_env.env import DEFAULT_CONTROL_PERIOD
 
 ENV_ID = "UnderactuatedPointing-v0"
+FLOPS_PER_SUBSTEP = {"momentum": 539, "torque": 439}
+FLOPS_OBSERVE = 240
+PEAK_LANES = 64  # independent multiply-add chains: enough to hide the latency at any vector width
+
+
+@njit(cache=True, error_model="numpy")
+def _peak_kernel(x: Any, n_iter: int) -> None:
+    a, b = 0.999999, 1e-9
+    for _ in range(n_iter):
+        for j in range(PEAK_LANES):
+            x[j] = x[j] * a + b
+
+
+def fp64_peak(seconds: float = 0.5) -> float:
+    """GFLOP/s of one core on independent multiply-add chains (2 flops each), best of 3."""
+    x = np.ones(PEAK_LANES)
+    _peak_kernel(x, 10)
+    n = 1_000_000
+    best = 0.0
+    for _ in range(3):
+        t0 = time.perf_counter()
+        _peak_kernel(x, n)
+        dt = time.perf_counter() - t0
+        best = max(best, 2 * PEAK_LANES * n / dt / 1e9)
+        n = max(1, int(n * seconds / max(dt, 1e-6)))
+    return best
 
 
 def _single_env_rate(env: gym.Env[Any, Any], steps: int, repeats: int) -> float:
-    rng = np.random.default_rng(0)
-    actions = rng.uniform(-1, 1, size=(steps, 2)).astype(np.float32)
+    shape = env.action_space.shape
+    assert shape is not None
+    actions = np.random.default_rng(0).uniform(-1, 1, size=(steps, *shape)).astype(np.float32)
     env.reset(seed=0)
     best = 0.0
     for _ in range(repeats + 1):  # first run is the warm-up
@@ -37,40 +86,106 @@ def _single_env_rate(env: gym.Env[Any, Any], steps: int, repeats: int) -> float:
     return best
 
 
-def _vector_rate(num_envs: int, control_period: float, env_steps: int, repeats: int) -> float:
-    env = gym.make_vec(ENV_ID, num_envs=num_envs, vectorization_mode="vector_entry_point",
-                       control_period=control_period)
+def _vector_rate(num_envs: int, control_period: float, env_steps: int, repeats: int, threads: Any,
+                 bare: bool) -> tuple[float, str]:
+    env = ssap_env.UnderactuatedPointingVectorEnv(num_envs, control_period=control_period, threads=threads)
     env.reset(seed=0)
-    steps = max(10, env_steps // num_envs)
+    steps = max(20, env_steps // num_envs)
     actions = np.random.default_rng(0).uniform(-1, 1, size=(8, num_envs, 2))
+    if bare:  # the compiled step alone, as the vector env calls it
+        from ssap_env.transition import step
+
+        args = (env._x, env._p, env._task, env.scenario.reward_config, env.scenario.n_substeps, env._obs,
+                env._terms, env._clip)
+
+        def one(a: Any) -> None:
+            step(args[0], a, env._mode, *args[1:])
+    else:
+        def one(a: Any) -> None:
+            env.step(a)
+    for k in range(10):  # warm-up: compilation, and the thread chooser's first timings
+        one(actions[k % 8])
     best = 0.0
-    for _ in range(repeats + 1):
+    for _ in range(repeats):
         t0 = time.perf_counter()
         for k in range(steps):
-            env.step(actions[k % 8])
+            one(actions[k % 8])
         best = max(best, steps * num_envs / (time.perf_counter() - t0))
+    mode = env._kernel.mode
     env.close()
-    return best
+    return best, mode
+
+
+def _busy(stop: Any) -> None:
+    x = 0.0
+    while not stop.is_set():
+        for _ in range(100_000):
+            x = x * 0.999 + 1.0
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m ssap_env.bench", description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20_000, help="single-env steps per timed run")
     parser.add_argument("--env-steps", type=int, default=2_000_000, help="vector env-steps per timed run")
     parser.add_argument("--repeats", type=int, default=3, help="timed runs per figure (best is kept)")
+    parser.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024, 4096], help="vector env sizes")
+    parser.add_argument("--load", action="store_true", help="keep one core busy during the vector figures")
+    parser.add_argument("--out", type=Path, default=None, help="folder for bench.md and bench.json")
     args = parser.parse_args(argv)
-    print(f"ssap_env {ssap_env.__version__}, numpy {np.__version__}, gymnasium {gym.__version__}")
+    cores = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
+    lines = [f"ssap_env {ssap_env.__version__}, numpy {np.__version__}, numba {numba.__version__}, "
+             f"gymnasium {gym.__version__}, {platform.processor() or platform.machine()}, {cores} numba threads"]
+    peak = fp64_peak()
+    lines.append(f"FP64 peak of numba code (multiply + add, no FMA), one core: {peak:.1f} GFLOP/s")
+    summary: dict[str, Any] = {"peak_gflops_per_core": peak, "cores": cores, "load": args.load, "single": {},
+                               "vector": []}
+    print("\n".join(lines), flush=True)
+
+    def say(line: str) -> None:
+        print(line, flush=True)
+        lines.append(line)
+
     pendulum = _single_env_rate(gym.make("Pendulum-v1"), args.steps, args.repeats)
-    print(f"{'Pendulum-v1':<44s} {pendulum:>12,.0f} steps/s")
+    summary["single"]["Pendulum-v1"] = pendulum
+    say(f"{'Pendulum-v1':<52s} {pendulum:>12,.0f} steps/s")
     for period in sorted({0.1, DEFAULT_CONTROL_PERIOD}):
-        env = gym.make(ENV_ID, control_period=period, max_episode_steps=round(1500 / period))
-        rate = _single_env_rate(env, args.steps, args.repeats)
-        print(f"{ENV_ID + f' (control period {period:g} s)':<44s} {rate:>12,.0f} steps/s "
-              f"({rate / pendulum:.2f}x Pendulum-v1)")
-    for period in sorted({0.1, DEFAULT_CONTROL_PERIOD}):
-        for n in (1, 64, 1024, 4096):
-            rate = _vector_rate(n, period, args.env_steps, args.repeats)
-            print(f"{f'vector env, {n} envs, period {period:g} s':<44s} {rate:>12,.0f} env-steps/s")
+        rate = _single_env_rate(gym.make(ENV_ID, control_period=period), args.steps, args.repeats)
+        summary["single"][f"{ENV_ID} period {period:g}"] = rate
+        say(f"{ENV_ID + f' (control period {period:g} s)':<52s} {rate:>12,.0f} steps/s "
+            f"({rate / pendulum:.2f}x Pendulum-v1)")
+    stop = mp.Event()
+    busy = mp.Process(target=_busy, args=(stop,), daemon=True) if args.load else None
+    if busy is not None:
+        busy.start()
+        say("(another process keeps one core busy from here on)")
+    try:
+        for period in sorted({0.1, DEFAULT_CONTROL_PERIOD}):
+            n_sub = round(period / 0.05)
+            flops = n_sub * FLOPS_PER_SUBSTEP["momentum"] + FLOPS_OBSERVE
+            for threads, label, used in ((1, "1 core", 1), ("auto", f"{cores} cores (auto)", cores)):
+                for n in args.sizes:
+                    for bare in ((False, True) if n == 4096 and threads == 1 else (False,)):
+                        rate, mode = _vector_rate(n, period, args.env_steps, args.repeats, threads, bare)
+                        gflops = rate * flops / 1e9
+                        row = {"period": period, "num_envs": n, "threads": threads, "bare_kernel": bare,
+                               "env_steps_per_s": rate, "ns_per_substep": 1e9 / (rate * n_sub) * used,
+                               "gflops": gflops, "percent_of_peak": 100 * gflops / (peak * used), "ran": mode}
+                        summary["vector"].append(row)
+                        what = f"{'bare step' if bare else 'vector env'}, {n} envs, period {period:g} s, {label}"
+                        say(f"{what:<52s} {rate:>12,.0f} env-steps/s  {row['ns_per_substep']:6.1f} ns/substep/core"
+                            f"  {gflops:5.2f} GFLOP/s  {row['percent_of_peak']:4.1f} % of peak  [{mode}]")
+    finally:
+        if busy is not None:
+            stop.set()
+            busy.join()
+    if args.out is not None:
+        from ssap_env.files import atomic_write_text
+
+        args.out.mkdir(parents=True, exist_ok=True)
+        cmd = "python -m ssap_env.bench" + (" --load" if args.load else "")
+        atomic_write_text(args.out / "bench.md", f"`{cmd}`\n\n```\n" + "\n".join(lines) + "\n```\n")
+        atomic_write_text(args.out / "bench.json", json.dumps(summary, indent=2) + "\n")
+        print(f"wrote {args.out / 'bench.md'} and bench.json")
 
 
 if __name__ == "__main__":

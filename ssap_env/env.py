@@ -15,13 +15,11 @@ from ssap_env.info import single_step_info
 from ssap_env.keywords import check_keywords, keyword_names
 from ssap_env.layout import OBS, OBS_HIGH, OBS_LOW, OBS_SIZE, T_ATT, T_POINT, T_REWARD, T_SUCCESS, TERM_SIZE
 from ssap_env.params import SpacecraftParams
-from ssap_env.scenario import Scenario
+from ssap_env.scenario import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT, Scenario
 from ssap_env.transition import observe, step
 
 __all__ = ["UnderactuatedPointingEnv", "DEFAULT_TIME_LIMIT", "DEFAULT_CONTROL_PERIOD", "make_env"]
 
-DEFAULT_CONTROL_PERIOD = 0.5
-DEFAULT_TIME_LIMIT = 1500.0
 
 
 class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):

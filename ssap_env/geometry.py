@@ -35,6 +35,7 @@ __all__ = [
     "Geometry",
     "sensor_angles",
     "sensor_axis",
+    "reference_axis",
     "target_frame",
     "target_elevation",
     "feasibility_margin",
@@ -85,6 +86,16 @@ def sensor_angles(sigma_b: ArrayLike) -> tuple[FloatArray, FloatArray]:
     return lam, eta
 
 
+def reference_axis(h_n: ArrayLike) -> FloatArray:
+    """A coordinate axis not parallel to H, to fix a frame about H when nothing else does (batched).
+
+    N's x axis, or its y axis where H is within 26 deg of x (|H_x| >= 0.9 |H|).
+    """
+    u = _unit(h_n, "h_n")
+    axis: FloatArray = np.where(np.abs(u[..., :1]) < 0.9, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
+    return axis
+
+
 def target_frame(h_n: ArrayLike, tau_n: ArrayLike) -> FloatArray:
     """C_IN (rows o1, o2, o3 in N components) of the Eq. 5 frame; shape (..., 3, 3)."""
     o3 = _unit(h_n, "h_n")
@@ -96,7 +107,7 @@ def target_frame(h_n: ArrayLike, tau_n: ArrayLike) -> FloatArray:
     if np.any(parallel):
         # tau parallel to H: any o1 normal to H will do (paper, after Eq. 5); take the
         # one closest to N's x axis so that the choice is deterministic.
-        ref = np.where(np.abs(o3[..., :1]) < 0.9, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
+        ref = reference_axis(o3)
         o1p = ref - np.sum(ref * o3, axis=-1, keepdims=True) * o3
         o1p /= np.linalg.norm(o1p, axis=-1, keepdims=True)
         o2p = np.cross(o3, o1p)
@@ -248,6 +259,6 @@ def sample_admissible_targets(rng: np.random.Generator, sigma_b: ArrayLike, h_n:
 def _perpendicular(v: ArrayLike) -> FloatArray:
     """Some unit vector normal to v (used only to fix a frame about H)."""
     u = _unit(v, "h_n")
-    ref = np.array([1.0, 0.0, 0.0]) if abs(u[..., 0].reshape(-1)[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    ref = reference_axis(u.reshape(-1, 3)[0])
     p: FloatArray = ref - np.dot(u, ref) * u
     return p / np.linalg.norm(p)

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from ssap_env.attitude import dcm_from_quat
 from ssap_env.dynamics import MODES, momentum_body
-from ssap_env.geometry import rest_attitudes, sample_admissible_targets, target_frame
+from ssap_env.geometry import reference_axis, rest_attitudes, sample_admissible_targets, target_frame
 from ssap_env.initial_states import (
     H_DIRECTION,
     paper_states,
@@ -42,9 +42,14 @@ from ssap_env.layout import (
 from ssap_env.params import SpacecraftParams
 from ssap_env.transition import task_rows
 
-__all__ = ["Scenario", "PAPER_SENSOR_ELEVATION", "PAPER_TARGET_ELEVATION", "RESET_OPTION_KEYS", "RANDOMIZABLE"]
+__all__ = ["Scenario", "DEFAULT_CONTROL_PERIOD", "DEFAULT_TIME_LIMIT", "PAPER_SENSOR_ELEVATION",
+           "PAPER_TARGET_ELEVATION", "RESET_OPTION_KEYS", "RANDOMIZABLE"]
 
 FloatArray = NDArray[np.float64]
+#: the env's default control period, s (see the manual: momentum mode at 0.5 s keeps the paper's law exact)
+DEFAULT_CONTROL_PERIOD = 0.5
+#: the default episode length, s (the paper's slowest Table 1 runs take about 1,000 s)
+DEFAULT_TIME_LIMIT = 1500.0
 PAPER_SENSOR_ELEVATION = math.pi / 9  # lambda, paper Section 4
 PAPER_TARGET_ELEVATION = math.pi / 6  # alpha, paper Section 4
 RESET_OPTION_KEYS = ("attitude", "rates", "wheel_momentum", "target")
@@ -80,7 +85,7 @@ class Scenario:
 
     params: SpacecraftParams = field(default_factory=SpacecraftParams)
     action_mode: str = "momentum"
-    control_period: float = 0.5
+    control_period: float = DEFAULT_CONTROL_PERIOD
     sensor_axis: Sequence[float] | None = None
     target: str | Sequence[float] = "paper"
     initial_state: str = "paper"
@@ -227,8 +232,7 @@ class Scenario:
         if self.target == "random":
             target: FloatArray = sample_admissible_targets(rng, self.sigma_b, h_n, 1)[0]
             return target
-        frame = target_frame(h_n, np.array([1.0, 0.0, 0.0]) if abs(h_n[0]) < 0.9 * np.linalg.norm(h_n)
-                             else np.array([0.0, 1.0, 0.0]))
+        frame = target_frame(h_n, reference_axis(h_n))
         a = PAPER_TARGET_ELEVATION
         paper_target: FloatArray = frame.T @ np.array([math.cos(a), 0.0, math.sin(a)])
         return paper_target

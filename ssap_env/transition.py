@@ -20,7 +20,7 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
 
-from ssap_env.attitude import _angle, _dcm_entries, _qmul
+from ssap_env.attitude import _dcm_product_entries, _error_angle
 from ssap_env.dynamics import (
     B_ACC,
     B_U,
@@ -107,18 +107,14 @@ def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, e1
     Allocation-free: this runs once per env step on the hot path.
     """
     q0, q1, q2, q3 = x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3]
-    n00, n01, n02, n10, n11, n12, n20, n21, n22 = _dcm_entries(q0, q1, q2, q3)
+    c_ib = _dcm_product_entries(task, K_CIN, q0, q1, q2, q3)  # C_IB = C_IN C_NB
     ta, tb, tc = task[K_TAU], task[K_TAU + 1], task[K_TAU + 2]
     s0, s1, s2 = task[K_SIGMA], task[K_SIGMA + 1], task[K_SIGMA + 2]
     t0 = 0.0
     t1 = 0.0
     t2 = 0.0
     for r in range(3):
-        a0, a1, a2 = task[K_CIN + 3 * r], task[K_CIN + 3 * r + 1], task[K_CIN + 3 * r + 2]
-        # row r of C_IB = C_IN C_NB
-        b0 = a0 * n00 + a1 * n10 + a2 * n20
-        b1 = a0 * n01 + a1 * n11 + a2 * n21
-        b2 = a0 * n02 + a1 * n12 + a2 * n22
+        b0, b1, b2 = c_ib[3 * r], c_ib[3 * r + 1], c_ib[3 * r + 2]
         obs[O_CIB + 3 * r] = b0
         obs[O_CIB + 3 * r + 1] = b1
         obs[O_CIB + 3 * r + 2] = b2
@@ -150,8 +146,7 @@ def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, e1
     best = math.pi
     for k in range(2):
         o = K_REST + 4 * k
-        e = _qmul(task[o], -task[o + 1], -task[o + 2], -task[o + 3], q0, q1, q2, q3)
-        best = min(best, _angle(e[0], e[1], e[2], e[3]))
+        best = min(best, _error_angle(task[o], task[o + 1], task[o + 2], task[o + 3], q0, q1, q2, q3))
     obs[O_ATT] = best / math.pi
     obs[O_POINT] = pointing / math.pi
     for j in range(N_PARAM_OBS):

@@ -73,7 +73,8 @@ def residual_action(analytic: NDArray[Any], agent: Any, residual_scale: float, o
         if latched is not None:
             scale = np.where(np.asarray(latched)[..., None], 0.0, scale)
     correction = scale * np.clip(np.asarray(agent, dtype=np.float32), -1.0, 1.0)
-    return np.clip(analytic + correction, -1.0, 1.0).astype(np.float32)
+    action: NDArray[np.float32] = np.clip(analytic + correction, -1.0, 1.0).astype(np.float32)
+    return action
 
 
 def zero_init_actor(model: Any) -> None:
@@ -130,6 +131,7 @@ class ResidualVecEnvWrapper(VecEnvWrapper):
 
     def reset(self) -> Any:
         obs = self.venv.reset()
+        assert isinstance(obs, np.ndarray)  # the env's observation is a Box
         self._obs, self._state = obs, None
         self._starts = np.ones(self.num_envs, dtype=bool)
         self._latched = np.zeros(self.num_envs, dtype=bool)
@@ -149,6 +151,7 @@ class ResidualVecEnvWrapper(VecEnvWrapper):
 
     def step_wait(self) -> Any:
         obs, rewards, dones, infos = self.venv.step_wait()
+        assert isinstance(obs, np.ndarray)  # the env's observation is a Box
         # After a same-step autoreset obs is the new episode's first observation: the right input for the next action.
         self._obs = obs
         self._starts = np.asarray(dones, dtype=bool).copy()
