@@ -14,6 +14,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 import ssap_env
 from ssap_env.geometry import rest_attitudes, sensor_axis
 from ssap_env.initial_states import rates_for_momentum
+from ssap_env.layout import decode_observation
 
 ENV_ID = "UnderactuatedPointing-v0"
 MODES = ["momentum", "torque"]
@@ -99,8 +100,9 @@ def test_info_carries_the_true_state_and_errors():
         assert key in info
     np.testing.assert_array_equal(np.concatenate([info["attitude"], info["rates"], info["wheel_momentum"]]),
                                   env.unwrapped.state)
-    assert obs[23] == pytest.approx(np.radians(info["attitude_error_deg"]) / np.pi, rel=1e-6)
-    assert obs[24] == pytest.approx(np.radians(info["pointing_error_deg"]) / np.pi, rel=1e-6)
+    o = decode_observation(obs[None], env.unwrapped.scenario.observation_scales)
+    assert o.attitude_error[0] == pytest.approx(np.radians(info["attitude_error_deg"]), rel=1e-6)
+    assert o.pointing_error[0] == pytest.approx(np.radians(info["pointing_error_deg"]), rel=1e-6)
     _, _, _, _, info = env.step(np.zeros(2, dtype=np.float32))
     assert info["time"] == pytest.approx(0.5)
 
@@ -109,15 +111,19 @@ def test_observation_carries_the_state_relative_to_the_target():
     env = gym.make(ENV_ID, target="random")
     obs, info = env.reset(seed=5)
     u = env.unwrapped
-    c_ib = obs[0:9].reshape(3, 3).astype(np.float64)
+    o = decode_observation(obs[None], u.scenario.observation_scales)
+    c_ib = o.c_ib[0]
     np.testing.assert_allclose(c_ib @ c_ib.T, np.eye(3), atol=1e-6)
-    np.testing.assert_allclose(obs[9:12] * u.scenario.w_scale, info["rates"], atol=1e-7)
-    np.testing.assert_allclose(obs[12:14] * u.params.max_wheel_momentum, info["wheel_momentum"], atol=1e-7)
+    np.testing.assert_allclose(o.rates[0], info["rates"], atol=1e-7)
+    np.testing.assert_allclose(o.wheel_momentum[0], info["wheel_momentum"], atol=1e-7)
     # tau_B = C_IB^T tau_I and H_B direction = third row of C_IB
-    np.testing.assert_allclose(obs[20:23], c_ib[2], atol=1e-7)
-    sigma = obs[14:17]
-    angle = np.degrees(np.arctan2(np.linalg.norm(np.cross(sigma, obs[17:20])), sigma @ obs[17:20]))
+    np.testing.assert_allclose(o.momentum_direction[0], c_ib[2], atol=1e-7)
+    sigma, tau = o.sensor_axis[0], o.target[0]
+    angle = np.degrees(np.arctan2(np.linalg.norm(np.cross(sigma, tau)), sigma @ tau))
     assert angle == pytest.approx(info["pointing_error_deg"], abs=1e-4)
+    assert o.residual_momentum[0] == pytest.approx(info["residual_momentum"], rel=1e-6)
+    np.testing.assert_allclose(o.inertia[0], info["inertia"], rtol=1e-6)
+    assert o.max_torque[0] == pytest.approx(info["max_torque"], rel=1e-6)
 
 
 def _rest_options(k=0):
