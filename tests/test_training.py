@@ -15,11 +15,12 @@ import torch
 
 import ssap_env  # noqa: F401
 from baselines.policy import AnalyticPolicy
+from ssap_env.layout import O_ATT
 from ssap_env.sb3 import SB3VecEnv
-from training.loading import Agent, load_agent
 from training.callbacks import TqdmProgress, progress_callback
 from training.config import HYPERPARAMS_DIR, ConfigError, load_hyperparams, parse_env_kwargs, prepare, safe_literal
 from training.envs import FixedStartsVecEnv
+from training.loading import Agent, load_agent
 from training.residual import ResidualActionWrapper, ResidualVecEnvWrapper, residual_action, zero_init_actor
 from training.train import main
 
@@ -245,7 +246,7 @@ def test_gated_residual_fades_near_the_target():
 
     analytic = np.zeros((3, 2), dtype=np.float32)
     obs = np.zeros((3, 30), dtype=np.float32)
-    obs[:, 23] = np.array([20.0, 7.5, 4.0]) / 180.0  # attitude errors 20, 7.5, 4 deg
+    obs[:, O_ATT] = np.array([20.0, 7.5, 4.0]) / 180.0  # attitude errors 20, 7.5, 4 deg
     out = residual_action(analytic, np.ones((3, 2)), 0.2, obs, gate_deg=5.0)
     np.testing.assert_allclose(out[:, 0], [0.2, 0.1, 0.0], atol=1e-7)
     with pytest.raises(ValueError, match="raw observation"):
@@ -256,10 +257,10 @@ def test_gate_latches_for_the_rest_of_the_episode():
     from training.residual import residual_action, update_latch
 
     obs = np.zeros((2, 30), dtype=np.float32)
-    obs[:, 23] = np.array([4.0, 30.0]) / 180.0
+    obs[:, O_ATT] = np.array([4.0, 30.0]) / 180.0
     latched = update_latch(np.zeros(2, dtype=bool), obs, 5.0)
     np.testing.assert_array_equal(latched, [True, False])
-    obs[0, 23] = 30.0 / 180.0  # back outside the gate: still no authority
+    obs[0, O_ATT] = 30.0 / 180.0  # back outside the gate: still no authority
     out = residual_action(np.zeros((2, 2), np.float32), np.ones((2, 2)), 0.2, obs, 5.0, latched)
     np.testing.assert_allclose(out[:, 0], [0.0, 0.2], atol=1e-7)
 
