@@ -80,8 +80,9 @@ def start_local_ray(num_cpus: int | None = None) -> None:
     loopback_environment()
     import ray
 
-    ray.init(num_cpus=num_cpus, include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False,
-             configure_logging=False, runtime_env=_worker_env())
+    # address="local": always a new cluster (a bare ray.init() would join one that `ray start` left on this machine)
+    ray.init(address="local", num_cpus=num_cpus, include_dashboard=False, _node_ip_address="127.0.0.1",
+             log_to_driver=False, configure_logging=False, runtime_env=_worker_env())
 
 
 def _check_reachable(address: str) -> None:

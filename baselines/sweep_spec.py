@@ -13,9 +13,12 @@ design over them::
     fixed: {sensor_elevation_deg: 20}
     parameters:
       residual_momentum: [0.425, 0.85, 1.275]           # a list
-      max_torque: {linspace: [0.025, 0.075, 5]}         # or linspace / logspace / range
+      max_torque: {linspace: [0.025, 0.075, 5]}         # or logspace / range (12 significant digits)
     plots: [[residual_momentum, max_torque]]
 
+Optional: ``t_max`` (s, default 1500), ``common_starts: true`` (every point draws the same
+uniforms, scaled by its own H0 and inertia: smoother maps), ``slice`` (values of the other
+varied parameters for the 2-D heat maps; default their first values).
 Random designs draw each parameter from ``{uniform: [lo, hi]}``, ``{loguniform: [lo, hi]}``
 or ``{choice: [...]}``. Every point is built (the dataclasses validate it) before anything
 runs, so a bad value fails at once with the point named; a point whose target violates
@@ -167,7 +170,8 @@ def _number_list(name: str, value: Any) -> list[Any]:
             if kind == "logspace" and (a <= 0 or b <= 0):
                 raise SpecError(f"parameters.{name}.logspace: end points must be > 0, got {a:g}, {b:g}")
             out = list(np.linspace(a, b, int(c)) if kind == "linspace" else np.geomspace(a, b, int(c)))
-        return [float(x) for x in out]
+        # 12 significant digits: linspace(0.425, 1.275, 5) gives 0.85, not 0.8499999999999999
+        return [float(f"{x:.12g}") for x in out]
     values = value if isinstance(value, list) else [value]
     for v in values:
         if not (_is_real(v) or isinstance(v, (str, bool))):

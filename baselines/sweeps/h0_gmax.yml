@@ -5,6 +5,7 @@ name: h0_gmax
 design: grid
 runs: 200
 seed: 0
+common_starts: true      # the same uniform draws at every point (scaled by its H0): smoother maps
 chunk_runs: 100
 parameters:
   residual_momentum: {linspace: [0.425, 1.275, 5]}

@@ -5,6 +5,7 @@ name: lambda_alpha
 design: grid
 runs: 40
 seed: 0
+common_starts: true      # the same uniform draws at every point (scaled by its H0): smoother maps
 t_max: 1500
 chunk_runs: 50
 parameters:
