@@ -266,8 +266,12 @@ def main(argv: list[str] | None = None) -> int:
     command = "python -m baselines.optimal " + " ".join(argv if argv is not None else sys.argv[1:])
     meta = {"command": command, "sampler": args.sampler, "seed": args.seed, "options": asdict(options),
             "wall_time_s": wall, "workers": args.workers}
+    previous = out / "results.json"
+    if args.report_only and previous.exists():  # keep the solving run's command and wall time
+        meta = json.loads(previous.read_text())["meta"]
+        command, wall = meta["command"], meta["wall_time_s"]
     _atomic_json(out / "results.json", {"meta": meta, "starts": records})
-    text = report(records, command, wall, args.workers)
+    text = report(records, command, wall, int(meta["workers"]))
     (out / "report.md").write_text(text)
     print(text)
     return 0
