@@ -123,34 +123,113 @@ def _attitude_error(x, qref: FloatArray) -> float:  # type: ignore[no-untyped-de
     return _error_angle(qref[0], qref[1], qref[2], qref[3], x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3])
 
 
+#: runs advanced together, stage by stage: the law is a long chain of dependent libm calls
+#: (three atan2, asin, exp), so one run leaves the core waiting on latency; the stages of
+#: independent runs overlap in the out-of-order window instead (same arithmetic per run)
+LANES = 4
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _lane_stage(xs, p: FloatArray, cin: FloatArray, tgt: FloatArray,  # type: ignore[no-untyped-def]
+                c: FloatArray, h0: float, ka: FloatArray, lane: int) -> float:
+    k, f = _stage(xs, p, cin, tgt[0], tgt[1], c, h0)
+    for j in range(STATE_SIZE):
+        ka[lane, j] = k[j]
+    return f
+
+
 @njit(cache=True, error_model="numpy")
 def _run_rows(lo: int, hi: int, x0: FloatArray, p: FloatArray, cin: FloatArray, target: FloatArray,
-              qref: FloatArray, c: FloatArray, t_max: float, dt: float, angle_tol: float, rate_tol: float,
-              stats: FloatArray, final: FloatArray) -> None:
+               qref: FloatArray, c: FloatArray, t_max: float, dt: float, angle_tol: float, rate_tol: float,
+               stats: FloatArray, final: FloatArray) -> None:
+    """Runs ``lo..hi`` with ``LANES`` in flight; a lane whose run ends takes the next one.
+
+    Each run's arithmetic is the single-run RK4 of :func:`_closed_loop_step` stage for
+    stage, so results do not depend on which lane or in which company a run is flown.
+    """
     n_steps = int(math.ceil(t_max / dt - 1e-9))
-    for i in range(lo, hi):
-        x = _row(x0[i])
-        stats[i, INIT_ATT] = _attitude_error(x, qref[i])
-        stats[i, T_F] = np.nan
-        max_h = max(abs(x[X_H]), abs(x[X_H + 1]))
-        torque_time = 0.0
-        h0 = momentum_norm(x, p[i])
-        rate_tol_sq = rate_tol * rate_tol
-        for k in range(n_steps):
-            x, tsat = _closed_loop_step(x, p[i], cin[i], target[i, 0], target[i, 1], c, h0, dt)
-            max_h = max(max_h, abs(x[X_H]), abs(x[X_H + 1]))
-            torque_time += tsat * dt
+    rate_tol_sq = rate_tol * rate_tol
+    half = 0.5 * dt
+    xa = np.empty((LANES, STATE_SIZE))
+    ka = np.empty((LANES, STATE_SIZE))
+    sa = np.empty((LANES, STATE_SIZE))
+    run = np.full(LANES, -1)
+    step = np.zeros(LANES, dtype=np.int64)
+    h0 = np.zeros(LANES)
+    max_h = np.zeros(LANES)
+    torque_time = np.zeros(LANES)
+    flag = np.zeros(LANES)
+    nxt = lo
+    active = 0
+    for lane in range(LANES):  # fill the lanes
+        if nxt < hi:
+            run[lane] = nxt
+            nxt += 1
+            active += 1
+    started = np.zeros(LANES, dtype=np.bool_)
+    while active > 0:
+        for lane in range(LANES):  # start the runs just loaded
+            i = run[lane]
+            if i >= 0 and not started[lane]:
+                x = _row(x0[i])
+                for j in range(STATE_SIZE):
+                    xa[lane, j] = x[j]
+                stats[i, INIT_ATT] = _attitude_error(x, qref[i])
+                stats[i, T_F] = np.nan
+                max_h[lane] = max(abs(x[X_H]), abs(x[X_H + 1]))
+                torque_time[lane] = 0.0
+                h0[lane] = momentum_norm(x, p[i])
+                step[lane] = 0
+                started[lane] = True
+        # one RK4 step of every active lane, stage by stage
+        for lane in range(LANES):
+            i = run[lane]
+            if i >= 0:
+                x = _row(xa[lane])
+                flag[lane] = _lane_stage(x, p[i], cin[i], target[i], c, h0[lane], ka, lane)
+                k = _row(ka[lane])
+                s = rk4_sum(RK4_ZERO, k, 1.0)
+                for j in range(STATE_SIZE):
+                    sa[lane, j] = s[j]
+        for w, cc in ((2.0, half), (2.0, half), (1.0, dt)):
+            for lane in range(LANES):
+                i = run[lane]
+                if i >= 0:
+                    xs = rk4_point(_row(xa[lane]), _row(ka[lane]), cc)
+                    flag[lane] = max(flag[lane], _lane_stage(xs, p[i], cin[i], target[i], c, h0[lane], ka, lane))
+                    s = rk4_sum(_row(sa[lane]), _row(ka[lane]), w)
+                    for j in range(STATE_SIZE):
+                        sa[lane, j] = s[j]
+        for lane in range(LANES):
+            i = run[lane]
+            if i < 0:
+                continue
+            x = rk4_finish(_row(xa[lane]), _row(sa[lane]), dt)
+            for j in range(STATE_SIZE):
+                xa[lane, j] = x[j]
+            step[lane] += 1
+            max_h[lane] = max(max_h[lane], abs(x[X_H]), abs(x[X_H + 1]))
+            torque_time[lane] += flag[lane] * dt
+            done = step[lane] >= n_steps
             # the attitude error costs an atan2: test the (cheap) rate first
             if (x[X_W] * x[X_W] + x[X_W + 1] * x[X_W + 1] + x[X_W + 2] * x[X_W + 2] < rate_tol_sq
                     and _attitude_error(x, qref[i]) < angle_tol):
-                stats[i, T_F] = (k + 1) * dt
-                break
-        stats[i, FINAL_ATT] = _attitude_error(x, qref[i])
-        stats[i, FINAL_RATE] = math.sqrt(x[X_W] * x[X_W] + x[X_W + 1] * x[X_W + 1] + x[X_W + 2] * x[X_W + 2])
-        stats[i, MAX_H] = max_h
-        stats[i, TORQUE_TIME] = torque_time
-        for j in range(STATE_SIZE):
-            final[i, j] = x[j]
+                stats[i, T_F] = step[lane] * dt
+                done = True
+            if done:
+                stats[i, FINAL_ATT] = _attitude_error(x, qref[i])
+                stats[i, FINAL_RATE] = math.sqrt(x[X_W] * x[X_W] + x[X_W + 1] * x[X_W + 1] + x[X_W + 2] * x[X_W + 2])
+                stats[i, MAX_H] = max_h[lane]
+                stats[i, TORQUE_TIME] = torque_time[lane]
+                for j in range(STATE_SIZE):
+                    final[i, j] = x[j]
+                started[lane] = False
+                if nxt < hi:
+                    run[lane] = nxt
+                    nxt += 1
+                else:
+                    run[lane] = -1
+                    active -= 1
 
 
 @njit(cache=True, parallel=True, error_model="numpy")

@@ -219,3 +219,20 @@ def test_controller_params_validation():
         ControllerParams(target_solution="best")
     with pytest.raises(ValueError, match="tau_phi"):
         ControllerParams(tau_phi=-1.0)
+
+
+def test_history_and_lanes_fly_the_same_run_bit_for_bit():
+    """simulate_history (one run, one RK4 step at a time) and the Monte Carlo engine (runs flown in
+    lanes, stage by stage) share the stage helpers: their final states agree to the last bit."""
+    from ssap_env.initial_states import paper_states
+    from ssap_env.params import SpacecraftParams
+
+    p = SpacecraftParams()
+    geo = paper_problem(p.residual_momentum)
+    x0 = paper_states(np.random.default_rng(5), 6, p.inertia, p.residual_momentum)
+    r = run_states(x0, p, geo, ControllerParams(), t_max=1500.0)
+    for i in range(len(x0)):
+        steps = int(round(r.t_f[i] / p.integration_step))
+        hist = simulate_history(x0[i], p.as_row(), geo.c_in[0], geo.euler[0, 0, [0, 2]],
+                                duration=steps * p.integration_step)
+        assert hist["x"][-1].tobytes() == r.final_state[i].tobytes()
