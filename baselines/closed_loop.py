@@ -26,6 +26,7 @@ from ssap_env.attitude import _dcm_product_entries, _error_angle
 from ssap_env.dynamics import (
     MOMENTUM,
     RK4_ZERO,
+    State9,
     body_momentum,
     held_law,
     rk4_finish,
@@ -60,7 +61,7 @@ N_RUN_STATS = 6
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def stage_command(x, p: FloatArray, cin: FloatArray, psi_f: float, phi_f: float,  # type: ignore[no-untyped-def]
+def stage_command(x: State9, p: FloatArray, cin: FloatArray, psi_f: float, phi_f: float,
                   c: FloatArray, h0: float) -> tuple[float, float]:
     """Wheel-momentum command for the state 9-tuple ``x`` (target frame rows ``cin``, (9,)).
 
@@ -74,7 +75,7 @@ def stage_command(x, p: FloatArray, cin: FloatArray, psi_f: float, phi_f: float,
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def momentum_norm(x: FloatArray, p: FloatArray) -> float:
+def momentum_norm(x: State9, p: FloatArray) -> float:
     """|H| = |J w + S h| of a state row, N m s."""
     hb1, hb2, hb3 = body_momentum(x[X_W], x[X_W + 1], x[X_W + 2], x[X_H], x[X_H + 1], p[P_J], p[P_J + 1],
                                   p[P_J + 2])
@@ -82,8 +83,8 @@ def momentum_norm(x: FloatArray, p: FloatArray) -> float:
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _stage(xs, p: FloatArray, cin: FloatArray, psi_f: float, phi_f: float,  # type: ignore[no-untyped-def]
-           c: FloatArray, h0: float):
+def _stage(xs: State9, p: FloatArray, cin: FloatArray, psi_f: float, phi_f: float,
+           c: FloatArray, h0: float) -> tuple[State9, float]:
     """The law at one RK4 stage: command, servo torque, limits, derivative; returns (k, torque flag)."""
     u1, u2 = stage_command(xs, p, cin, psi_f, phi_f, c, h0)
     j1, j2, j3, jw = p[P_J], p[P_J + 1], p[P_J + 2], p[P_JW]
@@ -94,8 +95,8 @@ def _stage(xs, p: FloatArray, cin: FloatArray, psi_f: float, phi_f: float,  # ty
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _closed_loop_step(x, p: FloatArray, cin: FloatArray, psi_f: float, phi_f: float,  # type: ignore[no-untyped-def]
-                      c: FloatArray, h0: float, dt: float):
+def _closed_loop_step(x: State9, p: FloatArray, cin: FloatArray, psi_f: float, phi_f: float,
+                      c: FloatArray, h0: float, dt: float) -> tuple[State9, float]:
     """One RK4 step of the closed loop (the law in every stage); returns (x, torque-limit flag)."""
     half = 0.5 * dt
     k, f = _stage(x, p, cin, psi_f, phi_f, c, h0)
@@ -113,12 +114,12 @@ def _closed_loop_step(x, p: FloatArray, cin: FloatArray, psi_f: float, phi_f: fl
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _row(x: FloatArray):  # type: ignore[no-untyped-def]
+def _row(x: FloatArray) -> State9:
     return (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8])
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _attitude_error(x, qref: FloatArray) -> float:  # type: ignore[no-untyped-def]
+def _attitude_error(x: State9, qref: FloatArray) -> float:
     """Eigenaxis angle between the attitude of the state ``x`` and ``qref``, rad."""
     return _error_angle(qref[0], qref[1], qref[2], qref[3], x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3])
 
@@ -130,7 +131,7 @@ LANES = 4
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _lane_stage(xs, p: FloatArray, cin: FloatArray, tgt: FloatArray,  # type: ignore[no-untyped-def]
+def _lane_stage(xs: State9, p: FloatArray, cin: FloatArray, tgt: FloatArray,
                 c: FloatArray, h0: float, ka: FloatArray, lane: int) -> float:
     k, f = _stage(xs, p, cin, tgt[0], tgt[1], c, h0)
     for j in range(STATE_SIZE):
