@@ -61,6 +61,10 @@ class OptimalOptions:
         multistart: random guesses (:func:`random_guess`) tried after the analytic warm start
             and the interpolated guess; the fastest converged solve wins (>= 0).
         print_level: IPOPT print level (0 silent).
+        criterion: also solve for the minimum time to the paper's criterion set (within
+            ``criterion_margin`` x (0.1 deg, 0.01 deg/s) of rest), warm started from the exact solve.
+        criterion_margin: fraction of the paper's thresholds the criterion solve aims at, in (0, 1]
+            (below 1 so that a replay with another RK4 step stays inside).
     """
 
     intervals: int = 40
@@ -72,6 +76,8 @@ class OptimalOptions:
     max_cpu_time: float = 300.0
     multistart: int = 2
     print_level: int = 0
+    criterion: bool = True
+    criterion_margin: float = 0.95
 
     def __post_init__(self) -> None:
         for name, low in (("intervals", 4), ("substeps", 1), ("max_iter", 1), ("print_level", 0), ("multistart", 0)):
@@ -80,14 +86,19 @@ class OptimalOptions:
                 raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
         if not (isinstance(self.tol, float) and 0 < self.tol < 1e-2):
             raise ValueError(f"tol must be a float in (0, 1e-2), got {self.tol!r}")
+        if not (isinstance(self.criterion_margin, float) and 0 < self.criterion_margin <= 1):
+            raise ValueError(f"criterion_margin must be a float in (0, 1], got {self.criterion_margin!r}")
         if not (self.max_cpu_time > 0 and math.isfinite(self.max_cpu_time)):
             raise ValueError(f"max_cpu_time must be a positive finite time in s, got {self.max_cpu_time!r}")
 
-    def key(self, params: SpacecraftParams, intervals: int | None = None, substeps: int | None = None) -> NLPKey:
+    def key(self, params: SpacecraftParams, intervals: int | None = None, substeps: int | None = None,
+            criterion: bool = False) -> NLPKey:
+        m = self.criterion_margin if criterion else 0.0
         return NLPKey(inertia=params.inertia, wheel_inertia=params.wheel_inertia, max_torque=params.max_torque,
                       max_wheel_momentum=params.max_wheel_momentum, intervals=intervals or self.intervals,
                       substeps=substeps or self.substeps, wheel2=self.wheel2, tol=self.tol,
-                      max_iter=self.max_iter, max_cpu_time=self.max_cpu_time, print_level=self.print_level)
+                      max_iter=self.max_iter, max_cpu_time=self.max_cpu_time, print_level=self.print_level,
+                      angle_tol=m * math.radians(PAPER_ANGLE_DEG), rate_tol=m * math.radians(PAPER_RATE_DEG_S))
 
 
 @dataclass(frozen=True)
@@ -116,9 +127,10 @@ class Solve:
 class Maneuver:
     """Minimum-time result toward one rest attitude (index ``rest`` 0/1 of Eq. 13).
 
-    ``solves`` lists every solve in order (guesses, then the refinement); ``coarse`` and
-    ``fine`` are the accepted N and 2 N solves (None when not converged). ``t_opt`` is the
-    bound (s): the finest converged solve, NaN if none converged.
+    ``solves`` lists every solve in order (guesses, the refinement, the criterion solve);
+    ``coarse`` and ``fine`` are the accepted N and 2 N solves to rest (None when not
+    converged). ``t_opt`` is the bound (s): the finest converged solve, NaN if none
+    converged; ``criterion`` ends inside the paper's criterion set instead of at rest.
     """
 
     rest: int
@@ -126,6 +138,12 @@ class Maneuver:
     coarse: Solve | None = None
     fine: Solve | None = None
     analytic_t_f: float = math.nan
+    criterion: Solve | None = None
+
+    @property
+    def t_criterion(self) -> float:
+        """Minimum time to the paper's criterion set (s), NaN if that solve did not converge."""
+        return self.criterion.t if self.criterion is not None and self.criterion.ok else math.nan
 
     @property
     def best(self) -> Solve | None:
@@ -320,6 +338,12 @@ def solve_to_attitude(x0: Any, q_target: Any, params: SpacecraftParams | None = 
         man.solves.append(s)
         if s.ok:
             man = replace(man, fine=s)
+    best = man.best
+    if options.criterion and best is not None:
+        key_c = options.key(params, intervals=len(best.g), substeps=best.substeps, criterion=True)
+        s = _solve(x0, q_f, params, options, key_c, (best.t, best.x, best.g), "criterion")
+        man.solves.append(s)
+        man = replace(man, criterion=s)
     return man
 
 

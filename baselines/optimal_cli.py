@@ -94,10 +94,22 @@ def solve_start(index: int, x0: FloatArray, target: FloatArray, sigma: FloatArra
         rec["rests"].append({
             "rest": m.rest, "analytic_t_f_s": m.analytic_t_f, "t_opt_s": m.t_opt,
             "t_coarse_s": m.coarse.t if m.coarse else math.nan, "t_fine_s": m.fine.t if m.fine else math.nan,
+            "t_criterion_s": m.t_criterion,
             "solves": [_solve_record(s) for s in m.solves]})
     ok = [m for m in mans if math.isfinite(m.t_opt)]
     rec["t_opt_s"] = min((m.t_opt for m in ok), default=math.nan)
     rec["analytic_t_f_s"] = mans[0].analytic_t_f  # the paper's controller aims at the first rest attitude
+    crit = [m for m in mans if math.isfinite(m.t_criterion)]
+    rec["t_criterion_s"] = min((m.t_criterion for m in crit), default=math.nan)
+    if crit:
+        mc = min(crit, key=lambda m: m.t_criterion)
+        sc = mc.criterion
+        assert sc is not None
+        step_c = (sc.t / len(sc.g)) / math.ceil((sc.t / len(sc.g)) / FINE_STEP - 1e-9)
+        att_c, rate_c = criterion_errors(replay(x0, sc, params, integration_step=step_c)[-1], geo.quat[0, mc.rest])
+        rec.update({"criterion_rest": mc.rest, "criterion_fine_attitude_error_deg": att_c,
+                    "criterion_fine_rate_deg_s": rate_c,
+                    "criterion_fine_meets": att_c < PAPER_ANGLE_DEG and rate_c < PAPER_RATE_DEG_S})
     if ok:
         best = min(ok, key=lambda m: m.t_opt)
         s = best.best
@@ -151,6 +163,8 @@ def report(records: list[dict[str, Any]], command: str, wall: float, workers: in
         statuses[s["status"]] = statuses.get(s["status"], 0) + 1
     t_opt = [r["t_opt_s"] for r in records]
     t_an = [r["analytic_t_f_s"] for r in records]
+    t_crit = [r.get("t_criterion_s", math.nan) for r in records]
+    crit_gain = [1 - c / t for c, t in zip(t_crit, t_opt, strict=True) if math.isfinite(c) and math.isfinite(t)]
     ratio = [a / t for a, t in zip(t_an, t_opt, strict=True) if math.isfinite(a) and math.isfinite(t)]
     fine_gain = [(rest["t_coarse_s"] - rest["t_fine_s"]) / rest["t_coarse_s"] for r in records for rest in r["rests"]
                  if math.isfinite(rest["t_fine_s"]) and math.isfinite(rest["t_coarse_s"])]
@@ -163,7 +177,8 @@ def report(records: list[dict[str, Any]], command: str, wall: float, workers: in
     gains = []
     for r in records:
         for rest in r["rests"]:
-            ok = [s for s in rest["solves"] if s["status"] == "Solve_Succeeded" and s["guess"] != "refined"]
+            ok = [s for s in rest["solves"]
+                  if s["status"] == "Solve_Succeeded" and s["guess"] not in ("refined", "criterion")]
             ana = [s["t_s"] for s in ok if s["guess"] == "analytic"]
             if ok and ana:
                 gains.append((ana[0] - min(s["t_s"] for s in ok)) / ana[0])
@@ -174,6 +189,10 @@ def report(records: list[dict[str, Any]], command: str, wall: float, workers: in
         "| quantity | median | p10 | p90 | worst |", "|---|---|---|---|---|",
         f"| t_opt (s) | {_pct(t_opt, 50):.1f} | {_pct(t_opt, 10):.1f} | {_pct(t_opt, 90):.1f} | "
         f"{max([t for t in t_opt if math.isfinite(t)], default=math.nan):.1f} |",
+        f"| t_criterion (s): minimum time into the criterion set | {_pct(t_crit, 50):.1f} | {_pct(t_crit, 10):.1f} | "
+        f"{_pct(t_crit, 90):.1f} | {max([t for t in t_crit if math.isfinite(t)], default=math.nan):.1f} |",
+        f"| 1 - t_criterion / t_opt | {_pct(crit_gain, 50):.2e} | {_pct(crit_gain, 10):.2e} | "
+        f"{_pct(crit_gain, 90):.2e} | {max(crit_gain, default=math.nan):.2e} |",
         f"| analytic t_f (s), first rest attitude | {_pct(t_an, 50):.1f} | {_pct(t_an, 10):.1f} | "
         f"{_pct(t_an, 90):.1f} | {max([t for t in t_an if math.isfinite(t)], default=math.nan):.1f} |",
         f"| analytic t_f / t_opt | {_pct(ratio, 50):.2f} | {_pct(ratio, 10):.2f} | {_pct(ratio, 90):.2f} | "
@@ -203,6 +222,9 @@ def report(records: list[dict[str, Any]], command: str, wall: float, workers: in
             f"| RK4 step <= {FINE_STEP} s | {_pct(fine_att, 50):.2e} / {max(fine_att):.2e} | "
             f"{_pct(fine_rate, 50):.2e} / {max(fine_rate):.2e} | "
             f"{sum(r['fine_meets_criterion'] for r in bound)} / {len(bound)} |", "",
+            f"Criterion solves replayed at <= {FINE_STEP} s that end inside the criterion set: "
+            f"{sum(bool(r.get('criterion_fine_meets')) for r in records)} / "
+            f"{sum(math.isfinite(r.get('t_criterion_s', math.nan)) for r in records)}.",
             f"Starts needing the LQR to close: {sum(c > 0 for c in closing)} (closing time max "
             f"{max(closing):.1f} s); closing failures: {sum(not r['closing_success'] for r in bound)}.",
             f"(start, rest attitude) pairs where t_opt > the analytic law's t_f to the same rest attitude "

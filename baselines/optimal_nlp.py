@@ -13,12 +13,16 @@ Terminal conditions: the vector part of q_f^* (x) q_N is zero (either quaternion
 and w1 = w2 = 0. That is five conditions for the five degrees of freedom left by the
 four invariants (|q| = 1, H_N constant): at the rest attitude, H_N fixed forces
 w3 = (C_BN H_N)_3 / J3 = 0 and h = h_f, so imposing them as well would make the
-constraint Jacobian rank-deficient and IPOPT fail (LICQ).
+constraint Jacobian rank-deficient and IPOPT fail (LICQ). With ``angle_tol > 0`` the
+end only has to lie within the paper's criterion set instead (eigenaxis angle and |w|
+bounded: two inequalities): the time an ideal policy needs to *meet the criterion*,
+which is what the env's t_f measures.
 """
 
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -51,6 +55,9 @@ class NLPKey:
     max_iter: int
     max_cpu_time: float
     print_level: int
+    #: > 0: end anywhere within this eigenaxis angle (rad) and rate (rad/s) of rest instead of exactly at rest
+    angle_tol: float = 0.0
+    rate_tol: float = 0.0
 
 
 def _derivative(x: Any, g: Any, key: NLPKey) -> Any:
@@ -112,7 +119,13 @@ def build_nlp(key: NLPKey) -> tuple[ca.Function, dict[str, FloatArray]]:
     err = ca.vertcat(qf[0] * qn[1] - qf[1] * qn[0] - (qf[2] * qn[3] - qf[3] * qn[2]),
                      qf[0] * qn[2] - qf[2] * qn[0] - (qf[3] * qn[1] - qf[1] * qn[3]),
                      qf[0] * qn[3] - qf[3] * qn[0] - (qf[1] * qn[2] - qf[2] * qn[1]))
-    g = ca.vertcat(xs[:, 0] - p[:STATE_SIZE], defects, err, xs[4:6, n])
+    if key.angle_tol > 0:
+        # |vec(q_e)| = sin(angle / 2); rates scaled by W_REF
+        terminal = ca.vertcat(ca.sumsqr(err) - math.sin(key.angle_tol / 2) ** 2,
+                              ca.sumsqr(xs[4:7, n]) - (key.rate_tol / W_REF) ** 2)
+    else:
+        terminal = ca.vertcat(err, xs[4:6, n])
+    g = ca.vertcat(xs[:, 0] - p[:STATE_SIZE], defects, terminal)
     opts: dict[str, Any] = {
         "ipopt.tol": key.tol, "ipopt.constr_viol_tol": key.tol, "ipopt.max_iter": key.max_iter,
         "ipopt.max_cpu_time": key.max_cpu_time, "ipopt.print_level": key.print_level, "print_time": False,
@@ -135,4 +148,7 @@ def build_nlp(key: NLPKey) -> tuple[ca.Function, dict[str, FloatArray]]:
         ulo[:, 1] = uhi[:, 1] = 0.0
     lbz[ctrl], ubz[ctrl] = ulo.reshape(-1), uhi.reshape(-1)
     ng = g.shape[0]
-    return solver, {"lbx": lbz, "ubx": ubz, "lbg": np.zeros(ng), "ubg": np.zeros(ng)}
+    lbg = np.zeros(ng)
+    if key.angle_tol > 0:
+        lbg[-2:] = -np.inf
+    return solver, {"lbx": lbz, "ubx": ubz, "lbg": lbg, "ubg": np.zeros(ng)}
