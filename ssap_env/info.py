@@ -7,6 +7,7 @@ state. Every key is listed once below.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -24,6 +25,12 @@ DEGREE_KEYS = {"attitude_error_deg": T_ATT, "pointing_error_deg": T_POINT}
 VALUE_KEYS = {name: TERMS.at(name) for name in (*REWARD_TERMS, "attitude_error", "pointing_error", "rate_norm",
                                                   "effort_sq")}
 _EFFORT = [T_EFF1, T_EFF2]
+# the single env builds its info on every step: plain Python lookups, no numpy scalars
+_DEGREE_ITEMS = tuple(DEGREE_KEYS.items())
+_FLAG_ITEMS = tuple(FLAG_KEYS.items())
+_VALUE_ITEMS = tuple(VALUE_KEYS.items())
+_RAD_TO_DEG = 180.0 / math.pi  # x * _RAD_TO_DEG is np.degrees(x), bit for bit
+_ATTITUDE, _RATES, _WHEELS = STATE["attitude"], STATE["rates"], STATE["wheel_momentum"]
 
 
 def step_info(terms: NDArray[np.float64], clipped: NDArray[np.float64], time: Any) -> dict[str, Any]:
@@ -42,18 +49,15 @@ def step_info(terms: NDArray[np.float64], clipped: NDArray[np.float64], time: An
 
 def single_step_info(terms: NDArray[np.float64], clipped: bool, time: float, x: NDArray[np.float64]) -> dict[str, Any]:
     """The same keys for one env (``terms`` (TERM_SIZE,)) as Python scalars, with its true state ``x``."""
-    info: dict[str, Any] = {
-        "time": time,
-        "attitude": x[STATE["attitude"]].copy(),
-        "rates": x[STATE["rates"]].copy(),
-        "wheel_momentum": x[STATE["wheel_momentum"]].copy(),
-    }
-    for key, col in DEGREE_KEYS.items():
-        info[key] = float(np.degrees(terms[col]))
-    for key, col in FLAG_KEYS.items():
-        info[key] = bool(terms[col] > 0)
-    for key, col in VALUE_KEYS.items():
-        info[key] = float(terms[col])
+    t = terms.tolist()
+    info: dict[str, Any] = {"time": time, "attitude": x[_ATTITUDE].copy(), "rates": x[_RATES].copy(),
+                            "wheel_momentum": x[_WHEELS].copy()}
+    for key, col in _DEGREE_ITEMS:
+        info[key] = t[col] * _RAD_TO_DEG
+    for key, col in _FLAG_ITEMS:
+        info[key] = t[col] > 0
+    for key, col in _VALUE_ITEMS:
+        info[key] = t[col]
     info["action_clipped"] = bool(clipped)
-    info["effort_abs"] = terms[_EFFORT]
+    info["effort_abs"] = np.array((t[T_EFF1], t[T_EFF2]))
     return info

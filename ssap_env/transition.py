@@ -26,7 +26,6 @@ from ssap_env.dynamics import (
     B_U,
     BLOCK,
     BUFFER_SIZE,
-    MODES,
     MOMENTUM,
     N_ACC,
     TORQUE,
@@ -231,14 +230,24 @@ def _first_nonfinite(actions: FloatArray) -> int:
     return -1
 
 
-def _check_mode_code(mode: int) -> None:
-    if mode not in MODES.values():
-        raise ValueError(f"action mode code must be one of {MODES}, got {mode!r}")
+#: what the step kernels return for an action-mode code they do not know (nothing is changed then)
+UNKNOWN_MODE = -2
 
 
 @njit(cache=True, error_model="numpy")
-def _step_serial(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray, rw: FloatArray,
-                 n_sub: int, obs: ObsArray, terms: FloatArray, clipped: FloatArray) -> int:
+def step(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray, rw: FloatArray,
+         n_sub: int, obs: ObsArray, terms: FloatArray, clipped: FloatArray) -> int:
+    """Apply normalized actions in [-1, 1]^2 for one control period, in place (serial).
+
+    Returns the index of the first row whose action is not finite (nothing is
+    changed then), ``UNKNOWN_MODE`` for a mode code not in ``MODES``, or -1. Actions
+    outside [-1, 1] are clipped and flagged in ``clipped``. Mode ``MODES["torque"]``
+    scales actions by g_max (motor torque), ``MODES["momentum"]`` by h_max (commanded
+    wheel momentum). The period is ``rw[RW_DT]``, in ``n_sub`` RK4 steps. A compiled
+    function called directly: the single env's step pays no Python wrapper.
+    """
+    if mode != TORQUE and mode != MOMENTUM:
+        return UNKNOWN_MODE
     bad = _first_nonfinite(actions)
     if bad >= 0:
         return bad
@@ -247,9 +256,12 @@ def _step_serial(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, t
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def _step_parallel(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray,
-                   rw: FloatArray, n_sub: int, obs: ObsArray, terms: FloatArray, clipped: FloatArray,
-                   n_chunks: int) -> int:
+def step_parallel(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray,
+                  rw: FloatArray, n_sub: int, obs: ObsArray, terms: FloatArray, clipped: FloatArray,
+                  n_chunks: int) -> int:
+    """:func:`step` with the blocks split in ``n_chunks`` chunks over the CPU cores (bit-identical)."""
+    if mode != TORQUE and mode != MOMENTUM:
+        return UNKNOWN_MODE
     bad = _first_nonfinite(actions)
     if bad >= 0:
         return bad
@@ -259,28 +271,6 @@ def _step_parallel(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray,
         _step_blocks(c * n_blocks // chunks, (c + 1) * n_blocks // chunks, x, actions, mode, p, task, rw, n_sub,
                      obs, terms, clipped)
     return -1
-
-
-def step(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray, rw: FloatArray,
-         n_sub: int, obs: ObsArray, terms: FloatArray, clipped: FloatArray) -> int:
-    """Apply normalized actions in [-1, 1]^2 for one control period, in place (serial).
-
-    Returns the index of the first row whose action is not finite (nothing is
-    changed then), or -1. Actions outside [-1, 1] are clipped and flagged in
-    ``clipped``. Mode ``MODES["torque"]`` scales actions by g_max (motor torque),
-    ``MODES["momentum"]`` by h_max (commanded wheel momentum). The period is
-    ``rw[RW_DT]``, in ``n_sub`` RK4 steps.
-    """
-    _check_mode_code(mode)
-    return int(_step_serial(x, actions, mode, p, task, rw, n_sub, obs, terms, clipped))
-
-
-def step_parallel(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray,
-                  rw: FloatArray, n_sub: int, obs: ObsArray, terms: FloatArray, clipped: FloatArray,
-                  n_chunks: int) -> int:
-    """:func:`step` with the blocks split in ``n_chunks`` chunks over the CPU cores (bit-identical)."""
-    _check_mode_code(mode)
-    return int(_step_parallel(x, actions, mode, p, task, rw, n_sub, obs, terms, clipped, n_chunks))
 
 
 def task_rows(geo_c_in: FloatArray, geo_quat: FloatArray, sigma_b: FloatArray, alpha: FloatArray,
@@ -301,3 +291,19 @@ def task_rows(geo_c_in: FloatArray, geo_quat: FloatArray, sigma_b: FloatArray, a
 
 
 assert N_ACC == 5 and OBS_SIZE == OBS.size
+
+
+@njit(cache=True, error_model="numpy")
+def evaluate_rows(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, acc: FloatArray,
+                  a_sq: FloatArray, obs: ObsArray, terms: FloatArray) -> None:
+    """:func:`_evaluate` for a batch with the step's accumulators ``acc`` (N, N_ACC) given (the realistic path).
+
+    The realistic path calls it twice: with the true state for the terms, and with the
+    measured state for the observation.
+    """
+    for i in range(x.shape[0]):
+        _evaluate(x[i], p[i], task[i], rw, acc[i, 0], acc[i, 1], acc[i, 2], acc[i, 3], acc[i, 4], obs[i], terms[i],
+                  a_sq[i])
+
+
+__all__ += ["evaluate_rows"]

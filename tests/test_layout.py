@@ -90,3 +90,16 @@ def test_reward_terms_sum_to_the_reward_and_reach_info():
     terms[TERMS.at("is_success")] = 1.0
     built = single_step_info(terms, False, 0.0, np.zeros(STATE.size))
     assert built["is_success"] is True and isinstance(built["reward_time"], float)
+
+
+def test_unknown_action_mode_code_is_refused_by_the_kernel():
+    """The mode dispatch is explicit: a code outside MODES changes nothing and says so (not momentum mode)."""
+    from ssap_env.transition import UNKNOWN_MODE, step
+
+    env = gym.make("UnderactuatedPointing-v0").unwrapped
+    env.reset(seed=0)
+    before = env._x.copy()
+    bad = step(env._x, np.zeros((1, 2)), 7, env._p, env._task, env.scenario.reward_config, env.scenario.n_substeps,
+               env._obs, env._terms, env._clip)
+    assert bad == UNKNOWN_MODE
+    np.testing.assert_array_equal(env._x, before)
