@@ -3,7 +3,7 @@
 #   python -m baselines.sweep baselines/sweeps/h0_gmax.yml --out results/sweeps/h0_gmax
 name: h0_gmax
 design: grid
-runs: 200
+runs: 400
 seed: 0
 common_starts: true      # the same uniform draws at every point (scaled by its H0): smoother maps
 chunk_runs: 100
