@@ -63,6 +63,26 @@ def test_two_trial_study_on_sqlite(cluster, tmp_path):
     _check_study(out, url)
 
 
+def test_multi_seed_run_trains_each_seed_once(cluster, tmp_path):
+    raw = {k: v for k, v in TINY.items() if k not in ("search", "n_trials")}
+    doc = run_study(parse_study_spec({**raw, "seeds": [0, 1], "budgets": [128]}), tmp_path / "seeds", workers=2)
+    assert sorted(t["params"]["seed"] for t in doc["trials"]) == [0, 1]
+    assert {t["state"] for t in doc["trials"]} == {"COMPLETE"}
+
+
+def test_unreachable_address_writes_nothing(tmp_path):
+    import socket
+
+    from baselines.sweep import SweepError
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with pytest.raises(SweepError, match="cannot reach a Ray cluster"):
+        run_study(parse_study_spec(TINY), tmp_path / "out", address=f"127.0.0.1:{port}")
+    assert not (tmp_path / "out").exists()
+
+
 @pytest.mark.parametrize("change, match", [
     ({"budget": [1]}, r"unknown key 'budget'; did you mean 'budgets'"),
     ({"budgets": [256, 128]}, r"budgets must be increasing"),
@@ -70,6 +90,8 @@ def test_two_trial_study_on_sqlite(cluster, tmp_path):
     ({"search": {"learning_rate": {"low": 1e-3, "high": 1e-4}}}, r"search.learning_rate: low < high"),
     ({"search": {"gamma": [0.9, 0.99]}}, r"search.gamma: \{low: a, high: b"),
     ({"hyperparams": "nope.yml"}, r"hyperparams: no such file"),
+    ({"algo": "dqn"}, r"algo must be ppo or sac"),
+    ({"env": "CartPole-v1"}, r"env must be one of"),
 ])
 def test_bad_study_specs_name_the_problem(change, match):
     with pytest.raises(StudyError, match=match):

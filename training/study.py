@@ -80,6 +80,12 @@ class StudySpec:
         self.algo = str(raw.get("algo", "ppo"))
         self.env = str(raw.get("env", "UnderactuatedPointing-v0"))
         self.residual = bool(raw.get("residual", False))
+        import ssap_env
+
+        if self.algo not in ("ppo", "sac"):
+            raise StudyError(f"algo must be ppo or sac, got {self.algo!r}")
+        if self.env not in ssap_env.ENV_IDS:
+            raise StudyError(f"env must be one of {', '.join(ssap_env.ENV_IDS)}, got {self.env!r}")
         hp = raw.get("hyperparams")
         if hp is None:
             from training.config import HYPERPARAMS_DIR
@@ -282,9 +288,21 @@ def _trial_task(spec: StudySpec, out: str, storage: str, task: int) -> int:
 def run_study(spec: StudySpec, out: Path, *, storage: str | None = None, address: str | None = None,
               workers: int | None = None) -> dict[str, Any]:
     """Create or continue the study and run trials on Ray until ``n_trials`` have finished."""
-    import optuna
-
     from baselines.sweep import connect
+
+    started = connect(address, workers)  # an unreachable --address fails here, before anything is written
+    try:
+        return _run_study(spec, out, storage)
+    finally:
+        if started:
+            import ray
+
+            ray.shutdown()
+
+
+def _run_study(spec: StudySpec, out: Path, storage: str | None) -> dict[str, Any]:
+    import optuna
+    import ray
 
     out.mkdir(parents=True, exist_ok=True)
     storage = storage or str(out / "study.journal")
@@ -304,17 +322,10 @@ def run_study(spec: StudySpec, out: Path, *, storage: str | None = None, address
                 study.enqueue_trial({"seed": s})
         todo = len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.WAITING,)))
     _write_json(out / "study.json", {"name": spec.name, "storage": storage, "spec": spec.raw})
-    started = connect(address, workers)
-    import ray
-
-    try:
-        runtime_env = {"env_vars": {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}}
-        remote = ray.remote(num_cpus=1, max_retries=2)(_trial_task).options(runtime_env=runtime_env)
-        first = len(study.trials)
-        ray.get([remote.remote(spec, str(out), storage, first + k) for k in range(max(0, todo))])
-    finally:
-        if started:
-            ray.shutdown()
+    runtime_env = {"env_vars": {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}}
+    remote = ray.remote(num_cpus=1, max_retries=2)(_trial_task).options(runtime_env=runtime_env)
+    first = len(study.trials)
+    ray.get([remote.remote(spec, str(out), storage, first + k) for k in range(max(0, todo))])
     return summarize(spec, out, storage)
 
 
@@ -412,6 +423,6 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 if __name__ == "__main__":
     try:
         main()
-    except StudyError as e:
+    except (StudyError, RuntimeError) as e:  # RuntimeError: baselines.sweep.SweepError (e.g. --address)
         print(f"error: {e}", file=sys.stderr)
         sys.exit(2)
