@@ -23,8 +23,11 @@ import numba
 
 __all__ = ["KernelChooser", "parse_threads"]
 
-#: every how many calls the way not in use is timed again (the machine's load changes)
+#: every how many calls the way not in use is timed again (the machine's load changes); the
+#: interval doubles each time a probe confirms the choice, up to PROBE_MAX, and falls back
+#: to PROBE_EVERY when the choice flips, so a clearly slower way costs almost nothing
 PROBE_EVERY = 50
+PROBE_MAX = 3200
 #: chunks handed to each thread of the parallel kernel (dynamic scheduling, one chunk at a time)
 CHUNKS_PER_THREAD = 8
 #: smoothing of the per-call times
@@ -70,6 +73,8 @@ class KernelChooser:
         self.enabled = enabled and threads != 1
         self._cost = [0.0, 0.0]  # smoothed seconds per call: serial, parallel
         self._calls = 0
+        self._interval = PROBE_EVERY
+        self._next_probe = PROBE_EVERY
 
     @property
     def mode(self) -> str:
@@ -89,18 +94,22 @@ class KernelChooser:
         # calls 1-2 warm both ways up (compilation, thread start), 3-4 time them; then the
         # way not in use is timed afresh once every PROBE_EVERY calls
         k = self._calls
-        probe = k <= 4 or k % PROBE_EVERY == 0
+        probe = k <= 4 or k >= self._next_probe
+        before = self.mode
         if k <= 4:
             use = (k - 1) % 2
         elif probe:
-            use = 0 if self.mode == "parallel" else 1
+            use = 0 if before == "parallel" else 1
         else:
-            use = 1 if self.mode == "parallel" else 0
+            use = 1 if before == "parallel" else 0
         t0 = time.perf_counter()
         out = self.serial(*args) if use == 0 else self._run_parallel(args, numba.get_num_threads())
         dt = time.perf_counter() - t0
         if k > 2:
             self._cost[use] = dt if probe else (1 - _EMA) * self._cost[use] + _EMA * dt
+        if probe and k > 4:
+            self._interval = min(PROBE_MAX, 2 * self._interval) if self.mode == before else PROBE_EVERY
+            self._next_probe = k + self._interval
         return out
 
     def _run_parallel(self, args: tuple[Any, ...], threads: int) -> int:
