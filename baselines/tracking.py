@@ -49,8 +49,8 @@ class TrackingOptions:
         retry_period: when no plan converged, the analytic law flies and planning is retried after this, s (> 0).
     """
 
-    plan: OptimalOptions = OptimalOptions(intervals=40, substeps=4, refine=False, multistart=0)
-    replan: OptimalOptions = OptimalOptions(intervals=30, substeps=4, refine=False, multistart=0)
+    plan: OptimalOptions = OptimalOptions(intervals=40, substeps=4, refine=False, multistart=0, criterion=False)
+    replan: OptimalOptions = OptimalOptions(intervals=30, substeps=4, refine=False, multistart=0, criterion=False)
     replan_angle_deg: float = 0.02
     replan_rate_deg_s: float = 0.002
     min_replan_horizon: float = 3.0
