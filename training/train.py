@@ -60,6 +60,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import platform
 import shlex
 import subprocess
@@ -410,6 +411,8 @@ def write_card(plan: Plan, built: Built, figures: dict[str, Any], args: argparse
         "hyperparams": plan.entry,
         "normalize": plan.prep.normalize is not None,
         "torch_threads": args.torch_threads,
+        # the env kernel's cores: "auto" measures serial against parallel as it runs (ssap_env.threads)
+        "env_threads": os.environ.get("SSAP_THREADS", "auto"),
         "evaluation": {"seed": args.eval_seed, **figures["evaluation"]},
         "best_evaluation": figures["best_evaluation"],
         "throughput": figures["throughput"],
