@@ -25,6 +25,12 @@ ENV_IDS: dict[str, dict[str, object]] = {
         "target": "random",
         "randomize": {"residual_momentum": 0.5, "max_torque": 0.5, "inertia": 0.1},
     },
+    # the randomized variant on realistic hardware and orbit (ssap_env.realism.REALISTIC, docs/realism.md)
+    "UnderactuatedPointingRealistic-v0": {
+        "target": "random",
+        "randomize": {"residual_momentum": 0.5, "max_torque": 0.5, "inertia": 0.1},
+        "realism": "realistic",
+    },
 }
 
 for _env_id, _kwargs in ENV_IDS.items():

@@ -63,6 +63,21 @@ from ssap_env.layout import (
     P_JINV,
     P_JW,
     P_MINV,
+    R_CV,
+    R_FC,
+    R_FEND,
+    R_FFRAC,
+    R_FKIND,
+    R_FSTART,
+    R_FWHEEL,
+    R_GG,
+    R_IWMAX,
+    R_OAXES,
+    R_OPHASE,
+    R_ORATE,
+    R_TB,
+    R_TN,
+    R_WLC,
     STATE,
     STATE_SIZE,
     X_H,
@@ -453,3 +468,244 @@ def kinetic_energy(x: FloatArray, params: FloatArray) -> FloatArray:
 
 
 __all__ += ["momentum_body", "check_mode", "PARALLEL_MIN_ROWS", "X_Q", "X_W", "X_H"]
+
+
+# ----------------------------------------------------------------------------- the realistic path (ssap_env.realism)
+# A separate kernel: wheel friction, a motor torque-speed limit, torque noise, external torque
+# (body, inertial, gravity gradient) and wheel faults. The ideal kernel above is untouched, so
+# UnderactuatedPointing-v0 stays bit-identical; this one runs env by env (it is not the hot
+# path) on the same stage helpers, with per-substep commands so that a command delay can
+# switch the command inside a control period.
+FAULT_NONE, FAULT_TORQUE_DROP, FAULT_STUCK = 0, 1, 2
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def limit_torque_each(h1: float, h2: float, g1: float, g2: float, gm1: float, gm2: float,
+                      hmax: float) -> tuple[float, float, float, float]:
+    """:func:`limit_torque` with a torque limit per wheel (faults, torque-speed curve)."""
+    tsat = 0.0
+    if g1 >= gm1:
+        g1, tsat = gm1, 1.0
+    elif g1 <= -gm1:
+        g1, tsat = -gm1, 1.0
+    if g2 >= gm2:
+        g2, tsat = gm2, 1.0
+    elif g2 <= -gm2:
+        g2, tsat = -gm2, 1.0
+    hsat = 0.0
+    if (h1 >= hmax and g1 > 0.0) or (h1 <= -hmax and g1 < 0.0):
+        g1, hsat = 0.0, 1.0
+    if (h2 >= hmax and g2 > 0.0) or (h2 <= -hmax and g2 < 0.0):
+        g2, hsat = 0.0, 1.0
+    return g1, g2, tsat, hsat
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def friction_torque(h: float, jw: float, fc: float, cv: float, w_lin: float) -> float:
+    """Friction torque on a wheel of momentum h (relative to the body), N m; never adds energy.
+
+    Basilisk's ``reactionWheelStateEffector`` form without Stribeck: f = -(f_c sgn(Omega) + c_v Omega),
+    Omega = h / Jw, made linear through zero below |Omega| = ``w_lin`` (its ``omegaLimitCycle``)
+    so that a wheel near rest does not chatter.
+    """
+    om = h / jw
+    if abs(om) < w_lin:
+        return -(fc + cv * w_lin) / w_lin * om
+    s = 1.0 if om > 0.0 else -1.0
+    return -(s * fc + cv * om)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def external_torque(x: State9, t: float, r: FloatArray, j1: float, j2: float, j3: float) -> tuple[float, float, float]:
+    """External torque on the body at state ``x`` and time ``t``, body components, N m."""
+    q0, q1, q2, q3 = x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3]
+    # C_NB entries; body components of an inertial vector are C_NB^T v_N
+    n00 = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
+    n01 = 2.0 * (q1 * q2 - q0 * q3)
+    n02 = 2.0 * (q1 * q3 + q0 * q2)
+    n10 = 2.0 * (q1 * q2 + q0 * q3)
+    n11 = q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3
+    n12 = 2.0 * (q2 * q3 - q0 * q1)
+    n20 = 2.0 * (q1 * q3 - q0 * q2)
+    n21 = 2.0 * (q2 * q3 + q0 * q1)
+    n22 = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3
+    a0, a1, a2 = r[R_TN], r[R_TN + 1], r[R_TN + 2]
+    t1 = r[R_TB] + n00 * a0 + n10 * a1 + n20 * a2
+    t2 = r[R_TB + 1] + n01 * a0 + n11 * a1 + n21 * a2
+    t3 = r[R_TB + 2] + n02 * a0 + n12 * a1 + n22 * a2
+    k = r[R_GG]
+    if k > 0.0:
+        u = r[R_OPHASE] + r[R_ORATE] * t
+        cu, su = math.cos(u), math.sin(u)
+        o = R_OAXES
+        p0 = cu * r[o] + su * r[o + 3]
+        p1 = cu * r[o + 1] + su * r[o + 4]
+        p2 = cu * r[o + 2] + su * r[o + 5]
+        b0 = n00 * p0 + n10 * p1 + n20 * p2
+        b1 = n01 * p0 + n11 * p1 + n21 * p2
+        b2 = n02 * p0 + n12 * p1 + n22 * p2
+        # 3 n^2 r_B x (J r_B), r_B the unit radius vector in body components
+        t1 += k * (b1 * j3 * b2 - b2 * j2 * b1)
+        t2 += k * (b2 * j1 * b0 - b0 * j3 * b2)
+        t3 += k * (b0 * j2 * b1 - b1 * j1 * b0)
+    return t1, t2, t3
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def state_derivative_ext(x: State9, g1: float, g2: float, t1: float, t2: float, t3: float, j1: float, j2: float,
+                         j3: float, jw: float, mi1: float, mi2: float, mi3: float) -> State9:
+    """:func:`state_derivative` with an external body torque (t1, t2, t3); (g1, g2) is the net wheel torque."""
+    w1, w2, w3 = x[X_W], x[X_W + 1], x[X_W + 2]
+    hb1, hb2, hb3 = body_momentum(w1, w2, w3, x[X_H], x[X_H + 1], j1, j2, j3)
+    wd1 = (t1 - g1 - (w2 * hb3 - w3 * hb2)) * mi1
+    wd2 = (t2 - g2 - (w3 * hb1 - w1 * hb3)) * mi2
+    wd3 = (t3 - (w1 * hb2 - w2 * hb1)) * mi3
+    qd0, qd1, qd2, qd3 = _qmul(x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3], 0.0, w1, w2, w3)
+    return 0.5 * qd0, 0.5 * qd1, 0.5 * qd2, 0.5 * qd3, wd1, wd2, wd3, g1 - jw * wd1, g2 - jw * wd2
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _realistic_stage(x: State9, t: float, u1: float, u2: float, n1: float, n2: float, mode: int, fault: bool,
+                     p: FloatArray, r: FloatArray) -> tuple[State9, float, float, float, float]:
+    """Derivative at one RK4 stage; returns (dx/dt, motor g1, motor g2, torque flag, momentum flag)."""
+    j1, j2, j3, jw = p[P_J], p[P_J + 1], p[P_J + 2], p[P_JW]
+    gmax, hmax = p[P_GMAX], p[P_HMAX]
+    h1, h2 = x[X_H], x[X_H + 1]
+    if mode == MOMENTUM:
+        g1, g2 = servo_torque(x[X_W], x[X_W + 1], x[X_W + 2], h1, h2, (u1 - h1) * p[P_ITAUH], (u2 - h2) * p[P_ITAUH],
+                              j1, j2, j3, jw, p[P_JINV], p[P_JINV + 1])
+    else:
+        g1, g2 = u1, u2
+    gm1, gm2 = gmax, gmax
+    kind = int(r[R_FKIND])
+    wheel = int(r[R_FWHEEL])
+    if fault and kind == FAULT_TORQUE_DROP:
+        if wheel == 0:
+            gm1 = gmax * r[R_FFRAC]
+        else:
+            gm2 = gmax * r[R_FFRAC]
+    iw = r[R_IWMAX]
+    if iw > 0.0:  # back-EMF: the torque that speeds a wheel up falls linearly to 0 at its top speed
+        if g1 * h1 > 0.0:
+            gm1 = gm1 * max(0.0, 1.0 - abs(h1 / jw) * iw)
+        if g2 * h2 > 0.0:
+            gm2 = gm2 * max(0.0, 1.0 - abs(h2 / jw) * iw)
+    g1, g2, ft, fh = limit_torque_each(h1, h2, g1, g2, gm1, gm2, hmax)
+    g1 = g1 + n1
+    g2 = g2 + n2
+    fc, cv, wl = r[R_FC], r[R_CV], r[R_WLC]
+    f1 = friction_torque(h1, jw, fc, cv, wl)
+    f2 = friction_torque(h2, jw, fc, cv, wl)
+    t1, t2, t3 = external_torque(x, t, r, j1, j2, j3)
+    e1, e2 = g1 + f1, g2 + f2
+    if fault and kind == FAULT_STUCK:
+        # the wheel keeps its speed relative to the body: dh_i/dt = 0 takes e_i = Jw (t_i - (w x H_B)_i) / J_i
+        w1, w2, w3 = x[X_W], x[X_W + 1], x[X_W + 2]
+        hb1, hb2, hb3 = body_momentum(w1, w2, w3, h1, h2, j1, j2, j3)
+        if wheel == 0:
+            e1 = jw * (t1 - (w2 * hb3 - w3 * hb2)) * p[P_JINV]
+            g1 = e1
+        else:
+            e2 = jw * (t2 - (w3 * hb1 - w1 * hb3)) * p[P_JINV + 1]
+            g2 = e2
+    k = state_derivative_ext(x, e1, e2, t1, t2, t3, j1, j2, j3, jw, p[P_MINV], p[P_MINV + 1], p[P_MINV + 2])
+    return k, g1, g2, ft, fh
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def realistic_substep(x: State9, t: float, u1: float, u2: float, n1: float, n2: float, mode: int, dt: float,
+                      p: FloatArray, r: FloatArray, acc: FloatArray) -> State9:
+    """One RK4 step from time ``t`` with held command (u1, u2) and torque noise (n1, n2); adds to ``acc``.
+
+    The fault state is taken at the step's start (a fault begins on the integration grid).
+    """
+    fault = r[R_FSTART] <= t < r[R_FEND]
+    c = 0.5 * dt
+    wq1 = 1.0 * dt / 6.0
+    wq2 = 2.0 * dt / 6.0
+    k, g1, g2, f1, f2 = _realistic_stage(x, t, u1, u2, n1, n2, mode, fault, p, r)
+    s = rk4_sum(RK4_ZERO, k, 1.0)
+    acc[0] += wq1 * abs(g1)
+    acc[1] += wq1 * abs(g2)
+    acc[2] += wq1 * (g1 * g1 + g2 * g2)
+    acc[3], acc[4] = max(acc[3], f1), max(acc[4], f2)
+    xs = rk4_point(x, k, c)
+    k, g1, g2, f1, f2 = _realistic_stage(xs, t + c, u1, u2, n1, n2, mode, fault, p, r)
+    s = rk4_sum(s, k, 2.0)
+    acc[0] += wq2 * abs(g1)
+    acc[1] += wq2 * abs(g2)
+    acc[2] += wq2 * (g1 * g1 + g2 * g2)
+    acc[3], acc[4] = max(acc[3], f1), max(acc[4], f2)
+    xs = rk4_point(x, k, c)
+    k, g1, g2, f1, f2 = _realistic_stage(xs, t + c, u1, u2, n1, n2, mode, fault, p, r)
+    s = rk4_sum(s, k, 2.0)
+    acc[0] += wq2 * abs(g1)
+    acc[1] += wq2 * abs(g2)
+    acc[2] += wq2 * (g1 * g1 + g2 * g2)
+    acc[3], acc[4] = max(acc[3], f1), max(acc[4], f2)
+    xs = rk4_point(x, k, dt)
+    k, g1, g2, f1, f2 = _realistic_stage(xs, t + dt, u1, u2, n1, n2, mode, fault, p, r)
+    s = rk4_sum(s, k, 1.0)
+    acc[0] += wq1 * abs(g1)
+    acc[1] += wq1 * abs(g2)
+    acc[2] += wq1 * (g1 * g1 + g2 * g2)
+    acc[3], acc[4] = max(acc[3], f1), max(acc[4], f2)
+    return rk4_finish(x, s, dt)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _realistic_row(i: int, x: FloatArray, u: FloatArray, noise: FloatArray, p: FloatArray, r: FloatArray,
+                   t0: FloatArray, mode: int, dt: float, acc: FloatArray, trace: FloatArray) -> None:
+    xi = x[i]
+    s9 = (xi[0], xi[1], xi[2], xi[3], xi[4], xi[5], xi[6], xi[7], xi[8])
+    for j in range(N_ACC):
+        acc[i, j] = 0.0
+    for k in range(u.shape[1]):
+        s9 = realistic_substep(s9, t0[i] + k * dt, u[i, k, 0], u[i, k, 1], noise[i, k, 0], noise[i, k, 1], mode,
+                               dt, p[i], r[i], acc[i])
+        for j in range(STATE_SIZE):
+            trace[i, k, j] = s9[j]
+    for j in range(STATE_SIZE):
+        xi[j] = s9[j]
+
+
+@njit(cache=True, error_model="numpy")
+def _realistic_rows(lo: int, hi: int, x: FloatArray, u: FloatArray, noise: FloatArray, p: FloatArray,
+                    r: FloatArray, t0: FloatArray, mode: int, dt: float, acc: FloatArray, trace: FloatArray) -> None:
+    for i in range(lo, hi):
+        _realistic_row(i, x, u, noise, p, r, t0, mode, dt, acc, trace)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def _realistic_parallel(x: FloatArray, u: FloatArray, noise: FloatArray, p: FloatArray, r: FloatArray,
+                        t0: FloatArray, mode: int, dt: float, acc: FloatArray, trace: FloatArray,
+                        n_chunks: int) -> None:
+    # chunks of rows in a called (not inlined) function, as _propagate_parallel does
+    n = x.shape[0]
+    for c in prange(n_chunks):
+        _realistic_rows(c * n // n_chunks, (c + 1) * n // n_chunks, x, u, noise, p, r, t0, mode, dt, acc, trace)
+
+
+def propagate_realistic(x: FloatArray, commands: FloatArray, noise: FloatArray, params: FloatArray,
+                        realism: FloatArray, t0: FloatArray, dt: float, mode: int) -> tuple[FloatArray, FloatArray]:
+    """Advance states ``x`` (N, 9) in place by ``commands.shape[1]`` RK4 steps of ``dt`` on the realistic path.
+
+    ``commands`` (N, K, 2): the held physical command of each step (torque N m or wheel
+    momentum N m s by ``mode``, a kernel code of :data:`MODES`); ``noise`` (N, K, 2) the motor
+    torque noise of each step, N m; ``params`` (N, N_PARAMS); ``realism`` (N, N_REALISM)
+    rows of :data:`ssap_env.layout.REALISM`; ``t0`` (N,) the time of the first step, s.
+    Returns (accumulators (N, 5) as :func:`propagate`'s, states after each step (N, K, 9)).
+    """
+    n, k = commands.shape[0], commands.shape[1]
+    acc = np.zeros((n, N_ACC))
+    trace = np.empty((n, k, STATE_SIZE))
+    if n >= PARALLEL_MIN_ROWS:
+        _realistic_parallel(x, commands, noise, params, realism, t0, mode, dt, acc, trace,
+                            min(n, 4 * numba.get_num_threads()))
+    else:
+        _realistic_rows(0, n, x, commands, noise, params, realism, t0, mode, dt, acc, trace)
+    return acc, trace
+
+
+__all__ += ["propagate_realistic", "friction_torque", "external_torque", "state_derivative_ext",
+            "limit_torque_each", "realistic_substep", "FAULT_NONE", "FAULT_TORQUE_DROP", "FAULT_STUCK"]

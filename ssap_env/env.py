@@ -15,6 +15,8 @@ from ssap_env.info import single_step_info
 from ssap_env.keywords import check_keywords, keyword_names
 from ssap_env.layout import OBS, OBS_HIGH, OBS_LOW, OBS_SIZE, T_ATT, T_POINT, T_REWARD, T_SUCCESS, TERM_SIZE
 from ssap_env.params import SpacecraftParams
+from ssap_env.realism import Realism
+from ssap_env.realism_runtime import RealisticPath
 from ssap_env.scenario import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT, Scenario
 from ssap_env.transition import observe, step
 
@@ -156,6 +158,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         time_penalty: float = 0.1,
         success_angle_deg: float = 0.1,
         success_rate_deg_s: float = 0.01,
+        realism: Realism | Mapping[str, Any] | str | None = None,
         render_mode: str | None = None,
     ) -> None:
         self.scenario = Scenario(
@@ -164,7 +167,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
             randomize=randomize, attitude_weight=attitude_weight, rate_weight=rate_weight,
             effort_weight=effort_weight, success_bonus=success_bonus, time_penalty=time_penalty,
             success_angle_deg=success_angle_deg,
-            success_rate_deg_s=success_rate_deg_s,
+            success_rate_deg_s=success_rate_deg_s, realism=realism,
         )
         if isinstance(time_limit, bool) or not isinstance(time_limit, (int, float)) or not (
                 np.isfinite(time_limit) and time_limit >= self.scenario.control_period):
@@ -189,6 +192,9 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         self._renderer: Any = None
         # Nominal until the first reset draws the episode's (possibly randomized) parameters.
         self._episode_params: SpacecraftParams = self.scenario.params
+        knobs = self.scenario.realism_knobs
+        # any knob on: the realistic path (ssap_env.realism_runtime); all off: the ideal v0 kernel, untouched
+        self._real = None if knobs.is_ideal else RealisticPath(knobs, self.scenario, self.time_limit, 1)
 
     @property
     def params(self) -> SpacecraftParams:
@@ -213,7 +219,12 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         self._episode_params = d["params"]
         self._geometry = d["geometry"]
         self._time = 0.0
-        observe(self._x, self._p, self._task, self.scenario.reward_config, self._obs, self._terms)
+        if self._real is None:
+            observe(self._x, self._p, self._task, self.scenario.reward_config, self._obs, self._terms)
+        else:
+            self._real.reset_one(0, self.np_random, d, self._mode)
+            self._real.observe(np.arange(1), self._x, self._p, self._task, self.scenario.reward_config, self._obs,
+                               self._terms)
         info = self._info(False)
         info.update(d["info"])
         return self._obs[0].copy(), info
@@ -228,17 +239,27 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         if a.shape != (2,):
             raise ValueError(f"action must have shape (2,) (one entry per wheel), got shape {a.shape}")
         self._act[0] = a
-        bad = step(self._x, self._act, self._mode, self._p, self._task, self.scenario.reward_config,
-                   self.scenario.n_substeps, self._obs, self._terms, self._clip)
+        if self._real is None:
+            bad = step(self._x, self._act, self._mode, self._p, self._task, self.scenario.reward_config,
+                       self.scenario.n_substeps, self._obs, self._terms, self._clip)
+        else:
+            bad = self._real.step(self._x, self._act, self._mode, self._p, self._task, self.scenario.reward_config,
+                                  self._obs, self._terms, self._clip, [self.np_random])
         if bad >= 0:
             raise ValueError(f"action must be finite (allowed range [-1, 1]), got {a.tolist()}")
         self._time += self.scenario.control_period
         terms = self._terms[0]
         info = self._info(self._clip[0] > 0)
-        return self._obs[0].copy(), float(terms[T_REWARD]), bool(terms[T_SUCCESS] > 0), False, info
+        # a target that H's drift has left inadmissible ends the episode (truncated: no rest attitude exists)
+        lost = not info.get("target_admissible", True)
+        return self._obs[0].copy(), float(terms[T_REWARD]), bool(terms[T_SUCCESS] > 0), lost, info
 
     def _info(self, clipped: bool) -> dict[str, Any]:
-        return single_step_info(self._terms[0], clipped, self._time, self._x[0])  # type: ignore[index]
+        info = single_step_info(self._terms[0], clipped, self._time, self._x[0])  # type: ignore[index]
+        if self._real is not None:
+            for key, value in self._real.info().items():
+                info[key] = value[0].copy() if value.ndim > 1 else value[0].item()
+        return info
 
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode is None:

@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 __all__ = [
     "Field", "Layout", "STATE", "PARAMS", "TASK", "REWARD_CONFIG", "TERMS", "OBS",
-    "ObservationScales", "Observation", "decode_observation",
+    "ObservationScales", "Observation", "decode_observation", "REALISM",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -218,6 +218,43 @@ T_EFFSQ = TERMS.at("effort_sq")
 T_R_TIME = TERMS.at("reward_time")
 #: the reward terms that sum to the reward (in ``info`` under these names)
 REWARD_TERMS = ("reward_attitude", "reward_rate", "reward_effort", "reward_success", "reward_time")
+
+# ----------------------------------------------------------------------------- realism (actuators, environment, faults)
+#: per-episode row of the realistic kernel (:mod:`ssap_env.realism`); only that kernel reads it
+REALISM = Layout("realism row", [
+    Field("friction_coulomb", 1, "Coulomb wheel friction f_c, N m"),
+    Field("friction_viscous", 1, "viscous wheel friction c_v, N m s/rad"),
+    Field("friction_linear_speed", 1, "friction is linear in the wheel speed below this (Basilisk omegaLimitCycle), "
+                                      "rad/s"),
+    Field("inv_max_wheel_speed", 1, "1 / wheel speed where the motor torque reaches 0, s/rad (0: no limit)"),
+    Field("torque_body", 3, "constant external torque, body components, N m"),
+    Field("torque_inertial", 3, "constant external torque, inertial components, N m"),
+    Field("gravity_gradient", 1, "3 n^2 of the circular orbit (0: no gravity gradient), 1/s^2"),
+    Field("orbit_rate", 1, "mean motion n, rad/s"),
+    Field("orbit_axes", 6, "orbit plane axes a, b (N components): r/|r| = cos(u) a + sin(u) b"),
+    Field("orbit_phase", 1, "argument of latitude u at t = 0, rad"),
+    Field("fault_kind", 1, "0 none, 1 torque limit drop, 2 stuck wheel"),
+    Field("fault_wheel", 1, "faulty wheel, 0 (e1) or 1 (e2)"),
+    Field("fault_start", 1, "fault start time, s"),
+    Field("fault_end", 1, "fault end time, s (inf: permanent)"),
+    Field("fault_fraction", 1, "torque limit fraction left to the faulty wheel"),
+])
+N_REALISM = REALISM.size
+R_FC = REALISM.at("friction_coulomb")
+R_CV = REALISM.at("friction_viscous")
+R_WLC = REALISM.at("friction_linear_speed")
+R_IWMAX = REALISM.at("inv_max_wheel_speed")
+R_TB = REALISM.at("torque_body")
+R_TN = REALISM.at("torque_inertial")
+R_GG = REALISM.at("gravity_gradient")
+R_ORATE = REALISM.at("orbit_rate")
+R_OAXES = REALISM.at("orbit_axes")
+R_OPHASE = REALISM.at("orbit_phase")
+R_FKIND = REALISM.at("fault_kind")
+R_FWHEEL = REALISM.at("fault_wheel")
+R_FSTART = REALISM.at("fault_start")
+R_FEND = REALISM.at("fault_end")
+R_FFRAC = REALISM.at("fault_fraction")
 
 # ----------------------------------------------------------------------------- observation
 OBS = Layout("observation", [

@@ -40,6 +40,7 @@ from ssap_env.layout import (
     ObservationScales,
 )
 from ssap_env.params import SpacecraftParams
+from ssap_env.realism import Realism, as_realism
 from ssap_env.transition import task_rows
 
 __all__ = ["Scenario", "DEFAULT_CONTROL_PERIOD", "DEFAULT_TIME_LIMIT", "PAPER_SENSOR_ELEVATION",
@@ -97,6 +98,8 @@ class Scenario:
     time_penalty: float = 0.1
     success_angle_deg: float = 0.1
     success_rate_deg_s: float = 0.01
+    #: opt-in imperfections (ssap_env.realism): a Realism, a mapping of knobs, a preset name, or None (ideal)
+    realism: Realism | Mapping[str, Any] | str | None = None
     # derived in __post_init__
     n_substeps: int = field(init=False, repr=False)
     sigma_b: FloatArray = field(init=False, repr=False)
@@ -156,6 +159,13 @@ class Scenario:
         object.__setattr__(self, "reward_config", rw)
         jmin = min(self.params.inertia) * (1.0 - spread.get("inertia", 0.0))
         object.__setattr__(self, "w_scale", 2.6 * self.params.max_wheel_momentum / jmin)
+        object.__setattr__(self, "realism", as_realism(self.realism))
+
+    @property
+    def realism_knobs(self) -> Realism:
+        """The validated :class:`~ssap_env.realism.Realism` (``realism`` after ``__post_init__``)."""
+        assert isinstance(self.realism, Realism)
+        return self.realism
 
     @property
     def observation_scales(self) -> ObservationScales:
@@ -269,6 +279,8 @@ class Scenario:
             params.inertia[2] / nominal.inertia[2], h_norm / params.max_wheel_momentum,
             params.max_torque / nominal.max_torque,
         ])
+        if self.realism_knobs.parameter_knowledge == "nominal":  # what a flight controller knows
+            param_obs = np.array([1.0, 1.0, 1.0, nominal.residual_momentum / params.max_wheel_momentum, 1.0])
         task = task_rows(geo.c_in, geo.quat, self.sigma_b[None], geo.alpha, param_obs[None],
                          np.array([self.w_scale]))[0]
         info = {

@@ -23,6 +23,7 @@ from ssap_env.info import step_info
 from ssap_env.keywords import check_keywords, keyword_names
 from ssap_env.layout import N_PARAMS, OBS_HIGH, OBS_LOW, OBS_SIZE, STATE_SIZE, T_REWARD, T_SUCCESS, TASK_SIZE, TERM_SIZE
 from ssap_env.params import SpacecraftParams
+from ssap_env.realism_runtime import RealisticPath
 from ssap_env.scenario import Scenario
 from ssap_env.threads import KernelChooser, parse_threads
 from ssap_env.transition import observe, step, step_parallel
@@ -122,6 +123,9 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n)]
         self._mask = np.ones(n, dtype=bool)
         self._started = False
+        knobs = self.scenario.realism_knobs
+        # any realism knob on: the realistic path, shared with the single env (ssap_env.realism_runtime)
+        self._real = None if knobs.is_ideal else RealisticPath(knobs, self.scenario, float(time_limit), n)
 
     # ------------------------------------------------------------------ resets
     def _reset_one(self, i: int, options: dict[str, Any] | None) -> None:
@@ -130,10 +134,15 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         self._p[i] = d["p"]
         self._task[i] = d["task"]
         self._steps[i] = 0
+        if self._real is not None:
+            self._real.reset_one(i, self._rngs[i], d, self._mode)
 
     def _observe(self, idx: NDArray[np.intp]) -> None:
         obs = np.empty((len(idx), OBS_SIZE), dtype=np.float32)
         terms = np.empty((len(idx), TERM_SIZE))
+        if self._real is not None:
+            self._real.observe(idx, self._x, self._p, self._task, self.scenario.reward_config, self._obs, self._terms)
+            return
         observe(self._x[idx], self._p[idx], self._task[idx], self.scenario.reward_config, obs, terms)
         self._obs[idx] = obs
         self._terms[idx] = terms
@@ -194,13 +203,19 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         saved = self._x[pending].copy()
         args = (self._x, a, self._mode, self._p, self._task, self.scenario.reward_config,
                 self.scenario.n_substeps, self._obs, self._terms, self._clip)
-        bad = self._kernel(*args)
+        if self._real is None:
+            bad = self._kernel(*args)
+        else:
+            bad = self._real.step(self._x, a, self._mode, self._p, self._task, self.scenario.reward_config,
+                                  self._obs, self._terms, self._clip, self._rngs, active=~self._needs_reset)
         if bad >= 0:
             raise ValueError(f"actions must be finite (allowed range [-1, 1]); row {bad} is {a[bad].tolist()}")
         self._steps += 1
         rewards = self._terms[:, T_REWARD].copy()
         terminated = self._terms[:, T_SUCCESS] > 0
         truncated = (self._steps >= self.max_episode_steps) & ~terminated
+        if self._real is not None:  # a target that H's drift has left inadmissible ends the episode
+            truncated |= ~self._real.admissible & ~terminated
         if len(pending):
             self._x[pending] = saved
             for i in pending:
@@ -233,6 +248,8 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
 
     def _info(self) -> dict[str, Any]:
         info = step_info(self._terms, self._clip, self._steps * self.scenario.control_period)
+        if self._real is not None:
+            info.update(self._real.info())
         for key in list(info):
             info["_" + key] = self._mask
         return info

@@ -1,0 +1,201 @@
+"""The realistic path of a step, shared by the single and the vector env (one implementation).
+
+:class:`RealisticPath` keeps what the imperfections remember between steps, batched over
+the env copies: the episode's :data:`~ssap_env.layout.REALISM` rows (friction, torque-speed
+limit, external torque, fault), the commands still in the delay line, the recent true states
+(sensor delay), the gyro biases and the measured states. A step clips and scales the
+actions, feeds the delayed commands and the motor torque noise to the compiled kernel
+(:func:`ssap_env.dynamics.propagate_realistic`), recomputes the pointing geometry from the
+current H when an external torque is on, and writes the reward terms from the true state
+and the observation from the measured one (:func:`ssap_env.transition.evaluate_rows`).
+
+Every random number comes from the copy's own generator (the env's ``np_random``), in a
+fixed order: at reset the orbit phase and the fault (:meth:`Realism.draw_row`), the gyro
+bias, then the measurement noise; at a step the torque noise, the bias walk, then the
+measurement noise. A copy waiting for its autoreset draws nothing.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ssap_env.attitude import quat_multiply, rotate
+from ssap_env.dynamics import MOMENTUM, TORQUE, momentum_body, propagate_realistic
+from ssap_env.geometry import FEASIBILITY_TOL, feasibility_margin, rest_attitudes
+from ssap_env.layout import (
+    K_POBS,
+    K_WSCALE,
+    N_REALISM,
+    OBS_SIZE,
+    P_GMAX,
+    P_HMAX,
+    REALISM,
+    STATE,
+    STATE_SIZE,
+    TASK,
+    TERM_SIZE,
+)
+from ssap_env.realism import ARCSEC, Realism
+from ssap_env.scenario import Scenario
+from ssap_env.transition import evaluate_rows, observe, task_rows
+
+__all__ = ["RealisticPath", "REALISM_INFO_KEYS"]
+
+FloatArray = NDArray[np.float64]
+#: the keys the realistic path adds to ``info`` (arrays over the copies in the vector env)
+REALISM_INFO_KEYS = ("measured_attitude", "measured_rates", "measured_wheel_momentum", "gyro_bias",
+                     "momentum_inertial", "target_admissible", "fault_active")
+
+
+class RealisticPath:
+    """State and step of the realistic path for ``n`` env copies."""
+
+    def __init__(self, realism: Realism, scenario: Scenario, time_limit: float, n: int) -> None:
+        realism.check(scenario.params, scenario.control_period, time_limit, scenario.spread)
+        self.realism = realism
+        self.scenario = scenario
+        self.time_limit = time_limit
+        self.n_sub = scenario.n_substeps
+        self.dt = scenario.control_period / self.n_sub
+        self.m_cmd = round(realism.command_delay_s / self.dt)
+        self.m_sen = round(realism.sensor_delay_s / self.dt)
+        # commands given at the last k_cmd control instants (the newest last) cover the delay line
+        self.k_cmd = (self.m_cmd + self.n_sub - 1) // self.n_sub + 1
+        sub = np.arange(self.n_sub)
+        self._pick = self.k_cmd - 1 + np.floor_divide(sub - self.m_cmd, self.n_sub)
+        self.rows = np.zeros((n, N_REALISM))
+        self.commands = np.zeros((n, self.k_cmd, 2))
+        self.history = np.zeros((n, self.m_sen + 1, STATE_SIZE))
+        self.bias = np.zeros((n, 3))
+        self.measured = np.zeros((n, STATE_SIZE))
+        self.target = np.zeros((n, 3))
+        self.h_n = np.zeros((n, 3))
+        self.admissible = np.ones(n, dtype=bool)
+        self.time = np.zeros(n)
+        self._obs_scratch = np.zeros((n, OBS_SIZE), dtype=np.float32)
+        self._terms_scratch = np.zeros((n, TERM_SIZE))
+
+    # ------------------------------------------------------------------ resets
+    def reset_one(self, i: int, rng: np.random.Generator, draw: dict[str, Any], mode: int) -> None:
+        """Start copy ``i``'s episode from a :meth:`Scenario.reset_draw` result (draws its realism)."""
+        r = self.realism
+        x = draw["x"]
+        self.rows[i] = r.draw_row(rng, draw["params"], self.time_limit)
+        self.commands[i] = x[STATE["wheel_momentum"]] if mode == MOMENTUM else 0.0
+        self.history[i] = x
+        self.bias[i] = r.gyro_bias_rad_s * rng.standard_normal(3) if r.gyro_bias_rad_s else 0.0
+        self.target[i] = draw["info"]["target"]
+        self.h_n[i] = rotate(x[STATE["attitude"]], momentum_body(x, draw["p"]))
+        self.admissible[i] = True
+        self.time[i] = 0.0
+        self._measure(np.array([i]), [rng], walk=False)
+
+    def observe(self, idx: NDArray[np.intp], x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray,
+                obs: NDArray[np.float32], terms: FloatArray) -> None:
+        """Reset observation of rows ``idx``: terms from the true state, observation from the measured one."""
+        o = np.empty((len(idx), OBS_SIZE), dtype=np.float32)
+        t = np.empty((len(idx), TERM_SIZE))
+        observe(x[idx], p[idx], task[idx], rw, o, t)
+        terms[idx] = t
+        observe(self.measured[idx], p[idx], task[idx], rw, o, t)
+        obs[idx] = o
+
+    # ------------------------------------------------------------------ steps
+    def step(self, x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray, rw: FloatArray,
+             obs: NDArray[np.float32], terms: FloatArray, clipped: FloatArray, rngs: Sequence[np.random.Generator],
+             active: NDArray[np.bool_] | None = None) -> int:
+        """One control period of every copy, in place; returns the first row with a non-finite action, or -1."""
+        finite = np.isfinite(actions).all(axis=1)
+        if not finite.all():
+            return int(np.flatnonzero(~finite)[0])
+        n = x.shape[0]
+        active = np.ones(n, dtype=bool) if active is None else active
+        a = np.clip(actions, -1.0, 1.0)
+        clipped[:] = np.any(a != actions, axis=1)
+        if mode == TORQUE:
+            scale = p[:, P_GMAX]
+        elif mode == MOMENTUM:
+            scale = p[:, P_HMAX]
+        else:
+            raise ValueError(f"action mode code must be {TORQUE} or {MOMENTUM}, got {mode!r}")
+        self.commands = np.roll(self.commands, -1, axis=1)
+        self.commands[:, -1] = a * scale[:, None]
+        u = np.ascontiguousarray(self.commands[:, self._pick])
+        noise = np.zeros((n, self.n_sub, 2))
+        sd = self.realism.torque_noise_nm
+        if sd:
+            for i in np.flatnonzero(active):
+                noise[i] = sd * rngs[int(i)].standard_normal((self.n_sub, 2))
+        acc, trace = propagate_realistic(x, u, noise, p, self.rows, self.time.copy(), self.dt, mode)
+        self.history = np.concatenate([self.history, trace], axis=1)[:, -(self.m_sen + 1):].copy()
+        self.time += self.scenario.control_period
+        if self.realism.changes_momentum:
+            self._follow_momentum(x, p, task)
+        idx = np.flatnonzero(active)
+        self._measure(idx, [rngs[int(i)] for i in idx], walk=True)
+        a_sq = np.sum(a * a, axis=1)
+        evaluate_rows(x, p, task, rw, acc, a_sq, self._obs_scratch, terms)
+        evaluate_rows(self.measured, p, task, rw, acc, a_sq, obs, self._terms_scratch)
+        return -1
+
+    def _follow_momentum(self, x: FloatArray, p: FloatArray, task: FloatArray) -> None:
+        """H changed: rest attitudes and feasibility from the current H (a target left behind is flagged)."""
+        self.h_n = rotate(x[:, STATE["attitude"]], momentum_body(x, p))
+        sigma = np.broadcast_to(self.scenario.sigma_b, (x.shape[0], 3))
+        margin = feasibility_margin(sigma, self.h_n, self.target)
+        self.admissible = margin >= -FEASIBILITY_TOL
+        ok = np.flatnonzero(self.admissible)
+        if len(ok) == 0:
+            return
+        geo = rest_attitudes(sigma[ok], self.h_n[ok], self.target[ok])
+        pobs = task[ok, TASK["param_obs"]].copy()
+        if self.realism.parameter_knowledge == "drawn":
+            pobs[:, 3] = np.linalg.norm(self.h_n[ok], axis=1) / p[ok, P_HMAX]
+        task[ok] = task_rows(geo.c_in, geo.quat, sigma[ok], geo.alpha, pobs, task[ok, K_WSCALE])
+        assert TASK.at("param_obs") == K_POBS
+
+    def _measure(self, idx: NDArray[np.intp], rngs: Sequence[np.random.Generator], *, walk: bool) -> None:
+        """Measured states of rows ``idx`` from the delayed true state, the gyro bias and fresh noise."""
+        r = self.realism
+        period = self.scenario.control_period
+        xd = self.history[idx, 0]
+        m = xd.copy()
+        st = r.star_tracker_noise_arcsec * ARCSEC
+        gyro = r.gyro_noise_rad_s_sqrt_hz / math.sqrt(period)
+        walk_sd = r.gyro_bias_walk_rad_s_sqrt_s * math.sqrt(period)
+        for k, i in enumerate(idx):
+            rng = rngs[k]
+            if walk and walk_sd:
+                self.bias[i] += walk_sd * rng.standard_normal(3)
+            if st:
+                # a small rotation about the body axes: q_meas = q (x) exp(dtheta / 2)
+                dth = st * rng.standard_normal(3)
+                ang = float(np.linalg.norm(dth))
+                half = 0.5 * ang
+                dq = np.concatenate([[math.cos(half)], dth * (math.sin(half) / ang if ang > 0 else 0.5)])
+                m[k, STATE["attitude"]] = quat_multiply(m[k, STATE["attitude"]], dq)
+            white = gyro * rng.standard_normal(3) if gyro else 0.0
+            m[k, STATE["rates"]] = xd[k, STATE["rates"]] + self.bias[i] + white
+        self.measured[idx] = m
+
+    # ------------------------------------------------------------------ info
+    def info(self) -> dict[str, Any]:
+        """Arrays over the copies for :data:`REALISM_INFO_KEYS`."""
+        start = self.rows[:, REALISM.at("fault_start")]
+        end = self.rows[:, REALISM.at("fault_end")]
+        # the kernel tests the fault at each integration step's start; the step just taken ended at self.time
+        last = self.time - self.dt
+        return {
+            "measured_attitude": self.measured[:, STATE["attitude"]].copy(),
+            "measured_rates": self.measured[:, STATE["rates"]].copy(),
+            "measured_wheel_momentum": self.measured[:, STATE["wheel_momentum"]].copy(),
+            "gyro_bias": self.bias.copy(),
+            "momentum_inertial": self.h_n.copy(),
+            "target_admissible": self.admissible.copy(),
+            "fault_active": (start <= last) & (last < end),
+        }

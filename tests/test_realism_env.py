@@ -1,0 +1,221 @@
+"""Realism in the envs (issue 11): delays, faults, knowledge, H drift, vector = single, bad input, the variant."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import ssap_env
+from ssap_env import SpacecraftParams, UnderactuatedPointingEnv, UnderactuatedPointingVectorEnv
+from ssap_env.layout import OBS
+from ssap_env.realism import PRESETS, Realism
+
+REALISTIC_ID = "UnderactuatedPointingRealistic-v0"
+
+
+def _steps(env, actions, seed=0, options=None):
+    obs, info = env.reset(seed=seed, options=options)
+    out = [(obs, info)]
+    for a in actions:
+        obs, r, term, trunc, info = env.step(np.asarray(a, dtype=np.float32))
+        out.append((obs, info))
+    return out
+
+
+# ----------------------------------------------------------------------------- one implementation: vector = single
+@pytest.mark.parametrize("realism", [
+    "realistic",
+    {"command_delay_s": 0.15, "sensor_delay_s": 0.6, "torque_noise_nm": 1e-3},
+    {"fault": "stuck", "fault_window_s": (0.0, 5.0), "fault_duration_s": 3.0, "gyro_bias_rad_s": 1e-4},
+    {"external_torque_inertial_nm": (1e-4, 0, 0), "parameter_knowledge": "nominal"},
+])
+@pytest.mark.parametrize("num_envs", [3, 70])
+def test_vector_env_agrees_with_single_envs(realism, num_envs):
+    steps, max_steps = 14, 6
+    kw = dict(realism=realism, randomize={"max_torque": 0.3, "inertia": 0.05}, target="random")
+    venv = UnderactuatedPointingVectorEnv(num_envs, max_episode_steps=max_steps, **kw)
+    singles = [gym.make("UnderactuatedPointing-v0", max_episode_steps=max_steps, **kw) for _ in range(num_envs)]
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (steps, num_envs, 2))
+    vobs, _ = venv.reset(seed=10)
+    sobs = np.stack([e.reset(seed=10 + i)[0] for i, e in enumerate(singles)])
+    np.testing.assert_array_equal(vobs, sobs)
+    done = np.zeros(num_envs, dtype=bool)
+    for k in range(steps):
+        vobs, vr, vterm, vtrunc, vinfo = venv.step(actions[k])
+        for i, e in enumerate(singles):
+            if done[i]:
+                obs_i, _ = e.reset()
+                r_i = 0.0
+                term_i = trunc_i = False
+            else:
+                obs_i, r_i, term_i, trunc_i, info_i = e.step(actions[k, i])
+                np.testing.assert_array_equal(vinfo["measured_rates"][i], info_i["measured_rates"])
+            np.testing.assert_array_equal(vobs[i], obs_i)
+            assert vr[i] == r_i and vterm[i] == term_i and vtrunc[i] == trunc_i
+        done = vterm | vtrunc
+
+
+# ----------------------------------------------------------------------------- delays
+def test_command_delay_shifts_the_torque_by_the_delay():
+    """Torque mode from rest: with a 0.15 s delay the wheel momentum lags the undelayed run by exactly 0.15 s."""
+    opts = {"attitude": [1.0, 0, 0, 0], "rates": [0.0, 0.0, 0.0], "wheel_momentum": [0.5, 0.0]}
+    kw = dict(action_mode="torque", control_period=0.05, initial_state="paper")
+    actions = [[0.5, -0.5]] * 20
+    ref = _steps(UnderactuatedPointingEnv(realism={"friction_viscous_nms_rad": 0.0, "torque_noise_nm": 0.0,
+                                                   "command_delay_s": 0.0, "sensor_delay_s": 0.0,
+                                                   "gyro_bias_rad_s": 0.0}, **kw), actions, options=opts)
+    got = _steps(UnderactuatedPointingEnv(realism={"command_delay_s": 0.15}, **kw), actions, options=opts)
+    for k in range(3):
+        np.testing.assert_array_equal(got[1 + k][1]["wheel_momentum"], opts["wheel_momentum"])
+    for k in range(3, 20):
+        np.testing.assert_allclose(got[1 + k][1]["wheel_momentum"], ref[1 + k - 3][1]["wheel_momentum"], atol=1e-12)
+
+
+def test_sensor_delay_measures_the_state_of_delay_ago():
+    env = UnderactuatedPointingEnv(realism={"sensor_delay_s": 1.0})  # 2 control periods
+    out = _steps(env, [[0.4, -0.3]] * 8)
+    for k in range(2, 9):
+        np.testing.assert_array_equal(out[k][1]["measured_attitude"], out[k - 2][1]["attitude"])
+        np.testing.assert_array_equal(out[k][1]["measured_rates"], out[k - 2][1]["rates"])
+    np.testing.assert_array_equal(out[1][1]["measured_rates"], out[0][1]["rates"])  # before t = 0: the initial state
+
+
+# ----------------------------------------------------------------------------- faults
+def test_torque_drop_fault_limits_the_wheel_from_the_fault_time():
+    kw = dict(action_mode="torque", control_period=0.05)
+    real = {"fault": "torque_drop", "fault_wheel": 1, "fault_window_s": (1.0, 1.0), "fault_torque_fraction": 0.2}
+    env = UnderactuatedPointingEnv(realism=real, **kw)
+    out = _steps(env, [[1.0, 1.0]] * 40)
+    p = env.params
+    effort = np.array([i["effort_abs"] for _, i in out[1:]])
+    np.testing.assert_allclose(effort[:20], p.max_torque * 0.05, rtol=1e-12)
+    np.testing.assert_allclose(effort[20:, 0], p.max_torque * 0.05, rtol=1e-12)
+    np.testing.assert_allclose(effort[20:, 1], 0.2 * p.max_torque * 0.05, rtol=1e-12)
+    assert not out[20][1]["fault_active"] and out[21][1]["fault_active"]
+
+
+def test_stuck_wheel_keeps_its_speed_for_the_duration():
+    real = {"fault": "stuck", "fault_wheel": 0, "fault_window_s": (2.0, 2.0), "fault_duration_s": 3.0}
+    env = UnderactuatedPointingEnv(realism=real)
+    out = _steps(env, [[0.8, -0.8]] * 14)
+    h1 = np.array([i["wheel_momentum"][0] for _, i in out])
+    np.testing.assert_allclose(h1[4:11], h1[4], atol=1e-12)  # t = 2 ... 5 s
+    assert abs(h1[12] - h1[10]) > 1e-3 and abs(h1[4] - h1[2]) > 1e-3  # moving before and after
+    assert [i["fault_active"] for _, i in out[4:12]] == [False] + [True] * 6 + [False]
+
+
+def test_fault_time_and_wheel_are_drawn_from_the_seed():
+    real = Realism(fault="torque_drop", fault_torque_fraction=0.5)
+    rows = []
+    for seed in (0, 0, 1):
+        env = UnderactuatedPointingEnv(realism=real)
+        env.reset(seed=seed)
+        rows.append(env._real.rows[0].copy())
+    assert rows[0].tobytes() == rows[1].tobytes() and rows[0].tobytes() != rows[2].tobytes()
+
+
+# ----------------------------------------------------------------------------- knowledge, H drift
+def test_nominal_knowledge_shows_the_nominal_parameters():
+    kw = dict(randomize={"residual_momentum": 0.5, "max_torque": 0.5, "inertia": 0.1})
+    drawn, _ = UnderactuatedPointingEnv(realism={"parameter_knowledge": "drawn"}, **kw).reset(seed=4)
+    env = UnderactuatedPointingEnv(realism={"parameter_knowledge": "nominal"}, **kw)
+    nominal, info = env.reset(seed=4)
+    p = SpacecraftParams()
+    np.testing.assert_allclose(nominal[OBS["inertia"]], 1.0)
+    assert nominal[OBS["max_torque"]] == 1.0
+    assert nominal[OBS["residual_momentum"]] == np.float32(p.residual_momentum / p.max_wheel_momentum)
+    assert not np.allclose(drawn[OBS["inertia"]], 1.0)
+    assert info["residual_momentum"] != p.residual_momentum  # the truth is still in info
+
+
+def test_geometry_follows_h_and_a_lost_target_truncates():
+    """A strong inertial torque turns H until the target leaves the admissible band: flagged, then truncated."""
+    target = UnderactuatedPointingEnv().reset(seed=0)[1]["target"]
+    tau = tuple(4e-3 * target)  # turns H towards the target: its elevation alpha grows past 90 - lambda = 70 deg
+    env = UnderactuatedPointingEnv(realism={"external_torque_inertial_nm": tau})
+    obs, info = env.reset(seed=0)
+    h0 = info["momentum_inertial"].copy()
+    rest0 = env._task[0].copy()
+    for k in range(2000):
+        obs, r, term, trunc, info = env.step(np.zeros(2, dtype=np.float32))
+        np.testing.assert_allclose(info["momentum_inertial"], h0 + np.array(tau) * 0.5 * (k + 1), atol=1e-9)
+        if trunc:
+            break
+    assert trunc and not info["target_admissible"] and not term
+    assert not np.array_equal(env._task[0], rest0)  # rest attitudes were recomputed on the way
+
+
+# ----------------------------------------------------------------------------- the registered variant
+def test_realistic_variant_is_registered_and_runs():
+    assert REALISTIC_ID in ssap_env.ENV_IDS
+    env = gym.make(REALISTIC_ID)
+    assert env.unwrapped.scenario.realism_knobs == PRESETS["realistic"]
+    obs, info = env.reset(seed=0)
+    for _ in range(20):
+        obs, r, term, trunc, info = env.step(env.action_space.sample())
+        assert env.observation_space.contains(obs)
+    for key in ("measured_attitude", "measured_rates", "gyro_bias", "momentum_inertial", "target_admissible"):
+        assert key in info
+    venv = gym.make_vec(REALISTIC_ID, num_envs=4, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    *_, vinfo = venv.step(np.zeros((4, 2)))
+    assert vinfo["measured_rates"].shape == (4, 3)
+
+
+def test_analytic_policy_still_succeeds_on_the_realistic_variant_hardware():
+    """Smoke: the paper's law through the realistic hardware (ideal sensors) reaches 1 deg."""
+    from baselines.policy import AnalyticPolicy
+
+    real = PRESETS["realistic"].replace(star_tracker_noise_arcsec=0.0, gyro_noise_rad_s_sqrt_hz=0.0,
+                                        gyro_bias_rad_s=0.0, gyro_bias_walk_rad_s_sqrt_s=0.0, sensor_delay_s=0.0)
+    env = UnderactuatedPointingEnv(realism=real)
+    policy = AnalyticPolicy(env)
+    obs, info = env.reset(seed=1)
+    best = math.inf
+    for _ in range(2400):
+        action, _ = policy.predict(obs, deterministic=True)
+        obs, r, term, trunc, info = env.step(action)
+        best = min(best, info["attitude_error_deg"])
+        if term or trunc:
+            break
+    assert best < 1.0
+
+
+# ----------------------------------------------------------------------------- bad input
+BAD = [
+    ({"star_tracker_noise_arcsec": -1.0}, ValueError, ["star_tracker_noise_arcsec", "-1.0", "[0, inf]"]),
+    ({"gyro_noise_rad_s_sqrt_hz": math.nan}, ValueError, ["gyro_noise_rad_s_sqrt_hz", "nan", "[0, inf]"]),
+    ({"sensor_delay_s": 0.07}, ValueError, ["sensor_delay_s", "0.07", "multiple", "0.05"]),
+    ({"command_delay_s": 0.12}, ValueError, ["command_delay_s", "0.12", "multiple"]),
+    ({"friction_coulomb_nm": 0.06}, ValueError, ["friction_coulomb_nm", "0.06", "hold", "allowed range"]),
+    ({"friction_viscous_nms_rad": 1e-4}, ValueError, ["friction_viscous_nms_rad", "0.0001", "allowed range"]),
+    ({"max_wheel_speed_rpm": 5000.0}, ValueError, ["max_wheel_speed_rpm", "5000", "allowed range"]),
+    ({"fault": "torque_drop", "fault_window_s": (100.0, 2000.0)}, ValueError,
+     ["fault_window_s", "2000", "time_limit = 1500"]),
+    ({"fault": "torque_drop", "fault_window_s": (-5.0, 10.0)}, ValueError, ["fault_window_s", "-5", "0 <= start"]),
+    ({"fault": "broken"}, ValueError, ["fault", "broken", "stuck", "torque_drop"]),
+    ({"fault_torque_fraction": 1.5}, ValueError, ["fault_torque_fraction", "1.5", "[0, 1)"]),
+    ({"fault_wheel": 2}, ValueError, ["fault_wheel", "2", "0 (e1), 1 (e2)"]),
+    ({"parameter_knowledge": "exact"}, ValueError, ["parameter_knowledge", "exact", "nominal"]),
+    ({"star_tracker_noise": 5.0}, TypeError, ["star_tracker_noise", "did you mean 'star_tracker_noise_arcsec'"]),
+    ({"external_torque_body_nm": (1.0, 2.0)}, ValueError, ["external_torque_body_nm", "three finite numbers"]),
+    ("realistc", ValueError, ["realistc", "ideal", "realistic"]),
+]
+
+
+@pytest.mark.parametrize("realism, error, names", BAD, ids=[str(b[0])[:40] for b in BAD])
+def test_bad_realism_is_named(realism, error, names):
+    with pytest.raises(error) as exc:
+        UnderactuatedPointingEnv(realism=realism)
+    for name in names:
+        assert name in str(exc.value), (name, str(exc.value))
+    with pytest.raises(error):
+        UnderactuatedPointingVectorEnv(2, realism=realism)
+
+
+def test_fault_window_is_checked_against_the_time_limit():
+    UnderactuatedPointingEnv(realism={"fault": "stuck", "fault_window_s": (0.0, 100.0)}, time_limit=100.0)
+    with pytest.raises(ValueError, match="time_limit = 50"):
+        UnderactuatedPointingEnv(realism={"fault": "stuck", "fault_window_s": (0.0, 100.0)}, time_limit=50.0)
