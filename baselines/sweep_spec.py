@@ -16,6 +16,8 @@ design over them::
       max_torque: {linspace: [0.025, 0.075, 5]}         # or logspace / range (12 significant digits)
     plots: [[residual_momentum, max_torque]]
 
+Points are numbered in the spec's order (a grid varies its last parameter fastest); the point
+number keys the random draws, so reordering or extending the design changes them.
 Optional: ``t_max`` (s, default 1500), ``common_starts: true`` (every point draws the same
 uniforms, scaled by its own H0 and inertia: smoother maps), ``slice`` (values of the other
 varied parameters for the 2-D heat maps; default their first values).

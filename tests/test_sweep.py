@@ -227,3 +227,35 @@ def test_local_cluster_listens_and_talks_on_loopback_only(cluster):
         assert re.match(r"^(127\.\d+\.\d+\.\d+|\[::ffff:127\.\d+\.\d+\.\d+\]|\[::1\]):\d+$", local), (state, local)
         if state not in ("LISTEN", "UNCONN"):
             assert LOOPBACK.match(peer) and not peer.startswith(("*", "0.0.0.0", "[::]")), (state, peer)
+
+
+@pytest.mark.slow
+def test_ctrl_c_then_resume_equals_uninterrupted(tmp_path):
+    """The command interrupted (SIGINT) after a few chunks, then --resume: the same results file."""
+    import sys
+
+    import yaml
+
+    raw = {**SMALL, "runs": 60, "chunk_runs": 5}
+    spec_file = tmp_path / "s.yml"
+    spec_file.write_text(yaml.safe_dump(raw, sort_keys=False))  # point order = spec order
+    out = tmp_path / "cut"
+    cmd = [sys.executable, "-m", "baselines.sweep", str(spec_file), "--out", str(out), "--workers", "2", "--quiet"]
+    proc = subprocess.Popen(cmd, cwd=Path(__file__).resolve().parent.parent, start_new_session=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 120
+        while len(list((out / "chunks").glob("*.parquet"))) < 3 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)  # only the group this test started
+    done = len(list((out / "chunks").glob("*.parquet")))
+    assert proc.returncode != 0 and 3 <= done < 72 and not (out / "results.parquet").exists()
+    resumed = subprocess.run([*cmd, "--resume"], cwd=Path(__file__).resolve().parent.parent,
+                             capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    direct = run_direct(parse_spec(raw))
+    _assert_bitwise(_columns(out / "results.parquet"), {c: direct.column(c).to_numpy() for c in direct.column_names})
