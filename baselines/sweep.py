@@ -267,7 +267,7 @@ def _finish(spec: SweepSpec, out: Path) -> None:
             writer.close()
         tmp.unlink(missing_ok=True)
     write_summary(spec, rows, out)
-    pairs = spec.plots or ([tuple(spec.varied)] if len(spec.varied) == 2 else [])
+    pairs = spec.plots or ([(spec.varied[0], spec.varied[1])] if len(spec.varied) == 2 else [])
     for x, y in pairs:
         heat_maps(spec, rows, out, x, y)
 

@@ -26,7 +26,7 @@ STAT_COLUMNS = ("runs", "converged", "t_f_mean", "t_f_std", "t_f_p10", "t_f_p50"
 PANELS = (("t_f_p50", "t_f median (s)"), ("t_f_p90", "t_f p90 (s)"), ("converged", "converged fraction"))
 
 
-def atomic_write(path: Path, write: Callable[[str], None]) -> None:
+def atomic_write(path: Path, write: Callable[[str], object]) -> None:
     """``write(tmp)`` then rename onto ``path``: a reader never sees half a file."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -84,7 +84,7 @@ def write_summary(spec: SweepSpec, rows: list[dict[str, Any]], out: Path) -> Non
     atomic_write(out / "summary.md", lambda tmp: Path(tmp).write_text(md))
 
 
-def _slice(spec: SweepSpec, x: str, y: str, rows: list[dict[str, Any]]) -> tuple[list[Any], list[Any], dict]:
+def _slice(spec: SweepSpec, x: str, y: str, rows: list[dict[str, Any]]) -> tuple[list[Any], list[Any], dict[str, Any]]:
     """Grid axes of x and y and the rows with the other varied parameters at the slice values."""
     at = {n: spec.slice_at.get(n, spec.points[0].values[n]) for n in spec.varied if n not in (x, y)}
     sel = {}

@@ -87,12 +87,12 @@ def _suggest(name: str, allowed: list[str] | tuple[str, ...]) -> str:
 def _canonical(name: Any, where: str) -> str:
     if not isinstance(name, str):
         raise SpecError(f"{where}: parameter names are strings, got {name!r}")
-    name = ALIASES.get(name, name)
-    if name not in PARAMETERS:
+    canonical: str = ALIASES.get(name, name)
+    if canonical not in PARAMETERS:
         allowed = sorted(PARAMETERS) + sorted(ALIASES)
-        raise SpecError(f"{where}: unknown parameter {name!r}{_suggest(name, allowed)} "
+        raise SpecError(f"{where}: unknown parameter {canonical!r}{_suggest(canonical, allowed)} "
                         f"(allowed: {', '.join(sorted(PARAMETERS))}; aliases: {', '.join(sorted(ALIASES))})")
-    return name
+    return canonical
 
 
 def radians_exact(name: str, deg: float) -> float:

@@ -110,9 +110,10 @@ class StudySpec:
         for name, dist in self.search.items():
             _distribution(name, dist)  # validates
         default_trials = len(self.seeds) if not self.search else None
-        self.n_trials = raw.get("n_trials", default_trials)
-        if isinstance(self.n_trials, bool) or not isinstance(self.n_trials, int) or self.n_trials < 1:
-            raise StudyError(f"n_trials must be an integer >= 1, got {self.n_trials!r}")
+        n_trials = raw.get("n_trials", default_trials)
+        if isinstance(n_trials, bool) or not isinstance(n_trials, int) or n_trials < 1:
+            raise StudyError(f"n_trials must be an integer >= 1, got {n_trials!r}")
+        self.n_trials: int = n_trials
         self.eval_episodes = _int_list([raw.get("eval_episodes", 50)], "eval_episodes", 1)[0]
         self.eval_freq = _int_list([raw.get("eval_freq", 0)], "eval_freq", 0)[0]
         env_kwargs = raw.get("env_kwargs") or {}
@@ -368,7 +369,7 @@ def summarize(spec: StudySpec, out: Path, storage: str) -> dict[str, Any]:
              f"Best: trial {best['trial']}, seed {best['seed']} ({spec.metric} {best['value']:.4g}) -> best/"
              if best else "No completed trial.", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
-        inter = [r["intermediate"].get(str(b)) for b in spec.budgets]
+        inter = [r["intermediate"].get(str(b)) for b in spec.budgets]  # type: ignore[attr-defined]
         cells = [r["number"], r["state"], r["value"], *inter, json.dumps(r["params"]), r["duration_s"]]
         lines.append("| " + " | ".join("-" if c is None else f"{c:.4g}" if isinstance(c, float) else str(c)
                                        for c in cells) + " |")
