@@ -62,9 +62,10 @@ def loopback_environment() -> None:
     ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``; with the node address 127.0.0.1 its gRPC
     servers bind 127.0.0.1 instead of 0.0.0.0. Set before ``ray`` is imported (read at
     import) and inherited by the raylet and the workers; patched in if ray is already
-    imported.
+    imported. Usage statistics (a report to Ray's server) are switched off as well.
     """
     os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
+    os.environ["RAY_USAGE_STATS_ENABLED"] = "0"  # no usage report to Ray's server: this cluster talks to itself only
     if "ray" in sys.modules:
         from ray._private import ray_constants
 
