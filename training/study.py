@@ -326,7 +326,14 @@ def _run_study(spec: StudySpec, out: Path, storage: str | None) -> dict[str, Any
     runtime_env = {"env_vars": {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}}
     remote = ray.remote(num_cpus=1, max_retries=2)(_trial_task).options(runtime_env=runtime_env)
     first = len(study.trials)
-    ray.get([remote.remote(spec, str(out), storage, first + k) for k in range(max(0, todo))])
+    pending = [remote.remote(spec, str(out), storage, first + k) for k in range(max(0, todo))]
+    from tqdm import tqdm
+
+    with tqdm(total=len(pending), unit="trial", desc=spec.name) as bar:  # trials finished anywhere in the cluster
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            ray.get(ready)
+            bar.update(len(ready))
     return summarize(spec, out, storage)
 
 
