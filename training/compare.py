@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
+from baselines.ceiling import Bound, load_bound, ratios
 from baselines.evaluation import rollout_from_states
 from baselines.policy import AnalyticPolicy
 from baselines.reporting import markdown_table, wilson_interval
@@ -108,6 +109,11 @@ def _table(summaries: dict[str, dict[str, Any]]) -> str:
     return markdown_table(header, rows)
 
 
+def _cdf(t: FloatArray, total: int) -> tuple[FloatArray, FloatArray]:
+    t = np.sort(t)
+    return np.concatenate([[0.0], t]), np.arange(len(t) + 1) / max(total, 1)
+
+
 def _filled(trace: FloatArray) -> FloatArray:
     """Carry each run's last value forward past the end of its episode (for bands)."""
     t = np.array(trace, dtype=np.float64)
@@ -117,23 +123,59 @@ def _filled(trace: FloatArray) -> FloatArray:
     return t
 
 
-def _plots(outs: dict[str, dict[str, FloatArray]], period: float, out_dir: Path) -> list[tuple[str, str]]:
-    """The three figures in ``out_dir``; (file name, caption) of each."""
+def _ceiling_table(outs: dict[str, dict[str, FloatArray]], bound: Bound) -> tuple[str, dict[str, Any]]:
+    """t_f / t_opt per policy (Markdown) and the figures (JSON-ready); violations are errors."""
+    rows, figures = [], {}
+    for name, out in outs.items():
+        r = ratios(out["t_reached"][:, 0], bound.t)
+        figures[name] = r
+        bad = r["violations"]
+        rows.append([name, r["starts"], f"{r['median']:.2f}", f"{r['p90']:.2f}", f"{r['worst']:.2f}",
+                     f"ERROR: t_f < t_opt on starts {bad[:10]}" if bad else "none"])
+    t = bound.t[np.isfinite(bound.t)]
+    header = ["policy", "starts with both", "t_f / t_opt median", "p90", "worst", "t_f < t_opt (a bug)"]
+    text = (f"Minimum-time bound: {len(t)} of {len(bound.t)} starts solved ({bound.key}), median "
+            f"{np.median(t) if len(t) else math.nan:.1f} s; from {bound.source}.\n\n" + markdown_table(header, rows))
+    return text, figures
+
+
+def _plots(outs: dict[str, dict[str, FloatArray]], period: float, out_dir: Path,
+           bound: Bound | None = None) -> list[tuple[str, str]]:
+    """The figures in ``out_dir`` (with the bound: its CDF and t_f against t_opt); (file name, caption) of each."""
     from baselines.plots import plt, save_figure
 
     figs = []
     fig, ax = plt.subplots(figsize=(6, 4))
-    for name, out in outs.items():
+    curves = dict(outs)
+    if bound is not None:
+        ax.step(*_cdf(bound.t[np.isfinite(bound.t)], np.isfinite(bound.t).sum()), where="post", color="k",
+                lw=2, label="t_opt (minimum time)")
+    for name, out in curves.items():
         t_paper = out["t_reached"][:, 0]
-        t = np.sort(t_paper[np.isfinite(t_paper)])
-        ax.step(np.concatenate([[0], t]), np.arange(len(t) + 1) / len(t_paper), where="post", label=name)
+        ax.step(*_cdf(t_paper[np.isfinite(t_paper)], len(t_paper)), where="post", label=name)
     ax.set_xlabel("t_f (s)")
     ax.set_ylabel("fraction of starts converged")
     ax.set_title("CDF of t_f (paper's criterion)")
     ax.grid(alpha=0.3)
     ax.legend()
     save_figure(fig, out_dir / "cdf_tf.png")
-    figs.append(("cdf_tf.png", "CDF of t_f per policy"))
+    figs.append(("cdf_tf.png", "CDF of t_f per policy" + (" and of the minimum time" if bound is not None else "")))
+    if bound is not None:
+        fig, ax = plt.subplots(figsize=(6, 5))
+        top = 0.0
+        for name, out in outs.items():
+            t_f = out["t_reached"][:, 0]
+            ok = np.isfinite(t_f) & np.isfinite(bound.t)
+            ax.plot(bound.t[ok], t_f[ok], ".", ms=3, label=name)
+            top = max(top, float(t_f[ok].max()) if ok.any() else 0.0)
+        ax.plot([0, top], [0, top], "k-", lw=1, label="t_f = t_opt")
+        ax.set_xlabel("t_opt (s)")
+        ax.set_ylabel("t_f (s)")
+        ax.set_title("each policy against the minimum time, start by start")
+        ax.grid(alpha=0.3)
+        ax.legend()
+        save_figure(fig, out_dir / "tf_vs_topt.png")
+        figs.append(("tf_vs_topt.png", "t_f against the minimum time t_opt, start by start"))
     fig, ax = plt.subplots(figsize=(6, 4))
     for name, out in outs.items():
         err = np.degrees(_filled(out["pointing_error"]))
@@ -240,6 +282,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="run agents whose card names other env settings than this comparison's")
     parser.add_argument("--out", type=Path, default=Path("results/compare"), help="report folder")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--optimal", type=Path, default=None, metavar="DIR",
+                        help="minimum-time results for these starts (python -m baselines.optimal --out DIR, same "
+                             "--seed): adds t_f / t_opt per policy")
     add_workers_argument(parser)
     args = parser.parse_args(argv)
     if args.episodes < 1:
@@ -259,6 +304,7 @@ def main(argv: list[str] | None = None) -> int:
     policies = _policies(agent_paths, args.algo, settings)
     t0 = time.perf_counter()
     states, targets = initial_conditions(args.episodes, args.seed, env_kwargs)
+    bound = None if args.optimal is None else load_bound(args.optimal, states)
     criteria = [(angle, rate) for _, angle, rate in CRITERIA]
     outs: dict[str, dict[str, FloatArray]] = {}
     with tqdm(total=args.episodes * len(policies), desc="episodes", unit="ep", disable=args.quiet) as bar, \
@@ -269,10 +315,13 @@ def main(argv: list[str] | None = None) -> int:
                                              criteria=criteria)
     summaries = {name: summarize(out) for name, out in outs.items()}
     table = _table(summaries)
+    ceiling_text, ceiling = ("", None) if bound is None else _ceiling_table(outs, bound)
+    if ceiling_text:
+        table += "\n\n" + ceiling_text
     print(table)
     args.out.mkdir(parents=True, exist_ok=True)
     period = float(env_kwargs.get("control_period", DEFAULT_CONTROL_PERIOD))
-    figs = _plots(outs, period, args.out)
+    figs = _plots(outs, period, args.out, bound)
     # Command and timing on lines of their own: the rest depends only on the arguments that
     # choose the runs, not on --workers or the machine (tests/test_determinism.py).
     wall = f"Wall time: {time.perf_counter() - t0:.0f} s (workers: {args.workers})."
@@ -284,7 +333,15 @@ def main(argv: list[str] | None = None) -> int:
             + table + "\n\n"
             + "\n\n".join(f"![{c}]({f})\n\n*{c}*" for f, c in figs) + "\n")
     atomic_write_text(args.out / "report.md", text)
-    print(f"report: {args.out / 'report.md'}")
+    summary = {"episodes": args.episodes, "seed": args.seed, "env": args.env, "env_kwargs": env_kwargs,
+               "time_limit_s": args.time_limit, "criteria": CRITERIA, "policies": summaries,
+               "ceiling": None if bound is None else {"key": bound.key, "source": bound.source, "policies": ceiling}}
+    atomic_write_text(args.out / "summary.json", json.dumps(summary, indent=2, default=float) + "\n")
+    print(f"report: {args.out / 'report.md'} (and summary.json)")
+    if ceiling and any(r["violations"] for r in ceiling.values()):
+        print("error: a policy beat the minimum-time bound (see the table): a bug in it or in the optimizer",
+              file=sys.stderr)
+        return 1
     return 0
 
 

@@ -1,0 +1,88 @@
+"""The minimum-time bound beside every policy: t_f / t_opt start by start.
+
+``python -m baselines.optimal --starts N --seed S --out DIR`` writes ``DIR/results.json`` with,
+per start, the minimum time to rest (``t_opt_s``) and, where solved, the minimum time to meet
+the paper's criterion (``t_criterion_s``). A policy's t_f (the first time the criterion held)
+can never beat the second: :func:`ratios` reports any start where it does as a violation,
+which means a bug in the policy's evaluation or in the optimizer.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["Bound", "load_bound", "ratios"]
+
+FloatArray = NDArray[np.float64]
+#: what a policy's t_f is compared with, best first: the time to meet the criterion, else to rest
+BOUND_KEYS = ("t_criterion_s", "t_opt_s")
+
+
+@dataclass(frozen=True)
+class Bound:
+    """Per-start bound (s, NaN where no successful solve) for the first ``len(t)`` starts."""
+
+    t: FloatArray
+    key: str  # which of BOUND_KEYS
+    source: str  # the file and the command that made it
+
+
+def load_bound(path: Path | str, states: FloatArray) -> Bound:
+    """The bound for ``states`` (N, 9) from an optimal-results file or its folder.
+
+    Each record's start must equal ``states[index]`` exactly (same sampler and seed);
+    starts the file does not cover are NaN.
+    """
+    p = Path(path)
+    if p.is_dir():
+        p = p / "results.json"
+    if not p.exists():
+        raise FileNotFoundError(f"no optimal results at {p} (python -m baselines.optimal --out DIR writes "
+                                "DIR/results.json)")
+    data: dict[str, Any] = json.loads(p.read_text())
+    records = data.get("starts")
+    if not isinstance(records, list):
+        raise ValueError(f"{p} is not an optimal-results file: no 'starts' list")
+    key = next((k for k in BOUND_KEYS if any(math.isfinite(_num(r.get(k))) for r in records)), BOUND_KEYS[-1])
+    t = np.full(len(states), np.nan)
+    for r in records:
+        i = int(r["index"])
+        if i >= len(states):
+            continue
+        x0 = np.asarray(r["x0"], dtype=np.float64)
+        if not np.array_equal(x0, states[i]):
+            raise ValueError(f"{p}: start {i} is not this comparison's start {i} (another seed or sampler); "
+                             f"the file was made by {data.get('meta', {}).get('command', '?')!r}")
+        t[i] = _num(r.get(key))
+    return Bound(t=t, key=key, source=f"{p} ({data.get('meta', {}).get('command', '?')})")
+
+
+def _num(v: Any) -> float:
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def ratios(t_f: FloatArray, bound: FloatArray) -> dict[str, Any]:
+    """t_f / bound over the starts where both are finite: median, p90, worst, and the violations.
+
+    A violation is a start with t_f below the bound by more than the control period's
+    rounding can explain (the env reports t_f at step ends, so t_f >= bound always).
+    """
+    ok = np.isfinite(t_f) & np.isfinite(bound)
+    r = t_f[ok] / bound[ok]
+    out: dict[str, Any] = {"starts": int(ok.sum()),
+                           "violations": [int(i) for i in np.flatnonzero(ok & (t_f < bound * (1 - 1e-9)))]}
+    if len(r):
+        out.update(median=float(np.median(r)), p90=float(np.percentile(r, 90)), worst=float(r.max()))
+    else:
+        out.update(median=math.nan, p90=math.nan, worst=math.nan)
+    return out

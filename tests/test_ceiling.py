@@ -1,0 +1,55 @@
+"""baselines.ceiling and training.compare --optimal: the minimum-time bound beside every policy."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from baselines.ceiling import load_bound, ratios
+from training.compare import initial_conditions
+
+
+def _write(path, states, t, key="t_opt_s"):
+    records = [{"index": i, "x0": states[i].tolist(), key: t[i]} for i in range(len(t))]
+    path.write_text(json.dumps({"meta": {"command": "test"}, "starts": records}))
+
+
+def test_bound_matches_the_starts_and_flags_violations(tmp_path):
+    states, _ = initial_conditions(4, 12345, {})
+    _write(tmp_path / "results.json", states, [50.0, math.nan, 40.0, 60.0])
+    b = load_bound(tmp_path, states)
+    assert b.key == "t_opt_s" and np.isnan(b.t[1]) and b.t[0] == 50.0
+    r = ratios(np.array([100.0, 90.0, 39.5, math.nan]), b.t)
+    assert r["starts"] == 2 and r["violations"] == [2]
+    assert r["median"] == pytest.approx((2.0 + 39.5 / 40.0) / 2)
+
+
+def test_criterion_time_is_preferred_and_other_seeds_are_refused(tmp_path):
+    states, _ = initial_conditions(3, 12345, {})
+    _write(tmp_path / "results.json", states, [30.0, 31.0, 32.0], key="t_criterion_s")
+    assert load_bound(tmp_path / "results.json", states).key == "t_criterion_s"
+    other, _ = initial_conditions(3, 7, {})
+    with pytest.raises(ValueError, match="not this comparison's start 0"):
+        load_bound(tmp_path, other)
+    with pytest.raises(FileNotFoundError, match="baselines.optimal"):
+        load_bound(tmp_path / "missing", states)
+
+
+def test_compare_reports_the_ratio_and_fails_on_a_violation(tmp_path):
+    from training import compare
+
+    states, _ = initial_conditions(3, 12345, {})
+    _write(tmp_path / "ok.json", states, [40.0, 45.0, 50.0])
+    argv = ["--episodes", "3", "--agents", "--quiet", "--time-limit", "600", "--out", str(tmp_path / "a"),
+            "--optimal", str(tmp_path / "ok.json")]
+    assert compare.main(argv) == 0
+    summary = json.loads((tmp_path / "a" / "summary.json").read_text())
+    r = summary["ceiling"]["policies"]["analytic"]
+    assert r["starts"] == 3 and r["median"] > 1.0 and r["violations"] == []
+    assert (tmp_path / "a" / "tf_vs_topt.png").exists()
+    _write(tmp_path / "bad.json", states, [1e4, 1e4, 1e4])  # a "bound" slower than the policy: a bug somewhere
+    argv[-1] = str(tmp_path / "bad.json")
+    argv[argv.index("--out") + 1] = str(tmp_path / "b")
+    assert compare.main(argv) == 1
+    assert "ERROR: t_f < t_opt" in (tmp_path / "b" / "report.md").read_text()
