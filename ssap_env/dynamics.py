@@ -676,16 +676,6 @@ def _realistic_rows(lo: int, hi: int, x: FloatArray, u: FloatArray, noise: Float
         _realistic_row(i, x, u, noise, p, r, t0, mode, dt, acc, trace)
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def _realistic_parallel(x: FloatArray, u: FloatArray, noise: FloatArray, p: FloatArray, r: FloatArray,
-                        t0: FloatArray, mode: int, dt: float, acc: FloatArray, trace: FloatArray,
-                        n_chunks: int) -> None:
-    # chunks of rows in a called (not inlined) function, as _propagate_parallel does
-    n = x.shape[0]
-    for c in prange(n_chunks):
-        _realistic_rows(c * n // n_chunks, (c + 1) * n // n_chunks, x, u, noise, p, r, t0, mode, dt, acc, trace)
-
-
 def propagate_realistic(x: FloatArray, commands: FloatArray, noise: FloatArray, params: FloatArray,
                         realism: FloatArray, t0: FloatArray, dt: float, mode: int) -> tuple[FloatArray, FloatArray]:
     """Advance states ``x`` (N, 9) in place by ``commands.shape[1]`` RK4 steps of ``dt`` on the realistic path.
@@ -693,17 +683,15 @@ def propagate_realistic(x: FloatArray, commands: FloatArray, noise: FloatArray, 
     ``commands`` (N, K, 2): the held physical command of each step (torque N m or wheel
     momentum N m s by ``mode``, a kernel code of :data:`MODES`); ``noise`` (N, K, 2) the motor
     torque noise of each step, N m; ``params`` (N, N_PARAMS); ``realism`` (N, N_REALISM)
-    rows of :data:`ssap_env.layout.REALISM`; ``t0`` (N,) the time of the first step, s.
+    rows of :data:`ssap_env.layout.REALISM`; ``t0`` (N,) the time of the first step, s. Serial.
     Returns (accumulators (N, 5) as :func:`propagate`'s, states after each step (N, K, 9)).
     """
     n, k = commands.shape[0], commands.shape[1]
     acc = np.zeros((n, N_ACC))
     trace = np.empty((n, k, STATE_SIZE))
-    if n >= PARALLEL_MIN_ROWS:
-        _realistic_parallel(x, commands, noise, params, realism, t0, mode, dt, acc, trace,
-                            min(n, 4 * numba.get_num_threads()))
-    else:
-        _realistic_rows(0, n, x, commands, noise, params, realism, t0, mode, dt, acc, trace)
+    # serial: measured on 2 cores, numba's parallel version of this loop took 11 ms a call at any batch size
+    # (serial: 0.8 ms at 64 copies, 4.4 ms at 1024), and the Python around the kernel costs more anyway
+    _realistic_rows(0, n, x, commands, noise, params, realism, t0, mode, dt, acc, trace)
     return acc, trace
 
 

@@ -114,13 +114,32 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     ``time_limit`` (N steps; ``-1`` to ``gym.make``: never truncated). The class
     constructed directly (``UnderactuatedPointingEnv(...)``) never truncates.
 
+    ## Realism
+    ``realism`` (:class:`ssap_env.realism.Realism`, a mapping of its knobs, the preset name
+    ``"realistic"``, or None) switches on imperfections, each in physical units and off by
+    default (docs/realism.md): star-tracker noise, gyro angle random walk, bias and bias walk,
+    a sample delay (the observation is built from the *measured* state; ``info`` keeps the
+    true one and adds ``measured_attitude``, ``measured_rates``, ``measured_wheel_momentum``,
+    ``gyro_bias``); a command delay; wheel friction (Coulomb + viscous, Basilisk's form), a
+    motor torque-speed limit and torque noise; external torque (constant in body or inertial
+    axes, gravity gradient of a circular orbit); a torque-drop or stuck-wheel fault at a time
+    drawn per episode (``info["fault_active"]``); and ``parameter_knowledge="nominal"``, which
+    shows the nominal J, H0, g_max in the observation's parameter entries. Every draw comes
+    from the env's seeded ``np_random``. With every knob off the env runs the ideal kernel,
+    bit for bit ``UnderactuatedPointing-v0``. An external torque changes H: after every step
+    the rest attitudes, the target frame and the |H| entry are recomputed from the current H
+    (``info["momentum_inertial"]``); when the target stops being admissible (Eq. 11 fails for
+    the current H), ``info["target_admissible"]`` is False and the episode ends with
+    ``truncated=True`` (no rest attitude exists to reach). ``UnderactuatedPointingRealistic-v0``
+    is the randomized variant with ``realism="realistic"`` (a 10 kg m^2 class spacecraft).
+
     ## Arguments
     ``params`` (:class:`SpacecraftParams`), ``action_mode``, ``control_period`` (s, a
     multiple of the integration step), ``time_limit`` (s, >= ``control_period``; sets ``max_episode_steps``),
     ``sensor_axis`` (body 3-vector, default elevation pi/9 over the wheel plane at
     azimuth 0), ``target``, ``initial_state``, ``randomize``, ``attitude_weight``,
     ``rate_weight``, ``effort_weight``, ``success_bonus``, ``time_penalty``, ``success_angle_deg``,
-    ``success_rate_deg_s``, ``render_mode`` (None or ``"rgb_array"``).
+    ``success_rate_deg_s``, ``realism`` (see Realism), ``render_mode`` (None or ``"rgb_array"``).
 
     ## Info
     Always: ``time`` (s), ``attitude``, ``rates``, ``wheel_momentum`` (true state),

@@ -26,23 +26,12 @@ from numpy.typing import NDArray
 
 from ssap_env.attitude import quat_multiply, rotate
 from ssap_env.dynamics import MOMENTUM, TORQUE, momentum_body, propagate_realistic
-from ssap_env.geometry import FEASIBILITY_TOL, feasibility_margin, rest_attitudes
-from ssap_env.layout import (
-    K_POBS,
-    K_WSCALE,
-    N_REALISM,
-    OBS_SIZE,
-    P_GMAX,
-    P_HMAX,
-    REALISM,
-    STATE,
-    STATE_SIZE,
-    TASK,
-    TERM_SIZE,
-)
+from ssap_env.geometry import sensor_angles
+from ssap_env.layout import N_REALISM, OBS_SIZE, P_GMAX, P_HMAX, REALISM, STATE, STATE_SIZE, TERM_SIZE
 from ssap_env.realism import ARCSEC, Realism
+from ssap_env.realism_geometry import follow_momentum
 from ssap_env.scenario import Scenario
-from ssap_env.transition import evaluate_rows, observe, task_rows
+from ssap_env.transition import evaluate_rows, observe
 
 __all__ = ["RealisticPath", "REALISM_INFO_KEYS"]
 
@@ -77,6 +66,8 @@ class RealisticPath:
         self.h_n = np.zeros((n, 3))
         self.admissible = np.ones(n, dtype=bool)
         self.time = np.zeros(n)
+        lam, eta = sensor_angles(scenario.sigma_b)
+        self._lam, self._eta = float(lam), float(eta)
         self._obs_scratch = np.zeros((n, OBS_SIZE), dtype=np.float32)
         self._terms_scratch = np.zeros((n, TERM_SIZE))
 
@@ -88,12 +79,13 @@ class RealisticPath:
         self.rows[i] = r.draw_row(rng, draw["params"], self.time_limit)
         self.commands[i] = x[STATE["wheel_momentum"]] if mode == MOMENTUM else 0.0
         self.history[i] = x
-        self.bias[i] = r.gyro_bias_rad_s * rng.standard_normal(3) if r.gyro_bias_rad_s else 0.0
+        self.bias[i] = 0.0
         self.target[i] = draw["info"]["target"]
         self.h_n[i] = rotate(x[STATE["attitude"]], momentum_body(x, draw["p"]))
         self.admissible[i] = True
         self.time[i] = 0.0
-        self._measure(np.array([i]), [rng], walk=False)
+        one = np.array([i])
+        self._measure(one, self._draws(one, [rng], torque=False), at_reset=True)
 
     def observe(self, idx: NDArray[np.intp], x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray,
                 obs: NDArray[np.float32], terms: FloatArray) -> None:
@@ -126,18 +118,17 @@ class RealisticPath:
         self.commands = np.roll(self.commands, -1, axis=1)
         self.commands[:, -1] = a * scale[:, None]
         u = np.ascontiguousarray(self.commands[:, self._pick])
+        idx = np.flatnonzero(active)
+        z = self._draws(idx, [rngs[int(i)] for i in idx], torque=True)
         noise = np.zeros((n, self.n_sub, 2))
-        sd = self.realism.torque_noise_nm
-        if sd:
-            for i in np.flatnonzero(active):
-                noise[i] = sd * rngs[int(i)].standard_normal((self.n_sub, 2))
+        if self.realism.torque_noise_nm:
+            noise[idx] = self.realism.torque_noise_nm * z.pop("torque").reshape(-1, self.n_sub, 2)
         acc, trace = propagate_realistic(x, u, noise, p, self.rows, self.time.copy(), self.dt, mode)
         self.history = np.concatenate([self.history, trace], axis=1)[:, -(self.m_sen + 1):].copy()
         self.time += self.scenario.control_period
         if self.realism.changes_momentum:
             self._follow_momentum(x, p, task)
-        idx = np.flatnonzero(active)
-        self._measure(idx, [rngs[int(i)] for i in idx], walk=True)
+        self._measure(idx, z)
         a_sq = np.sum(a * a, axis=1)
         evaluate_rows(x, p, task, rw, acc, a_sq, self._obs_scratch, terms)
         evaluate_rows(self.measured, p, task, rw, acc, a_sq, obs, self._terms_scratch)
@@ -145,42 +136,57 @@ class RealisticPath:
 
     def _follow_momentum(self, x: FloatArray, p: FloatArray, task: FloatArray) -> None:
         """H changed: rest attitudes and feasibility from the current H (a target left behind is flagged)."""
-        self.h_n = rotate(x[:, STATE["attitude"]], momentum_body(x, p))
-        sigma = np.broadcast_to(self.scenario.sigma_b, (x.shape[0], 3))
-        margin = feasibility_margin(sigma, self.h_n, self.target)
-        self.admissible = margin >= -FEASIBILITY_TOL
-        ok = np.flatnonzero(self.admissible)
-        if len(ok) == 0:
-            return
-        geo = rest_attitudes(sigma[ok], self.h_n[ok], self.target[ok])
-        pobs = task[ok, TASK["param_obs"]].copy()
-        if self.realism.parameter_knowledge == "drawn":
-            pobs[:, 3] = np.linalg.norm(self.h_n[ok], axis=1) / p[ok, P_HMAX]
-        task[ok] = task_rows(geo.c_in, geo.quat, sigma[ok], geo.alpha, pobs, task[ok, K_WSCALE])
-        assert TASK.at("param_obs") == K_POBS
+        follow_momentum(x, p, self._lam, self._eta, self.target, self.realism.parameter_knowledge == "drawn",
+                        task, self.h_n, self.admissible)
 
-    def _measure(self, idx: NDArray[np.intp], rngs: Sequence[np.random.Generator], *, walk: bool) -> None:
-        """Measured states of rows ``idx`` from the delayed true state, the gyro bias and fresh noise."""
+    def _draws(self, idx: NDArray[np.intp], rngs: Sequence[np.random.Generator], *, torque: bool
+               ) -> dict[str, FloatArray]:
+        """The standard normal draws of rows ``idx`` for one step (``torque``) or reset: one call per copy.
+
+        Each copy draws, in this order, only what its knobs use: the torque noise (2 per integration
+        step), then the bias walk (3; the initial bias at reset), the star tracker (3), the gyro (3).
+        """
+        r = self.realism
+        parts = []
+        if torque and r.torque_noise_nm:
+            parts.append(("torque", 2 * self.n_sub))
+        if (r.gyro_bias_walk_rad_s_sqrt_s if torque else r.gyro_bias_rad_s):
+            parts.append(("bias", 3))
+        if r.star_tracker_noise_arcsec:
+            parts.append(("star_tracker", 3))
+        if r.gyro_noise_rad_s_sqrt_hz:
+            parts.append(("gyro", 3))
+        total = sum(k for _, k in parts)
+        z = np.empty((len(idx), total))
+        if total:
+            for k, rng in enumerate(rngs):
+                z[k] = rng.standard_normal(total)
+        out, at = {}, 0
+        for name, k in parts:
+            out[name] = z[:, at:at + k]
+            at += k
+        return out
+
+    def _measure(self, idx: NDArray[np.intp], z: dict[str, FloatArray], *, at_reset: bool = False) -> None:
+        """Measured states of rows ``idx`` from the delayed true state, the gyro bias and the draws ``z``."""
         r = self.realism
         period = self.scenario.control_period
-        xd = self.history[idx, 0]
-        m = xd.copy()
-        st = r.star_tracker_noise_arcsec * ARCSEC
-        gyro = r.gyro_noise_rad_s_sqrt_hz / math.sqrt(period)
-        walk_sd = r.gyro_bias_walk_rad_s_sqrt_s * math.sqrt(period)
-        for k, i in enumerate(idx):
-            rng = rngs[k]
-            if walk and walk_sd:
-                self.bias[i] += walk_sd * rng.standard_normal(3)
-            if st:
-                # a small rotation about the body axes: q_meas = q (x) exp(dtheta / 2)
-                dth = st * rng.standard_normal(3)
-                ang = float(np.linalg.norm(dth))
-                half = 0.5 * ang
-                dq = np.concatenate([[math.cos(half)], dth * (math.sin(half) / ang if ang > 0 else 0.5)])
-                m[k, STATE["attitude"]] = quat_multiply(m[k, STATE["attitude"]], dq)
-            white = gyro * rng.standard_normal(3) if gyro else 0.0
-            m[k, STATE["rates"]] = xd[k, STATE["rates"]] + self.bias[i] + white
+        if "bias" in z:  # a step's walk K sqrt(T), or the initial bias at reset (self.bias is 0 there)
+            sd = r.gyro_bias_rad_s if at_reset else r.gyro_bias_walk_rad_s_sqrt_s * math.sqrt(period)
+            self.bias[idx] += sd * z["bias"]
+        m = self.history[idx, 0].copy()
+        if "star_tracker" in z:
+            # a small rotation about the body axes: q_meas = q (x) exp(dtheta / 2)
+            dth = r.star_tracker_noise_arcsec * ARCSEC * z["star_tracker"]
+            ang = np.linalg.norm(dth, axis=1)
+            safe = np.where(ang > 0, ang, 1.0)
+            dq = np.concatenate([np.cos(0.5 * ang)[:, None],
+                                 dth * np.where(ang > 0, np.sin(0.5 * ang) / safe, 0.5)[:, None]], axis=1)
+            m[:, STATE["attitude"]] = quat_multiply(m[:, STATE["attitude"]], dq)
+        rates = m[:, STATE["rates"]] + self.bias[idx]
+        if "gyro" in z:
+            rates = rates + r.gyro_noise_rad_s_sqrt_hz / math.sqrt(period) * z["gyro"]
+        m[:, STATE["rates"]] = rates
         self.measured[idx] = m
 
     # ------------------------------------------------------------------ info

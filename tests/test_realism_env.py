@@ -219,3 +219,38 @@ def test_fault_window_is_checked_against_the_time_limit():
     UnderactuatedPointingEnv(realism={"fault": "stuck", "fault_window_s": (0.0, 100.0)}, time_limit=100.0)
     with pytest.raises(ValueError, match="time_limit = 50"):
         UnderactuatedPointingEnv(realism={"fault": "stuck", "fault_window_s": (0.0, 100.0)}, time_limit=50.0)
+
+
+def test_compiled_geometry_matches_rest_attitudes(rng):
+    """ssap_env.realism_geometry recomputes exactly what geometry.rest_attitudes gives for the current H."""
+    from ssap_env.initial_states import shoemake_quaternions
+    from ssap_env.geometry import rest_attitudes, sample_admissible_targets, sensor_angles
+    from ssap_env.layout import TASK
+    from ssap_env.realism_geometry import follow_momentum
+
+    n = 200
+    sigma = np.array([math.cos(0.4), math.sin(0.4) * 0.3, math.sin(0.4)])
+    sigma /= np.linalg.norm(sigma)
+    p = np.tile(SpacecraftParams().as_row(), (n, 1))
+    x = np.zeros((n, 9))
+    x[:, 0:4] = shoemake_quaternions(rng.random((n, 3)))
+    x[:, 4:7] = rng.uniform(-0.05, 0.05, (n, 3))
+    x[:, 7:9] = rng.uniform(-0.8, 0.8, (n, 2))
+    from ssap_env.dynamics import total_momentum_inertial
+
+    h_n = total_momentum_inertial(x, p)
+    tau = np.stack([sample_admissible_targets(rng, sigma, h_n[i], 1)[0] for i in range(n)])
+    tau[:20] = h_n[:20] / np.linalg.norm(h_n[:20], axis=1, keepdims=True)  # tau along H: not admissible here
+    task = np.zeros((n, TASK.size))
+    got_h = np.zeros((n, 3))
+    adm = np.zeros(n, dtype=bool)
+    lam, eta = sensor_angles(sigma)
+    follow_momentum(x, p, float(lam), float(eta), tau, True, task, got_h, adm)
+    np.testing.assert_allclose(got_h, h_n, rtol=0, atol=1e-15)
+    assert not adm[:20].any() and adm[20:].all()
+    geo = rest_attitudes(sigma, h_n[20:], tau[20:])
+    np.testing.assert_allclose(task[20:, TASK["c_in"]], geo.c_in.reshape(-1, 9), atol=1e-14)
+    np.testing.assert_allclose(task[20:, TASK["rest_attitudes"]], geo.quat.reshape(-1, 8), atol=1e-12)
+    tau_i = task[20:, TASK["target"]]
+    np.testing.assert_allclose(tau_i[:, 0], np.cos(geo.alpha), atol=1e-15)
+    np.testing.assert_allclose(tau_i[:, 2], np.sin(geo.alpha), atol=1e-15)
