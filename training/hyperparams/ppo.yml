@@ -27,3 +27,4 @@ UnderactuatedPointing-v0: &ppo
 UnderactuatedPointingRandomTarget-v0: *ppo
 UnderactuatedPointingRestToRest-v0: *ppo
 UnderactuatedPointingRandomized-v0: *ppo
+UnderactuatedPointingRealistic-v0: *ppo

@@ -28,3 +28,4 @@ UnderactuatedPointing-v0: &residual_ppo
 UnderactuatedPointingRandomTarget-v0: *residual_ppo
 UnderactuatedPointingRestToRest-v0: *residual_ppo
 UnderactuatedPointingRandomized-v0: *residual_ppo
+UnderactuatedPointingRealistic-v0: *residual_ppo

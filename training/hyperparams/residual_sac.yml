@@ -23,3 +23,4 @@ UnderactuatedPointing-v0: &residual_sac
 UnderactuatedPointingRandomTarget-v0: *residual_sac
 UnderactuatedPointingRestToRest-v0: *residual_sac
 UnderactuatedPointingRandomized-v0: *residual_sac
+UnderactuatedPointingRealistic-v0: *residual_sac

@@ -23,3 +23,4 @@ UnderactuatedPointing-v0: &sac
 UnderactuatedPointingRandomTarget-v0: *sac
 UnderactuatedPointingRestToRest-v0: *sac
 UnderactuatedPointingRandomized-v0: *sac
+UnderactuatedPointingRealistic-v0: *sac
