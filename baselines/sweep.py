@@ -38,8 +38,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from baselines.sweep_engine import chunk_path, chunk_plan, chunk_table, read_chunk, run_chunk, sort_table, write_table
-from baselines.sweep_report import atomic_write, heat_maps, point_statistics, write_summary
+from baselines.sweep_report import heat_maps, point_statistics, write_summary
 from baselines.sweep_spec import SpecError, SweepSpec, load_spec
+from ssap_env.files import atomic_write
 
 __all__ = ["main", "run_sweep", "start_local_ray", "connect", "loopback_environment", "SweepError"]
 

@@ -12,8 +12,6 @@ rows and of the thread count, so the results are bit-identical to one direct cal
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -25,6 +23,7 @@ from numpy.typing import NDArray
 
 from baselines.campaigns import run_states
 from baselines.sweep_spec import PARAMETERS, SEED_BLOCK, Point, SweepSpec
+from ssap_env.files import atomic_write
 from ssap_env.geometry import Geometry, rest_attitudes, sensor_axis
 from ssap_env.initial_states import paper_states
 
@@ -131,16 +130,8 @@ def write_table(path: Path, table: pa.Table, fingerprint: str) -> None:
     """Parquet written under a temporary name in the same folder and renamed: never half a file."""
     path.parent.mkdir(parents=True, exist_ok=True)
     table = table.replace_schema_metadata({"ssap_sweep": fingerprint})
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        # fixed row groups: the file layout does not depend on how the rows were computed
-        pq.write_table(table, tmp, row_group_size=65536, compression="zstd")
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; results are for reading
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    # fixed row groups: the file layout does not depend on how the rows were computed
+    atomic_write(path, lambda tmp: pq.write_table(table, tmp, row_group_size=65536, compression="zstd"))
 
 
 def read_chunk(path: Path, fingerprint: str, rows: int) -> pa.Table | None:

@@ -4,9 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -17,27 +14,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from baselines.sweep_spec import Point, SweepSpec  # noqa: E402
+from ssap_env.files import atomic_write  # noqa: E402
 
-__all__ = ["point_statistics", "write_summary", "heat_maps", "atomic_write"]
+__all__ = ["point_statistics", "write_summary", "heat_maps"]
 
 STAT_COLUMNS = ("runs", "converged", "t_f_mean", "t_f_std", "t_f_p10", "t_f_p50", "t_f_p90", "t_f_max",
                 "max_wheel_momentum_max", "torque_limited_time_mean", "final_attitude_error_max_deg")
 #: heat-map panels: summary column, colour-bar label
 PANELS = (("t_f_p50", "t_f median (s)"), ("t_f_p90", "t_f p90 (s)"), ("converged", "converged fraction"))
-
-
-def atomic_write(path: Path, write: Callable[[str], object]) -> None:
-    """``write(tmp)`` then rename onto ``path``: a reader never sees half a file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; results are for reading
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def point_statistics(point: Point, cols: dict[str, np.ndarray] | None) -> dict[str, Any]:

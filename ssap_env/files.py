@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import secrets
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -18,11 +19,13 @@ def atomic_write(path: str | Path, write: Callable[[str], Any]) -> None:
     temporary name keeps a suffix (``.tmp``), so savers that append one when it is
     missing (SB3's ``.zip``/``.pkl``) write exactly where they are told; writers that
     infer a format from the suffix must be given it (``savefig(..., format="png")``,
-    ``np.savez`` on an open file).
+    ``np.savez`` on an open file). The temporary name is unique to the writer (process
+    id and a random part), so two writers of the same file (a retried task racing the
+    original) never write into each other's temporary file; the last rename wins.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
     try:
         write(str(tmp))
         os.replace(tmp, path)

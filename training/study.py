@@ -191,7 +191,7 @@ def make_storage(storage: str) -> Any:
 
 
 def _write_json(path: Path, doc: Any) -> None:
-    from baselines.sweep_report import atomic_write
+    from ssap_env.files import atomic_write
 
     text = json.dumps(doc, indent=1, default=str) + "\n"
     atomic_write(path, lambda tmp: Path(tmp).write_text(text))
@@ -227,7 +227,7 @@ def _objective(spec: StudySpec, out: Path, trial: Any) -> float:
     folder.mkdir(parents=True, exist_ok=True)
     hp = folder / "hyperparams.yml"
     text = yaml.safe_dump({spec.env: entry}, sort_keys=False)
-    from baselines.sweep_report import atomic_write
+    from ssap_env.files import atomic_write
 
     atomic_write(hp, lambda tmp: Path(tmp).write_text(text))
     card: dict[str, Any] = {"number": trial.number, "params": params, "seeds": seeds, "state": "RUNNING",
@@ -381,7 +381,7 @@ def summarize(spec: StudySpec, out: Path, storage: str) -> dict[str, Any]:
         lines.append("| " + " | ".join("-" if c is None else f"{c:.4g}" if isinstance(c, float) else str(c)
                                        for c in cells) + " |")
     md = "\n".join(lines) + "\n"
-    from baselines.sweep_report import atomic_write
+    from ssap_env.files import atomic_write
 
     atomic_write(out / "summary.md", lambda tmp: Path(tmp).write_text(md))
     _plot(spec, rows, out)
@@ -394,7 +394,7 @@ def _plot(spec: StudySpec, rows: list[dict[str, Any]], out: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from baselines.sweep_report import atomic_write
+    from ssap_env.files import atomic_write
 
     fig, ax = plt.subplots(figsize=(6, 4))
     for r in rows:
