@@ -27,6 +27,7 @@ import numpy as np
 import ssap_env
 from baselines.evaluation import rollout_from_states
 from baselines.workers import add_workers_argument, check_workers, parallel_workers
+from ssap_env.files import atomic_write, atomic_write_text
 from ssap_env.realism import PRESETS
 from training.compare import AGENTS_DIR, CRITERIA, _policies, initial_conditions, summarize
 
@@ -105,7 +106,7 @@ def _plot(results: dict[str, Any], out: Path) -> Path:
     axes.flat[0].legend(fontsize=8)
     fig.tight_layout()
     path = out / "success.png"
-    fig.savefig(path, dpi=110)
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
     plt.close(fig)
     return path
 
@@ -167,8 +168,8 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     figure = _plot(results, args.out)
     lines.append(f"\n![success vs level]({figure.name})\n\nWall time: {time.perf_counter() - t0:.0f} s.\n")
-    (args.out / "report.md").write_text("\n".join(lines))
-    (args.out / "summary.json").write_text(json.dumps(results, indent=1, default=str) + "\n")
+    atomic_write_text(args.out / "report.md", "\n".join(lines))
+    atomic_write_text(args.out / "summary.json", json.dumps(results, indent=1, default=str) + "\n")
     print(f"report: {args.out / 'report.md'}")
     return 0
 
