@@ -53,10 +53,14 @@ class SpacecraftParams:
         wheel_inertia: wheel spin inertia Jw in kg m^2; 0 < Jw <= 0.05 min(J1, J2)
             (a wheel is a small part of the spacecraft).
         max_torque: motor torque limit g_max in N m (each wheel).
-        max_wheel_momentum: wheel momentum limit h_max in N m s (each wheel). The
-            default 2 N m s is above anything the paper's runs reach: the analytic
-            controller peaks at about 1.1 N m s in the nominal campaign and 1.5 N m s
-            with H0 + 50 % (``python -m baselines.paper --table1`` prints the peaks).
+        max_wheel_momentum: wheel momentum limit h_max in N m s (each wheel); the
+            wheel speed is h / Jw, so the default 2 N m s is 2,000 rad/s = 19,100 rpm at
+            Jw = 0.001 kg m^2 (H0 = 0.85 N m s held by one wheel alone is 8,100 rpm). The
+            paper has no momentum limit; 2 N m s is above anything its runs reach: the
+            analytic controller peaks at about 1.1 N m s in the nominal campaign and
+            1.5 N m s with H0 + 50 % (``python -m baselines.paper --table1`` prints the
+            peaks), while faster policies (the residual agent, the minimum-time
+            maneuvers) use up to the limit.
         wheel_time_constant: wheel servo time constant tau_h in s (paper Eq. 22).
         residual_momentum: magnitude H0 of the total angular momentum, N m s; must be
             below h_max (one wheel has to be able to store all of it at rest).

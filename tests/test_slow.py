@@ -1,17 +1,46 @@
 """Long runs, on demand only: ``python -m pytest -m slow``."""
 
+import hashlib
+import json
+
 import numpy as np
 import pytest
+from conftest import DATA
 
 from baselines.campaigns import CASES, PAPER_TABLE1, run_campaign, statistics
+
+GOLDEN_TABLE1 = json.loads((DATA / "golden_table1.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def campaigns():
+    return {}
+
+
+def _campaign(campaigns, case):
+    if case not in campaigns:
+        campaigns[case] = run_campaign(CASES[case], 10_000, seed=0)
+    return campaigns[case]
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("case", list(CASES))
-def test_table1_campaign_within_10_percent_of_the_paper(case):
+def test_table1_campaign_within_10_percent_of_the_paper(campaigns, case):
     """Issue acceptance: 10,000 runs, 100 % convergence, mean/p10/p50/p90 within +-10 % of Table 1."""
-    r = run_campaign(CASES[case], 10_000, seed=0)
+    r = _campaign(campaigns, case)
     assert np.isfinite(r["t_f"]).all()
     s = statistics(r["t_f"])
     for key in ("mean", "p10", "p50", "p90"):
         assert abs(s[key] / PAPER_TABLE1[case][key] - 1) <= 0.10, (key, s[key], PAPER_TABLE1[case][key])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", list(CASES))
+def test_table1_per_run_results_are_those_of_the_row_by_row_kernel(campaigns, case):
+    """Every per-run figure of Table 1 is bit-identical to what the kernel before the SIMD rewrite produced
+    (digests recorded on fb4718d; never re-record them to make this pass)."""
+    r = _campaign(campaigns, case)
+    h = hashlib.sha256()
+    for field in GOLDEN_TABLE1["fields"]:
+        h.update(np.ascontiguousarray(r[field], dtype=np.float64).tobytes())
+    assert h.hexdigest() == GOLDEN_TABLE1["sha256"][case]
