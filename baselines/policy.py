@@ -172,5 +172,3 @@ class AnalyticPolicy:
         actions = analytic_actions(obs2, targets, self._consts, self._c, self.action_mode)
         return (actions[0] if single else actions), new_state
 
-# kept for modules written before the rename
-_scenario_of = scenario_of

@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 
 from baselines.lqr import lqr_design
 from baselines.optimal import OptimalOptions, Solve, solve_min_time, solve_to_attitude
+from baselines.policy import scenario_of
 from ssap_env.attitude import dcm_from_quat, quat_error_angle, quat_from_dcm
 from ssap_env.dynamics import propagate
 from ssap_env.geometry import rest_attitudes
@@ -128,15 +129,6 @@ def plan_states(x0: FloatArray, plan: Solve, params: SpacecraftParams, times: Fl
     return out
 
 
-def _scenario(env: Any) -> Any:
-    """The env's Scenario (single env, wrapped env or the native vector env)."""
-    for candidate in (env, getattr(env, "unwrapped", None)):
-        sc = getattr(candidate, "scenario", None)
-        if sc is not None:
-            return sc
-    raise TypeError(f"expected an ssap_env env with a .scenario, got {type(env).__name__}")
-
-
 @dataclass
 class _Plan:
     solve: Solve
@@ -156,7 +148,7 @@ class TrackingPolicy:
     """
 
     def __init__(self, env: Any, options: TrackingOptions | None = None) -> None:
-        sc = _scenario(env)
+        sc = scenario_of(env)
         if sc.action_mode != "torque":
             raise ValueError(f"TrackingPolicy needs action_mode='torque', the env has {sc.action_mode!r}")
         from baselines.law import ControllerParams

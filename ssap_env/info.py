@@ -34,14 +34,17 @@ _ATTITUDE, _RATES, _WHEELS = STATE["attitude"], STATE["rates"], STATE["wheel_mom
 
 
 def step_info(terms: NDArray[np.float64], clipped: NDArray[np.float64], time: Any) -> dict[str, Any]:
-    """Info arrays over a batch: ``terms`` (N, TERM_SIZE), ``clipped`` (N,), ``time`` (N,) in s."""
+    """Info arrays over a batch: ``terms`` (N, TERM_SIZE), ``clipped`` (N,), ``time`` (N,) in s.
+
+    The value columns are views of ``terms``: the vector env hands a fresh ``terms`` to every step.
+    """
     info: dict[str, Any] = {"time": time}
     for key, col in DEGREE_KEYS.items():
         info[key] = np.degrees(terms[:, col])
     for key, col in FLAG_KEYS.items():
         info[key] = terms[:, col] > 0
     for key, col in VALUE_KEYS.items():
-        info[key] = terms[:, col].copy()
+        info[key] = terms[:, col]
     info["action_clipped"] = clipped > 0
     info["effort_abs"] = terms[:, _EFFORT]
     return info

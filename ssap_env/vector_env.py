@@ -201,6 +201,10 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
             a = a.copy()
             a[pending] = 0.0  # ignored: these copies are reset below instead of stepped
         saved = self._x[pending].copy()
+        # Fresh output buffers every step: what step() returns (observations, rewards, info
+        # columns) are views of them, never overwritten by a later step, so nothing is copied.
+        self._obs = np.empty_like(self._obs)
+        self._terms = np.empty_like(self._terms)
         args = (self._x, a, self._mode, self._p, self._task, self.scenario.reward_config,
                 self.scenario.n_substeps, self._obs, self._terms, self._clip)
         if self._real is None:
@@ -211,7 +215,7 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         if bad >= 0:
             raise ValueError(f"actions must be finite (allowed range [-1, 1]); row {bad} is {a[bad].tolist()}")
         self._steps += 1
-        rewards = self._terms[:, T_REWARD].copy()
+        rewards = self._terms[:, T_REWARD]
         terminated = self._terms[:, T_SUCCESS] > 0
         truncated = (self._steps >= self.max_episode_steps) & ~terminated
         if self._real is not None:  # a target that H's drift has left inadmissible ends the episode
@@ -229,7 +233,7 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         info = self._info()
         done = np.flatnonzero(terminated | truncated)
         if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP:
-            obs = self._obs.copy()
+            obs = self._obs
             if len(done):
                 final_obs = np.full(self.num_envs, None, dtype=object)  # 1-D even when every copy ends
                 for i in done:
@@ -238,13 +242,15 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
                 info["_final_obs"] = terminated | truncated
                 info["final_info"] = dict(info)  # computed before the resets below
                 info["_final_info"] = terminated | truncated
+                # the resets write new buffers: the returned rewards and info keep this step's values
+                self._obs, self._terms = self._obs.copy(), self._terms.copy()
                 for i in done:
                     self._reset_one(int(i), None)
                 self._observe(done)
-                obs = self._obs.copy()
+                obs = self._obs
             return obs, rewards, terminated, truncated, info
         self._needs_reset[done] = True
-        return self._obs.copy(), rewards, terminated, truncated, info
+        return self._obs, rewards, terminated, truncated, info
 
     def _info(self) -> dict[str, Any]:
         info = step_info(self._terms, self._clip, self._steps * self.scenario.control_period)

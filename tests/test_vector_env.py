@@ -94,3 +94,22 @@ def test_final_obs_is_one_row_per_copy_when_every_copy_ends():
     _, _, _, trunc, info = venv.step(np.zeros((3, 2)))
     assert trunc.all()
     assert info["final_obs"].shape == (3,) and info["final_obs"][0].shape == (30,)
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_returned_arrays_are_not_overwritten_by_later_steps(mode):
+    """step() hands out views of per-step buffers: what a caller keeps stays as it was returned."""
+    venv = UnderactuatedPointingVectorEnv(3, autoreset_mode=mode, time_limit=1.0)
+    obs0, _ = venv.reset(seed=0)
+    kept = [obs0.copy()]
+    out = [obs0]
+    for _ in range(5):  # episodes end every 2 steps: resets in between
+        obs, reward, term, trunc, info = venv.step(np.full((3, 2), 0.3))
+        out.append((obs, reward, info["reward_time"], info["attitude_error"]))
+        kept.append((obs.copy(), reward.copy(), info["reward_time"].copy(), info["attitude_error"].copy()))
+    np.testing.assert_array_equal(out[0], kept[0])
+    for got, want in zip(out[1:], kept[1:]):
+        for g, w in zip(got, want):
+            np.testing.assert_array_equal(g, w)
+    # the ending step's reward is the episode's last reward, not the reset's zero
+    assert (kept[2][1] != 0).all()

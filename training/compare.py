@@ -44,6 +44,11 @@ __all__ = ["main", "initial_conditions", "summarize", "env_settings", "CRITERIA"
 
 FloatArray = NDArray[np.float64]
 AGENTS_DIR = Path(__file__).parent / "agents"
+ROOT = Path(__file__).resolve().parent.parent
+#: minimum-time maneuvers of the first 200 starts of seed 12345 (python -m baselines.optimal --starts 200
+#: --seed 12345; docs/data/optimal_s12345_n200.md), used by default for those starts
+SHIPPED_BOUND = ROOT / "docs" / "data" / "optimal_s12345_n200.json"
+SHIPPED_SEED, SHIPPED_ENV = 12345, "UnderactuatedPointing-v0"
 #: success criteria: (name, attitude error deg, rate deg/s); the first is the paper's (docs/errata.md item 6)
 CRITERIA = (("paper (0.1 deg, 0.01 deg/s)", 0.1, 0.01), ("1 deg, 0.1 deg/s", 1.0, 0.1), ("5 deg, 0.5 deg/s", 5.0, 0.5))
 # env keywords that do not change the task an agent was trained on
@@ -282,9 +287,11 @@ def main(argv: list[str] | None = None) -> int:
                         help="run agents whose card names other env settings than this comparison's")
     parser.add_argument("--out", type=Path, default=Path("results/compare"), help="report folder")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    parser.add_argument("--optimal", type=Path, default=None, metavar="DIR",
+    parser.add_argument("--optimal", type=Path, default=None, metavar="PATH",
                         help="minimum-time results for these starts (python -m baselines.optimal --out DIR, same "
-                             "--seed): adds t_f / t_opt per policy")
+                             "--seed; DIR or DIR/results.json): adds t_f / t_opt per policy. Default: the shipped "
+                             f"bound {SHIPPED_BOUND.relative_to(ROOT)} with the default seed and env")
+    parser.add_argument("--no-optimal", action="store_true", help="no minimum-time column, even the shipped one")
     add_workers_argument(parser)
     args = parser.parse_args(argv)
     if args.episodes < 1:
@@ -304,7 +311,11 @@ def main(argv: list[str] | None = None) -> int:
     policies = _policies(agent_paths, args.algo, settings)
     t0 = time.perf_counter()
     states, targets = initial_conditions(args.episodes, args.seed, env_kwargs)
-    bound = None if args.optimal is None else load_bound(args.optimal, states)
+    optimal = args.optimal
+    if optimal is None and not args.no_optimal and args.seed == SHIPPED_SEED and args.env == SHIPPED_ENV \
+            and not args.env_kwargs and SHIPPED_BOUND.exists():
+        optimal = SHIPPED_BOUND
+    bound = None if optimal is None else load_bound(optimal, states)
     criteria = [(angle, rate) for _, angle, rate in CRITERIA]
     outs: dict[str, dict[str, FloatArray]] = {}
     with tqdm(total=args.episodes * len(policies), desc="episodes", unit="ep", disable=args.quiet) as bar, \
