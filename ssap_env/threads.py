@@ -75,6 +75,7 @@ class KernelChooser:
         self._calls = 0
         self._interval = PROBE_EVERY
         self._next_probe = PROBE_EVERY
+        self._probing = False
 
     @property
     def mode(self) -> str:
@@ -91,12 +92,14 @@ class KernelChooser:
         if self.threads is not None:
             return self._run_parallel(args, self.threads)
         self._calls += 1
-        # calls 1-2 warm both ways up (compilation, thread start), 3-4 time them; then the
-        # way not in use is timed afresh once every PROBE_EVERY calls
+        # calls 1-2 warm both ways up (compilation, thread start), 3-4 time them; then the way
+        # not in use is timed afresh: twice in a row, the second call counting (the first wakes
+        # the pool's threads up, which a step in the middle of a parallel stretch does not pay)
         k = self._calls
-        probe = k <= 4 or k >= self._next_probe
+        warm = k <= 4
+        probe = warm or k >= self._next_probe
         before = self.mode
-        if k <= 4:
+        if warm:
             use = (k - 1) % 2
         elif probe:
             use = 0 if before == "parallel" else 1
@@ -105,11 +108,19 @@ class KernelChooser:
         t0 = time.perf_counter()
         out = self.serial(*args) if use == 0 else self._run_parallel(args, numba.get_num_threads())
         dt = time.perf_counter() - t0
-        if k > 2:
-            self._cost[use] = dt if probe else (1 - _EMA) * self._cost[use] + _EMA * dt
-        if probe and k > 4:
-            self._interval = min(PROBE_MAX, 2 * self._interval) if self.mode == before else PROBE_EVERY
-            self._next_probe = k + self._interval
+        if warm:
+            if k > 2:
+                self._cost[use] = dt
+        elif probe:
+            if not self._probing:  # the first of the two probe calls: not counted
+                self._probing = True
+            else:
+                self._probing = False
+                self._cost[use] = dt
+                self._interval = min(PROBE_MAX, 2 * self._interval) if self.mode == before else PROBE_EVERY
+                self._next_probe = k + self._interval
+        else:
+            self._cost[use] = (1 - _EMA) * self._cost[use] + _EMA * dt
         return out
 
     def _run_parallel(self, args: tuple[Any, ...], threads: int) -> int:
