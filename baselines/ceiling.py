@@ -61,7 +61,11 @@ def load_bound(path: Path | str, states: FloatArray) -> Bound:
             raise ValueError(f"{p}: start {i} is not this comparison's start {i} (another seed or sampler); "
                              f"the file was made by {data.get('meta', {}).get('command', '?')!r}")
         t[i] = _num(r.get(key))
-    return Bound(t=t, key=key, source=f"{p} ({data.get('meta', {}).get('command', '?')})")
+    try:
+        shown = p.resolve().relative_to(Path.cwd())
+    except ValueError:
+        shown = p
+    return Bound(t=t, key=key, source=f"{shown} ({data.get('meta', {}).get('command', '?')})")
 
 
 def _num(v: Any) -> float:

@@ -13,3 +13,16 @@ DATA = Path(__file__).parent / "data"
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """A 2-CPU local Ray cluster on the loopback address (baselines.sweep.start_local_ray), per test module."""
+    ray = pytest.importorskip("ray")
+    from baselines.sweep import start_local_ray
+
+    if ray.is_initialized():
+        ray.shutdown()
+    start_local_ray(2)
+    yield ray
+    ray.shutdown()

@@ -10,7 +10,6 @@ import pytest
 pytest.importorskip("ray")
 optuna = pytest.importorskip("optuna")
 
-from baselines.sweep import start_local_ray  # noqa: E402
 from training.study import StudyError, make_storage, parse_study_spec, run_study  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -19,15 +18,6 @@ TINY = {"name": "tiny", "algo": "ppo", "hyperparams": str(ROOT / "tests" / "data
         "search": {"learning_rate": {"low": 1e-4, "high": 1e-3, "log": True}, "n_epochs": {"choices": [1, 2]}}}
 
 
-@pytest.fixture(scope="module")
-def cluster():
-    import ray
-
-    if ray.is_initialized():
-        ray.shutdown()
-    start_local_ray(2)
-    yield ray
-    ray.shutdown()
 
 
 def _check_study(out: Path, storage: str) -> None:

@@ -19,7 +19,7 @@ pytest.importorskip("ray")
 
 from baselines.campaigns import paper_problem, run_states  # noqa: E402
 from baselines.law import ControllerParams  # noqa: E402
-from baselines.sweep import SweepError, main, run_sweep, start_local_ray  # noqa: E402
+from baselines.sweep import SweepError, main, run_sweep  # noqa: E402
 from baselines.sweep_engine import METRICS, chunk_path, point_starts, run_direct  # noqa: E402
 from baselines.sweep_spec import SpecError, parse_spec  # noqa: E402
 from ssap_env.params import SpacecraftParams  # noqa: E402
@@ -28,15 +28,6 @@ SMALL = {"name": "small", "runs": 20, "seed": 3, "chunk_runs": 7,
          "parameters": {"residual_momentum": [0.6, 0.85, 1.1], "g_max": [0.04, 0.06]}}
 
 
-@pytest.fixture(scope="module")
-def cluster():
-    import ray
-
-    if ray.is_initialized():
-        ray.shutdown()
-    start_local_ray(2)
-    yield ray
-    ray.shutdown()
 
 
 def _columns(path: Path) -> dict[str, np.ndarray]:

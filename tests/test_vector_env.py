@@ -108,8 +108,8 @@ def test_returned_arrays_are_not_overwritten_by_later_steps(mode):
         out.append((obs, reward, info["reward_time"], info["attitude_error"]))
         kept.append((obs.copy(), reward.copy(), info["reward_time"].copy(), info["attitude_error"].copy()))
     np.testing.assert_array_equal(out[0], kept[0])
-    for got, want in zip(out[1:], kept[1:]):
-        for g, w in zip(got, want):
+    for got, want in zip(out[1:], kept[1:], strict=True):
+        for g, w in zip(got, want, strict=True):
             np.testing.assert_array_equal(g, w)
     # the ending step's reward is the episode's last reward, not the reset's zero
     assert (kept[2][1] != 0).all()
