@@ -29,6 +29,7 @@ import argparse
 import json
 import multiprocessing as mp
 import platform
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -182,7 +183,7 @@ def main(argv: list[str] | None = None) -> None:
         from ssap_env.files import atomic_write_text
 
         args.out.mkdir(parents=True, exist_ok=True)
-        cmd = "python -m ssap_env.bench" + (" --load" if args.load else "")
+        cmd = " ".join(["python -m ssap_env.bench", *(sys.argv[1:] if argv is None else argv)])
         atomic_write_text(args.out / "bench.md", f"`{cmd}`\n\n```\n" + "\n".join(lines) + "\n```\n")
         atomic_write_text(args.out / "bench.json", json.dumps(summary, indent=2) + "\n")
         print(f"wrote {args.out / 'bench.md'} and bench.json")
