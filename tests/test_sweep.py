@@ -227,7 +227,9 @@ def test_ctrl_c_then_resume_equals_uninterrupted(tmp_path):
 
     import yaml
 
-    raw = {**SMALL, "runs": 60, "chunk_runs": 5}
+    # 240 chunks, ~20 s of work: on a quiet machine a smaller map could finish before the signal lands
+    raw = {**SMALL, "runs": 200, "chunk_runs": 5}
+    n_chunks = len(parse_spec(raw).points) * 200 // 5
     spec_file = tmp_path / "s.yml"
     spec_file.write_text(yaml.safe_dump(raw, sort_keys=False))  # point order = spec order
     out = tmp_path / "cut"
@@ -244,7 +246,7 @@ def test_ctrl_c_then_resume_equals_uninterrupted(tmp_path):
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)  # only the group this test started
     done = len(list((out / "chunks").glob("*.parquet")))
-    assert proc.returncode != 0 and 3 <= done < 72 and not (out / "results.parquet").exists()
+    assert proc.returncode != 0 and 3 <= done < n_chunks and not (out / "results.parquet").exists()
     resumed = subprocess.run([*cmd, "--resume"], cwd=Path(__file__).resolve().parent.parent,
                              capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr[-2000:]
