@@ -234,8 +234,11 @@ def test_ctrl_c_then_resume_equals_uninterrupted(tmp_path):
     spec_file.write_text(yaml.safe_dump(raw, sort_keys=False))  # point order = spec order
     out = tmp_path / "cut"
     cmd = [sys.executable, "-m", "baselines.sweep", str(spec_file), "--out", str(out), "--workers", "2", "--quiet"]
+    # A test run started in the background by a non-interactive shell inherits SIGINT as ignored (POSIX),
+    # and so would the command: give it the default disposition, as a terminal's Ctrl-C would find it.
     proc = subprocess.Popen(cmd, cwd=Path(__file__).resolve().parent.parent, start_new_session=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 120
         while len(list((out / "chunks").glob("*.parquet"))) < 3 and time.monotonic() < deadline:
