@@ -137,29 +137,37 @@ def body_momentum(w1: float, w2: float, w3: float, h1: float, h2: float, j1: flo
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def limit_torque(h1: float, h2: float, g1: float, g2: float, gmax: float,
-                 hmax: float) -> tuple[float, float, float, float]:
-    """Actuator limits; returns (g1, g2, torque_limited, momentum_limited).
+def limit_torque_each(h1: float, h2: float, g1: float, g2: float, gm1: float, gm2: float,
+                      hmax: float) -> tuple[float, float, float, float]:
+    """Actuator limits with a torque limit per wheel (gm1, gm2); returns (g1, g2, torque_limited, momentum_limited).
 
-    ``torque_limited`` is 1.0 when a wheel's torque is at its limit |g_i| = g_max
+    ``torque_limited`` is 1.0 when a wheel's torque is at its limit |g_i| = gm_i
     (clipped there, or commanded exactly there as a full torque-mode action is);
     ``momentum_limited`` when a wheel at |h_i| >= h_max was stopped from going further.
+    Per-wheel limits serve the realistic path (faults, torque-speed curve).
     """
     tsat = 0.0
-    if g1 >= gmax:
-        g1, tsat = gmax, 1.0
-    elif g1 <= -gmax:
-        g1, tsat = -gmax, 1.0
-    if g2 >= gmax:
-        g2, tsat = gmax, 1.0
-    elif g2 <= -gmax:
-        g2, tsat = -gmax, 1.0
+    if g1 >= gm1:
+        g1, tsat = gm1, 1.0
+    elif g1 <= -gm1:
+        g1, tsat = -gm1, 1.0
+    if g2 >= gm2:
+        g2, tsat = gm2, 1.0
+    elif g2 <= -gm2:
+        g2, tsat = -gm2, 1.0
     hsat = 0.0
     if (h1 >= hmax and g1 > 0.0) or (h1 <= -hmax and g1 < 0.0):
         g1, hsat = 0.0, 1.0
     if (h2 >= hmax and g2 > 0.0) or (h2 <= -hmax and g2 < 0.0):
         g2, hsat = 0.0, 1.0
     return g1, g2, tsat, hsat
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def limit_torque(h1: float, h2: float, g1: float, g2: float, gmax: float,
+                 hmax: float) -> tuple[float, float, float, float]:
+    """:func:`limit_torque_each` with the same torque limit g_max on both wheels."""
+    return limit_torque_each(h1, h2, g1, g2, gmax, gmax, hmax)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -477,27 +485,6 @@ __all__ += ["momentum_body", "check_mode", "PARALLEL_MIN_ROWS", "X_Q", "X_W", "X
 # path) on the same stage helpers, with per-substep commands so that a command delay can
 # switch the command inside a control period.
 FAULT_NONE, FAULT_TORQUE_DROP, FAULT_STUCK = 0, 1, 2
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def limit_torque_each(h1: float, h2: float, g1: float, g2: float, gm1: float, gm2: float,
-                      hmax: float) -> tuple[float, float, float, float]:
-    """:func:`limit_torque` with a torque limit per wheel (faults, torque-speed curve)."""
-    tsat = 0.0
-    if g1 >= gm1:
-        g1, tsat = gm1, 1.0
-    elif g1 <= -gm1:
-        g1, tsat = -gm1, 1.0
-    if g2 >= gm2:
-        g2, tsat = gm2, 1.0
-    elif g2 <= -gm2:
-        g2, tsat = -gm2, 1.0
-    hsat = 0.0
-    if (h1 >= hmax and g1 > 0.0) or (h1 <= -hmax and g1 < 0.0):
-        g1, hsat = 0.0, 1.0
-    if (h2 >= hmax and g2 > 0.0) or (h2 <= -hmax and g2 < 0.0):
-        g2, hsat = 0.0, 1.0
-    return g1, g2, tsat, hsat
 
 
 @njit(cache=True, inline="always", error_model="numpy")
