@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ssap_env.params import SpacecraftParams
+
 __all__ = ["Bound", "load_bound", "ratios"]
 
 FloatArray = NDArray[np.float64]
@@ -34,11 +36,13 @@ class Bound:
     source: str  # the file and the command that made it
 
 
-def load_bound(path: Path | str, states: FloatArray) -> Bound:
+def load_bound(path: Path | str, states: FloatArray, params: SpacecraftParams | None = None) -> Bound:
     """The bound for ``states`` (N, 9) from an optimal-results file or its folder.
 
-    Each record's start must equal ``states[index]`` exactly (same sampler and seed);
-    starts the file does not cover are NaN.
+    Each record's start must equal ``states[index]`` exactly (same sampler and seed), and
+    the file's spacecraft parameters (``meta["params"]``; files without it were solved
+    with the defaults) must be ``params`` (default: the defaults); starts the file does
+    not cover are NaN.
     """
     p = Path(path)
     if p.is_dir():
@@ -50,6 +54,12 @@ def load_bound(path: Path | str, states: FloatArray) -> Bound:
     records = data.get("starts")
     if not isinstance(records, list):
         raise ValueError(f"{p} is not an optimal-results file: no 'starts' list")
+    want = (SpacecraftParams() if params is None else params).as_dict()
+    made = SpacecraftParams.coerce(data.get("meta", {}).get("params")).as_dict()
+    if made != want:
+        diff = {k: (made[k], want[k]) for k in want if made[k] != want[k]}
+        raise ValueError(f"{p} was solved for other spacecraft parameters than this comparison's "
+                         f"(field: (file, comparison)) {diff}; made by {data.get('meta', {}).get('command', '?')!r}")
     key = next((k for k in BOUND_KEYS if any(math.isfinite(_num(r.get(k))) for r in records)), BOUND_KEYS[-1])
     t = np.full(len(states), np.nan)
     for r in records:

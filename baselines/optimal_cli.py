@@ -80,12 +80,12 @@ def _solve_record(s: Any) -> dict[str, Any]:
 
 
 def solve_start(index: int, x0: FloatArray, target: FloatArray, sigma: FloatArray, options: OptimalOptions,
-                seed: int) -> dict[str, Any]:
+                seed: int, params: SpacecraftParams | None = None) -> dict[str, Any]:
     """Everything recorded for one start (see the module docstring); JSON-ready."""
     import ssap_env.geometry as geometry
     from ssap_env.dynamics import total_momentum_inertial
 
-    params = SpacecraftParams()
+    params = SpacecraftParams() if params is None else params
     wall = time.perf_counter()
     mans = solve_min_time(x0, target, sigma, params, options, seed=seed + index)
     geo = geometry.rest_attitudes(sigma, total_momentum_inertial(x0, params.as_row()), target)
@@ -142,10 +142,10 @@ def _atomic_json(path: Path, data: Any) -> None:
     os.replace(tmp, path)
 
 
-def _worker(args: tuple[int, FloatArray, FloatArray, FloatArray, dict[str, Any], int, str]) -> int:
-    index, x0, target, sigma, opts, seed, out = args
+def _worker(args: tuple[int, FloatArray, FloatArray, FloatArray, dict[str, Any], int, str, dict[str, Any]]) -> int:
+    index, x0, target, sigma, opts, seed, out, params = args
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
-    rec = solve_start(index, x0, target, sigma, OptimalOptions(**opts), seed)
+    rec = solve_start(index, x0, target, sigma, OptimalOptions(**opts), seed, SpacecraftParams.coerce(params))
     _atomic_json(Path(out) / "starts" / f"start_{index:05d}.json", rec)
     return index
 
@@ -254,6 +254,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--multistart", type=int, default=OptimalOptions.multistart)
     parser.add_argument("--no-refine", action="store_true", help="skip the 2 N refinement")
     parser.add_argument("--wheel1-only", action="store_true", help="fix g2 = 0")
+    parser.add_argument("--max-wheel-momentum", type=float, default=SpacecraftParams.max_wheel_momentum,
+                        metavar="H_MAX", help="wheel momentum limit h_max, N m s (default %(default)g; the starts "
+                                              "do not depend on it)")
     args = parser.parse_args(argv)
     if args.starts < 1:
         parser.error(f"--starts must be a positive integer, got {args.starts}")
@@ -261,12 +264,17 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--workers must be a positive integer, got {args.workers}")
     options = OptimalOptions(intervals=args.intervals, substeps=args.substeps, multistart=args.multistart,
                              refine=not args.no_refine, wheel2=not args.wheel1_only)
+    try:
+        params = SpacecraftParams(max_wheel_momentum=args.max_wheel_momentum)
+    except ValueError as e:
+        parser.error(f"--max-wheel-momentum: {e}")
+    params_given = {"max_wheel_momentum": params.max_wheel_momentum}
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     x0, tau, sigma = starts(args.starts, args.seed, args.sampler)
     paths = [out / "starts" / f"start_{i:05d}.json" for i in range(args.starts)]
     todo = [] if args.report_only else [i for i in range(args.starts) if not (args.resume and paths[i].exists())]
-    jobs = [(i, x0[i], tau[i], sigma, asdict(options), args.seed, str(out)) for i in todo]
+    jobs = [(i, x0[i], tau[i], sigma, asdict(options), args.seed, str(out), params_given) for i in todo]
     start = time.perf_counter()
     with tqdm(total=args.starts, initial=args.starts - len(todo), desc="starts", file=sys.stderr) as bar:
         if args.workers == 1:
@@ -287,7 +295,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"{paths[r['index']]} belongs to other starts (different x0); remove it")
     command = "python -m baselines.optimal " + " ".join(argv if argv is not None else sys.argv[1:])
     meta = {"command": command, "sampler": args.sampler, "seed": args.seed, "options": asdict(options),
-            "wall_time_s": wall, "workers": args.workers}
+            "wall_time_s": wall, "workers": args.workers, "params": params.as_dict()}
     previous = out / "results.json"
     if args.report_only and previous.exists():  # keep the solving run's command and wall time
         meta = json.loads(previous.read_text())["meta"]

@@ -16,6 +16,7 @@ one control period.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -25,7 +26,7 @@ from numpy.typing import NDArray
 
 from baselines.law import ControllerParams, wheel_momentum_command
 from ssap_env.attitude import quat_error_angle, quat_from_dcm
-from ssap_env.dynamics import limit_torque, servo_torque
+from ssap_env.dynamics import INCREMENT, MODES, MOMENTUM, limit_torque, servo_torque
 from ssap_env.geometry import rest_euler_angles, sensor_angles, target_elevation
 from ssap_env.layout import (
     O_CIB,
@@ -34,6 +35,7 @@ from ssap_env.layout import (
     O_H0,
     O_J,
     O_W,
+    OBS_PRECISION_SIZE,
     OBS_SIZE,
     Observation,
     ObservationScales,
@@ -85,10 +87,11 @@ def _nearest_solution(o: Observation) -> NDArray[np.int64]:
 
 
 @njit(cache=True, error_model="numpy")
-def _actions_kernel(obs: FloatArray, targets: FloatArray, consts: FloatArray, c: FloatArray, torque_mode: bool,
+def _actions_kernel(obs: FloatArray, targets: FloatArray, consts: FloatArray, c: FloatArray, mode: int,
                     out: FloatArray) -> None:
     j_nom1, j_nom2, j_nom3, g_nom, h_max, w_scale, tau_h, jw = consts[0], consts[1], consts[2], consts[3], \
         consts[4], consts[5], consts[6], consts[7]
+    period = consts[8]
     for i in range(obs.shape[0]):
         o = obs[i]
         j1, j2, j3 = o[O_J] * j_nom1, o[O_J + 1] * j_nom2, o[O_J + 2] * j_nom3
@@ -99,9 +102,16 @@ def _actions_kernel(obs: FloatArray, targets: FloatArray, consts: FloatArray, c:
         h1d, h2d = wheel_momentum_command(o[O_CIB], o[O_CIB + 3], o[O_CIB + 6], o[O_CIB + 7], o[O_CIB + 2],
                                           o[O_CIB + 5], o[O_CIB + 8], h1, h2, j1, j2, j3, h0, g_max, tau_h,
                                           targets[i, 0], targets[i, 1], c)
-        if not torque_mode:
+        if mode == MOMENTUM:
             out[i, 0] = min(1.0, max(-1.0, h1d / h_max))
             out[i, 1] = min(1.0, max(-1.0, h2d / h_max))
+            continue
+        if mode == INCREMENT:  # the increment that makes the same momentum command (the env manual's Action Space)
+            step = g_max * (2.0 * tau_h + period)
+            for k in range(2):
+                u = min(h_max, max(-h_max, h1d if k == 0 else h2d))
+                v = (u - (h1 if k == 0 else h2)) / step
+                out[i, k] = min(1.0, max(-1.0, math.copysign(abs(v) ** (1.0 / 3.0), v)))
             continue
         g1, g2 = servo_torque(o[O_W] * w_scale, o[O_W + 1] * w_scale, o[O_W + 2] * w_scale, h1, h2,
                               (h1d - h1) / tau_h, (h2d - h2) / tau_h, j1, j2, j3, jw, 1.0 / j1, 1.0 / j2)
@@ -116,7 +126,7 @@ def analytic_actions(observations: Any, targets: FloatArray, consts: FloatArray,
     obs = np.ascontiguousarray(observations, dtype=np.float64)
     out = np.empty((obs.shape[0], 2))
     _actions_kernel(obs, np.ascontiguousarray(targets, dtype=np.float64), consts, controller_row,
-                    action_mode == "torque", out)
+                    MODES[action_mode], out)
     return out.astype(np.float32)
 
 
@@ -137,7 +147,7 @@ class AnalyticPolicy:
         self._c = self.controller.as_row()
         self.scales = sc.observation_scales
         self._consts = np.array([*p.inertia, p.max_torque, p.max_wheel_momentum, sc.w_scale,
-                                 p.wheel_time_constant, p.wheel_inertia])
+                                 p.wheel_time_constant, p.wheel_inertia, sc.control_period])
 
     def _targets(self, obs: FloatArray, state: Any, episode_start: Any) -> tuple[FloatArray, Any]:
         decoded = decode_observation(obs, self.scales)
@@ -158,13 +168,17 @@ class AnalyticPolicy:
                 deterministic: bool = True) -> tuple[NDArray[np.float32], Any]:
         """Actions for one observation (OBS_SIZE,) or a batch (N, OBS_SIZE); deterministic always.
 
+        A precision observation is read through its first OBS_SIZE entries.
+
         Returns ``(actions, state)``: ``state`` is None except with
         ``target_solution="nearest"``, where it carries the chosen solution per env.
         """
         obs = np.asarray(observation, dtype=np.float64)
         single = obs.ndim == 1
-        if obs.shape[-1] != OBS_SIZE or obs.ndim not in (1, 2):
-            raise ValueError(f"observation must have shape ({OBS_SIZE},) or (N, {OBS_SIZE}), got {obs.shape}")
+        if obs.shape[-1] not in (OBS_SIZE, OBS_PRECISION_SIZE) or obs.ndim not in (1, 2):
+            raise ValueError(f"observation must have shape ({OBS_SIZE},) or (N, {OBS_SIZE}) (or {OBS_PRECISION_SIZE} "
+                             f"entries, precision), got {obs.shape}")
+        obs = obs[..., :OBS_SIZE]
         if not np.all(np.isfinite(obs)):
             raise ValueError("observation must be finite")
         obs2 = obs[None] if single else obs

@@ -13,8 +13,14 @@ from ssap_env.env import UnderactuatedPointingEnv
 from ssap_env.params import SpacecraftParams
 from ssap_env.vector_env import UnderactuatedPointingVectorEnv
 
-__all__ = ["ENV_IDS", "SpacecraftParams", "UnderactuatedPointingEnv", "UnderactuatedPointingVectorEnv"]
+__all__ = ["ENV_IDS", "PRECISION_INTERFACE", "SpacecraftParams", "UnderactuatedPointingEnv",
+           "UnderactuatedPointingVectorEnv"]
 __version__ = "0.1.0"
+
+#: what UnderactuatedPointingPrecision-v0 changes against UnderactuatedPointing-v0: only how a policy acts,
+#: sees and is rewarded
+PRECISION_INTERFACE: dict[str, object] = {"action_mode": "increment", "observation": "precision",
+                                          "shaping_weight": 1.0, "shaping_gamma": 0.995}
 
 #: Registered ids and their keyword arguments (built in one loop, tests iterate over it).
 ENV_IDS: dict[str, dict[str, object]] = {
@@ -31,6 +37,9 @@ ENV_IDS: dict[str, dict[str, object]] = {
         "randomize": {"residual_momentum": 0.5, "max_torque": 0.5, "inertia": 0.1},
         "realism": "realistic",
     },
+    # v0's spacecraft, starts, dynamics and success criterion with an interface made for learning the last
+    # 0.1 deg (the env manual's Version History)
+    "UnderactuatedPointingPrecision-v0": PRECISION_INTERFACE,
 }
 
 for _env_id, _kwargs in ENV_IDS.items():

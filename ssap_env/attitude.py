@@ -108,6 +108,22 @@ def _error_angle(r0: float, r1: float, r2: float, r3: float, q0: float, q1: floa
     return _angle(e[0], e[1], e[2], e[3])
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _rotation_vector(q0: float, q1: float, q2: float, q3: float, r0: float, r1: float, r2: float,
+                     r3: float) -> tuple[float, float, float, float, float, float, float]:
+    """Rotation from attitude q to attitude r, in q's body components: (e1, e2, e3, p0, p1, p2, p3).
+
+    p = q* (x) r with p0 >= 0 (r = q (x) p, the shorter way round); e = axis * angle, angle
+    = 2 atan2(|p_v|, p0) in [0, pi] (e -> 2 p_v as the angle -> 0).
+    """
+    p0, p1, p2, p3 = _qmul(q0, -q1, -q2, -q3, r0, r1, r2, r3)
+    if p0 < 0.0:
+        p0, p1, p2, p3 = -p0, -p1, -p2, -p3
+    nv = math.sqrt(p1 * p1 + p2 * p2 + p3 * p3)
+    k = 2.0 * math.atan2(nv, p0) / nv if nv > 0.0 else 2.0
+    return k * p1, k * p2, k * p3, p0, p1, p2, p3
+
+
 @njit(cache=True, error_model="numpy")
 def _quat_from_dcm_row(c: FloatArray, out: FloatArray) -> None:
     """Shepperd's method (largest pivot) for C_NB -> q, scalar first, q0 >= 0."""

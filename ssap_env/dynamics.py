@@ -88,6 +88,8 @@ from ssap_env.layout import (
 __all__ = [
     "STATE_SIZE",
     "MODES",
+    "INTEGRATOR_MODES",
+    "increment_command",
     "BLOCK",
     "body_momentum",
     "state_derivative",
@@ -108,9 +110,13 @@ FloatArray = NDArray[np.float64]
 #: a state (or its derivative) as nine scalars, the form the inlined stage helpers pass around
 State9 = tuple[float, float, float, float, float, float, float, float, float]
 
-#: action modes and their kernel codes; every kernel dispatches on these explicitly
-MODES = {"torque": 0, "momentum": 1}
-TORQUE, MOMENTUM = MODES["torque"], MODES["momentum"]
+#: action modes and their kernel codes; every kernel dispatches on these explicitly. The integrator
+#: knows only TORQUE and MOMENTUM: an INCREMENT action becomes a momentum command (:func:`increment_command`)
+#: when it is issued, and is integrated as one.
+MODES = {"torque": 0, "momentum": 1, "increment": 2}
+TORQUE, MOMENTUM, INCREMENT = MODES["torque"], MODES["momentum"], MODES["increment"]
+#: the modes :func:`propagate` integrates (a command held over an interval)
+INTEGRATOR_MODES = {"torque": TORQUE, "momentum": MOMENTUM}
 
 #: envs per SIMD block: 16 float64 lanes = two AVX-512 or four AVX2 registers per quantity
 BLOCK = 16
@@ -129,6 +135,21 @@ BUFFER_SIZE = B_FIELDS * BLOCK
 
 
 # ----------------------------------------------------------------------------- the physics, once
+@njit(cache=True, inline="always", error_model="numpy")
+def increment_command(h: float, a: float, gmax: float, hmax: float, tau_h: float, period: float) -> float:
+    """Momentum command of an ``"increment"`` action a in [-1, 1]: clip(h + a^3 g_max (2 tau_h + period), +-h_max).
+
+    The wheel drive adds the increment to its own wheel's momentum h when the command
+    arrives. At |a| = 1 the servo's torque stays at g_max for the whole period (the gap
+    g_max (2 tau_h + period) never closes below 2 g_max tau_h, a demand of 2 g_max that
+    the small Jw coupling term cannot pull under the limit), so a = +-1 is as strong as
+    any momentum command; the cube gives the fine steps near a = 0 that the paper's
+    0.01 deg/s needs (a = 0.1 is 4.5e-5 N m s at the defaults). a = 0 holds the wheel.
+    """
+    u = h + a * a * a * gmax * (2.0 * tau_h + period)
+    return min(hmax, max(-hmax, u))
+
+
 @njit(cache=True, inline="always", error_model="numpy")
 def body_momentum(w1: float, w2: float, w3: float, h1: float, h2: float, j1: float, j2: float,
                   j3: float) -> tuple[float, float, float]:
@@ -406,9 +427,9 @@ PARALLEL_MIN_ROWS = 64
 
 def check_mode(mode: str) -> int:
     """Kernel code of an action mode; raises naming the allowed ones."""
-    if mode not in MODES:
-        raise ValueError(f"mode must be one of {sorted(MODES)}, got {mode!r}")
-    return MODES[mode]
+    if mode not in INTEGRATOR_MODES:
+        raise ValueError(f"mode must be one of {sorted(INTEGRATOR_MODES)}, got {mode!r}")
+    return INTEGRATOR_MODES[mode]
 
 
 def propagate(x: FloatArray, command: FloatArray, params: FloatArray, duration: float, *,

@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from ssap_env.dynamics import MODES
 from ssap_env.info import single_step_info
 from ssap_env.keywords import check_keywords, keyword_names
-from ssap_env.layout import OBS, OBS_HIGH, OBS_LOW, OBS_SIZE, T_ATT, T_POINT, T_REWARD, T_SUCCESS, TERM_SIZE
+from ssap_env.layout import OBS, OBS_PRECISION, OBS_SIZE, T_ATT, T_POINT, T_REWARD, T_SUCCESS, TERM_SIZE
 from ssap_env.params import SpacecraftParams
 from ssap_env.realism import Realism
 from ssap_env.realism_runtime import RealisticPath
@@ -49,6 +49,14 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     |---|---|---|
     | ``"momentum"`` (default) | commanded wheel momentum | h_cmd,i = a_i h_max (N m s), tracked by the wheel servo dh/dt = (h_cmd - h)/tau_h (paper Eq. 22) inside the integrator |
     | ``"torque"`` | motor torque | g_i = a_i g_max (N m), zero-order hold |
+    | ``"increment"`` (Precision) | change of the wheel momentum | h_cmd,i = clip(h_i + a_i^3 g_max (2 tau_h + dt), +-h_max), h_i the wheel's momentum when the command is issued, then as ``"momentum"`` |
+
+    ``"increment"``: a = 0 holds each wheel where it is (the equilibrium action is 0 at
+    every rest attitude, where v0's momentum command must hit the rest attitude's wheel
+    momenta to ~1e-3 h_max), a = +-1 keeps the motor at +-g_max for the whole period,
+    and the cube makes small actions fine (a = 0.1 moves a wheel by 4.5e-5 N m s at the
+    defaults). A momentum command u converts exactly: a = cbrt((u - h) / (g_max (2 tau_h
+    + dt))) clipped to [-1, 1] gives the same trajectory (the analytic policy does this).
 
     In both modes |g_i| <= g_max, and a wheel at |h_i| >= h_max is not driven further
     outward (``info["torque_limited"]``, ``info["momentum_limited"]``).
@@ -70,6 +78,15 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     or learned, can act from the observation alone; 25-29 carry the randomized
     parameters.
 
+    ``observation="precision"`` (Precision): ``Box(low, high, ({precision_size},))``, the entries above,
+    then (:data:`ssap_env.layout.OBS_PRECISION`; symlog(x; x0, x_max) = sign(x) ln(1 +
+    |x| / x0) / ln(1 + x_max / x0), saturated at +-1, linear below x0)::
+
+    {precision_table}
+
+    In the standard entries 0.1 deg is 5.6e-4 of the error entry's range and invisible in
+    C_IB; here it is 0.28 of the error vector's.
+
     ## Rewards
     Per step of length dt = control_period::
 
@@ -82,8 +99,16 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     earlier success: without it, hovering a few tenths of a degree off the target
     costs almost nothing and agents learned to approach fast but never meet the
     paper's tight criterion. The terms are in ``info`` as ``reward_attitude``,
-    ``reward_rate``, ``reward_effort``, ``reward_time``, ``reward_success`` and sum
-    to the reward.
+    ``reward_rate``, ``reward_effort``, ``reward_time``, ``reward_success`` and
+    ``reward_shaping`` (0 unless ``shaping_weight`` > 0) and sum to the reward::
+
+        reward_shaping = w_shape (gamma Phi(s') - Phi(s)),  Phi = -ln(1 + Delta-theta / tol) - ln(1 + |w| / tol_w)
+
+    with tol, tol_w the success tolerances and Phi(s') = 0 on the step that succeeds.
+    Potential-based (Ng, Harada, Russell 1999): for an agent with discount ``gamma =
+    shaping_gamma`` it leaves the optimal policy unchanged, and being logarithmic it
+    rewards 1 deg -> 0.1 deg as much as 10 deg -> 1 deg. ``UnderactuatedPointingPrecision-v0``:
+    ``shaping_weight=1``, ``shaping_gamma=0.995`` (the discount of its PPO and SAC settings).
 
     ## Starting State
     ``initial_state="paper"`` (default): the paper's Monte Carlo distribution (Section
@@ -134,12 +159,13 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     is the randomized variant with ``realism="realistic"`` (a 10 kg m^2 class spacecraft).
 
     ## Arguments
-    ``params`` (:class:`SpacecraftParams`), ``action_mode``, ``control_period`` (s, a
+    ``params`` (:class:`SpacecraftParams`, or a mapping of its field overrides), ``action_mode``, ``control_period`` (s, a
     multiple of the integration step), ``time_limit`` (s, >= ``control_period``; sets ``max_episode_steps``),
     ``sensor_axis`` (body 3-vector, default elevation pi/9 over the wheel plane at
     azimuth 0), ``target``, ``initial_state``, ``randomize``, ``attitude_weight``,
     ``rate_weight``, ``effort_weight``, ``success_bonus``, ``time_penalty``, ``success_angle_deg``,
-    ``success_rate_deg_s``, ``realism`` (see Realism), ``render_mode`` (None or ``"rgb_array"``).
+    ``success_rate_deg_s``, ``observation`` (``"standard"`` or ``"precision"``), ``shaping_weight``
+    (>= 0), ``shaping_gamma`` (in [0, 1]), ``realism`` (see Realism), ``render_mode`` (None or ``"rgb_array"``).
 
     ## Info
     Always: ``time`` (s), ``attitude``, ``rates``, ``wheel_momentum`` (true state),
@@ -150,6 +176,14 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     ``feasibility_margin_deg``, ``rest_attitudes``.
 
     ## Version History
+    * ``UnderactuatedPointingPrecision-v0`` and the keywords ``action_mode="increment"``,
+      ``observation="precision"``, ``shaping_weight``, ``shaping_gamma`` (ssap_env > 0.1.0): v0's
+      spacecraft, starting states, dynamics, time limit and success criterion with an
+      interface for learning the paper's precision (``ssap_env.PRECISION_INTERFACE``); the
+      same seeds give the same starts, so policies of both compare episode by episode.
+      A variant rather than ``UnderactuatedPointing-v1``: Gymnasium would then call v0
+      "out of date" on every ``gym.make``, and v0 is the paper's setting, not superseded.
+      v0 itself is unchanged (its info gains ``reward_shaping``, always 0).
     * v0 (ssap_env > 0.1.0): episodes made through ``gym.make``/``gym.make_vec`` end at
       ``time_limit`` seconds for any ``control_period``; before, ``gym.make`` truncated at
       3000 steps whatever the period and ignored ``time_limit``, and ``gym.make_vec``'s
@@ -162,7 +196,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     def __init__(
         self,
         *,
-        params: SpacecraftParams | None = None,
+        params: SpacecraftParams | Mapping[str, Any] | None = None,
         action_mode: str = "momentum",
         control_period: float = DEFAULT_CONTROL_PERIOD,
         time_limit: float = DEFAULT_TIME_LIMIT,
@@ -177,16 +211,20 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         time_penalty: float = 0.1,
         success_angle_deg: float = 0.1,
         success_rate_deg_s: float = 0.01,
+        observation: str = "standard",
+        shaping_weight: float = 0.0,
+        shaping_gamma: float = 0.995,
         realism: Realism | Mapping[str, Any] | str | None = None,
         render_mode: str | None = None,
     ) -> None:
         self.scenario = Scenario(
-            params=SpacecraftParams() if params is None else params, action_mode=action_mode,
+            params=SpacecraftParams.coerce(params), action_mode=action_mode,
             control_period=control_period, sensor_axis=sensor_axis, target=target, initial_state=initial_state,
             randomize=randomize, attitude_weight=attitude_weight, rate_weight=rate_weight,
             effort_weight=effort_weight, success_bonus=success_bonus, time_penalty=time_penalty,
             success_angle_deg=success_angle_deg,
-            success_rate_deg_s=success_rate_deg_s, realism=realism,
+            success_rate_deg_s=success_rate_deg_s, observation=observation, shaping_weight=shaping_weight,
+            shaping_gamma=shaping_gamma, realism=realism,
         )
         if isinstance(time_limit, bool) or not isinstance(time_limit, (int, float)) or not (
                 np.isfinite(time_limit) and time_limit >= self.scenario.control_period):
@@ -200,11 +238,13 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         self.time_limit = float(time_limit)
         self.max_episode_steps = int(np.ceil(self.time_limit / self.scenario.control_period - 1e-9))
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, shape=(OBS_SIZE,), dtype=np.float32)
+        layout = self.scenario.observation_layout
+        low, high = layout.bounds(np.float32)
+        self.observation_space = spaces.Box(low, high, shape=(layout.size,), dtype=np.float32)
         self._mode = MODES[action_mode]
         self._x: NDArray[np.float64] | None = None
         self._act = np.zeros((1, 2))
-        self._obs = np.zeros((1, OBS_SIZE), dtype=np.float32)
+        self._obs = np.zeros((1, layout.size), dtype=np.float32)
         self._terms = np.zeros((1, TERM_SIZE))
         self._clip = np.zeros(1)
         self._time = 0.0
@@ -301,7 +341,9 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
 def _render_manual(doc: str) -> str:
     """The manual's generated parts: the observation table comes from the layout that the kernel writes."""
     table = OBS.markdown().replace("\n", "\n    ")
-    return doc.replace("{observation_table}", table).replace("{obs_size}", str(OBS_SIZE))
+    rows = OBS_PRECISION.markdown(first=len(OBS.fields)).replace("\n", "\n    ")
+    return (doc.replace("{observation_table}", table).replace("{obs_size}", str(OBS_SIZE))
+            .replace("{precision_table}", rows).replace("{precision_size}", str(OBS_PRECISION.size)))
 
 
 UnderactuatedPointingEnv.__doc__ = _render_manual(UnderactuatedPointingEnv.__doc__ or "")

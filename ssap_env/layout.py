@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 __all__ = [
     "Field", "Layout", "STATE", "PARAMS", "TASK", "REWARD_CONFIG", "TERMS", "OBS",
-    "ObservationScales", "Observation", "decode_observation", "REALISM",
+    "ObservationScales", "Observation", "decode_observation", "REALISM", "OBS_PRECISION", "OBSERVATIONS",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -94,10 +94,10 @@ class Layout:
             out[f.name] = rows[..., sl.start] if f.size == 1 else rows[..., sl]
         return out
 
-    def markdown(self) -> str:
-        """The row as a Markdown table: index, quantity, scaling, bound."""
+    def markdown(self, first: int = 0) -> str:
+        """The row as a Markdown table: index, quantity, scaling, bound (fields from number ``first`` on)."""
         lines = ["| index | quantity | scaling | bound |", "|---|---|---|---|"]
-        for f in self.fields:
+        for f in self.fields[first:]:
             a = self.offsets[f.name]
             idx = f"{a}" if f.size == 1 else f"{a}-{a + f.size - 1}"
             lines.append(f"| {idx} | {f.doc} | {f.scaling} | [{f.low:g}, {f.high:g}] |")
@@ -170,6 +170,8 @@ REWARD_CONFIG = Layout("reward configuration", [
     Field("success_rate", 1, "success rate tolerance, rad/s"),
     Field("control_period", 1, "dt, s"),
     Field("time_penalty", 1, "w_time, 1/s"),
+    Field("shaping_weight", 1, "w_shape, weight of the potential-based shaping term (0: none)"),
+    Field("shaping_gamma", 1, "gamma of the shaping term, gamma Phi(s') - Phi(s)"),
 ])
 N_REWARD_CONFIG = REWARD_CONFIG.size
 RW_ATT = REWARD_CONFIG.at("attitude_weight")
@@ -180,6 +182,8 @@ RW_ANGLE = REWARD_CONFIG.at("success_angle")
 RW_RATE_TOL = REWARD_CONFIG.at("success_rate")
 RW_DT = REWARD_CONFIG.at("control_period")
 RW_TIME = REWARD_CONFIG.at("time_penalty")
+RW_SHAPE = REWARD_CONFIG.at("shaping_weight")
+RW_SHAPE_GAMMA = REWARD_CONFIG.at("shaping_gamma")
 
 # ----------------------------------------------------------------------------- output terms of a step
 TERMS = Layout("step terms", [
@@ -198,6 +202,8 @@ TERMS = Layout("step terms", [
     Field("effort_abs_2", 1, "integral of |g2| dt over the step, N m s"),
     Field("effort_sq", 1, "integral of |g|^2 dt over the step, N^2 m^2 s"),
     Field("reward_time", 1, "-w_time dt"),
+    Field("reward_shaping", 1, "w_shape (gamma Phi(s') - Phi(s)), Phi = -ln(1 + Delta-theta / tol) - ln(1 + |w| / "
+                               "tol_rate), Phi = 0 on success"),
 ])
 TERM_SIZE = TERMS.size
 TERM_NAMES = TERMS.names
@@ -216,8 +222,9 @@ T_EFF1 = TERMS.at("effort_abs_1")
 T_EFF2 = TERMS.at("effort_abs_2")
 T_EFFSQ = TERMS.at("effort_sq")
 T_R_TIME = TERMS.at("reward_time")
+T_R_SHAPE = TERMS.at("reward_shaping")
 #: the reward terms that sum to the reward (in ``info`` under these names)
-REWARD_TERMS = ("reward_attitude", "reward_rate", "reward_effort", "reward_success", "reward_time")
+REWARD_TERMS = ("reward_attitude", "reward_rate", "reward_effort", "reward_success", "reward_time", "reward_shaping")
 
 # ----------------------------------------------------------------------------- realism (actuators, environment, faults)
 #: per-episode row of the realistic kernel (:mod:`ssap_env.realism`); only that kernel reads it
@@ -273,6 +280,30 @@ OBS = Layout("observation", [
 ])
 OBS_SIZE = OBS.size
 OBS_LOW, OBS_HIGH = OBS.bounds(np.float32)
+
+# ----------------------------------------------------------------------------- the precision observation
+#: ``symlog(x; x0, x_max) = sign(x) ln(1 + |x| / x0) / ln(1 + x_max / x0)``, saturated at +-1: linear below x0,
+#: logarithmic above, so 0.1 deg is 0.28 of the attitude entries' range instead of 5.6e-4 of the error entry's
+PRECISION_ANGLE_FLOOR = 1e-4  # rad (0.0057 deg)
+PRECISION_RATE_FLOOR = 1e-5  # rad/s (5.7e-4 deg/s)
+PRECISION_MOMENTUM_FLOOR = 1e-4  # N m s
+#: ``observation="precision"``: the v0 entries, then entries that resolve the paper's 0.1 deg and 0.01 deg/s
+OBS_PRECISION = Layout("precision observation", [
+    *OBS.fields,
+    Field("error_vector", 3, "rotation vector from the body to the nearer rest attitude, body components "
+                             "(axis times Delta-theta)", "symlog(x; 1e-4 rad, pi)", -1.0, 1.0),
+    Field("rates_fine", 3, "body rate w (body components)", "symlog(x; 1e-5 rad/s, w_scale)", -1.0, 1.0),
+    Field("wheel_momentum_offset", 2, "h - h_rest: wheel momenta minus their values at rest in the nearer rest "
+                                      "attitude (the H of the current state)", "symlog(x; 1e-4 N m s, 2.2 h_max)",
+          -1.0, 1.0),
+])
+OBS_PRECISION_SIZE = OBS_PRECISION.size
+OBS_PRECISION_LOW, OBS_PRECISION_HIGH = OBS_PRECISION.bounds(np.float32)
+O_EVEC = OBS_PRECISION.at("error_vector")
+O_WFINE = OBS_PRECISION.at("rates_fine")
+O_HOFF = OBS_PRECISION.at("wheel_momentum_offset")
+#: observation layouts by the env's ``observation`` keyword
+OBSERVATIONS = {"standard": OBS, "precision": OBS_PRECISION}
 O_CIB = OBS.at("c_ib")
 O_W = OBS.at("rates")
 O_H = OBS.at("wheel_momentum")
@@ -332,11 +363,15 @@ class Observation:
 
 
 def decode_observation(observations: Any, scales: ObservationScales) -> Observation:
-    """SI quantities from observations of shape (N, OBS_SIZE) (float32 or float64)."""
+    """SI quantities from observations of shape (N, OBS_SIZE) (float32 or float64).
+
+    A precision observation (N, OBS_PRECISION_SIZE) decodes the same: its first OBS_SIZE entries are these.
+    """
     o = np.asarray(observations, dtype=np.float64)
-    if o.ndim != 2 or o.shape[1] != OBS_SIZE:
-        raise ValueError(f"observations must have shape (N, {OBS_SIZE}), got {o.shape}")
-    v = OBS.unpack(o)
+    if o.ndim != 2 or o.shape[1] not in (OBS_SIZE, OBS_PRECISION_SIZE):
+        raise ValueError(f"observations must have shape (N, {OBS_SIZE}) or (N, {OBS_PRECISION_SIZE}) (precision), "
+                         f"got {o.shape}")
+    v = OBS.unpack(o[:, :OBS_SIZE])
     return Observation(
         c_ib=v["c_ib"].reshape(-1, 3, 3),
         rates=v["rates"] * scales.w_scale,

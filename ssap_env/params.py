@@ -15,7 +15,8 @@ Conventions (stated once for the whole package):
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -130,6 +131,22 @@ class SpacecraftParams:
         row.setflags(write=False)
         object.__setattr__(self, "_row", row)
 
+    @classmethod
+    def coerce(cls, params: Any) -> SpacecraftParams:
+        """``params`` itself, the defaults for None, or the defaults with a mapping's overrides (names checked,
+        e.g. ``{"max_wheel_momentum": 1.0}``: what ``--env-kwargs params:...`` and the cards carry)."""
+        if params is None:
+            return cls()
+        if isinstance(params, cls):
+            return params
+        if isinstance(params, Mapping):
+            from ssap_env.keywords import check_keywords
+
+            names = [f.name for f in fields(cls) if f.init]
+            check_keywords("params", params, names)
+            return cls(**params)
+        raise TypeError(f"params must be a SpacecraftParams or a mapping of its fields, got {type(params).__name__}")
+
     @property
     def wheel_axes(self) -> NDArray[np.float64]:
         """Wheel spin axes in body components as columns, S = [e1 e2] (3x2)."""
@@ -143,6 +160,11 @@ class SpacecraftParams:
     def as_row(self) -> NDArray[np.float64]:
         """Packed read-only float64 row (:data:`ssap_env.layout.PARAMS`) for the compiled kernels."""
         return self._row
+
+    def as_dict(self) -> dict[str, Any]:
+        """The fields as JSON-ready values (``coerce`` of it gives these parameters back)."""
+        return {f.name: (list(getattr(self, f.name)) if f.name == "inertia" else getattr(self, f.name))
+                for f in fields(self) if f.init}
 
     def replace(self, **changes: Any) -> SpacecraftParams:
         """A copy with some fields changed (validated again)."""

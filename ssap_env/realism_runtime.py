@@ -25,13 +25,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ssap_env.attitude import quat_multiply, rotate
-from ssap_env.dynamics import MOMENTUM, TORQUE, momentum_body, propagate_realistic
+from ssap_env.dynamics import INCREMENT, MOMENTUM, TORQUE, momentum_body, propagate_realistic
 from ssap_env.geometry import sensor_angles
-from ssap_env.layout import N_REALISM, OBS_SIZE, P_GMAX, P_HMAX, REALISM, STATE, STATE_SIZE, TERM_SIZE
+from ssap_env.layout import N_REALISM, P_GMAX, P_HMAX, REALISM, STATE, STATE_SIZE, TERM_SIZE
 from ssap_env.realism import ARCSEC, Realism
 from ssap_env.realism_geometry import follow_momentum
 from ssap_env.scenario import Scenario
-from ssap_env.transition import evaluate_rows, observe
+from ssap_env.transition import evaluate_rows, increment_commands, observe, state_potentials
 
 __all__ = ["RealisticPath", "REALISM_INFO_KEYS"]
 
@@ -68,7 +68,8 @@ class RealisticPath:
         self.time = np.zeros(n)
         lam, eta = sensor_angles(scenario.sigma_b)
         self._lam, self._eta = float(lam), float(eta)
-        self._obs_scratch = np.zeros((n, OBS_SIZE), dtype=np.float32)
+        self._obs_size = scenario.observation_layout.size
+        self._obs_scratch = np.zeros((n, self._obs_size), dtype=np.float32)
         self._terms_scratch = np.zeros((n, TERM_SIZE))
 
     # ------------------------------------------------------------------ resets
@@ -77,7 +78,7 @@ class RealisticPath:
         r = self.realism
         x = draw["x"]
         self.rows[i] = r.draw_row(rng, draw["params"], self.time_limit)
-        self.commands[i] = x[STATE["wheel_momentum"]] if mode == MOMENTUM else 0.0
+        self.commands[i] = x[STATE["wheel_momentum"]] if mode in (MOMENTUM, INCREMENT) else 0.0
         self.history[i] = x
         self.bias[i] = 0.0
         self.target[i] = draw["info"]["target"]
@@ -90,7 +91,7 @@ class RealisticPath:
     def observe(self, idx: NDArray[np.intp], x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray,
                 obs: NDArray[np.float32], terms: FloatArray) -> None:
         """Reset observation of rows ``idx``: terms from the true state, observation from the measured one."""
-        o = np.empty((len(idx), OBS_SIZE), dtype=np.float32)
+        o = np.empty((len(idx), self._obs_size), dtype=np.float32)
         t = np.empty((len(idx), TERM_SIZE))
         observe(x[idx], p[idx], task[idx], rw, o, t)
         terms[idx] = t
@@ -109,29 +110,32 @@ class RealisticPath:
         active = np.ones(n, dtype=bool) if active is None else active
         a = np.clip(actions, -1.0, 1.0)
         clipped[:] = np.any(a != actions, axis=1)
-        if mode == TORQUE:
-            scale = p[:, P_GMAX]
-        elif mode == MOMENTUM:
-            scale = p[:, P_HMAX]
-        else:
-            raise ValueError(f"action mode code must be {TORQUE} or {MOMENTUM}, got {mode!r}")
         self.commands = np.roll(self.commands, -1, axis=1)
-        self.commands[:, -1] = a * scale[:, None]
+        if mode == TORQUE:
+            self.commands[:, -1] = a * p[:, P_GMAX, None]
+        elif mode == MOMENTUM:
+            self.commands[:, -1] = a * p[:, P_HMAX, None]
+        elif mode == INCREMENT:  # the wheel drive adds the increment to its wheel's momentum when it is issued
+            self.commands[:, -1] = increment_commands(x, a, p, self.scenario.control_period)
+        else:
+            raise ValueError(f"action mode code must be {TORQUE}, {MOMENTUM} or {INCREMENT}, got {mode!r}")
+        phi_before = state_potentials(x, task, rw)
         u = np.ascontiguousarray(self.commands[:, self._pick])
         idx = np.flatnonzero(active)
         z = self._draws(idx, [rngs[int(i)] for i in idx], torque=True)
         noise = np.zeros((n, self.n_sub, 2))
         if self.realism.torque_noise_nm:
             noise[idx] = self.realism.torque_noise_nm * z.pop("torque").reshape(-1, self.n_sub, 2)
-        acc, trace = propagate_realistic(x, u, noise, p, self.rows, self.time.copy(), self.dt, mode)
+        acc, trace = propagate_realistic(x, u, noise, p, self.rows, self.time.copy(), self.dt,
+                                         MOMENTUM if mode == INCREMENT else mode)
         self.history = np.concatenate([self.history, trace], axis=1)[:, -(self.m_sen + 1):].copy()
         self.time += self.scenario.control_period
         if self.realism.changes_momentum:
             self._follow_momentum(x, p, task)
         self._measure(idx, z)
         a_sq = np.sum(a * a, axis=1)
-        evaluate_rows(x, p, task, rw, acc, a_sq, self._obs_scratch, terms)
-        evaluate_rows(self.measured, p, task, rw, acc, a_sq, obs, self._terms_scratch)
+        evaluate_rows(x, p, task, rw, acc, a_sq, self._obs_scratch, terms, phi_before)
+        evaluate_rows(self.measured, p, task, rw, acc, a_sq, obs, self._terms_scratch, phi_before)
         return -1
 
     def _follow_momentum(self, x: FloatArray, p: FloatArray, task: FloatArray) -> None:

@@ -28,6 +28,7 @@ from ssap_env.initial_states import (
 )
 from ssap_env.layout import (
     N_REWARD_CONFIG,
+    OBSERVATIONS,
     RW_ANGLE,
     RW_ATT,
     RW_BONUS,
@@ -35,8 +36,11 @@ from ssap_env.layout import (
     RW_EFFORT,
     RW_RATE,
     RW_RATE_TOL,
+    RW_SHAPE,
+    RW_SHAPE_GAMMA,
     RW_TIME,
     STATE,
+    Layout,
     ObservationScales,
 )
 from ssap_env.params import SpacecraftParams
@@ -98,6 +102,11 @@ class Scenario:
     time_penalty: float = 0.1
     success_angle_deg: float = 0.1
     success_rate_deg_s: float = 0.01
+    #: observation layout: "standard" (v0's) or "precision" (v0's entries plus fine-scale ones; ssap_env.layout)
+    observation: str = "standard"
+    #: weight and gamma of the potential-based shaping term (0: none; the env docstring's Rewards)
+    shaping_weight: float = 0.0
+    shaping_gamma: float = 0.995
     #: opt-in imperfections (ssap_env.realism): a Realism, a mapping of knobs, a preset name, or None (ideal)
     realism: Realism | Mapping[str, Any] | str | None = None
     # derived in __post_init__
@@ -146,6 +155,10 @@ class Scenario:
         object.__setattr__(self, "spread", spread)
         for name in ("attitude_weight", "rate_weight", "effort_weight", "success_bonus", "time_penalty"):
             _real(name, getattr(self, name), 0.0, 1e6)
+        _real("shaping_weight", self.shaping_weight, 0.0, 1e6)
+        _real("shaping_gamma", self.shaping_gamma, 0.0, 1.0)
+        if self.observation not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {sorted(OBSERVATIONS)}, got {self.observation!r}")
         _real("success_angle_deg", self.success_angle_deg, 0.0, 180.0, low_open=True)
         _real("success_rate_deg_s", self.success_rate_deg_s, 0.0, 1e3, low_open=True)
         rw = np.zeros(N_REWARD_CONFIG)
@@ -155,11 +168,18 @@ class Scenario:
         rw[RW_RATE_TOL] = math.radians(self.success_rate_deg_s)
         rw[RW_DT] = period
         rw[RW_TIME] = self.time_penalty
+        rw[RW_SHAPE] = self.shaping_weight
+        rw[RW_SHAPE_GAMMA] = self.shaping_gamma
         rw.setflags(write=False)
         object.__setattr__(self, "reward_config", rw)
         jmin = min(self.params.inertia) * (1.0 - spread.get("inertia", 0.0))
         object.__setattr__(self, "w_scale", 2.6 * self.params.max_wheel_momentum / jmin)
         object.__setattr__(self, "realism", as_realism(self.realism))
+
+    @property
+    def observation_layout(self) -> Layout:
+        """The observation's layout (``observation`` keyword)."""
+        return OBSERVATIONS[self.observation]
 
     @property
     def realism_knobs(self) -> Realism:

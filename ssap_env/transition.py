@@ -20,16 +20,19 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
 
-from ssap_env.attitude import _dcm_product_entries, _error_angle
+from ssap_env.attitude import _dcm_entries, _dcm_product_entries, _error_angle, _rotation_vector
 from ssap_env.dynamics import (
     B_ACC,
     B_U,
     BLOCK,
     BUFFER_SIZE,
+    INCREMENT,
     MOMENTUM,
     N_ACC,
     TORQUE,
+    body_momentum,
     gather_block,
+    increment_command,
     integrate_block,
     scatter_state,
 )
@@ -43,19 +46,28 @@ from ssap_env.layout import (
     N_REWARD_CONFIG,
     O_ATT,
     O_CIB,
+    O_EVEC,
     O_H,
     O_HDIR,
+    O_HOFF,
     O_J,
     O_POINT,
     O_SIGMA,
     O_TAU,
     O_W,
+    O_WFINE,
     OBS,
     OBS_HIGH,
     OBS_LOW,
+    OBS_PRECISION_SIZE,
     OBS_SIZE,
     P_GMAX,
     P_HMAX,
+    P_J,
+    P_TAUH,
+    PRECISION_ANGLE_FLOOR,
+    PRECISION_MOMENTUM_FLOOR,
+    PRECISION_RATE_FLOOR,
     RW_ANGLE,
     RW_ATT,
     RW_BONUS,
@@ -63,6 +75,8 @@ from ssap_env.layout import (
     RW_EFFORT,
     RW_RATE,
     RW_RATE_TOL,
+    RW_SHAPE,
+    RW_SHAPE_GAMMA,
     RW_TIME,
     T_ATT,
     T_EFF1,
@@ -73,6 +87,7 @@ from ssap_env.layout import (
     T_R_ATT,
     T_R_EFFORT,
     T_R_RATE,
+    T_R_SHAPE,
     T_R_SUCCESS,
     T_R_TIME,
     T_RATE,
@@ -99,11 +114,78 @@ N_PARAM_OBS = TASK.field("param_obs").size
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _nearer_rest(task: FloatArray, q0: float, q1: float, q2: float, q3: float) -> tuple[float, int]:
+    """(Delta-theta, index) of the nearer of the task's two rest attitudes to attitude q."""
+    best = math.pi
+    nearer = 0
+    for k in range(2):
+        o = K_REST + 4 * k
+        e = _error_angle(task[o], task[o + 1], task[o + 2], task[o + 3], q0, q1, q2, q3)
+        if e < best:
+            best, nearer = e, k
+    return best, nearer
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _potential(best: float, rate: float, success: float, rw: FloatArray) -> float:
+    """Shaping potential Phi = -ln(1 + Delta-theta / tol) - ln(1 + |w| / tol_rate); 0 once the criterion holds.
+
+    Logarithmic, so each factor of ten closer to the target is worth the same: 10 deg to
+    1 deg as much as 1 deg to 0.1 deg, where v0's linear terms give almost nothing.
+    """
+    if success > 0.0:
+        return 0.0
+    return -(math.log1p(best / rw[RW_ANGLE]) + math.log1p(rate / rw[RW_RATE_TOL]))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _state_potential(x: FloatArray, task: FloatArray, rw: FloatArray) -> float:
+    """:func:`_potential` of a state row (the shaping term's Phi(s) before a step)."""
+    best, _ = _nearer_rest(task, x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3])
+    rate = math.sqrt(x[X_W] * x[X_W] + x[X_W + 1] * x[X_W + 1] + x[X_W + 2] * x[X_W + 2])
+    success = 1.0 if (best < rw[RW_ANGLE] and rate < rw[RW_RATE_TOL]) else 0.0
+    return _potential(best, rate, success, rw)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _symlog(v: float, floor: float, inv_span: float) -> float:
+    """sign(v) min(1, ln(1 + |v| / floor) inv_span) (:data:`ssap_env.layout.OBS_PRECISION`)."""
+    m = min(1.0, math.log1p(abs(v) / floor) * inv_span)
+    return m if v >= 0.0 else -m
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _precision_entries(x: FloatArray, p: FloatArray, task: FloatArray, nearer: int, obs: ObsArray) -> None:
+    """The fine-scale entries of the precision observation (:data:`ssap_env.layout.OBS_PRECISION`)."""
+    o = K_REST + 4 * nearer
+    e1, e2, e3, p0, p1, p2, p3 = _rotation_vector(x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3],
+                                                  task[o], task[o + 1], task[o + 2], task[o + 3])
+    span = 1.0 / math.log1p(math.pi / PRECISION_ANGLE_FLOOR)
+    obs[O_EVEC] = _symlog(e1, PRECISION_ANGLE_FLOOR, span)
+    obs[O_EVEC + 1] = _symlog(e2, PRECISION_ANGLE_FLOOR, span)
+    obs[O_EVEC + 2] = _symlog(e3, PRECISION_ANGLE_FLOOR, span)
+    span = 1.0 / math.log1p(task[K_WSCALE] / PRECISION_RATE_FLOOR)
+    w1, w2, w3 = x[X_W], x[X_W + 1], x[X_W + 2]
+    obs[O_WFINE] = _symlog(w1, PRECISION_RATE_FLOOR, span)
+    obs[O_WFINE + 1] = _symlog(w2, PRECISION_RATE_FLOOR, span)
+    obs[O_WFINE + 2] = _symlog(w3, PRECISION_RATE_FLOOR, span)
+    # at rest in attitude r = q (x) p all of H_B sits in the wheels: h_rest = first two entries of C(p)^T H_B
+    h1, h2 = x[X_H], x[X_H + 1]
+    hb1, hb2, hb3 = body_momentum(w1, w2, w3, h1, h2, p[P_J], p[P_J + 1], p[P_J + 2])
+    c00, c01, _, c10, c11, _, c20, c21, _ = _dcm_entries(p0, p1, p2, p3)
+    span = 1.0 / math.log1p(2.2 * p[P_HMAX] / PRECISION_MOMENTUM_FLOOR)
+    obs[O_HOFF] = _symlog(h1 - (c00 * hb1 + c10 * hb2 + c20 * hb3), PRECISION_MOMENTUM_FLOOR, span)
+    obs[O_HOFF + 1] = _symlog(h2 - (c01 * hb1 + c11 * hb2 + c21 * hb3), PRECISION_MOMENTUM_FLOOR, span)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, e1: float, e2: float, esq: float,
-              tsat: float, hsat: float, obs: ObsArray, terms: FloatArray, a_sq: float) -> None:
+              tsat: float, hsat: float, obs: ObsArray, terms: FloatArray, a_sq: float, phi_before: float) -> None:
     """Write the observation and reward terms of one state row (the step's accumulators given).
 
-    Allocation-free: this runs once per env step on the hot path.
+    ``phi_before`` is the shaping potential of the state before the step (used when the
+    shaping weight is not 0). An observation row of OBS_PRECISION_SIZE entries gets the
+    precision entries too. Allocation-free: this runs once per env step on the hot path.
     """
     q0, q1, q2, q3 = x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3]
     c_ib = _dcm_product_entries(task, K_CIN, q0, q1, q2, q3)  # C_IB = C_IN C_NB
@@ -142,14 +224,13 @@ def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, e1
     c1 = s2 * t0 - s0 * t2
     c2 = s0 * t1 - s1 * t0
     pointing = math.atan2(math.sqrt(c0 * c0 + c1 * c1 + c2 * c2), s0 * t0 + s1 * t1 + s2 * t2)
-    best = math.pi
-    for k in range(2):
-        o = K_REST + 4 * k
-        best = min(best, _error_angle(task[o], task[o + 1], task[o + 2], task[o + 3], q0, q1, q2, q3))
+    best, nearer = _nearer_rest(task, q0, q1, q2, q3)
     obs[O_ATT] = best / math.pi
     obs[O_POINT] = pointing / math.pi
     for j in range(N_PARAM_OBS):
         obs[O_J + j] = task[K_POBS + j]
+    if obs.shape[0] == OBS_PRECISION_SIZE:
+        _precision_entries(x, p, task, nearer, obs)
     rate = math.sqrt(x[X_W] * x[X_W] + x[X_W + 1] * x[X_W + 1] + x[X_W + 2] * x[X_W + 2])
     success = 1.0 if (best < rw[RW_ANGLE] and rate < rw[RW_RATE_TOL]) else 0.0
     dt = rw[RW_DT]
@@ -158,7 +239,12 @@ def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, e1
     r_eff = -rw[RW_EFFORT] * 0.5 * a_sq * dt
     r_suc = rw[RW_BONUS] * success
     r_time = -rw[RW_TIME] * dt
-    terms[T_REWARD] = r_att + r_rate + r_eff + r_suc + r_time
+    reward = r_att + r_rate + r_eff + r_suc + r_time
+    r_shape = 0.0
+    if rw[RW_SHAPE] != 0.0:  # (only then: v0's reward stays bit for bit the same sum)
+        r_shape = rw[RW_SHAPE] * (rw[RW_SHAPE_GAMMA] * _potential(best, rate, success, rw) - phi_before)
+        reward += r_shape
+    terms[T_REWARD] = reward
     terms[T_R_ATT] = r_att
     terms[T_R_RATE] = r_rate
     terms[T_R_EFFORT] = r_eff
@@ -173,6 +259,7 @@ def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, e1
     terms[T_EFF2] = e2
     terms[T_EFFSQ] = esq
     terms[T_R_TIME] = r_time
+    terms[T_R_SHAPE] = r_shape
 
 
 @njit(cache=True, error_model="numpy")
@@ -180,8 +267,8 @@ def observe(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, obs:
             terms: FloatArray) -> None:
     """Observation and terms of a batch without moving it (used at reset; reward 0; serial: cheap)."""
     for i in range(x.shape[0]):
-        _evaluate(x[i], p[i], task[i], rw, 0.0, 0.0, 0.0, 0.0, 0.0, obs[i], terms[i], 0.0)
-        for name in (T_REWARD, T_R_ATT, T_R_RATE, T_R_EFFORT, T_R_SUCCESS, T_R_TIME):
+        _evaluate(x[i], p[i], task[i], rw, 0.0, 0.0, 0.0, 0.0, 0.0, obs[i], terms[i], 0.0, 0.0)
+        for name in (T_REWARD, T_R_ATT, T_R_RATE, T_R_EFFORT, T_R_SUCCESS, T_R_TIME, T_R_SHAPE):
             terms[i, name] = 0.0
 
 
@@ -190,6 +277,8 @@ def _step_blocks(b_lo: int, b_hi: int, x: FloatArray, actions: FloatArray, mode:
                  task: FloatArray, rw: FloatArray, n_sub: int, obs: ObsArray, terms: FloatArray,
                  clipped: FloatArray) -> None:
     buf = np.empty(BUFFER_SIZE)
+    phi = np.zeros(BLOCK)
+    shaping = rw[RW_SHAPE] != 0.0
     n = x.shape[0]
     dt = rw[RW_DT] / n_sub
     for b in range(b_lo, b_hi):
@@ -202,16 +291,21 @@ def _step_blocks(b_lo: int, b_hi: int, x: FloatArray, actions: FloatArray, mode:
             a2 = min(1.0, max(-1.0, actions[i, 1]))
             if lane < count:
                 clipped[i] = 1.0 if (a1 != actions[i, 0] or a2 != actions[i, 1]) else 0.0
+                if shaping:
+                    phi[lane] = _state_potential(x[i], task[i], rw)
             # an explicit dispatch: a mode added to MODES must be handled here too
             if mode == TORQUE:
-                scale = p[i, P_GMAX]
+                u1, u2 = a1 * p[i, P_GMAX], a2 * p[i, P_GMAX]
             elif mode == MOMENTUM:
-                scale = p[i, P_HMAX]
+                u1, u2 = a1 * p[i, P_HMAX], a2 * p[i, P_HMAX]
+            elif mode == INCREMENT:
+                u1 = increment_command(x[i, X_H], a1, p[i, P_GMAX], p[i, P_HMAX], p[i, P_TAUH], rw[RW_DT])
+                u2 = increment_command(x[i, X_H + 1], a2, p[i, P_GMAX], p[i, P_HMAX], p[i, P_TAUH], rw[RW_DT])
             else:
-                scale = math.nan
-            buf[B_U * BLOCK + lane] = a1 * scale
-            buf[(B_U + 1) * BLOCK + lane] = a2 * scale
-        integrate_block(buf, mode, n_sub, dt)
+                u1, u2 = math.nan, math.nan
+            buf[B_U * BLOCK + lane] = u1
+            buf[(B_U + 1) * BLOCK + lane] = u2
+        integrate_block(buf, MOMENTUM if mode == INCREMENT else mode, n_sub, dt)
         scatter_state(buf, lo, count, x)
         for lane in range(count):
             i = lo + lane
@@ -219,7 +313,7 @@ def _step_blocks(b_lo: int, b_hi: int, x: FloatArray, actions: FloatArray, mode:
             a2 = min(1.0, max(-1.0, actions[i, 1]))
             _evaluate(x[i], p[i], task[i], rw, buf[B_ACC * BLOCK + lane], buf[(B_ACC + 1) * BLOCK + lane],
                       buf[(B_ACC + 2) * BLOCK + lane], buf[(B_ACC + 3) * BLOCK + lane],
-                      buf[(B_ACC + 4) * BLOCK + lane], obs[i], terms[i], a1 * a1 + a2 * a2)
+                      buf[(B_ACC + 4) * BLOCK + lane], obs[i], terms[i], a1 * a1 + a2 * a2, phi[lane])
 
 
 @njit(cache=True, error_model="numpy")
@@ -243,10 +337,12 @@ def step(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: Flo
     changed then), ``UNKNOWN_MODE`` for a mode code not in ``MODES``, or -1. Actions
     outside [-1, 1] are clipped and flagged in ``clipped``. Mode ``MODES["torque"]``
     scales actions by g_max (motor torque), ``MODES["momentum"]`` by h_max (commanded
-    wheel momentum). The period is ``rw[RW_DT]``, in ``n_sub`` RK4 steps. A compiled
+    wheel momentum), ``MODES["increment"]`` adds a^3 g_max (2 tau_h + dt) to each wheel's
+    momentum (:func:`ssap_env.dynamics.increment_command`) for the momentum command.
+    The period is ``rw[RW_DT]``, in ``n_sub`` RK4 steps. A compiled
     function called directly: the single env's step pays no Python wrapper.
     """
-    if mode != TORQUE and mode != MOMENTUM:
+    if mode != TORQUE and mode != MOMENTUM and mode != INCREMENT:
         return UNKNOWN_MODE
     bad = _first_nonfinite(actions)
     if bad >= 0:
@@ -260,7 +356,7 @@ def step_parallel(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, 
                   rw: FloatArray, n_sub: int, obs: ObsArray, terms: FloatArray, clipped: FloatArray,
                   n_chunks: int) -> int:
     """:func:`step` with the blocks split in ``n_chunks`` chunks over the CPU cores (bit-identical)."""
-    if mode != TORQUE and mode != MOMENTUM:
+    if mode != TORQUE and mode != MOMENTUM and mode != INCREMENT:
         return UNKNOWN_MODE
     bad = _first_nonfinite(actions)
     if bad >= 0:
@@ -295,15 +391,37 @@ assert N_ACC == 5 and OBS_SIZE == OBS.size
 
 @njit(cache=True, error_model="numpy")
 def evaluate_rows(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, acc: FloatArray,
-                  a_sq: FloatArray, obs: ObsArray, terms: FloatArray) -> None:
+                  a_sq: FloatArray, obs: ObsArray, terms: FloatArray, phi_before: FloatArray) -> None:
     """:func:`_evaluate` for a batch with the step's accumulators ``acc`` (N, N_ACC) given (the realistic path).
 
     The realistic path calls it twice: with the true state for the terms, and with the
-    measured state for the observation.
+    measured state for the observation. ``phi_before``: :func:`state_potentials` of the
+    true states before the step.
     """
     for i in range(x.shape[0]):
         _evaluate(x[i], p[i], task[i], rw, acc[i, 0], acc[i, 1], acc[i, 2], acc[i, 3], acc[i, 4], obs[i], terms[i],
-                  a_sq[i])
+                  a_sq[i], phi_before[i])
 
 
-__all__ += ["evaluate_rows"]
+@njit(cache=True, error_model="numpy")
+def state_potentials(x: FloatArray, task: FloatArray, rw: FloatArray) -> FloatArray:
+    """Shaping potential Phi of each state row (0 where the shaping weight is 0)."""
+    out = np.zeros(x.shape[0])
+    if rw[RW_SHAPE] != 0.0:
+        for i in range(x.shape[0]):
+            out[i] = _state_potential(x[i], task[i], rw)
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def increment_commands(x: FloatArray, actions: FloatArray, p: FloatArray, period: float) -> FloatArray:
+    """Momentum commands (N, 2), N m s, of clipped ``"increment"`` actions at states ``x`` (the realistic path)."""
+    u = np.empty((x.shape[0], 2))
+    for i in range(x.shape[0]):
+        for k in range(2):
+            u[i, k] = increment_command(x[i, X_H + k], actions[i, k], p[i, P_GMAX], p[i, P_HMAX], p[i, P_TAUH],
+                                        period)
+    return u
+
+
+__all__ += ["evaluate_rows", "state_potentials", "increment_commands"]

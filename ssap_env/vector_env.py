@@ -8,7 +8,7 @@ reset with ``seed + i`` and driven by the same actions (tested bit for bit).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -21,7 +21,7 @@ from ssap_env.dynamics import MODES, PARALLEL_MIN_ROWS
 from ssap_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT
 from ssap_env.info import step_info
 from ssap_env.keywords import check_keywords, keyword_names
-from ssap_env.layout import N_PARAMS, OBS_HIGH, OBS_LOW, OBS_SIZE, STATE_SIZE, T_REWARD, T_SUCCESS, TASK_SIZE, TERM_SIZE
+from ssap_env.layout import N_PARAMS, STATE_SIZE, T_REWARD, T_SUCCESS, TASK_SIZE, TERM_SIZE
 from ssap_env.params import SpacecraftParams
 from ssap_env.realism_runtime import RealisticPath
 from ssap_env.scenario import Scenario
@@ -65,7 +65,7 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         *,
         max_episode_steps: int | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-        params: SpacecraftParams | None = None,
+        params: SpacecraftParams | Mapping[str, Any] | None = None,
         action_mode: str = "momentum",
         control_period: float = DEFAULT_CONTROL_PERIOD,
         time_limit: float = DEFAULT_TIME_LIMIT,
@@ -79,7 +79,7 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         check_keywords(type(self).__name__, scenario_kwargs, [*own, *scenario_fields, "render_mode"])
         if "render_mode" in scenario_kwargs and scenario_kwargs.pop("render_mode") is not None:
             raise ValueError("the native vector env does not render; use gym.make for pictures")
-        self.scenario = Scenario(params=SpacecraftParams() if params is None else params, action_mode=action_mode,
+        self.scenario = Scenario(params=SpacecraftParams.coerce(params), action_mode=action_mode,
                                  control_period=control_period, **scenario_kwargs)
         allowed_modes = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
         try:
@@ -105,7 +105,9 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         self.max_episode_steps = int(max_episode_steps)
         self.num_envs = int(num_envs)
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self.single_observation_space = spaces.Box(OBS_LOW, OBS_HIGH, shape=(OBS_SIZE,), dtype=np.float32)
+        layout = self.scenario.observation_layout
+        low, high = layout.bounds(np.float32)
+        self.single_observation_space = spaces.Box(low, high, shape=(layout.size,), dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         n = self.num_envs
@@ -115,7 +117,7 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         self._x = np.zeros((n, STATE_SIZE))
         self._p = np.zeros((n, N_PARAMS))
         self._task = np.zeros((n, TASK_SIZE))
-        self._obs = np.zeros((n, OBS_SIZE), dtype=np.float32)
+        self._obs = np.zeros((n, layout.size), dtype=np.float32)
         self._terms = np.zeros((n, TERM_SIZE))
         self._clip = np.zeros(n)
         self._steps = np.zeros(n, dtype=np.int64)
@@ -138,7 +140,7 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
             self._real.reset_one(i, self._rngs[i], d, self._mode)
 
     def _observe(self, idx: NDArray[np.intp]) -> None:
-        obs = np.empty((len(idx), OBS_SIZE), dtype=np.float32)
+        obs = np.empty((len(idx), self._obs.shape[1]), dtype=np.float32)
         terms = np.empty((len(idx), TERM_SIZE))
         if self._real is not None:
             self._real.observe(idx, self._x, self._p, self._task, self.scenario.reward_config, self._obs, self._terms)

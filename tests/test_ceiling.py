@@ -10,9 +10,24 @@ from baselines.ceiling import load_bound, ratios
 from training.compare import initial_conditions
 
 
-def _write(path, states, t, key="t_opt_s"):
+def _write(path, states, t, key="t_opt_s", params=None):
     records = [{"index": i, "x0": states[i].tolist(), key: t[i]} for i in range(len(t))]
-    path.write_text(json.dumps({"meta": {"command": "test"}, "starts": records}))
+    meta = {"command": "test", **({} if params is None else {"params": params.as_dict()})}
+    path.write_text(json.dumps({"meta": meta, "starts": records}))
+
+
+def test_a_bound_for_other_spacecraft_parameters_is_refused(tmp_path):
+    from ssap_env.params import SpacecraftParams
+
+    states, _ = initial_conditions(2, 12345, {})
+    low = SpacecraftParams(max_wheel_momentum=1.0)
+    _write(tmp_path / "results.json", states, [50.0, 60.0], params=low)
+    with pytest.raises(ValueError, match=r"max_wheel_momentum': \(1.0, 2.0\)"):
+        load_bound(tmp_path, states)
+    assert load_bound(tmp_path, states, low).t[1] == 60.0
+    # the starts do not depend on h_max, so a comparison at h_max = 1 takes it
+    states_low, _ = initial_conditions(2, 12345, {"params": {"max_wheel_momentum": 1.0}})
+    np.testing.assert_array_equal(states_low, states)
 
 
 def test_bound_matches_the_starts_and_flags_violations(tmp_path):

@@ -80,8 +80,8 @@ def test_compare_refuses_an_agent_trained_on_other_env_settings(tmp_path, capsys
     message = str(err.value)
     assert "'ppo'" in message and "time_limit: 1500.0 (card) vs 20.0 (here)" in message
     assert "--allow-env-mismatch" in message
-    with pytest.raises(ValueError, match=r"action_mode: 'momentum' \(card\) vs 'torque' \(here\)"):
-        main([*argv[:-2], "--env-kwargs", "action_mode:torque", "--agents", str(AGENTS_DIR / "ppo")])
+    with pytest.raises(ValueError, match=r"control_period: 0.5 \(card\) vs 0.1 \(here\)"):
+        main([*argv[:-2], "--env-kwargs", "control_period:0.1", "--agents", str(AGENTS_DIR / "ppo")])
     assert main([*argv, "--allow-env-mismatch"]) == 0
     assert "| ppo |" in capsys.readouterr().out
 

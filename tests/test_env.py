@@ -17,7 +17,7 @@ from ssap_env.initial_states import rates_for_momentum
 from ssap_env.layout import decode_observation
 
 ENV_ID = "UnderactuatedPointing-v0"
-MODES = ["momentum", "torque"]
+MODES = ["momentum", "torque", "increment"]
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -85,7 +85,7 @@ def test_observations_stay_in_space_and_reward_is_sum_of_terms(env_id, mode):
         assert env.observation_space.contains(obs), obs
         obs, r, term, trunc, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
         parts = (info["reward_attitude"] + info["reward_rate"] + info["reward_effort"] + info["reward_success"]
-                 + info["reward_time"])
+                 + info["reward_time"] + info["reward_shaping"])
         assert r == pytest.approx(parts, rel=1e-12, abs=1e-15)
         assert info["reward_attitude"] <= 0 and info["reward_rate"] <= 0
         if term or trunc:
@@ -229,7 +229,13 @@ def test_clipped_action_equals_the_bound():
         ({"rate_weight": -1.0}, "rate_weight"),
         ({"success_angle_deg": 0.0}, "success_angle_deg"),
         ({"render_mode": "human"}, "render_mode"),
-        ({"params": {"max_torque": 1}}, "SpacecraftParams"),
+        ({"params": 3}, "SpacecraftParams"),
+        ({"params": {"max_torque": -1.0}}, "max_torque"),
+        ({"params": {"max_torqe": 0.1}}, "did you mean 'max_torque'"),
+        ({"observation": "fine"}, "observation"),
+        ({"shaping_weight": -1.0}, "shaping_weight"),
+        ({"shaping_gamma": 1.5}, "shaping_gamma"),
+        ({"action_mode": "incremental"}, "action_mode"),
     ],
 )
 def test_bad_env_keywords(kwargs, match):

@@ -11,7 +11,15 @@ from conftest import DATA
 import ssap_env  # noqa: F401  (registers the ids)
 from ssap_env import UnderactuatedPointingEnv
 from ssap_env.attitude import eigenaxis_angle, quat_conjugate, quat_multiply
-from ssap_env.dynamics import MODES, TORQUE, kinetic_energy, propagate, propagate_realistic, total_momentum_inertial
+from ssap_env.dynamics import (
+    INTEGRATOR_MODES,
+    MODES,
+    TORQUE,
+    kinetic_energy,
+    propagate,
+    propagate_realistic,
+    total_momentum_inertial,
+)
 from ssap_env.layout import N_REALISM, OBS, REALISM
 from ssap_env.params import SpacecraftParams
 from ssap_env.realism import ARCSEC, Realism
@@ -63,7 +71,7 @@ def test_every_knob_at_zero_is_v0_bit_for_bit(realism, mode):
     assert gym.make("UnderactuatedPointing-v0", realism=realism).unwrapped._real is None
 
 
-@pytest.mark.parametrize("mode", sorted(MODES))
+@pytest.mark.parametrize("mode", sorted(INTEGRATOR_MODES))
 def test_realistic_kernel_with_zero_knobs_equals_the_ideal_kernel(mode, rng):
     """The realistic path's arithmetic reduces to the ideal kernel's when its terms are zero."""
     p = SpacecraftParams()
@@ -73,7 +81,7 @@ def test_realistic_kernel_with_zero_knobs_equals_the_ideal_kernel(mode, rng):
         u = rng.uniform(-0.05, 0.05, (1, 2))
         x_ideal, acc_i = propagate(x_ideal, u, p.as_row(), 0.5, mode=mode)
         acc_r, _ = propagate_realistic(x_real, np.repeat(u[:, None], 10, axis=1), np.zeros((1, 10, 2)),
-                                       p.as_row()[None], _row(), np.zeros(1), 0.05, MODES[mode])
+                                       p.as_row()[None], _row(), np.zeros(1), 0.05, INTEGRATOR_MODES[mode])
         assert x_real.tobytes() == x_ideal.tobytes()
         assert acc_r.tobytes() == acc_i.tobytes()
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import time
 import warnings
@@ -15,7 +16,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback,
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import VecEnv, sync_envs_normalization
 
-from ssap_env.files import atomic_write
+from ssap_env.files import atomic_write, atomic_write_text
 from training.checkpoints import CHECKPOINT_PREFIX, save_checkpoint
 
 __all__ = ["ResumableCheckpoint", "ResumableEval", "TorchThreads", "TqdmProgress", "evaluate", "progress_callback"]
@@ -50,8 +51,11 @@ class ResumableEval(EvalCallback):
     "best" still means best over the whole run.
     """
 
+    #: success rate at which an evaluation counts as solving the task (the card's ``time_to_solve``)
+    SOLVED = 0.99
+
     def __init__(self, eval_env: VecEnv, *, best_dir: Path, log_dir: Path, history_until: int | None = None,
-                 **kwargs: Any) -> None:
+                 clock: Any = None, **kwargs: Any) -> None:
         super().__init__(eval_env, best_model_save_path=None, log_path=str(log_dir), **kwargs)
         # SB3 writes both files in place; a kill mid-write would leave them truncated. It writes
         # the history to a temporary name instead (renamed in _on_step) and the best model is
@@ -61,6 +65,17 @@ class ResumableEval(EvalCallback):
         self._npz = log_dir / "evaluations.npz"
         self.best_dir = best_dir
         self.eval_time = 0.0
+        # the run's training wall time so far (cumulative over resumes), read when an evaluation first solves
+        self.clock = clock
+        self._solved_path = log_dir / "time_to_solve.json"
+        self.time_to_solve: dict[str, Any] | None = None
+        if history_until is not None and self._solved_path.exists():
+            try:
+                saved = json.loads(self._solved_path.read_text())
+            except (OSError, ValueError):
+                saved = None
+            if saved and int(saved["num_timesteps"]) <= history_until:
+                self.time_to_solve = saved
         data: dict[str, Any] = {}
         if history_until is not None and self._npz.exists():
             try:
@@ -88,6 +103,14 @@ class ResumableEval(EvalCallback):
         result = super()._on_step()
         if self._npz_tmp.exists():
             os.replace(self._npz_tmp, self._npz)
+        if self.time_to_solve is None and self.evaluations_successes \
+                and float(np.mean(self.evaluations_successes[-1])) >= self.SOLVED:
+            self.time_to_solve = {
+                "success_rate": float(np.mean(self.evaluations_successes[-1])), "threshold": self.SOLVED,
+                "n_episodes": len(self.evaluations_successes[-1]), "num_timesteps": int(self.num_timesteps),
+                "wall_time_s": None if self.clock is None else round(float(self.clock()), 2),
+                "wall_time_includes": "training and the evaluations before it, over every invocation"}
+            atomic_write_text(self._solved_path, json.dumps(self.time_to_solve, indent=1))
         if self.best_mean_reward > best_before:
             atomic_write(self.best_dir / "best_model.zip", self.model.save)
             vec_normalize = self.model.get_vec_normalize_env()

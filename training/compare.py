@@ -9,11 +9,14 @@ Prints and writes (``OUT/report.md``) a table of success rates at the paper's cr
 (0.1 deg, 0.01 deg/s, whatever the env's success keywords) and at looser ones with 95 %
 Wilson score intervals, t_f statistics, final errors and wheel effort, and PNG plots:
 CDF of t_f, median pointing error against time with a 10-90 % band, and one trajectory
-per policy from the same start. An agent whose card names other env settings (id,
-action mode, control period, time limit, other keywords) is refused unless
-``--allow-env-mismatch``; a bare SB3 ``model.zip`` (no card) needs ``--algo`` and is
-taken to be a pure agent of this env. ``--workers`` sets the numba and torch threads;
-the report is the same whatever it is, apart from its ``Command:`` and ``Wall time:`` lines.
+per policy from the same start. An agent whose card names other env settings (control
+period, time limit, spacecraft, starts, success keywords...) is refused unless
+``--allow-env-mismatch``; one that differs only in its interface (:data:`INTERFACE_KEYS`:
+action mode, observation, reward weights, e.g. an ``UnderactuatedPointingPrecision-v0`` agent in a
+v0 comparison) runs on the same starts through its own interface; a bare SB3
+``model.zip`` (no card) needs ``--algo`` and is taken to be a pure agent of this env.
+``--workers`` sets the numba and torch threads; the report is the same whatever it is,
+apart from its ``Command:`` and ``Wall time:`` lines.
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ from baselines.reporting import markdown_table, wilson_interval
 from baselines.workers import add_workers_argument, check_workers, parallel_workers
 from ssap_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT, UnderactuatedPointingEnv
 from ssap_env.files import atomic_write_text
+from ssap_env.params import SpacecraftParams
 
 __all__ = ["main", "initial_conditions", "summarize", "env_settings", "CRITERIA"]
 
@@ -53,6 +57,11 @@ SHIPPED_SEED, SHIPPED_ENV = 12345, "UnderactuatedPointing-v0"
 CRITERIA = (("paper (0.1 deg, 0.01 deg/s)", 0.1, 0.01), ("1 deg, 0.1 deg/s", 1.0, 0.1), ("5 deg, 0.5 deg/s", 5.0, 0.5))
 # env keywords that do not change the task an agent was trained on
 _NOT_SETTINGS = ("render_mode", "max_episode_steps", "autoreset_mode")
+#: keywords that change only how a policy acts, sees and is rewarded, not the spacecraft, the starts or when an
+#: episode ends: an agent trained with other values (e.g. on UnderactuatedPointingPrecision-v0) runs on this
+#: comparison's starts through its own interface
+INTERFACE_KEYS = ("action_mode", "observation", "shaping_weight", "shaping_gamma", "attitude_weight", "rate_weight",
+                  "effort_weight", "success_bonus", "time_penalty")
 
 
 def initial_conditions(episodes: int, seed: int, env_kwargs: dict[str, Any]) -> tuple[FloatArray, FloatArray]:
@@ -227,12 +236,21 @@ def env_settings(env_id: str, env_kwargs: dict[str, Any]) -> dict[str, Any]:
     return {"env_id": env_id, **json.loads(json.dumps(settings, default=str))}
 
 
+def interface_of(agent: Any, here: dict[str, Any]) -> dict[str, Any]:
+    """The agent's own interface keywords where they differ from the comparison's settings ``here``."""
+    if "bare_model" in agent.card:
+        return {}
+    trained = env_settings(agent.env_id, agent.env_kwargs)
+    return {k: trained[k] for k in INTERFACE_KEYS if k in trained and trained[k] != here.get(k)}
+
+
 def _env_mismatch(name: str, agent: Any, here: dict[str, Any]) -> str | None:
-    """Why agent ``name`` was trained on other env settings than ``here`` (None if the same)."""
+    """Why agent ``name`` was trained on other env settings than ``here`` (None if the same but for the interface)."""
     if "bare_model" in agent.card:  # no card: nothing to check against
         return None
     trained = env_settings(agent.env_id, agent.env_kwargs)
-    diff = sorted(k for k in {**trained, **here} if trained.get(k) != here.get(k))
+    diff = sorted(k for k in {**trained, **here} if trained.get(k) != here.get(k)
+                  and k not in INTERFACE_KEYS and k != "env_id")
     if not diff:
         return None
     return (f"agent {name!r} was trained on other env settings than this comparison runs: "
@@ -244,9 +262,13 @@ def _agent_name(path: Path) -> str:
     return f"{path.parent.name}/{path.name}" if path.is_file() else path.name
 
 
-def _policies(agent_paths: list[Path], algo: str | None, settings: dict[str, Any] | None
-              ) -> dict[str, Callable[[Any], Any]]:
-    """Policy factories by name: the analytic policy, then each agent (checked against ``settings`` unless None)."""
+def _policies(agent_paths: list[Path], algo: str | None, settings: dict[str, Any] | None, here: dict[str, Any]
+              ) -> dict[str, tuple[Callable[[Any], Any], dict[str, Any]]]:
+    """Policy factories by name with the interface keywords each runs with (:data:`INTERFACE_KEYS`).
+
+    The analytic policy first (the comparison's own env), then each agent, checked
+    against ``settings`` unless None; ``here`` is the comparison's settings.
+    """
     from training.loading import Agent, load_agent
 
     def analytic(env: Any) -> AnalyticPolicy:
@@ -255,14 +277,14 @@ def _policies(agent_paths: list[Path], algo: str | None, settings: dict[str, Any
     def shipped(agent: Agent) -> Callable[[Any], Agent]:
         return lambda _env: agent
 
-    policies: dict[str, Callable[[Any], Any]] = {"analytic": analytic}
+    policies: dict[str, tuple[Callable[[Any], Any], dict[str, Any]]] = {"analytic": (analytic, {})}
     for path in agent_paths:
         name = _agent_name(path)
         agent = load_agent(path, algo=algo if path.is_file() or not (path / "card.json").exists() else None)
         why = None if settings is None else _env_mismatch(name, agent, settings)
         if why is not None:
             raise ValueError(why)
-        policies[name] = shipped(agent)
+        policies[name] = (shipped(agent), interface_of(agent, here))
     return policies
 
 
@@ -306,22 +328,21 @@ def main(argv: list[str] | None = None) -> int:
     env_kwargs.pop("time_limit", None)  # rollout_from_states sets the episode length from --time-limit
     agent_paths = sorted(p for p in AGENTS_DIR.iterdir() if (p / "card.json").exists()) \
         if args.agents is None and AGENTS_DIR.exists() else list(args.agents or [])
-    settings = None if args.allow_env_mismatch else \
-        env_settings(args.env, {**env_kwargs, "time_limit": args.time_limit})
-    policies = _policies(agent_paths, args.algo, settings)
+    here = env_settings(args.env, {**env_kwargs, "time_limit": args.time_limit})
+    policies = _policies(agent_paths, args.algo, None if args.allow_env_mismatch else here, here)
     t0 = time.perf_counter()
     states, targets = initial_conditions(args.episodes, args.seed, env_kwargs)
     optimal = args.optimal
     if optimal is None and not args.no_optimal and args.seed == SHIPPED_SEED and args.env == SHIPPED_ENV \
             and not args.env_kwargs and SHIPPED_BOUND.exists():
         optimal = SHIPPED_BOUND
-    bound = None if optimal is None else load_bound(optimal, states)
+    bound = None if optimal is None else load_bound(optimal, states, SpacecraftParams.coerce(env_kwargs.get("params")))
     criteria = [(angle, rate) for _, angle, rate in CRITERIA]
     outs: dict[str, dict[str, FloatArray]] = {}
     with tqdm(total=args.episodes * len(policies), desc="episodes", unit="ep", disable=args.quiet) as bar, \
             parallel_workers(args.workers, torch_threads=bool(agent_paths)):
-        for name, factory in policies.items():
-            outs[name] = rollout_from_states(factory, states, targets=targets, env_kwargs=env_kwargs,
+        for name, (factory, interface) in policies.items():
+            outs[name] = rollout_from_states(factory, states, targets=targets, env_kwargs={**env_kwargs, **interface},
                                              time_limit=args.time_limit, seed=args.seed, progress=bar.update,
                                              criteria=criteria)
     summaries = {name: summarize(out) for name, out in outs.items()}

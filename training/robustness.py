@@ -29,7 +29,7 @@ from baselines.evaluation import rollout_from_states
 from baselines.workers import add_workers_argument, check_workers, parallel_workers
 from ssap_env.files import atomic_write, atomic_write_text
 from ssap_env.realism import PRESETS
-from training.compare import AGENTS_DIR, CRITERIA, _policies, initial_conditions, summarize
+from training.compare import AGENTS_DIR, CRITERIA, _policies, env_settings, initial_conditions, summarize
 
 __all__ = ["LEVELS", "main"]
 
@@ -128,7 +128,8 @@ def main(argv: list[str] | None = None) -> int:
     check_workers(parser, args)
     t0 = time.perf_counter()
     agents = sorted(p for p in AGENTS_DIR.iterdir() if (p / "card.json").exists()) if AGENTS_DIR.exists() else []
-    policies = _policies(agents, None, None)
+    # agents of other interfaces (Precision-v0) run through their own: the same starts, physics and realism
+    policies = _policies(agents, None, None, env_settings(args.env, {"time_limit": args.time_limit}))
     criteria = [(angle, rate) for _, angle, rate in CRITERIA]
     base_kwargs = dict(ssap_env.ENV_IDS[args.env])
     cases: list[tuple[str, str, dict[str, Any]]] = [("ideal", "none", base_kwargs)]
@@ -156,8 +157,8 @@ def main(argv: list[str] | None = None) -> int:
             entry = {"level": label, "policies": per_policy}
             lines += [f"\n## {knob}: {label}\n", "| policy | success 0.1 deg | success 1 deg | t_f median (s) | "
                       "t_f p90 (s) | final att. err median (deg) | effort (N m s) |", "|---|---|---|---|---|---|---|"]
-            for name, factory in policies.items():
-                out = rollout_from_states(factory, states, targets=targets, env_kwargs=kwargs,
+            for name, (factory, interface) in policies.items():
+                out = rollout_from_states(factory, states, targets=targets, env_kwargs={**kwargs, **interface},
                                           time_limit=args.time_limit, seed=args.seed, criteria=criteria)
                 s = _summary(out)
                 per_policy[name] = s

@@ -351,6 +351,7 @@ def learn(plan: Plan, built: Built, args: argparse.Namespace, t_start: float) ->
     model.set_logger(_logger(out / "logs", start, args.verbose))
     eval_cb = ResumableEval(built.eval_env, best_dir=out / "best", log_dir=out,
                             history_until=None if plan.resume_from is None else start,
+                            clock=lambda: built.wall_before + time.perf_counter() - t_start,
                             n_eval_episodes=plan.eval_episodes,
                             eval_freq=max(plan.eval_freq // n_envs, 1) if plan.eval_freq else 0,
                             deterministic=True, verbose=args.verbose, warn=False)
@@ -377,6 +378,7 @@ def learn(plan: Plan, built: Built, args: argparse.Namespace, t_start: float) ->
         ckpt_cb.save_now()  # the last checkpoint is the final state: --resume with more --timesteps continues it
     return {"evaluation": evaluate(model, built.eval_env, plan.eval_episodes),
             "best_evaluation": eval_cb.best_figures(),
+            "time_to_solve": eval_cb.time_to_solve,
             "throughput": _throughput(trained, learn_time, built.base.step_time, eval_cb.eval_time, built.env,
                                       plan.prep.residual is not None)}
 
@@ -415,6 +417,8 @@ def write_card(plan: Plan, built: Built, figures: dict[str, Any], args: argparse
         "env_threads": os.environ.get("SSAP_THREADS", "auto"),
         "evaluation": {"seed": args.eval_seed, **figures["evaluation"]},
         "best_evaluation": figures["best_evaluation"],
+        # the first evaluation at >= 99 % success (the env's own criterion, --eval-episodes fixed starts); None: never
+        "time_to_solve": figures["time_to_solve"],
         "throughput": figures["throughput"],
         "versions": _versions(),
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),

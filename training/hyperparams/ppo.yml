@@ -23,6 +23,12 @@ UnderactuatedPointing-v0: &ppo
   max_grad_norm: 0.5
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-0.5)"
 
+# UnderactuatedPointingPrecision-v0 (increment actions, precision observation, log-potential shaping): the same settings. A prototype of
+# this interface reached 100 % at the paper's criterion on 50 held-out starts after 1.5M steps (training/README.md).
+UnderactuatedPointingPrecision-v0:
+  <<: *ppo
+  n_timesteps: !!float 3e7
+
 # The other registered ids: the same settings, not tuned for them.
 UnderactuatedPointingRandomTarget-v0: *ppo
 UnderactuatedPointingRestToRest-v0: *ppo

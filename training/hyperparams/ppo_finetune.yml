@@ -28,3 +28,4 @@ UnderactuatedPointingRandomTarget-v0: *ppo
 UnderactuatedPointingRestToRest-v0: *ppo
 UnderactuatedPointingRandomized-v0: *ppo
 UnderactuatedPointingRealistic-v0: *ppo
+UnderactuatedPointingPrecision-v0: *ppo

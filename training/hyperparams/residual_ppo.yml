@@ -29,3 +29,4 @@ UnderactuatedPointingRandomTarget-v0: *residual_ppo
 UnderactuatedPointingRestToRest-v0: *residual_ppo
 UnderactuatedPointingRandomized-v0: *residual_ppo
 UnderactuatedPointingRealistic-v0: *residual_ppo
+UnderactuatedPointingPrecision-v0: *residual_ppo

@@ -24,3 +24,4 @@ UnderactuatedPointingRandomTarget-v0: *residual_sac
 UnderactuatedPointingRestToRest-v0: *residual_sac
 UnderactuatedPointingRandomized-v0: *residual_sac
 UnderactuatedPointingRealistic-v0: *residual_sac
+UnderactuatedPointingPrecision-v0: *residual_sac

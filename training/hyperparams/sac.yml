@@ -19,6 +19,13 @@ UnderactuatedPointing-v0: &sac
   ent_coef: auto
   policy_kwargs: "dict(net_arch=[256, 256])"
 
+# Precision-v0: gamma 0.995, the discount the env's shaping term is made for (shaping_gamma), so that the shaping
+# leaves the optimal policy unchanged; 7.5e5 steps fit the 60 min budget at ~230 FPS.
+UnderactuatedPointingPrecision-v0:
+  <<: *sac
+  n_timesteps: !!float 7.5e5
+  gamma: 0.995
+
 # The other registered ids: the same settings, not tuned for them.
 UnderactuatedPointingRandomTarget-v0: *sac
 UnderactuatedPointingRestToRest-v0: *sac
