@@ -151,6 +151,8 @@ TASK = Layout("task row", [
     Field("target", 3, "target tau in F_I components (cos alpha, 0, sin alpha)"),
     Field("param_obs", 5, "observed parameter entries (J1, J2, J3, |H|, g_max), scaled"),
     Field("w_scale", 1, "rate scale of the observation, rad/s"),
+    Field("shown_inertia", 3, "J the observation is built with (the drawn one, or the nominal one under realism's "
+                              "parameter_knowledge='nominal'), kg m^2"),
 ])
 TASK_SIZE = TASK.size
 K_CIN = TASK.at("c_in")
@@ -159,6 +161,7 @@ K_SIGMA = TASK.at("sensor_axis")
 K_TAU = TASK.at("target")
 K_POBS = TASK.at("param_obs")
 K_WSCALE = TASK.at("w_scale")
+K_JSHOWN = TASK.at("shown_inertia")
 
 # ----------------------------------------------------------------------------- reward configuration
 REWARD_CONFIG = Layout("reward configuration", [

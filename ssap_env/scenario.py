@@ -299,10 +299,12 @@ class Scenario:
             params.inertia[2] / nominal.inertia[2], h_norm / params.max_wheel_momentum,
             params.max_torque / nominal.max_torque,
         ])
+        shown = params
         if self.realism_knobs.parameter_knowledge == "nominal":  # what a flight controller knows
             param_obs = np.array([1.0, 1.0, 1.0, nominal.residual_momentum / params.max_wheel_momentum, 1.0])
+            shown = nominal
         task = task_rows(geo.c_in, geo.quat, self.sigma_b[None], geo.alpha, param_obs[None],
-                         np.array([self.w_scale]))[0]
+                         np.array([self.w_scale]), np.array([shown.inertia]))[0]
         info = {
             "target": tau,
             "residual_momentum": h_norm,

@@ -38,6 +38,7 @@ from ssap_env.dynamics import (
 )
 from ssap_env.layout import (
     K_CIN,
+    K_JSHOWN,
     K_POBS,
     K_REST,
     K_SIGMA,
@@ -63,7 +64,6 @@ from ssap_env.layout import (
     OBS_SIZE,
     P_GMAX,
     P_HMAX,
-    P_J,
     P_TAUH,
     PRECISION_ANGLE_FLOOR,
     PRECISION_MOMENTUM_FLOOR,
@@ -171,7 +171,8 @@ def _precision_entries(x: FloatArray, p: FloatArray, task: FloatArray, nearer: i
     obs[O_WFINE + 2] = _symlog(w3, PRECISION_RATE_FLOOR, span)
     # at rest in attitude r = q (x) p all of H_B sits in the wheels: h_rest = first two entries of C(p)^T H_B
     h1, h2 = x[X_H], x[X_H + 1]
-    hb1, hb2, hb3 = body_momentum(w1, w2, w3, h1, h2, p[P_J], p[P_J + 1], p[P_J + 2])
+    # with the inertia the observation shows (a flight computer told the nominal J computes H with it)
+    hb1, hb2, hb3 = body_momentum(w1, w2, w3, h1, h2, task[K_JSHOWN], task[K_JSHOWN + 1], task[K_JSHOWN + 2])
     c00, c01, _, c10, c11, _, c20, c21, _ = _dcm_entries(p0, p1, p2, p3)
     span = 1.0 / math.log1p(2.2 * p[P_HMAX] / PRECISION_MOMENTUM_FLOOR)
     obs[O_HOFF] = _symlog(h1 - (c00 * hb1 + c10 * hb2 + c20 * hb3), PRECISION_MOMENTUM_FLOOR, span)
@@ -370,7 +371,7 @@ def step_parallel(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, 
 
 
 def task_rows(geo_c_in: FloatArray, geo_quat: FloatArray, sigma_b: FloatArray, alpha: FloatArray,
-              param_obs: FloatArray, w_scale: FloatArray) -> FloatArray:
+              param_obs: FloatArray, w_scale: FloatArray, shown_inertia: FloatArray) -> FloatArray:
     """Pack per-episode constants (batched) into task rows (:data:`ssap_env.layout.TASK`)."""
     n = geo_c_in.shape[0]
     task = np.empty((n, TASK_SIZE))
@@ -383,6 +384,7 @@ def task_rows(geo_c_in: FloatArray, geo_quat: FloatArray, sigma_b: FloatArray, a
     task[:, tau.start + 2] = np.sin(alpha)
     task[:, TASK["param_obs"]] = param_obs
     task[:, K_WSCALE] = w_scale
+    task[:, TASK["shown_inertia"]] = shown_inertia
     return task
 
 

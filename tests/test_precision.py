@@ -168,3 +168,22 @@ def test_realistic_path_with_no_effect_runs_the_increment_as_the_ideal_kernel():
         o1, r1, *_ = env.step(a)
         o2, r2, *_ = ref.step(a)
         assert r1 == pytest.approx(r2, rel=1e-9)
+
+
+@pytest.mark.parametrize("knowledge", ["drawn", "nominal"])
+def test_wheel_offset_uses_the_inertia_the_observation_shows(knowledge):
+    env = gym.make(ENV_ID, randomize={"inertia": 0.1}, realism={"parameter_knowledge": knowledge})
+    obs, info = env.reset(seed=21)
+    drawn = np.asarray(info["inertia"])
+    assert np.abs(drawn - [10.0, 9.0, 8.0]).max() > 0.05
+    j = drawn if knowledge == "drawn" else np.array([10.0, 9.0, 8.0])
+    x = env.unwrapped.state
+    rests = info["rest_attitudes"]
+    q = x[:4]
+    p = min((quat_multiply(quat_conjugate(q), r) for r in rests), key=lambda p: 2 * math.atan2(
+        np.linalg.norm(p[1:]), abs(p[0])))
+    p = p if p[0] >= 0 else -p
+    h_b = j * x[4:7] + np.array([x[7], x[8], 0.0])
+    want = x[7:9] - (dcm_from_quat(p).T @ h_b)[:2]
+    got = _unsymlog(obs[OBS_PRECISION["wheel_momentum_offset"]].astype(np.float64), PRECISION_MOMENTUM_FLOOR, 4.4)
+    np.testing.assert_allclose(got, want, rtol=2e-5, atol=1e-9)

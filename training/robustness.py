@@ -117,6 +117,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=12345, help="seed of the starts (default 12345)")
     parser.add_argument("--env", default="UnderactuatedPointing-v0", choices=list(ssap_env.ENV_IDS),
                         help="base env of the knob levels (default UnderactuatedPointing-v0)")
+    parser.add_argument("--agents", type=Path, nargs="*", default=None,
+                        help="agent folders (default: every folder in training/agents/); agents of another "
+                             "interface (e.g. UnderactuatedPointingPrecision-v0) run through their own")
     parser.add_argument("--knobs", nargs="*", default=None, choices=list(LEVELS), metavar="KNOB",
                         help="a subset of the knobs (default all)")
     parser.add_argument("--time-limit", type=float, default=1500.0, help="simulated time per episode, s")
@@ -127,7 +130,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--episodes must be a positive integer, got {args.episodes}")
     check_workers(parser, args)
     t0 = time.perf_counter()
-    agents = sorted(p for p in AGENTS_DIR.iterdir() if (p / "card.json").exists()) if AGENTS_DIR.exists() else []
+    agents = list(args.agents) if args.agents is not None else (
+        sorted(p for p in AGENTS_DIR.iterdir() if (p / "card.json").exists()) if AGENTS_DIR.exists() else [])
     # agents of other interfaces (Precision-v0) run through their own: the same starts, physics and realism
     policies = _policies(agents, None, None, env_settings(args.env, {"time_limit": args.time_limit}))
     criteria = [(angle, rate) for _, angle, rate in CRITERIA]
