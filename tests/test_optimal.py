@@ -129,3 +129,26 @@ def test_wheel_limit_is_respected() -> None:
         assert m.best is not None and m.best.ok
         xr = replay(x0, m.best, params)
         assert np.max(np.abs(xr[:, 7:9])) <= 1.0
+
+
+def test_cli_solves_at_another_wheel_limit_and_records_it(tmp_path, capsys) -> None:
+    import json
+
+    from baselines.ceiling import load_bound
+    from baselines.optimal_cli import main
+    from training.compare import initial_conditions
+
+    with pytest.raises(SystemExit):
+        main(["--starts", "1", "--out", str(tmp_path / "bad"), "--max-wheel-momentum", "0.5"])
+    err = capsys.readouterr().err
+    assert "--max-wheel-momentum" in err and "below max_wheel_momentum = 0.5" in err
+    out = tmp_path / "h1"
+    assert main(["--starts", "1", "--out", str(out), "--max-wheel-momentum", "1.0", "--multistart", "1",
+                 "--no-refine"]) == 0
+    data = json.loads((out / "results.json").read_text())
+    assert data["meta"]["params"]["max_wheel_momentum"] == 1.0
+    assert data["starts"][0]["peak_wheel_momentum"] <= 1.0 + 1e-9
+    states, _ = initial_conditions(1, 12345, {})
+    with pytest.raises(ValueError, match="other spacecraft parameters"):
+        load_bound(out, states)
+    assert np.isfinite(load_bound(out, states, SpacecraftParams(max_wheel_momentum=1.0)).t[0])

@@ -346,7 +346,11 @@ def main(argv: list[str] | None = None) -> int:
                                              time_limit=args.time_limit, seed=args.seed, progress=bar.update,
                                              criteria=criteria)
     summaries = {name: summarize(out) for name, out in outs.items()}
+    interfaces = {name: interface for name, (_, interface) in policies.items() if interface}
     table = _table(summaries)
+    if interfaces:
+        table += "\n\nThrough their own interface (same starts, physics and criterion): " + "; ".join(
+            f"{name}: " + ", ".join(f"{k}={v!r}" for k, v in kw.items()) for name, kw in interfaces.items()) + "."
     ceiling_text, ceiling = ("", None) if bound is None else _ceiling_table(outs, bound)
     if ceiling_text:
         table += "\n\n" + ceiling_text
@@ -366,7 +370,7 @@ def main(argv: list[str] | None = None) -> int:
             + "\n\n".join(f"![{c}]({f})\n\n*{c}*" for f, c in figs) + "\n")
     atomic_write_text(args.out / "report.md", text)
     summary = {"episodes": args.episodes, "seed": args.seed, "env": args.env, "env_kwargs": env_kwargs,
-               "time_limit_s": args.time_limit, "criteria": CRITERIA, "policies": summaries,
+               "time_limit_s": args.time_limit, "criteria": CRITERIA, "policies": summaries, "interfaces": interfaces,
                "ceiling": None if bound is None else {"key": bound.key, "source": bound.source, "policies": ceiling}}
     atomic_write_text(args.out / "summary.json", json.dumps(summary, indent=2, default=float) + "\n")
     print(f"report: {args.out / 'report.md'} (and summary.json)")
