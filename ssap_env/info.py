@@ -11,6 +11,7 @@ import math
 from typing import Any
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from ssap_env.layout import REWARD_TERMS, STATE, T_ATT, T_EFF1, T_EFF2, T_HSAT, T_POINT, T_SUCCESS, T_TSAT, TERMS
@@ -33,20 +34,52 @@ _RAD_TO_DEG = 180.0 / math.pi  # x * _RAD_TO_DEG is np.degrees(x), bit for bit
 _ATTITUDE, _RATES, _WHEELS = STATE["attitude"], STATE["rates"], STATE["wheel_momentum"]
 
 
-def step_info(terms: NDArray[np.float64], clipped: NDArray[np.float64], time: Any) -> dict[str, Any]:
-    """Info arrays over a batch: ``terms`` (N, TERM_SIZE), ``clipped`` (N,), ``time`` (N,) in s.
+@njit(cache=True, error_model="numpy")
+def _derived_columns(terms: NDArray[np.float64], clipped: NDArray[np.float64], steps: NDArray[np.int64],
+                     period: float, degrees: NDArray[np.float64], flags: NDArray[np.bool_],
+                     effort: NDArray[np.float64], time: NDArray[np.float64]) -> None:
+    """The derived info columns in one pass over the rows (numpy's per-column passes cost ~80 us at 4096 copies).
 
-    The value columns are views of ``terms``: the vector env hands a fresh ``terms`` to every step.
+    Rows of ``degrees``: DEGREE_KEYS' order; of ``flags``: FLAG_KEYS' order, then the clipped flag.
     """
+    for i in range(terms.shape[0]):
+        degrees[0, i] = terms[i, T_ATT] * _RAD_TO_DEG
+        degrees[1, i] = terms[i, T_POINT] * _RAD_TO_DEG
+        flags[0, i] = terms[i, T_SUCCESS] > 0.0
+        flags[1, i] = terms[i, T_TSAT] > 0.0
+        flags[2, i] = terms[i, T_HSAT] > 0.0
+        flags[3, i] = clipped[i] > 0.0
+        effort[i, 0] = terms[i, T_EFF1]
+        effort[i, 1] = terms[i, T_EFF2]
+        time[i] = steps[i] * period
+
+
+# the kernel above writes the keys in this order
+assert list(DEGREE_KEYS.values()) == [T_ATT, T_POINT] and list(FLAG_KEYS.values()) == [T_SUCCESS, T_TSAT, T_HSAT]
+
+
+def step_info(terms: NDArray[np.float64], clipped: NDArray[np.float64], steps: NDArray[np.int64],
+              period: float) -> dict[str, Any]:
+    """Info arrays over a batch: ``terms`` (N, TERM_SIZE), ``clipped`` (N,), ``steps`` (N,) taken, ``period`` in s.
+
+    The value columns are views of ``terms``: the vector env hands a fresh ``terms`` to every step;
+    the derived ones (degrees, flags, effort) are fresh arrays (contiguous rows of one block each).
+    """
+    n = terms.shape[0]
+    degrees = np.empty((2, n))
+    flags = np.empty((4, n), dtype=np.bool_)
+    effort = np.empty((n, 2))
+    time = np.empty(n)
+    _derived_columns(terms, clipped, steps, period, degrees, flags, effort, time)
     info: dict[str, Any] = {"time": time}
-    for key, col in DEGREE_KEYS.items():
-        info[key] = np.degrees(terms[:, col])
-    for key, col in FLAG_KEYS.items():
-        info[key] = terms[:, col] > 0
+    for k, key in enumerate(DEGREE_KEYS):
+        info[key] = degrees[k]
+    for k, key in enumerate(FLAG_KEYS):
+        info[key] = flags[k]
     for key, col in VALUE_KEYS.items():
         info[key] = terms[:, col]
-    info["action_clipped"] = clipped > 0
-    info["effort_abs"] = terms[:, _EFFORT]
+    info["action_clipped"] = flags[3]
+    info["effort_abs"] = effort
     return info
 
 

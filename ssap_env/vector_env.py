@@ -255,7 +255,7 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         return self._obs, rewards, terminated, truncated, info
 
     def _info(self) -> dict[str, Any]:
-        info = step_info(self._terms, self._clip, self._steps * self.scenario.control_period)
+        info = step_info(self._terms, self._clip, self._steps, self.scenario.control_period)
         if self._real is not None:
             info.update(self._real.info())
         for key in list(info):
