@@ -108,3 +108,17 @@ def test_shipped_cards_say_their_training_commit_is_unknown():
     for name in SHIPPED:
         card = json.loads((AGENTS_DIR / name / "card.json").read_text())
         assert card["training_commit_known"] is False and "unknown" in card["git_commit_note"]
+
+
+@pytest.mark.skipif("precision_ppo" not in SHIPPED, reason="no shipped precision_ppo agent")
+def test_a_precision_agent_runs_through_its_own_interface_on_the_same_starts(tmp_path, capsys):
+    # its card says UnderactuatedPointingPrecision-v0: only interface keywords differ from this v0 comparison
+    assert main(["--episodes", "2", "--quiet", "--out", str(tmp_path), "--agents",
+                 str(AGENTS_DIR / "precision_ppo")]) == 0
+    out = capsys.readouterr().out
+    assert "| precision_ppo | 100.0 % [" in out
+    assert "precision_ppo: action_mode='increment', observation='precision', shaping_weight=1.0" in out
+    # a setting that is not interface is still refused
+    with pytest.raises(ValueError, match=r"control_period: 0.5 \(card\) vs 0.1 \(here\)"):
+        main(["--episodes", "1", "--quiet", "--out", str(tmp_path), "--env-kwargs", "control_period:0.1",
+              "--agents", str(AGENTS_DIR / "precision_ppo")])
