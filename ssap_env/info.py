@@ -86,8 +86,9 @@ def step_info(terms: NDArray[np.float64], clipped: NDArray[np.float64], steps: N
 def single_step_info(terms: NDArray[np.float64], clipped: bool, time: float, x: NDArray[np.float64]) -> dict[str, Any]:
     """The same keys for one env (``terms`` (TERM_SIZE,)) as Python scalars, with its true state ``x``."""
     t = terms.tolist()
-    info: dict[str, Any] = {"time": time, "attitude": x[_ATTITUDE].copy(), "rates": x[_RATES].copy(),
-                            "wheel_momentum": x[_WHEELS].copy()}
+    xc = x.copy()  # one fresh copy; the three entries are views of it
+    info: dict[str, Any] = {"time": time, "attitude": xc[_ATTITUDE], "rates": xc[_RATES],
+                            "wheel_momentum": xc[_WHEELS]}
     for key, col in _DEGREE_ITEMS:
         info[key] = t[col] * _RAD_TO_DEG
     for key, col in _FLAG_ITEMS:
