@@ -122,3 +122,12 @@ def test_a_precision_agent_runs_through_its_own_interface_on_the_same_starts(tmp
     with pytest.raises(ValueError, match=r"control_period: 0.5 \(card\) vs 0.1 \(here\)"):
         main(["--episodes", "1", "--quiet", "--out", str(tmp_path), "--env-kwargs", "control_period:0.1",
               "--agents", str(AGENTS_DIR / "precision_ppo")])
+
+
+@pytest.mark.skipif("residual_ppo" not in SHIPPED or not (AGENTS_DIR / "hmax1" / "residual_ppo").exists(),
+                    reason="no shipped residual agents")
+def test_agents_of_the_same_folder_name_are_told_apart(tmp_path, capsys):
+    assert main(["--episodes", "1", "--time-limit", "20", "--quiet", "--allow-env-mismatch", "--out", str(tmp_path),
+                 "--agents", str(AGENTS_DIR / "residual_ppo"), str(AGENTS_DIR / "hmax1" / "residual_ppo")]) == 0
+    out = capsys.readouterr().out
+    assert "| residual_ppo |" in out and "| hmax1/residual_ppo |" in out

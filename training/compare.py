@@ -280,6 +280,10 @@ def _policies(agent_paths: list[Path], algo: str | None, settings: dict[str, Any
     policies: dict[str, tuple[Callable[[Any], Any], dict[str, Any]]] = {"analytic": (analytic, {})}
     for path in agent_paths:
         name = _agent_name(path)
+        if name in policies:  # two folders of the same name (e.g. a run's best/): tell them apart
+            name = f"{path.parent.name}/{path.name}"
+        if name in policies:
+            raise ValueError(f"two agents named {name!r}: {path} and another; give distinct folders")
         agent = load_agent(path, algo=algo if path.is_file() or not (path / "card.json").exists() else None)
         why = None if settings is None else _env_mismatch(name, agent, settings)
         if why is not None:
