@@ -102,12 +102,22 @@ def test_compare_takes_a_bare_sb3_model_with_algo(tmp_path, capsys):
     assert "| mine/model.zip |" in capsys.readouterr().out
 
 
-def test_shipped_cards_say_their_training_commit_is_unknown():
+def test_shipped_cards_name_the_commit_training_started_from_or_say_it_is_unknown():
     import json
+    import re
 
-    for name in SHIPPED:
-        card = json.loads((AGENTS_DIR / name / "card.json").read_text())
-        assert card["training_commit_known"] is False and "unknown" in card["git_commit_note"]
+    cards = sorted(AGENTS_DIR.glob("*/card.json")) + sorted(AGENTS_DIR.glob("*/*/card.json"))
+    assert cards
+    for path in cards:
+        card = json.loads(path.read_text())
+        if card.get("training_commit_known") is False:  # trained before cards read the commit at the start
+            assert "unknown" in card["git_commit_note"], path
+            continue
+        first = card["invocations"][0]
+        assert first["from_step"] == 0 and first["git_commit"] == card["git_commit"], path
+        assert re.fullmatch(r"[0-9a-f]{40}", card["git_commit"]), path
+        assert card["git_dirty"] is False or "git_dirty_note" in card, path
+        assert card["time_to_solve"] is None or card["time_to_solve"]["success_rate"] >= 0.99, path
 
 
 @pytest.mark.skipif("precision_ppo" not in SHIPPED, reason="no shipped precision_ppo agent")

@@ -109,7 +109,9 @@ def _resolve(path_or_name: str | Path) -> Path:
     shipped = AGENTS_DIR / str(path_or_name)
     if shipped.exists():
         return shipped
-    names = sorted(p.name for p in AGENTS_DIR.iterdir() if p.is_dir()) if AGENTS_DIR.is_dir() else []
+    # shipped agents are the folders with a card, also one level down (hmax1/residual_ppo)
+    names = sorted(str(p.parent.relative_to(AGENTS_DIR)) for p in AGENTS_DIR.glob("*/card.json")) + sorted(
+        str(p.parent.relative_to(AGENTS_DIR)) for p in AGENTS_DIR.glob("*/*/card.json")) if AGENTS_DIR.is_dir() else []
     raise FileNotFoundError(f"no agent at {path_or_name!r}: not a path, and not a shipped agent "
                             f"(available in {AGENTS_DIR}: {', '.join(names) or 'none'})")
 
