@@ -154,9 +154,16 @@ def _symlog(v: float, floor: float, inv_span: float) -> float:
     return m if v >= 0.0 else -m
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _precision_entries(x: FloatArray, p: FloatArray, task: FloatArray, nearer: int, obs: ObsArray) -> None:
-    """The fine-scale entries of the precision observation (:data:`ssap_env.layout.OBS_PRECISION`)."""
+# Not inlined: only the precision observation calls it, and inlining it into _evaluate slowed v0's step by ~65 ns
+# per env (LLVM optimizes the hot path worse with the large never-taken branch in it).
+@njit(cache=True, error_model="numpy")
+def _precision_entries(x: FloatArray, p: FloatArray, task: FloatArray, obs: ObsArray) -> None:
+    """The fine-scale entries of the precision observation (:data:`ssap_env.layout.OBS_PRECISION`).
+
+    Written by the batch drivers after :func:`_evaluate`, in a pass of their own, only for a
+    precision observation: a branch for them inside ``_evaluate`` slowed v0's step by ~65 ns per env.
+    """
+    _, nearer = _nearer_rest(task, x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3])
     o = K_REST + 4 * nearer
     e1, e2, e3, p0, p1, p2, p3 = _rotation_vector(x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3],
                                                   task[o], task[o + 1], task[o + 2], task[o + 3])
@@ -181,12 +188,11 @@ def _precision_entries(x: FloatArray, p: FloatArray, task: FloatArray, nearer: i
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, e1: float, e2: float, esq: float,
-              tsat: float, hsat: float, obs: ObsArray, terms: FloatArray, a_sq: float, phi_before: float) -> None:
+              tsat: float, hsat: float, obs: ObsArray, terms: FloatArray, a_sq: float) -> None:
     """Write the observation and reward terms of one state row (the step's accumulators given).
 
-    ``phi_before`` is the shaping potential of the state before the step (used when the
-    shaping weight is not 0). An observation row of OBS_PRECISION_SIZE entries gets the
-    precision entries too. Allocation-free: this runs once per env step on the hot path.
+    The shaping term (:func:`_add_shaping`) and the precision entries (:func:`_precision_entries`)
+    are passes of their own. Allocation-free: this runs once per env step on the hot path.
     """
     q0, q1, q2, q3 = x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3]
     c_ib = _dcm_product_entries(task, K_CIN, q0, q1, q2, q3)  # C_IB = C_IN C_NB
@@ -225,13 +231,15 @@ def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, e1
     c1 = s2 * t0 - s0 * t2
     c2 = s0 * t1 - s1 * t0
     pointing = math.atan2(math.sqrt(c0 * c0 + c1 * c1 + c2 * c2), s0 * t0 + s1 * t1 + s2 * t2)
-    best, nearer = _nearer_rest(task, q0, q1, q2, q3)
+    best = math.pi
+    for k in range(2):
+        o = K_REST + 4 * k
+        best = min(best, _error_angle(task[o], task[o + 1], task[o + 2], task[o + 3], q0, q1, q2, q3))
     obs[O_ATT] = best / math.pi
     obs[O_POINT] = pointing / math.pi
     for j in range(N_PARAM_OBS):
         obs[O_J + j] = task[K_POBS + j]
-    if obs.shape[0] == OBS_PRECISION_SIZE:
-        _precision_entries(x, p, task, nearer, obs)
+
     rate = math.sqrt(x[X_W] * x[X_W] + x[X_W + 1] * x[X_W + 1] + x[X_W + 2] * x[X_W + 2])
     success = 1.0 if (best < rw[RW_ANGLE] and rate < rw[RW_RATE_TOL]) else 0.0
     dt = rw[RW_DT]
@@ -240,12 +248,7 @@ def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, e1
     r_eff = -rw[RW_EFFORT] * 0.5 * a_sq * dt
     r_suc = rw[RW_BONUS] * success
     r_time = -rw[RW_TIME] * dt
-    reward = r_att + r_rate + r_eff + r_suc + r_time
-    r_shape = 0.0
-    if rw[RW_SHAPE] != 0.0:  # (only then: v0's reward stays bit for bit the same sum)
-        r_shape = rw[RW_SHAPE] * (rw[RW_SHAPE_GAMMA] * _potential(best, rate, success, rw) - phi_before)
-        reward += r_shape
-    terms[T_REWARD] = reward
+    terms[T_REWARD] = r_att + r_rate + r_eff + r_suc + r_time
     terms[T_R_ATT] = r_att
     terms[T_R_RATE] = r_rate
     terms[T_R_EFFORT] = r_eff
@@ -260,6 +263,18 @@ def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, e1
     terms[T_EFF2] = e2
     terms[T_EFFSQ] = esq
     terms[T_R_TIME] = r_time
+    terms[T_R_SHAPE] = 0.0
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _add_shaping(terms: FloatArray, rw: FloatArray, phi_before: float) -> None:
+    """Add the shaping term w (gamma Phi(s') - Phi(s)) to a row of terms written by :func:`_evaluate`.
+
+    A pass of its own, only when the shaping weight is not 0: v0's step never sees it.
+    """
+    r_shape = rw[RW_SHAPE] * (rw[RW_SHAPE_GAMMA] * _potential(terms[T_ATT], terms[T_RATE], terms[T_SUCCESS], rw)
+                              - phi_before)
+    terms[T_REWARD] += r_shape
     terms[T_R_SHAPE] = r_shape
 
 
@@ -267,8 +282,11 @@ def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, e1
 def observe(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, obs: ObsArray,
             terms: FloatArray) -> None:
     """Observation and terms of a batch without moving it (used at reset; reward 0; serial: cheap)."""
+    precision = obs.shape[1] == OBS_PRECISION_SIZE
     for i in range(x.shape[0]):
-        _evaluate(x[i], p[i], task[i], rw, 0.0, 0.0, 0.0, 0.0, 0.0, obs[i], terms[i], 0.0, 0.0)
+        _evaluate(x[i], p[i], task[i], rw, 0.0, 0.0, 0.0, 0.0, 0.0, obs[i], terms[i], 0.0)
+        if precision:
+            _precision_entries(x[i], p[i], task[i], obs[i])
         for name in (T_REWARD, T_R_ATT, T_R_RATE, T_R_EFFORT, T_R_SUCCESS, T_R_TIME, T_R_SHAPE):
             terms[i, name] = 0.0
 
@@ -280,32 +298,36 @@ def _step_blocks(b_lo: int, b_hi: int, x: FloatArray, actions: FloatArray, mode:
     buf = np.empty(BUFFER_SIZE)
     phi = np.zeros(BLOCK)
     shaping = rw[RW_SHAPE] != 0.0
+    precision = obs.shape[1] == OBS_PRECISION_SIZE
     n = x.shape[0]
     dt = rw[RW_DT] / n_sub
     for b in range(b_lo, b_hi):
         lo = b * BLOCK
         count = min(BLOCK, n - lo)
         gather_block(buf, lo, count, x, p)
+        if shaping:  # Phi of the states before the step (its own loop: v0's path stays as it was)
+            for lane in range(count):
+                phi[lane] = _state_potential(x[lo + lane], task[lo + lane], rw)
         for lane in range(BLOCK):
             i = lo + min(lane, count - 1)
             a1 = min(1.0, max(-1.0, actions[i, 0]))
             a2 = min(1.0, max(-1.0, actions[i, 1]))
             if lane < count:
                 clipped[i] = 1.0 if (a1 != actions[i, 0] or a2 != actions[i, 1]) else 0.0
-                if shaping:
-                    phi[lane] = _state_potential(x[i], task[i], rw)
             # an explicit dispatch: a mode added to MODES must be handled here too
             if mode == TORQUE:
-                u1, u2 = a1 * p[i, P_GMAX], a2 * p[i, P_GMAX]
+                scale = p[i, P_GMAX]
             elif mode == MOMENTUM:
-                u1, u2 = a1 * p[i, P_HMAX], a2 * p[i, P_HMAX]
-            elif mode == INCREMENT:
-                u1 = increment_command(x[i, X_H], a1, p[i, P_GMAX], p[i, P_HMAX], p[i, P_TAUH], rw[RW_DT])
-                u2 = increment_command(x[i, X_H + 1], a2, p[i, P_GMAX], p[i, P_HMAX], p[i, P_TAUH], rw[RW_DT])
+                scale = p[i, P_HMAX]
             else:
-                u1, u2 = math.nan, math.nan
-            buf[B_U * BLOCK + lane] = u1
-            buf[(B_U + 1) * BLOCK + lane] = u2
+                scale = math.nan
+            buf[B_U * BLOCK + lane] = a1 * scale
+            buf[(B_U + 1) * BLOCK + lane] = a2 * scale
+            if mode == INCREMENT:
+                buf[B_U * BLOCK + lane] = increment_command(x[i, X_H], a1, p[i, P_GMAX], p[i, P_HMAX], p[i, P_TAUH],
+                                                            rw[RW_DT])
+                buf[(B_U + 1) * BLOCK + lane] = increment_command(x[i, X_H + 1], a2, p[i, P_GMAX], p[i, P_HMAX],
+                                                                  p[i, P_TAUH], rw[RW_DT])
         integrate_block(buf, MOMENTUM if mode == INCREMENT else mode, n_sub, dt)
         scatter_state(buf, lo, count, x)
         for lane in range(count):
@@ -314,7 +336,13 @@ def _step_blocks(b_lo: int, b_hi: int, x: FloatArray, actions: FloatArray, mode:
             a2 = min(1.0, max(-1.0, actions[i, 1]))
             _evaluate(x[i], p[i], task[i], rw, buf[B_ACC * BLOCK + lane], buf[(B_ACC + 1) * BLOCK + lane],
                       buf[(B_ACC + 2) * BLOCK + lane], buf[(B_ACC + 3) * BLOCK + lane],
-                      buf[(B_ACC + 4) * BLOCK + lane], obs[i], terms[i], a1 * a1 + a2 * a2, phi[lane])
+                      buf[(B_ACC + 4) * BLOCK + lane], obs[i], terms[i], a1 * a1 + a2 * a2)
+        if shaping:
+            for lane in range(count):
+                _add_shaping(terms[lo + lane], rw, phi[lane])
+        if precision:
+            for lane in range(count):
+                _precision_entries(x[lo + lane], p[lo + lane], task[lo + lane], obs[lo + lane])
 
 
 @njit(cache=True, error_model="numpy")
@@ -400,9 +428,14 @@ def evaluate_rows(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray
     measured state for the observation. ``phi_before``: :func:`state_potentials` of the
     true states before the step.
     """
+    precision = obs.shape[1] == OBS_PRECISION_SIZE
     for i in range(x.shape[0]):
         _evaluate(x[i], p[i], task[i], rw, acc[i, 0], acc[i, 1], acc[i, 2], acc[i, 3], acc[i, 4], obs[i], terms[i],
-                  a_sq[i], phi_before[i])
+                  a_sq[i])
+        if rw[RW_SHAPE] != 0.0:
+            _add_shaping(terms[i], rw, phi_before[i])
+        if precision:
+            _precision_entries(x[i], p[i], task[i], obs[i])
 
 
 @njit(cache=True, error_model="numpy")
