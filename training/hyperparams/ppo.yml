@@ -23,8 +23,9 @@ UnderactuatedPointing-v0: &ppo
   max_grad_norm: 0.5
   policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-0.5)"
 
-# UnderactuatedPointingPrecision-v0 (increment actions, precision observation, log-potential shaping): the same settings. A prototype of
-# this interface reached 100 % at the paper's criterion on 50 held-out starts after 1.5M steps (training/README.md).
+# UnderactuatedPointingPrecision-v0 (increment actions, precision observation, log-potential shaping): the same
+# settings. The shipped precision_ppo (seed 2) met the paper's criterion on >= 99 % of its evaluation starts after
+# 1.5M steps (54 s); seed 0 never did (training/README.md, the ablation).
 UnderactuatedPointingPrecision-v0:
   <<: *ppo
   n_timesteps: !!float 3e7
