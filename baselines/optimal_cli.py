@@ -142,9 +142,13 @@ def _atomic_json(path: Path, data: Any) -> None:
     os.replace(tmp, path)
 
 
+def _one_thread_per_worker() -> None:
+    """In each spawned worker (not in the calling process, whose numba threads may be running already)."""
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
+
 def _worker(args: tuple[int, FloatArray, FloatArray, FloatArray, dict[str, Any], int, str, dict[str, Any]]) -> int:
     index, x0, target, sigma, opts, seed, out, params = args
-    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
     rec = solve_start(index, x0, target, sigma, OptimalOptions(**opts), seed, SpacecraftParams.coerce(params))
     _atomic_json(Path(out) / "starts" / f"start_{index:05d}.json", rec)
     return index
@@ -284,7 +288,8 @@ def main(argv: list[str] | None = None) -> int:
         else:
             import multiprocessing
 
-            with ProcessPoolExecutor(args.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            with ProcessPoolExecutor(args.workers, mp_context=multiprocessing.get_context("spawn"),
+                                     initializer=_one_thread_per_worker) as pool:
                 for fut in as_completed([pool.submit(_worker, j) for j in jobs]):
                     fut.result()
                     bar.update()
