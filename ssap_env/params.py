@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -168,7 +168,7 @@ class SpacecraftParams:
 
     def replace(self, **changes: Any) -> SpacecraftParams:
         """A copy with some fields changed (validated again)."""
-        values = {k: v for k, v in asdict(self).items() if k != "_row"}
+        values = self.as_dict()
         unknown = set(changes) - set(values)
         if unknown:
             raise TypeError(f"unknown SpacecraftParams field(s) {sorted(unknown)}; allowed: {sorted(values)}")
