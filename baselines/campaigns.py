@@ -83,14 +83,14 @@ def _solution_index(controller: ControllerParams, geo: Geometry, x0: FloatArray)
 
 
 def run_states(x0: FloatArray, params: SpacecraftParams, geo: Geometry, controller: ControllerParams, *,
-               t_max: float, chunks: int | None = None) -> CampaignResult:
-    """Closed-loop runs from given states toward the geometry's rest attitude."""
+               t_max: float, chunks: int | None = None, math_lib: str = "libm") -> CampaignResult:
+    """Closed-loop runs from given states toward the geometry's rest attitude (``math_lib``: see run_closed_loop)."""
     n = len(x0)
     k = _solution_index(controller, geo, x0)
     euler = geo.euler[0][k][:, [0, 2]]
     quat = geo.quat[0][k]
     return run_closed_loop(x0, params.as_row(), np.broadcast_to(geo.c_in[0], (n, 3, 3)), euler, quat,
-                           controller, t_max=t_max, chunks=chunks)
+                           controller, t_max=t_max, chunks=chunks, math_lib=math_lib)
 
 
 def save_npz(path: Path | str, **arrays: Any) -> None:
@@ -105,8 +105,11 @@ def save_npz(path: Path | str, **arrays: Any) -> None:
 def run_campaign(case: Case, runs: int, *, seed: int = 0, controller: ControllerParams | None = None,
                  t_max: float = DEFAULT_TIME_LIMIT, chunk_runs: int = 500, work_dir: Path | None = None,
                  resume: bool = False, progress: Callable[[int], None] | None = None,
-                 chunks: int | None = None) -> dict[str, FloatArray]:
+                 chunks: int | None = None, math_lib: str = "libm") -> dict[str, FloatArray]:
     """All runs of one campaign; per-run arrays (see :class:`CampaignResult`) plus ``x0``.
+
+    ``math_lib="simd"`` runs the opt-in vectorized loop (see
+    :func:`baselines.closed_loop.run_closed_loop`); its saved chunks are named apart.
 
     With ``work_dir``, each chunk of ``chunk_runs`` is saved there as it finishes, and
     ``resume`` loads the chunks already present (checked against the same seed and runs).
@@ -122,14 +125,15 @@ def run_campaign(case: Case, runs: int, *, seed: int = 0, controller: Controller
     parts: list[dict[str, FloatArray]] = []
     for start in range(0, runs, chunk_runs):
         stop = min(runs, start + chunk_runs)
-        path = None if work_dir is None else Path(work_dir) / f"{case.name}_s{seed}_n{runs}_{start:06d}.npz"
+        tag = "" if math_lib == "libm" else f"_{math_lib}"
+        path = None if work_dir is None else Path(work_dir) / f"{case.name}_s{seed}_n{runs}_{start:06d}{tag}.npz"
         if resume and path is not None and path.exists():
             with np.load(path) as f:
                 part = {k: f[k] for k in f.files}
             if not np.array_equal(part["x0"], x0[start:stop]):
                 raise ValueError(f"{path} does not belong to this campaign (different starts); remove it")
         else:
-            r = run_states(x0[start:stop], params, geo, controller, t_max=t_max, chunks=chunks)
+            r = run_states(x0[start:stop], params, geo, controller, t_max=t_max, chunks=chunks, math_lib=math_lib)
             part = {"x0": x0[start:stop], "t_f": r.t_f, "initial_attitude_error": r.initial_attitude_error,
                     "final_attitude_error": r.final_attitude_error, "final_rate": r.final_rate,
                     "max_wheel_momentum": r.max_wheel_momentum, "torque_limited_time": r.torque_limited_time}

@@ -18,11 +18,11 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from numba import njit, prange
+from numba import njit
 from numpy.typing import NDArray
 
 from baselines.law import ControllerParams, wheel_momentum_command
-from ssap_env.attitude import _dcm_product_entries, _error_angle
+from ssap_env.attitude import _dcm_product_entries, _error_angle, _qmul
 from ssap_env.dynamics import (
     MOMENTUM,
     RK4_ZERO,
@@ -52,7 +52,7 @@ from ssap_env.layout import (
 )
 from ssap_env.scenario import DEFAULT_TIME_LIMIT
 
-__all__ = ["stage_command", "CampaignResult", "run_closed_loop", "simulate_history", "N_RUN_STATS"]
+__all__ = ["stage_command", "CampaignResult", "run_closed_loop", "simulate_history", "N_RUN_STATS", "MATH_LIBS"]
 
 FloatArray = NDArray[np.float64]
 # per-run statistics columns
@@ -70,8 +70,9 @@ def stage_command(x: State9, p: FloatArray, cin: FloatArray, psi_f: float, phi_f
     # C_IB = C_IN C_NB; T_BI = C_IB^T, so t_ij = C_IB[j, i]
     m = _dcm_product_entries(cin, 0, x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3])
     t11, t12, t13, t23, t31, t32, t33 = m[0], m[3], m[6], m[7], m[2], m[5], m[8]
-    return wheel_momentum_command(t11, t12, t13, t23, t31, t32, t33, x[X_H], x[X_H + 1], p[P_J], p[P_J + 1],
-                                  p[P_J + 2], h0, p[P_GMAX], p[P_TAUH], psi_f, phi_f, c)
+    h1d, h2d = wheel_momentum_command(t11, t12, t13, t23, t31, t32, t33, x[X_H], x[X_H + 1], p[P_J], p[P_J + 1],
+                                      p[P_J + 2], h0, p[P_GMAX], p[P_TAUH], psi_f, phi_f, c)
+    return h1d, h2d
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -124,123 +125,36 @@ def _attitude_error(x: State9, qref: FloatArray) -> float:
     return _error_angle(qref[0], qref[1], qref[2], qref[3], x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3])
 
 
-#: runs advanced together, stage by stage: the law is a long chain of dependent libm calls
-#: (three atan2, asin, exp), so one run leaves the core waiting on latency; the stages of
-#: independent runs overlap in the out-of-order window instead (same arithmetic per run)
-LANES = 4
-
-
 @njit(cache=True, inline="always", error_model="numpy")
-def _lane_stage(xs: State9, p: FloatArray, cin: FloatArray, tgt: FloatArray,
-                c: FloatArray, h0: float, ka: FloatArray, lane: int) -> float:
-    k, f = _stage(xs, p, cin, tgt[0], tgt[1], c, h0)
-    for j in range(STATE_SIZE):
-        ka[lane, j] = k[j]
-    return f
+def within_angle(x: State9, qref: FloatArray, angle_tol: float, lo: float, hi: float) -> bool:
+    """``_attitude_error(x, qref) < angle_tol``, with the atan2 only where the answer is close.
 
-
-@njit(cache=True, error_model="numpy")
-def _run_rows(lo: int, hi: int, x0: FloatArray, p: FloatArray, cin: FloatArray, target: FloatArray,
-               qref: FloatArray, c: FloatArray, t_max: float, dt: float, angle_tol: float, rate_tol: float,
-               stats: FloatArray, final: FloatArray) -> None:
-    """Runs ``lo..hi`` with ``LANES`` in flight; a lane whose run ends takes the next one.
-
-    Each run's arithmetic is the single-run RK4 of :func:`_closed_loop_step` stage for
-    stage, so results do not depend on which lane or in which company a run is flown.
+    The error angle is 2 atan2(|e_v|, |e0|), e = qref* (x) q, so it is below angle_tol
+    where |e_v|^2 < tan^2(angle_tol / 2) e0^2. ``(lo, hi)`` = :func:`angle_test_bounds`
+    brackets that threshold 1e-6 apart in relative terms, far wider than any rounding.
+    Outside the bracket the answer is certain, and inside it the exact test decides. So
+    the answer is always the exact test's, at the cost of one quaternion product.
     """
-    n_steps = int(math.ceil(t_max / dt - 1e-9))
-    rate_tol_sq = rate_tol * rate_tol
-    half = 0.5 * dt
-    xa = np.empty((LANES, STATE_SIZE))
-    ka = np.empty((LANES, STATE_SIZE))
-    sa = np.empty((LANES, STATE_SIZE))
-    run = np.full(LANES, -1)
-    step = np.zeros(LANES, dtype=np.int64)
-    h0 = np.zeros(LANES)
-    max_h = np.zeros(LANES)
-    torque_time = np.zeros(LANES)
-    flag = np.zeros(LANES)
-    nxt = lo
-    active = 0
-    for lane in range(LANES):  # fill the lanes
-        if nxt < hi:
-            run[lane] = nxt
-            nxt += 1
-            active += 1
-    started = np.zeros(LANES, dtype=np.bool_)
-    while active > 0:
-        for lane in range(LANES):  # start the runs just loaded
-            i = run[lane]
-            if i >= 0 and not started[lane]:
-                x = _row(x0[i])
-                for j in range(STATE_SIZE):
-                    xa[lane, j] = x[j]
-                stats[i, INIT_ATT] = _attitude_error(x, qref[i])
-                stats[i, T_F] = np.nan
-                max_h[lane] = max(abs(x[X_H]), abs(x[X_H + 1]))
-                torque_time[lane] = 0.0
-                h0[lane] = momentum_norm(x, p[i])
-                step[lane] = 0
-                started[lane] = True
-        # one RK4 step of every active lane, stage by stage
-        for lane in range(LANES):
-            i = run[lane]
-            if i >= 0:
-                x = _row(xa[lane])
-                flag[lane] = _lane_stage(x, p[i], cin[i], target[i], c, h0[lane], ka, lane)
-                k = _row(ka[lane])
-                s = rk4_sum(RK4_ZERO, k, 1.0)
-                for j in range(STATE_SIZE):
-                    sa[lane, j] = s[j]
-        for w, cc in ((2.0, half), (2.0, half), (1.0, dt)):
-            for lane in range(LANES):
-                i = run[lane]
-                if i >= 0:
-                    xs = rk4_point(_row(xa[lane]), _row(ka[lane]), cc)
-                    flag[lane] = max(flag[lane], _lane_stage(xs, p[i], cin[i], target[i], c, h0[lane], ka, lane))
-                    s = rk4_sum(_row(sa[lane]), _row(ka[lane]), w)
-                    for j in range(STATE_SIZE):
-                        sa[lane, j] = s[j]
-        for lane in range(LANES):
-            i = run[lane]
-            if i < 0:
-                continue
-            x = rk4_finish(_row(xa[lane]), _row(sa[lane]), dt)
-            for j in range(STATE_SIZE):
-                xa[lane, j] = x[j]
-            step[lane] += 1
-            max_h[lane] = max(max_h[lane], abs(x[X_H]), abs(x[X_H + 1]))
-            torque_time[lane] += flag[lane] * dt
-            done = step[lane] >= n_steps
-            # the attitude error costs an atan2: test the (cheap) rate first
-            if (x[X_W] * x[X_W] + x[X_W + 1] * x[X_W + 1] + x[X_W + 2] * x[X_W + 2] < rate_tol_sq
-                    and _attitude_error(x, qref[i]) < angle_tol):
-                stats[i, T_F] = step[lane] * dt
-                done = True
-            if done:
-                stats[i, FINAL_ATT] = _attitude_error(x, qref[i])
-                stats[i, FINAL_RATE] = math.sqrt(x[X_W] * x[X_W] + x[X_W + 1] * x[X_W + 1] + x[X_W + 2] * x[X_W + 2])
-                stats[i, MAX_H] = max_h[lane]
-                stats[i, TORQUE_TIME] = torque_time[lane]
-                for j in range(STATE_SIZE):
-                    final[i, j] = x[j]
-                started[lane] = False
-                if nxt < hi:
-                    run[lane] = nxt
-                    nxt += 1
-                else:
-                    run[lane] = -1
-                    active -= 1
+    e0, e1, e2, e3 = _qmul(qref[0], -qref[1], -qref[2], -qref[3], x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3])
+    v = e1 * e1 + e2 * e2 + e3 * e3
+    s = e0 * e0
+    if v < lo * s:
+        return True
+    if v > hi * s:
+        return False
+    return _attitude_error(x, qref) < angle_tol
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def _run_parallel(x0: FloatArray, p: FloatArray, cin: FloatArray, target: FloatArray, qref: FloatArray,
-                  c: FloatArray, t_max: float, dt: float, angle_tol: float, rate_tol: float, stats: FloatArray,
-                  final: FloatArray, n_chunks: int) -> None:
-    n = x0.shape[0]
-    for k in prange(n_chunks):
-        _run_rows(k * n // n_chunks, (k + 1) * n // n_chunks, x0, p, cin, target, qref, c, t_max, dt,
-                  angle_tol, rate_tol, stats, final)
+def angle_test_bounds(angle_tol: float) -> tuple[float, float]:
+    """The bracket (lo, hi) of :func:`within_angle` for ``angle_tol`` (rad)."""
+    if not 0.0 < angle_tol < math.pi:  # no useful bracket: always the exact test
+        return -1.0, math.inf
+    t2 = math.tan(0.5 * angle_tol) ** 2
+    return t2 * (1.0 - 1e-6), t2 * (1.0 + 1e-6)
+
+
+#: the ``math_lib`` choices of :func:`run_closed_loop`
+MATH_LIBS = ("libm", "simd")
 
 
 @dataclass(frozen=True)
@@ -267,15 +181,20 @@ class CampaignResult:
 def run_closed_loop(x0: FloatArray, params: FloatArray, c_in: FloatArray, target_euler: FloatArray,
                     target_quat: FloatArray, controller: ControllerParams | None = None, *,
                     t_max: float = DEFAULT_TIME_LIMIT, angle_tol_deg: float = 0.1, rate_tol_deg_s: float = 0.01,
-                    chunks: int | None = None) -> CampaignResult:
+                    chunks: int | None = None, math_lib: str = "libm") -> CampaignResult:
     """Run the continuous-time closed loop from each initial state until convergence.
 
     Args:
         x0: (N, 9) initial states. params: (N, N_PARAMS) or (N_PARAMS,) parameter rows.
         c_in: (N, 3, 3) target frames F_I. target_euler: (N, 2) (Psi_f, Phi_f) of the
             target rest attitude. target_quat: (N, 4) the same attitude (for Delta-theta).
-        chunks: work split for the cores (default 32 per thread). Results do not depend on it.
+        chunks: work split for the cores (default 4 per thread). Results do not depend on it.
+        math_lib: ``"libm"`` (default; bit-identical, the reference) or ``"simd"``, the
+            opt-in build of :mod:`baselines.closed_loop_blocks` (vectorized atan2, asin and
+            exp within 2 ulp of libm, FMA contraction: faster, not bit-identical).
     """
+    if math_lib not in MATH_LIBS:
+        raise ValueError(f"math_lib must be one of {MATH_LIBS}, got {math_lib!r}")
     x0 = np.ascontiguousarray(x0, dtype=np.float64)
     n = x0.shape[0]
     p = np.ascontiguousarray(np.broadcast_to(params, (n, N_PARAMS)), dtype=np.float64)
@@ -285,13 +204,18 @@ def run_closed_loop(x0: FloatArray, params: FloatArray, c_in: FloatArray, target
     c = (controller or ControllerParams()).as_row()
     stats = np.empty((n, N_RUN_STATS))
     final = np.empty((n, STATE_SIZE))
-    n_chunks = max(1, min(n, chunks or 32 * numba.get_num_threads()))
+    # the engine is built on this module's stage helpers, hence imported here
+    from baselines import closed_loop_blocks as blocks
+
+    n_chunks = max(1, min(n, chunks or blocks.CHUNKS_PER_THREAD * numba.get_num_threads()))
     dt = float(p[0, P_DT])
+    kernel = blocks.run_parallel_libm if math_lib == "libm" else blocks.run_parallel_simd
     # Runs differ in length (100-800 s): hand chunks out one at a time rather than
     # splitting them statically between the threads, so no core idles at the end.
     with numba.parallel_chunksize(1):
-        _run_parallel(x0, p, cin, tgt, qref, c, float(t_max), dt, math.radians(angle_tol_deg),
-                      math.radians(rate_tol_deg_s), stats, final, n_chunks)
+        angle_tol = math.radians(angle_tol_deg)
+        kernel(x0, p, cin, tgt, qref, c, float(t_max), dt, angle_tol, math.radians(rate_tol_deg_s),
+               *angle_test_bounds(angle_tol), stats, final, n_chunks)
     return CampaignResult(t_f=stats[:, T_F], initial_attitude_error=stats[:, INIT_ATT],
                           final_attitude_error=stats[:, FINAL_ATT], final_rate=stats[:, FINAL_RATE],
                           max_wheel_momentum=stats[:, MAX_H], torque_limited_time=stats[:, TORQUE_TIME],

@@ -36,14 +36,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
+from baselines import vector_math
 from ssap_env.attitude import euler313_entries
 
-__all__ = ["ControllerParams", "wheel_momentum_command", "CTRL_SIZE"]
+__all__ = ["ControllerParams", "wheel_momentum_command", "wheel_momentum_command_simd", "CTRL_SIZE"]
 
 FloatArray = NDArray[np.float64]
 TARGET_SOLUTIONS = ("first", "second", "nearest")
@@ -104,51 +106,87 @@ class ControllerParams:
 @njit(cache=True, inline="always", error_model="numpy")
 def _wrap(a: float) -> float:
     """Angle wrapped to [-pi, pi)."""
-    return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
+    # np.floor, not math.floor: the same value, but a float (math.floor returns an int,
+    # whose conversions keep a loop over SIMD lanes from vectorizing)
+    return float(a - 2.0 * math.pi * np.floor((a + math.pi) / (2.0 * math.pi)))
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def wheel_momentum_command(t11: float, t12: float, t13: float, t23: float, t31: float, t32: float, t33: float,
-                           h1: float, h2: float, j1: float, j2: float, j3: float, h0: float, g_max: float,
-                           tau_h: float, psi_f: float, phi_f: float, c: FloatArray) -> tuple[float, float]:
-    """h_bar_des (N m s) of Eq. 28 for one state; see the module docstring.
+def euler313_entries_simd(t11: float, t12: float, t13: float, t23: float, t31: float, t32: float, t33: float
+                          ) -> tuple[float, float, float, float, float, float]:
+    """:func:`ssap_env.attitude.euler313_entries` with :mod:`baselines.vector_math`, branch-free.
 
-    t_ij are entries of T_BI (B relative to F_I), h the wheel momenta (N m s), j the
-    principal inertia (kg m^2), h0 = |H| (N m s), g_max (N m), tau_h (s), (psi_f,
-    phi_f) the target rest angles (rad) and ``c`` the ``ControllerParams.as_row()``.
+    The singular case picks its atan2 arguments (y, x) by selects, and sin Phi, cos Phi
+    as their ratios to their norm (exact for Phi = atan2(y, x)) instead of calling sin and
+    cos, so a loop over SIMD lanes has no branch. A few ulp from the libm version; opt-in.
     """
-    psi, theta, phi, sth, sph, cph = euler313_entries(t11, t12, t13, t23, t31, t32, t33)
-    e_psi = psi_f - psi
-    e_phi = phi_f - phi
-    if c[_WRAP] > 0.0:
-        e_psi = _wrap(e_psi)
-        e_phi = _wrap(e_phi)
-    spin = h0 / j3
-    psi_dot = min(e_psi * c[_RATE_PSI], c[_K_PSI] * spin)
-    s_eps = -(e_phi * c[_RATE_PHI]) / (spin - psi_dot)
-    s_eps = min(c[_SIN_EPS], max(-c[_SIN_EPS], s_eps))
-    theta_dot = (0.5 * math.pi + math.asin(s_eps) - theta) * c[_RATE_THETA]
-    b1 = h0 * sph * sth
-    b2 = h0 * cph * sth
-    r1 = -j1 * (theta_dot * cph + psi_dot * sph * sth)
-    r2 = j2 * (theta_dot * sph - psi_dot * cph * sth)
-    h1d = b1 + r1
-    h2d = b2 + r2
-    # f = max|u_i| / g_max with u_i = (h_des,i - h_i) / tau_h
-    f = max(abs(h1d - h1), abs(h2d - h2)) / (tau_h * g_max)
-    u1 = h1d - h1
-    u2 = h2d - h2
-    if f > 1.0:
-        # K from the most saturated wheel: its command moves by tau_h g_max this instant
-        if abs(u1) >= abs(u2):
-            hs = h1 + tau_h * g_max * (1.0 if h1d > h1 else -1.0)
-            num, den = hs - b1, r1
-        else:
-            hs = h2 + tau_h * g_max * (1.0 if h2d > h2 else -1.0)
-            num, den = hs - b2, r2
-        k = num / den if abs(den) > 1e-300 else 0.0
-        k = min(1.0, max(0.0, k))
-        k_sat = k * (1.0 - c[_KAPPA] * (1.0 - math.exp(-(f - 1.0) * (f - 1.0))))
-        h1d = b1 + k_sat * r1
-        h2d = b2 + k_sat * r2
-    return h1d, h2d
+    sth = math.sqrt(t13 * t13 + t23 * t23)
+    theta = vector_math.atan2(sth, t33)
+    singular = sth < 1e-12
+    y = (t12 if t33 > 0 else -t12) if singular else t13
+    x = t11 if singular else t23
+    psi = 0.0 if singular else vector_math.atan2(t31, -t32)
+    phi = vector_math.atan2(y, x)
+    inv = 1.0 / math.sqrt(y * y + x * x)
+    return psi, theta, phi, sth, y * inv, x * inv
+
+
+def _make_law(euler313_fn: Any, asin_fn: Any, exp_fn: Any) -> Any:
+    """The law of the module docstring over the given Euler-angle, asin and exp functions.
+
+    Written once and compiled twice: with libm (:func:`wheel_momentum_command`, the
+    default everywhere) and with the vectorizable functions of :mod:`baselines.vector_math`
+    (:func:`wheel_momentum_command_simd`, the opt-in SIMD closed loop).
+    """
+
+    @njit(inline="always", error_model="numpy")
+    def law(t11: float, t12: float, t13: float, t23: float, t31: float, t32: float, t33: float,
+            h1: float, h2: float, j1: float, j2: float, j3: float, h0: float, g_max: float,
+            tau_h: float, psi_f: float, phi_f: float, c: FloatArray) -> tuple[float, float]:
+        """h_bar_des (N m s) of Eq. 28 for one state (arguments: see wheel_momentum_command)."""
+        psi, theta, phi, sth, sph, cph = euler313_fn(t11, t12, t13, t23, t31, t32, t33)
+        e_psi = psi_f - psi
+        e_phi = phi_f - phi
+        if c[_WRAP] > 0.0:
+            e_psi = _wrap(e_psi)
+            e_phi = _wrap(e_phi)
+        spin = h0 / j3
+        psi_dot = min(e_psi * c[_RATE_PSI], c[_K_PSI] * spin)
+        s_eps = -(e_phi * c[_RATE_PHI]) / (spin - psi_dot)
+        s_eps = min(c[_SIN_EPS], max(-c[_SIN_EPS], s_eps))
+        theta_dot = (0.5 * math.pi + asin_fn(s_eps) - theta) * c[_RATE_THETA]
+        b1 = h0 * sph * sth
+        b2 = h0 * cph * sth
+        r1 = -j1 * (theta_dot * cph + psi_dot * sph * sth)
+        r2 = j2 * (theta_dot * sph - psi_dot * cph * sth)
+        h1d = b1 + r1
+        h2d = b2 + r2
+        # f = max|u_i| / g_max with u_i = (h_des,i - h_i) / tau_h
+        f = max(abs(h1d - h1), abs(h2d - h2)) / (tau_h * g_max)
+        u1 = h1d - h1
+        u2 = h2d - h2
+        if f > 1.0:
+            # K from the most saturated wheel: its command moves by tau_h g_max this instant
+            if abs(u1) >= abs(u2):
+                hs = h1 + tau_h * g_max * (1.0 if h1d > h1 else -1.0)
+                num, den = hs - b1, r1
+            else:
+                hs = h2 + tau_h * g_max * (1.0 if h2d > h2 else -1.0)
+                num, den = hs - b2, r2
+            k = num / den if abs(den) > 1e-300 else 0.0
+            k = min(1.0, max(0.0, k))
+            k_sat = k * (1.0 - c[_KAPPA] * (1.0 - exp_fn(-(f - 1.0) * (f - 1.0))))
+            h1d = b1 + k_sat * r1
+            h2d = b2 + k_sat * r2
+        return h1d, h2d
+
+    return law
+
+
+#: h_bar_des (N m s) of Eq. 28 for one state, with libm: t_ij are entries of T_BI (B
+#: relative to F_I), h the wheel momenta (N m s), j the principal inertia (kg m^2),
+#: h0 = |H| (N m s), g_max (N m), tau_h (s), (psi_f, phi_f) the target rest angles (rad)
+#: and ``c`` the ``ControllerParams.as_row()``.
+wheel_momentum_command = _make_law(euler313_entries, math.asin, math.exp)
+#: the same law with :mod:`baselines.vector_math` (a few ulp from libm; opt-in only)
+wheel_momentum_command_simd = _make_law(euler313_entries_simd, vector_math.asin, vector_math.exp)

@@ -33,7 +33,7 @@ from tqdm import tqdm
 
 from baselines.campaigns import CASES, PAPER_TABLE1, PAPER_WORST_NOMINAL, paper_problem, run_campaign, run_states
 from baselines.campaigns import statistics as tf_statistics
-from baselines.closed_loop import simulate_history
+from baselines.closed_loop import MATH_LIBS, simulate_history
 from baselines.evaluation import rollout_from_states
 from baselines.law import ControllerParams
 from baselines.lqr import LQRPolicy
@@ -73,11 +73,14 @@ def section_table1(args: argparse.Namespace, rep: Report) -> None:
         for name, case in CASES.items():
             bar.set_postfix_str(case.label)
             results[name] = run_campaign(case, args.runs, seed=args.seed, controller=ctrl, t_max=args.t_max,
-                                         work_dir=args.out / "runs", resume=args.resume, progress=bar.update)
+                                         work_dir=args.out / "runs", resume=args.resume, progress=bar.update,
+                                         math_lib=args.math)
     stats = {name: tf_statistics(r["t_f"]) for name, r in results.items()}
     header = ["case", *[f"{k} (ours / paper)" for k in STAT_KEYS], "worst", "converged", "runs"]
     rep.add("## Table 1: Monte Carlo campaigns (continuous-time law)\n\n"
-            f"t_f in s; {args.runs} runs per case, seed {args.seed}. Paper worst nominal run: "
+            f"t_f in s; {args.runs} runs per case, seed {args.seed}"
+            + ("" if args.math == "libm" else f", opt-in `--math {args.math}` build of the closed loop")
+            + f". Paper worst nominal run: "
             f"{PAPER_WORST_NOMINAL:g} s.\n\n"
             + markdown_table(header, table1_rows(stats)))
     peaks = [[CASES[n].label, f"{float(r['max_wheel_momentum'].max()):.3f}"] for n, r in results.items()]
@@ -276,6 +279,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--t-max", type=float, default=DEFAULT_TIME_LIMIT, help="simulated time limit per run, s")
     parser.add_argument("--resume", action="store_true", help="reuse finished campaign chunks in OUT/runs")
+    parser.add_argument("--math", choices=MATH_LIBS, default="libm",
+                        help="Table 1 closed loop: libm (exact, default) or simd (opt-in, faster, not bit-identical; "
+                             "python -m baselines.bench --compare shows what it changes)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     add_workers_argument(parser)
     args = parser.parse_args(argv)

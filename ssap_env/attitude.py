@@ -72,10 +72,15 @@ def _dcm_product_entries(c: FloatArray, at: int, q0: float, q1: float, q2: float
 
     With C = C_IN this is C_IB (body -> target frame), whose transpose is the paper's T_BI.
     """
+    return frame_product_entries(c[at], c[at + 1], c[at + 2], c[at + 3], c[at + 4], c[at + 5], c[at + 6],
+                                 c[at + 7], c[at + 8], q0, q1, q2, q3)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def frame_product_entries(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float, d0: float, d1: float,
+                          d2: float, q0: float, q1: float, q2: float, q3: float) -> tuple[float, ...]:
+    """:func:`_dcm_product_entries` with the rows (a, b, d) of C as scalars (for SIMD lanes)."""
     n00, n01, n02, n10, n11, n12, n20, n21, n22 = _dcm_entries(q0, q1, q2, q3)
-    a0, a1, a2 = c[at], c[at + 1], c[at + 2]
-    b0, b1, b2 = c[at + 3], c[at + 4], c[at + 5]
-    d0, d1, d2 = c[at + 6], c[at + 7], c[at + 8]
     return (
         a0 * n00 + a1 * n10 + a2 * n20, a0 * n01 + a1 * n11 + a2 * n21, a0 * n02 + a1 * n12 + a2 * n22,
         b0 * n00 + b1 * n10 + b2 * n20, b0 * n01 + b1 * n11 + b2 * n21, b0 * n02 + b1 * n12 + b2 * n22,

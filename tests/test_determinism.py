@@ -261,16 +261,17 @@ def _spy(monkeypatch: pytest.MonkeyPatch, module: Any, name: str, seen: list[tup
 
 
 def test_monte_carlo_does_not_depend_on_workers(tmp_path, worker_counts, monkeypatch):
-    from baselines import closed_loop
+    from baselines import closed_loop_blocks
     from baselines.paper import main
 
     seen: list[tuple[int, ...]] = []
-    _spy(monkeypatch, closed_loop, "_run_parallel", seen)
+    _spy(monkeypatch, closed_loop_blocks, "run_parallel_libm", seen)
     for w in worker_counts:
         argv = ["--table1", "--runs", "64", "--quiet", "--workers", str(w), "--out", str(tmp_path / f"w{w}")]
         assert main(argv) == 0
-    # the work was really split differently (threads, chunks: 32 per thread)
-    assert sorted(set(seen)) == [(w, min(64, 32 * w)) for w in worker_counts]
+    # the work was really split differently (threads, chunks: CHUNKS_PER_THREAD per thread)
+    per = closed_loop_blocks.CHUNKS_PER_THREAD
+    assert sorted(set(seen)) == [(w, min(64, per * w)) for w in worker_counts]
     a, b = (tmp_path / f"w{w}" for w in worker_counts)
     assert _results(a / "report.md") == _results(b / "report.md")
     chunks = sorted(p.name for p in (a / "runs").glob("*.npz"))

@@ -44,3 +44,15 @@ def test_table1_per_run_results_are_those_of_the_row_by_row_kernel(campaigns, ca
     for field in GOLDEN_TABLE1["fields"]:
         h.update(np.ascontiguousarray(r[field], dtype=np.float64).tobytes())
     assert h.hexdigest() == GOLDEN_TABLE1["sha256"][case]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", list(CASES))
+def test_the_opt_in_simd_build_keeps_every_table1_t_f(campaigns, case):
+    """``math_lib="simd"`` (vectorized atan2/asin/exp, FMA): as ``python -m baselines.bench --compare`` reports,
+    every one of the 10,000 t_f per case is the exact build's, so Table 1 is unchanged."""
+    r = _campaign(campaigns, case)
+    s = run_campaign(CASES[case], 10_000, seed=0, math_lib="simd")
+    np.testing.assert_array_equal(s["t_f"], r["t_f"])
+    assert statistics(s["t_f"]) == statistics(r["t_f"])
+    np.testing.assert_allclose(s["final_attitude_error"], r["final_attitude_error"], rtol=0, atol=1e-9)
