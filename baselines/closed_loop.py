@@ -9,6 +9,11 @@ torque law differs from the env's: at every stage the wheel-momentum command of
 A run ends at t_f, the first step end where the eigenaxis error to the target rest
 attitude is below ``angle_tol`` and |w| below ``rate_tol`` (paper: 0.1 deg and
 0.01 deg/s), or at ``t_max`` (t_f = NaN: not converged).
+
+This module holds the public entry points and the one-run helpers (:func:`simulate_history`
+flies a run step by step and records it). The Monte Carlo engine behind
+:func:`run_closed_loop` is :mod:`baselines.closed_loop_blocks`. It flies blocks of runs on
+SIMD lanes, in the exact libm build (the default) or in the opt-in ``simd`` build.
 """
 
 from __future__ import annotations

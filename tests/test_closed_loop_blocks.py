@@ -127,3 +127,30 @@ def test_math_lib_is_checked():
     with pytest.raises(ValueError, match=r"math_lib must be one of \('libm', 'simd'\), got 'fast'"):
         run_closed_loop(x0, p.as_row(), np.broadcast_to(geo.c_in[0], (2, 3, 3)), np.zeros((2, 2)),
                         np.tile([1.0, 0, 0, 0], (2, 1)), math_lib="fast")
+
+
+def test_the_bench_compares_the_builds_and_writes_its_summary(tmp_path, capsys):
+    import json
+
+    from baselines.bench import main
+
+    main(["--runs", "8", "--compare", "--out", str(tmp_path)])
+    summary = json.loads((tmp_path / "bench.json").read_text())
+    assert set(summary["loops"]) == {"libm", "simd"} and set(summary["comparison"]) == set(CASES)
+    for row in summary["comparison"].values():
+        assert row["runs"] == 8 and row["same_convergence"] and row["max_abs_t_f_difference_s"] <= 0.05
+    assert summary["libm_floor"]["seconds"] > 0
+    text = (tmp_path / "bench.md").read_text()
+    assert "--compare" in text and "libm floor of the exact loop" in text and "t_f differs in" in text
+    with pytest.raises(SystemExit):
+        main(["--runs", "0"])
+    assert "--runs must be a positive integer, got 0" in capsys.readouterr().err
+
+
+def test_paper_table1_runs_on_the_opt_in_build_and_says_so(tmp_path):
+    from baselines.paper import main
+
+    assert main(["--table1", "--runs", "16", "--quiet", "--math", "simd", "--out", str(tmp_path)]) == 0
+    report = (tmp_path / "report.md").read_text()
+    assert "opt-in `--math simd` build" in report
+    assert sorted(p.name for p in (tmp_path / "runs").glob("*.npz"))[0].endswith("_simd.npz")
