@@ -1,11 +1,22 @@
 """Golden rollouts that pin the numerics of ``UnderactuatedPointing-v0`` and the Monte Carlo engine bit for bit.
 
-``python tests/golden_cases.py --write`` records them into ``tests/data/golden.npz``; the data
-committed there was recorded on commit fb4718d, *before* the structure-of-arrays kernel
-replaced the row-by-row one (issue "The kernel at the machine's limit"), so
-``tests/test_golden.py`` proves that the rewrite changed no bit of any observation, reward,
-flag or per-run Monte Carlo result. Never rewrite the file to make that test pass: a
-difference is a bug in the kernel.
+``python tests/golden_cases.py --write`` records them into the file for this machine's CPU class
+(:data:`GOLDEN`). The data committed there was recorded on commit fb4718d, *before* the
+structure-of-arrays kernel replaced the row-by-row one (issue "The kernel at the machine's
+limit"). So ``tests/test_golden.py`` proves that the rewrite changed no bit of any
+observation, reward, flag or per-run Monte Carlo result. Never rewrite a file to make that
+test pass: a difference is a bug in the kernel.
+
+There is one file per CPU class, because the reset path's numpy code (its float64 ufuncs and
+the BLAS behind it) picks its SIMD code by CPU:
+
+* ``golden.npz``: recorded on an AVX-512 machine;
+* ``golden_avx2.npz``: recorded on an AVX2 machine (AMD Zen 3), from the same commit fb4718d.
+
+On the AVX2 machine, fb4718d reproduced every array of ``golden.npz`` except the rewards of
+three cases: momentum_randomized, torque_randomized_p05 and wheel_limit. There 96 to 227
+entries differ, by at most 4 ulp. The current code matches fb4718d on that machine bit for bit,
+apart from the deliberate torque_limited change that the test names.
 
 Only public entry points are used (``gym.make``, ``gym.make_vec``, ``baselines.campaigns``),
 so the cases run unchanged on the old and the new code.
@@ -22,7 +33,15 @@ import numpy as np
 
 import ssap_env  # noqa: F401  (registers the ids)
 
-GOLDEN = Path(__file__).parent / "data" / "golden.npz"
+
+def cpu_class() -> str:
+    """``"avx512"`` or ``"avx2"``: the SIMD class numpy dispatches its float64 code to on this CPU."""
+    from numpy._core._multiarray_umath import __cpu_features__
+
+    return "avx512" if __cpu_features__.get("AVX512F") else "avx2"
+
+
+GOLDEN = Path(__file__).parent / "data" / ("golden.npz" if cpu_class() == "avx512" else "golden_avx2.npz")
 #: copies in the vector cases: not a multiple of any SIMD block size, so the remainder block is covered
 NUM_ENVS = 37
 

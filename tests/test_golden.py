@@ -1,7 +1,8 @@
 """The blocked SIMD kernel reproduces the row-by-row kernel it replaced, bit for bit.
 
-``tests/data/golden.npz`` was recorded by ``tests/golden_cases.py`` on commit fb4718d
-(before the rewrite). Arrays are compared as bytes, so even the sign of a zero counts.
+The golden file of this machine's CPU class (``tests/golden_cases.py`` explains the two) was
+recorded on commit fb4718d, before the rewrite. Arrays are compared as bytes, so even the sign
+of a zero counts.
 """
 
 import numpy as np
