@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
+import os
 import platform
 import sys
 import time
@@ -117,6 +118,33 @@ def _vector_rate(num_envs: int, control_period: float, env_steps: int, repeats: 
     return best, mode
 
 
+def _scaling_rounds(num_envs: int, period: float, rounds: int, steps: int = 100) -> list[float]:
+    """Two-core over one-core speed of the vector env, round by round (alternating, same process).
+
+    The best-of-three figures hide how much the parallel step varies from one stretch of
+    steps to the next (how libgomp's worker threads wait between steps); this shows it.
+    """
+    cores = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
+    envs = [ssap_env.UnderactuatedPointingVectorEnv(num_envs, control_period=period, threads=t) for t in (1, cores)]
+    actions = np.random.default_rng(0).uniform(-1, 1, size=(8, num_envs, 2))
+    for env in envs:
+        env.reset(seed=0)
+        for k in range(10):
+            env.step(actions[k % 8])
+    ratios = []
+    for _ in range(rounds):
+        seconds = []
+        for env in envs:
+            t0 = time.perf_counter()
+            for k in range(steps):
+                env.step(actions[k % 8])
+            seconds.append(time.perf_counter() - t0)
+        ratios.append(seconds[0] / seconds[1])
+    for env in envs:
+        env.close()
+    return ratios
+
+
 def _busy(stop: Any) -> None:
     x = 0.0
     while not stop.is_set():
@@ -132,8 +160,21 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024, 4096], help="vector env sizes")
     parser.add_argument("--load", action="store_true", help="keep one core busy during the vector figures")
     parser.add_argument("--out", type=Path, default=None, help="folder for bench.md and bench.json")
+    parser.add_argument("--scaling-rounds", type=int, default=0, metavar="K",
+                        help="instead of the figures: K alternating rounds of 100 steps at 1 and at all cores, "
+                             "for each size, period 0.1 s, and each round's speed-up")
     args = parser.parse_args(argv)
+    if args.scaling_rounds < 0:
+        parser.error(f"--scaling-rounds must be a non-negative integer, got {args.scaling_rounds}")
     cores = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
+    if args.scaling_rounds:
+        wait = os.environ.get("OMP_WAIT_POLICY", "(unset)")
+        for n in args.sizes:
+            ratios = _scaling_rounds(n, 0.1, args.scaling_rounds)
+            print(f"vector env, {n} envs, period 0.1 s, {cores} cores / 1 core, OMP_WAIT_POLICY {wait}, "
+                  f"{len(ratios)} rounds: " + " ".join(f"{r:.2f}" for r in ratios)
+                  + f" (median {float(np.median(ratios)):.2f})", flush=True)
+        return
     lines = [f"ssap_env {ssap_env.__version__}, numpy {np.__version__}, numba {numba.__version__}, "
              f"gymnasium {gym.__version__}, {platform.processor() or platform.machine()}, {cores} numba threads"]
     peak = fp64_peak()

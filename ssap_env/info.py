@@ -16,7 +16,8 @@ from numpy.typing import NDArray
 
 from ssap_env.layout import REWARD_TERMS, STATE, T_ATT, T_EFF1, T_EFF2, T_HSAT, T_POINT, T_SUCCESS, T_TSAT, TERMS
 
-__all__ = ["step_info", "single_step_info", "FLAG_KEYS", "DEGREE_KEYS", "VALUE_KEYS"]
+__all__ = ["step_info", "single_step_info", "derived_row", "derived_buffers", "info_from_columns", "FLAG_KEYS",
+           "DEGREE_KEYS", "VALUE_KEYS"]
 
 #: True where the term is positive
 FLAG_KEYS = {"is_success": T_SUCCESS, "torque_limited": T_TSAT, "momentum_limited": T_HSAT}
@@ -34,24 +35,32 @@ _RAD_TO_DEG = 180.0 / math.pi  # x * _RAD_TO_DEG is np.degrees(x), bit for bit
 _ATTITUDE, _RATES, _WHEELS = STATE["attitude"], STATE["rates"], STATE["wheel_momentum"]
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def derived_row(i: int, terms: NDArray[np.float64], clipped: NDArray[np.float64], steps: NDArray[np.int64],
+                period: float, degrees: NDArray[np.float64], flags: NDArray[np.bool_], effort: NDArray[np.float64],
+                time: NDArray[np.float64]) -> None:
+    """Row ``i`` of the derived info columns (degrees, flags, effort, time); see :func:`step_info`.
+
+    Rows of ``degrees``: DEGREE_KEYS' order; of ``flags``: FLAG_KEYS' order, then the clipped flag.
+    """
+    degrees[0, i] = terms[i, T_ATT] * _RAD_TO_DEG
+    degrees[1, i] = terms[i, T_POINT] * _RAD_TO_DEG
+    flags[0, i] = terms[i, T_SUCCESS] > 0.0
+    flags[1, i] = terms[i, T_TSAT] > 0.0
+    flags[2, i] = terms[i, T_HSAT] > 0.0
+    flags[3, i] = clipped[i] > 0.0
+    effort[i, 0] = terms[i, T_EFF1]
+    effort[i, 1] = terms[i, T_EFF2]
+    time[i] = steps[i] * period
+
+
 @njit(cache=True, error_model="numpy")
 def _derived_columns(terms: NDArray[np.float64], clipped: NDArray[np.float64], steps: NDArray[np.int64],
                      period: float, degrees: NDArray[np.float64], flags: NDArray[np.bool_],
                      effort: NDArray[np.float64], time: NDArray[np.float64]) -> None:
-    """The derived info columns in one pass over the rows (numpy's per-column passes cost ~80 us at 4096 copies).
-
-    Rows of ``degrees``: DEGREE_KEYS' order; of ``flags``: FLAG_KEYS' order, then the clipped flag.
-    """
+    """The derived info columns in one pass over the rows (numpy's per-column passes cost ~80 us at 4096 copies)."""
     for i in range(terms.shape[0]):
-        degrees[0, i] = terms[i, T_ATT] * _RAD_TO_DEG
-        degrees[1, i] = terms[i, T_POINT] * _RAD_TO_DEG
-        flags[0, i] = terms[i, T_SUCCESS] > 0.0
-        flags[1, i] = terms[i, T_TSAT] > 0.0
-        flags[2, i] = terms[i, T_HSAT] > 0.0
-        flags[3, i] = clipped[i] > 0.0
-        effort[i, 0] = terms[i, T_EFF1]
-        effort[i, 1] = terms[i, T_EFF2]
-        time[i] = steps[i] * period
+        derived_row(i, terms, clipped, steps, period, degrees, flags, effort, time)
 
 
 # the kernel above writes the keys in this order
@@ -65,12 +74,20 @@ def step_info(terms: NDArray[np.float64], clipped: NDArray[np.float64], steps: N
     The value columns are views of ``terms``: the vector env hands a fresh ``terms`` to every step;
     the derived ones (degrees, flags, effort) are fresh arrays (contiguous rows of one block each).
     """
-    n = terms.shape[0]
-    degrees = np.empty((2, n))
-    flags = np.empty((4, n), dtype=np.bool_)
-    effort = np.empty((n, 2))
-    time = np.empty(n)
+    degrees, flags, effort, time = derived_buffers(terms.shape[0])
     _derived_columns(terms, clipped, steps, period, degrees, flags, effort, time)
+    return info_from_columns(terms, degrees, flags, effort, time)
+
+
+def derived_buffers(n: int) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64],
+                                      NDArray[np.float64]]:
+    """Fresh (degrees, flags, effort, time) arrays for the derived columns of ``n`` rows (:func:`derived_row`)."""
+    return np.empty((2, n)), np.empty((4, n), dtype=np.bool_), np.empty((n, 2)), np.empty(n)
+
+
+def info_from_columns(terms: NDArray[np.float64], degrees: NDArray[np.float64], flags: NDArray[np.bool_],
+                      effort: NDArray[np.float64], time: NDArray[np.float64]) -> dict[str, Any]:
+    """The info dict over the terms and the derived columns written by :func:`derived_row` (views, no copies)."""
     info: dict[str, Any] = {"time": time}
     for k, key in enumerate(DEGREE_KEYS):
         info[key] = degrees[k]

@@ -19,14 +19,15 @@ from numpy.typing import NDArray
 
 from ssap_env.dynamics import MODES, PARALLEL_MIN_ROWS
 from ssap_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT
-from ssap_env.info import step_info
+from ssap_env.info import derived_buffers, info_from_columns, step_info
 from ssap_env.keywords import check_keywords, keyword_names
-from ssap_env.layout import N_PARAMS, STATE_SIZE, T_REWARD, T_SUCCESS, TASK_SIZE, TERM_SIZE
+from ssap_env.layout import N_PARAMS, STATE_SIZE, T_REWARD, TASK_SIZE, TERM_SIZE
 from ssap_env.params import SpacecraftParams
 from ssap_env.realism_runtime import RealisticPath
 from ssap_env.scenario import Scenario
 from ssap_env.threads import KernelChooser, parse_threads
-from ssap_env.transition import observe, step, step_parallel
+from ssap_env.transition import observe
+from ssap_env.vector_step import finish_rows, step_finished, step_finished_parallel
 
 __all__ = ["UnderactuatedPointingVectorEnv"]
 
@@ -113,7 +114,8 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         n = self.num_envs
         self._mode = MODES[action_mode]
         self.threads = parse_threads(threads)
-        self._kernel = KernelChooser(step, step_parallel, self.threads, enabled=n >= PARALLEL_MIN_ROWS)
+        self._kernel = KernelChooser(step_finished, step_finished_parallel, self.threads,
+                                     enabled=n >= PARALLEL_MIN_ROWS)
         self._x = np.zeros((n, STATE_SIZE))
         self._p = np.zeros((n, N_PARAMS))
         self._task = np.zeros((n, TASK_SIZE))
@@ -199,41 +201,50 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
             raise ValueError(f"actions must have shape ({self.num_envs}, 2), got {a.shape}")
         a = np.ascontiguousarray(a)
         pending = np.flatnonzero(self._needs_reset)
+        saved = None
         if len(pending):
             a = a.copy()
             a[pending] = 0.0  # ignored: these copies are reset below instead of stepped
-        saved = self._x[pending].copy()
+            saved = self._x[pending].copy()
         # Fresh output buffers every step: what step() returns (observations, rewards, info
         # columns) are views of them, never overwritten by a later step, so nothing is copied.
         self._obs = np.empty_like(self._obs)
         self._terms = np.empty_like(self._terms)
-        args = (self._x, a, self._mode, self._p, self._task, self.scenario.reward_config,
-                self.scenario.n_substeps, self._obs, self._terms, self._clip)
-        if self._real is None:
-            bad = self._kernel(*args)
+        # fresh too: info's derived columns and the flags (what step() returns holds them)
+        degrees, flags, effort, time = derived_buffers(self.num_envs)
+        ends = np.empty((3, self.num_envs), dtype=np.bool_)
+        terminated, truncated, ended = ends
+        period = self.scenario.control_period
+        if self._real is None:  # the step and its bookkeeping in one kernel (ssap_env.vector_step)
+            bad = self._kernel(self._x, a, self._mode, self._p, self._task, self.scenario.reward_config,
+                               self.scenario.n_substeps, self._obs, self._terms, self._clip, self._steps,
+                               self.max_episode_steps, period, degrees, flags, effort, time, ends)
         else:
             bad = self._real.step(self._x, a, self._mode, self._p, self._task, self.scenario.reward_config,
                                   self._obs, self._terms, self._clip, self._rngs, active=~self._needs_reset)
+            if bad < 0:
+                finish_rows(np.arange(self.num_envs), self._terms, self._clip, self._steps, self.max_episode_steps,
+                            period, True, degrees, flags, effort, time, ends)
+                # a target that H's drift has left inadmissible ends the episode
+                truncated |= ~self._real.admissible & ~terminated
+                np.logical_or(terminated, truncated, out=ended)
         if bad >= 0:
             raise ValueError(f"actions must be finite (allowed range [-1, 1]); row {bad} is {a[bad].tolist()}")
-        self._steps += 1
         rewards = self._terms[:, T_REWARD]
-        terminated = self._terms[:, T_SUCCESS] > 0
-        truncated = (self._steps >= self.max_episode_steps) & ~terminated
-        if self._real is not None:  # a target that H's drift has left inadmissible ends the episode
-            truncated |= ~self._real.admissible & ~terminated
         if len(pending):
             self._x[pending] = saved
             for i in pending:
                 self._reset_one(int(i), None)
             self._observe(pending)
             rewards[pending] = 0.0
-            terminated[pending] = False
-            truncated[pending] = False
             self._needs_reset[pending] = False
             self._clip[pending] = 0.0
-        info = self._info()
-        done = np.flatnonzero(terminated | truncated)
+            # their flags False and their info columns those of the reset
+            finish_rows(pending, self._terms, self._clip, self._steps, self.max_episode_steps, period, False,
+                        degrees, flags, effort, time, ends)
+        info = info_from_columns(self._terms, degrees, flags, effort, time)
+        self._add_masks(info)
+        done = np.flatnonzero(ended)
         if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP:
             obs = self._obs
             if len(done):
@@ -256,11 +267,14 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
 
     def _info(self) -> dict[str, Any]:
         info = step_info(self._terms, self._clip, self._steps, self.scenario.control_period)
+        self._add_masks(info)
+        return info
+
+    def _add_masks(self, info: dict[str, Any]) -> None:
+        """The realistic path's entries, and Gymnasium's ``_key`` masks (every copy has every key)."""
         if self._real is not None:
             info.update(self._real.info())
-        for key in list(info):
-            info["_" + key] = self._mask
-        return info
+        info.update(dict.fromkeys(["_" + key for key in info], self._mask))
 
     @property
     def states(self) -> NDArray[np.float64]:

@@ -26,3 +26,10 @@ def cluster():
     start_local_ray(2)
     yield ray
     ray.shutdown()
+
+
+def pytest_report_header(config: pytest.Config) -> str:
+    """The CPU class the golden rollouts are read for (tests/golden_cases.py), in the session header."""
+    from golden_cases import GOLDEN, cpu_class
+
+    return f"ssap golden rollouts: CPU class {cpu_class()}, {GOLDEN.name}"

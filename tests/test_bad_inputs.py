@@ -286,6 +286,10 @@ CASES: tuple[Case, ...] = (
     Case("python -m training.compare --agents <agent with a truncated vecnormalize.pkl>",
          lambda tmp: _compare(tmp, "--agents", str(_damaged_agent(tmp, "vecnormalize.pkl", 0.5))),
          ValueError, ("vecnormalize.pkl", "normalization statistics", "corrupt")),
+    # --- Monte Carlo
+    Case("run_campaign(CASES['nominal'], 4, math_lib='fast')",
+         lambda _: run_campaign(CAMPAIGNS["nominal"], 4, math_lib="fast"),
+         ValueError, ("math_lib", "('libm', 'simd')", "'fast'")),
 )
 
 

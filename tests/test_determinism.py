@@ -291,7 +291,7 @@ def test_comparison_does_not_depend_on_workers(tmp_path, worker_counts, monkeypa
     if not (compare.AGENTS_DIR / "ppo" / "card.json").exists():
         pytest.skip("no shipped ppo agent")
     seen: list[tuple[int, ...]] = []
-    _spy(monkeypatch, vector_env, "step_parallel", seen)
+    _spy(monkeypatch, vector_env, "step_finished_parallel", seen)
     outs: list[dict[str, np.ndarray]] = []
     summarize = compare.summarize
 

@@ -113,3 +113,36 @@ def test_returned_arrays_are_not_overwritten_by_later_steps(mode):
             np.testing.assert_array_equal(g, w)
     # the ending step's reward is the episode's last reward, not the reset's zero
     assert (kept[2][1] != 0).all()
+
+
+@pytest.mark.parametrize("num_envs", [3, 70])  # serial and parallel kernels
+@pytest.mark.parametrize("env_id", [ENV_ID, "UnderactuatedPointingRealistic-v0"])
+def test_vector_info_is_the_single_envs_info_across_resets(num_envs, env_id):
+    """The kernel-written info columns and flags (ssap_env.vector_step), resets included, realistic path too."""
+    from ssap_env.info import DEGREE_KEYS, FLAG_KEYS, VALUE_KEYS
+
+    steps, max_steps = 9, 4
+    venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
+                        max_episode_steps=max_steps)
+    singles = [gym.make(env_id, max_episode_steps=max_steps) for _ in range(num_envs)]
+    rng = np.random.default_rng(1)
+    actions = rng.uniform(-1.2, 1.2, (steps, num_envs, 2))  # some clipped
+    venv.reset(seed=20)
+    for i, e in enumerate(singles):
+        e.reset(seed=20 + i)
+    done = np.zeros(num_envs, dtype=bool)
+    keys = ["time", "action_clipped", *DEGREE_KEYS, *FLAG_KEYS, *VALUE_KEYS]
+    for k in range(steps):
+        _, _, vterm, vtrunc, vinfo = venv.step(actions[k])
+        for i, e in enumerate(singles):
+            if done[i]:
+                e.reset()
+                term = trunc = False
+                assert vinfo["time"][i] == 0.0 and not vterm[i] and not vtrunc[i]
+            else:
+                _, _, term, trunc, info = e.step(actions[k, i])
+                for key in keys:
+                    assert vinfo[key][i] == info[key], (key, i, k)
+                np.testing.assert_array_equal(vinfo["effort_abs"][i], info["effort_abs"])
+            done[i] = term or trunc
+        assert all(vinfo["_" + key] is vinfo["_time"] for key in keys)
