@@ -169,11 +169,17 @@ def main(argv: list[str] | None = None) -> None:
     cores = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
     if args.scaling_rounds:
         wait = os.environ.get("OMP_WAIT_POLICY", "(unset)")
+        found, rows = [], []
         for n in args.sizes:
             ratios = _scaling_rounds(n, 0.1, args.scaling_rounds)
-            print(f"vector env, {n} envs, period 0.1 s, {cores} cores / 1 core, OMP_WAIT_POLICY {wait}, "
-                  f"{len(ratios)} rounds: " + " ".join(f"{r:.2f}" for r in ratios)
-                  + f" (median {float(np.median(ratios)):.2f})", flush=True)
+            rows.append({"num_envs": n, "period": 0.1, "omp_wait_policy": wait, "ratios": ratios})
+            found.append(f"vector env, {n} envs, period 0.1 s, {cores} cores / 1 core, OMP_WAIT_POLICY {wait}, "
+                         f"{len(ratios)} rounds: " + " ".join(f"{r:.2f}" for r in ratios)
+                         + f" (median {float(np.median(ratios)):.2f})")
+            print(found[-1], flush=True)
+        if args.out is not None:
+            _write(args.out, "scaling" if wait == "(unset)" else f"scaling_{wait}", argv, found,
+                   {"cores": cores, "rounds": rows})
         return
     lines = [f"ssap_env {ssap_env.__version__}, numpy {np.__version__}, numba {numba.__version__}, "
              f"gymnasium {gym.__version__}, {platform.processor() or platform.machine()}, {cores} numba threads"]
@@ -221,13 +227,19 @@ def main(argv: list[str] | None = None) -> None:
             stop.set()
             busy.join()
     if args.out is not None:
-        from ssap_env.files import atomic_write_text
+        _write(args.out, "bench", argv, lines, summary)
 
-        args.out.mkdir(parents=True, exist_ok=True)
-        cmd = " ".join(["python -m ssap_env.bench", *(sys.argv[1:] if argv is None else argv)])
-        atomic_write_text(args.out / "bench.md", f"`{cmd}`\n\n```\n" + "\n".join(lines) + "\n```\n")
-        atomic_write_text(args.out / "bench.json", json.dumps(summary, indent=2) + "\n")
-        print(f"wrote {args.out / 'bench.md'} and bench.json")
+
+def _write(out: Path, name: str, argv: list[str] | None, lines: list[str], summary: dict[str, Any]) -> None:
+    """``OUT/NAME.md`` (the command and the printout) and ``OUT/NAME.json``."""
+    from ssap_env.files import atomic_write_text
+
+    out.mkdir(parents=True, exist_ok=True)
+    env = "OMP_WAIT_POLICY=active " if os.environ.get("OMP_WAIT_POLICY") == "active" else ""
+    cmd = " ".join([f"{env}python -m ssap_env.bench", *(sys.argv[1:] if argv is None else argv)])
+    atomic_write_text(out / f"{name}.md", f"`{cmd}`\n\n```\n" + "\n".join(lines) + "\n```\n")
+    atomic_write_text(out / f"{name}.json", json.dumps(summary, indent=2) + "\n")
+    print(f"wrote {out / (name + '.md')} and {name}.json")
 
 
 if __name__ == "__main__":
