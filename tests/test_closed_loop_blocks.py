@@ -1,4 +1,9 @@
-"""The blocked closed-loop engine: its remainder block, its opt-in SIMD build, the exact attitude test."""
+"""The blocked closed-loop engine: its remainder block, its opt-in SIMD build, the exact attitude test.
+
+Tests that fly the opt-in SIMD build are marked ``slow`` (CI runs them): compiling that build's
+step takes ~1 min on a cold cache, which the default suite cannot spare. The SIMD law and its
+functions are tested in the default suite (here and in tests/test_vector_math.py).
+"""
 
 import math
 
@@ -25,7 +30,7 @@ def _fields(r):
                                        "max_wheel_momentum", "torque_limited_time", "final_state")}
 
 
-@pytest.mark.parametrize("math_lib", ["libm", "simd"])
+@pytest.mark.parametrize("math_lib", ["libm", pytest.param("simd", marks=pytest.mark.slow)])
 def test_a_run_gives_the_same_bits_in_any_block_chunk_or_company(math_lib):
     """13 runs (a remainder block of 5 beside a full one) in one chunk, in 3 chunks, and a part alone."""
     assert 13 % BLOCK and 13 > BLOCK
@@ -38,6 +43,7 @@ def test_a_run_gives_the_same_bits_in_any_block_chunk_or_company(math_lib):
         assert whole[k][4:7].tobytes() == part[k].tobytes(), k
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["nominal", "gmax_minus"])
 def test_the_simd_build_ends_the_runs_where_the_libm_build_does(case):
     """The opt-in build against the reference on 24 runs, torque-saturated ones included.
@@ -57,6 +63,7 @@ def test_the_simd_build_ends_the_runs_where_the_libm_build_does(case):
     np.testing.assert_array_equal(a.initial_attitude_error, b.initial_attitude_error)  # bookkeeping stays exact
 
 
+@pytest.mark.slow
 def test_the_simd_build_keeps_the_wheel_momentum_limit():
     """A wheel limit that binds (0.9 N m s, just above H0): both builds keep it and agree on t_f."""
     p0 = CASES["nominal"].params()
@@ -129,6 +136,7 @@ def test_math_lib_is_checked():
                         np.tile([1.0, 0, 0, 0], (2, 1)), math_lib="fast")
 
 
+@pytest.mark.slow
 def test_the_bench_compares_the_builds_and_writes_its_summary(tmp_path, capsys):
     import json
 
@@ -147,6 +155,7 @@ def test_the_bench_compares_the_builds_and_writes_its_summary(tmp_path, capsys):
     assert "--runs must be a positive integer, got 0" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_paper_table1_runs_on_the_opt_in_build_and_says_so(tmp_path):
     from baselines.paper import main
 
