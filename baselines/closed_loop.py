@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numba
 import numpy as np
@@ -27,7 +28,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from baselines.law import ControllerParams, wheel_momentum_command
-from ssap_env.attitude import _dcm_product_entries, _error_angle, _qmul
+from ssap_env.attitude import _dcm_product_entries, _error_angle, _qmul, frame_product_entries
 from ssap_env.dynamics import (
     MOMENTUM,
     RK4_ZERO,
@@ -88,35 +89,70 @@ def momentum_norm(x: State9, p: FloatArray) -> float:
     return math.sqrt(hb1 * hb1 + hb2 * hb2 + hb3 * hb3)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _stage(xs: State9, p: FloatArray, cin: FloatArray, psi_f: float, phi_f: float,
-           c: FloatArray, h0: float) -> tuple[State9, float]:
-    """The law at one RK4 stage: command, servo torque, limits, derivative; returns (k, torque flag)."""
-    u1, u2 = stage_command(xs, p, cin, psi_f, phi_f, c, h0)
-    j1, j2, j3, jw = p[P_J], p[P_J + 1], p[P_J + 2], p[P_JW]
-    g1, g2, tsat, _ = held_law(xs, u1, u2, MOMENTUM, j1, j2, j3, jw, p[P_GMAX], p[P_HMAX], p[P_JINV],
-                               p[P_JINV + 1], p[P_ITAUH])
-    k = state_derivative(xs, g1, g2, j1, j2, j3, jw, p[P_MINV], p[P_MINV + 1], p[P_MINV + 2])
-    return k, tsat
+#: the plant constants a closed-loop stage reads, as columns of a parameter row, in the order of
+#: :func:`plant_constants` (J, J_w, g_max, h_max, 1/J_i, 1/J_1..2 of the servo, 1/tau_h, tau_h)
+PLANT_COLUMNS = (P_J, P_J + 1, P_J + 2, P_JW, P_GMAX, P_HMAX, P_MINV, P_MINV + 1, P_MINV + 2, P_JINV, P_JINV + 1,
+                 P_ITAUH, P_TAUH)
+N_PLANT = len(PLANT_COLUMNS)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _closed_loop_step(x: State9, p: FloatArray, cin: FloatArray, psi_f: float, phi_f: float,
-                      c: FloatArray, h0: float, dt: float) -> tuple[State9, float]:
-    """One RK4 step of the closed loop (the law in every stage); returns (x, torque-limit flag)."""
-    half = 0.5 * dt
-    k, f = _stage(x, p, cin, psi_f, phi_f, c, h0)
-    s = rk4_sum(RK4_ZERO, k, 1.0)
-    k, f2 = _stage(rk4_point(x, k, half), p, cin, psi_f, phi_f, c, h0)
-    s = rk4_sum(s, k, 2.0)
-    f = max(f, f2)
-    k, f2 = _stage(rk4_point(x, k, half), p, cin, psi_f, phi_f, c, h0)
-    s = rk4_sum(s, k, 2.0)
-    f = max(f, f2)
-    k, f2 = _stage(rk4_point(x, k, dt), p, cin, psi_f, phi_f, c, h0)
-    s = rk4_sum(s, k, 1.0)
-    f = max(f, f2)
-    return rk4_finish(x, s, dt), f
+def plant_constants(p: FloatArray) -> tuple[float, ...]:
+    """The entries :data:`PLANT_COLUMNS` of the parameter row ``p``, as a tuple."""
+    return (p[P_J], p[P_J + 1], p[P_J + 2], p[P_JW], p[P_GMAX], p[P_HMAX], p[P_MINV], p[P_MINV + 1], p[P_MINV + 2],
+            p[P_JINV], p[P_JINV + 1], p[P_ITAUH], p[P_TAUH])
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def frame_rows(cin: FloatArray) -> tuple[float, ...]:
+    """The target frame C_IN, stored row-major in ``cin`` (9,), as a tuple."""
+    return (cin[0], cin[1], cin[2], cin[3], cin[4], cin[5], cin[6], cin[7], cin[8])
+
+
+def make_closed_loop_step(law: Any) -> Any:
+    """One RK4 step of the closed loop over the given build of the law (closures, inlined by numba).
+
+    The step takes scalars only, so the same code serves one run (:func:`simulate_history`)
+    and the SIMD lanes of :mod:`baselines.closed_loop_blocks`: ``step(x, cn, psi_f, phi_f,
+    h0, plant, c, dt) -> (x, torque-limit flag)``, ``cn`` = :func:`frame_rows`, ``plant`` =
+    :func:`plant_constants`, ``c`` the controller row (array or tuple).
+    """
+
+    @njit(inline="always", error_model="numpy")
+    def stage(xs: State9, cn: tuple[float, ...], psi_f: float, phi_f: float, h0: float, plant: tuple[float, ...],
+              c: Any) -> tuple[State9, float]:
+        """The law at one RK4 stage: command, servo torque, limits, derivative; returns (k, torque flag)."""
+        j1, j2, j3, jw, gmax, hmax, mi1, mi2, mi3, ji1, ji2, itau, tau_h = plant
+        # C_IB = C_IN C_NB; T_BI = C_IB^T, so t_ij = C_IB[j, i]
+        m = frame_product_entries(cn[0], cn[1], cn[2], cn[3], cn[4], cn[5], cn[6], cn[7], cn[8],
+                                  xs[X_Q], xs[X_Q + 1], xs[X_Q + 2], xs[X_Q + 3])
+        u1, u2 = law(m[0], m[3], m[6], m[7], m[2], m[5], m[8], xs[X_H], xs[X_H + 1], j1, j2, j3, h0, gmax, tau_h,
+                     psi_f, phi_f, c)
+        g1, g2, tsat, _ = held_law(xs, u1, u2, MOMENTUM, j1, j2, j3, jw, gmax, hmax, ji1, ji2, itau)
+        return state_derivative(xs, g1, g2, j1, j2, j3, jw, mi1, mi2, mi3), tsat
+
+    @njit(inline="always", error_model="numpy")
+    def step(x: State9, cn: tuple[float, ...], psi_f: float, phi_f: float, h0: float, plant: tuple[float, ...],
+             c: Any, dt: float) -> tuple[State9, float]:
+        half = 0.5 * dt
+        # the four stages written out: (point, weight) = (x, 1), (x + dt/2 k, 2), (x + dt/2 k, 2), (x + dt k, 1)
+        k, f = stage(x, cn, psi_f, phi_f, h0, plant, c)
+        s = rk4_sum(RK4_ZERO, k, 1.0)
+        k, f2 = stage(rk4_point(x, k, half), cn, psi_f, phi_f, h0, plant, c)
+        s = rk4_sum(s, k, 2.0)
+        f = max(f, f2)
+        k, f2 = stage(rk4_point(x, k, half), cn, psi_f, phi_f, h0, plant, c)
+        s = rk4_sum(s, k, 2.0)
+        f = max(f, f2)
+        k, f2 = stage(rk4_point(x, k, dt), cn, psi_f, phi_f, h0, plant, c)
+        s = rk4_sum(s, k, 1.0)
+        f = max(f, f2)
+        return rk4_finish(x, s, dt), f
+
+    return step
+
+
+_closed_loop_step = make_closed_loop_step(wheel_momentum_command)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -232,6 +268,7 @@ def _history(x0: FloatArray, p: FloatArray, cin: FloatArray, psi_f: float, phi_f
              n_steps: int, dt: float, every: int, out_x: FloatArray, out_u: FloatArray, out_g: FloatArray) -> None:
     x = _row(x0)
     h0 = momentum_norm(x, p)
+    cn, plant = frame_rows(cin), plant_constants(p)
     r = 0
     for k in range(n_steps + 1):
         if k % every == 0:
@@ -244,7 +281,7 @@ def _history(x0: FloatArray, p: FloatArray, cin: FloatArray, psi_f: float, phi_f
             out_g[r, 0], out_g[r, 1] = g1, g2
             r += 1
         if k < n_steps:
-            x, _ = _closed_loop_step(x, p, cin, psi_f, phi_f, c, h0, dt)
+            x, _ = _closed_loop_step(x, cn, psi_f, phi_f, h0, plant, c, dt)
 
 
 def simulate_history(x0: FloatArray, params: FloatArray, c_in: FloatArray, target_euler: FloatArray,

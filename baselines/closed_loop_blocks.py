@@ -16,8 +16,9 @@ two builds of one source:
 
 Layout (as in :mod:`ssap_env.dynamics`): a block holds :data:`BLOCK` runs in one flat
 structure-of-arrays buffer, ``buf[field * BLOCK + lane]``. The lane loop of
-:func:`_step_lanes` has a fixed trip count and constant offsets, so it compiles to packed
-instructions, one lane per run, with the four RK4 stages written out inside it. Between
+:func:`_make_step` has a fixed trip count and constant offsets, so it compiles to packed
+instructions, one lane per run, with the four RK4 stages of
+:func:`baselines.closed_loop.make_closed_loop_step` inlined in it. Between
 steps, a lane whose run has ended is refilled with the next run. Lanes left with no run
 keep integrating their last state, and their results are thrown away. A lane's
 arithmetic does not depend on its neighbours, so no result depends on the block, the
@@ -37,30 +38,19 @@ from baselines.closed_loop import (
     FINAL_RATE,
     INIT_ATT,
     MAX_H,
+    N_PLANT,
+    PLANT_COLUMNS,
     T_F,
     TORQUE_TIME,
     _attitude_error,
+    _closed_loop_step,
     _row,
+    make_closed_loop_step,
     momentum_norm,
     within_angle,
 )
-from baselines.law import wheel_momentum_command, wheel_momentum_command_simd
-from ssap_env.attitude import frame_product_entries
-from ssap_env.dynamics import MOMENTUM, RK4_ZERO, State9, held_law, rk4_finish, rk4_point, rk4_sum, state_derivative
-from ssap_env.layout import (
-    P_GMAX,
-    P_HMAX,
-    P_ITAUH,
-    P_J,
-    P_JINV,
-    P_JW,
-    P_MINV,
-    P_TAUH,
-    STATE_SIZE,
-    X_H,
-    X_Q,
-    X_W,
-)
+from baselines.law import wheel_momentum_command_simd
+from ssap_env.layout import STATE_SIZE, X_H, X_W
 
 __all__ = ["BLOCK", "CHUNKS_PER_THREAD", "run_parallel_libm", "run_parallel_simd"]
 
@@ -68,63 +58,38 @@ BLOCK = 8
 #: chunks of runs per thread: a chunk keeps BLOCK runs in flight, so it needs many runs to keep
 #: its lanes busy, and a few per thread share out the uneven run lengths (100-800 s)
 CHUNKS_PER_THREAD = 4
-# buffer fields (each BLOCK floats): state, plant constants, target frame rows, target angles, |H|, flag
-(_F_J1, _F_J2, _F_J3, _F_JW, _F_GMAX, _F_HMAX, _F_MI1, _F_MI2, _F_MI3, _F_JI1, _F_JI2, _F_ITAU,
- _F_TAUH) = range(STATE_SIZE, STATE_SIZE + 13)
-_F_CIN = STATE_SIZE + 13
+# buffer fields (each BLOCK floats): state, plant constants (PLANT_COLUMNS' order), target frame rows,
+# target angles, |H|, flag
+_F_PLANT = STATE_SIZE
+_F_CIN = _F_PLANT + N_PLANT
 _F_PSIF, _F_PHIF, _F_H0, _F_FLAG = range(_F_CIN + 9, _F_CIN + 13)
 _FIELDS = _F_FLAG + 1
 
 
-def _make_step(law: Any) -> Any:
-    """The block step over the given build of the law (a closure, inlined by numba)."""
-
-    @njit(inline="always", error_model="numpy")
-    def stage(xs: State9, cn: tuple[float, ...], psi_f: float, phi_f: float, h0: float, plant: tuple[float, ...],
-              c: tuple[float, ...]) -> tuple[State9, float]:
-        """:func:`baselines.closed_loop._stage` on scalars (``plant``: see step_lanes)."""
-        j1, j2, j3, jw, gmax, hmax, mi1, mi2, mi3, ji1, ji2, itau, tau_h = plant
-        m = frame_product_entries(cn[0], cn[1], cn[2], cn[3], cn[4], cn[5], cn[6], cn[7], cn[8],
-                                  xs[X_Q], xs[X_Q + 1], xs[X_Q + 2], xs[X_Q + 3])
-        u1, u2 = law(m[0], m[3], m[6], m[7], m[2], m[5], m[8], xs[X_H], xs[X_H + 1], j1, j2, j3, h0, gmax, tau_h,
-                     psi_f, phi_f, c)
-        g1, g2, tsat, _ = held_law(xs, u1, u2, MOMENTUM, j1, j2, j3, jw, gmax, hmax, ji1, ji2, itau)
-        return state_derivative(xs, g1, g2, j1, j2, j3, jw, mi1, mi2, mi3), tsat
+def _make_step(closed_loop_step: Any) -> Any:
+    """The block step over the given build of the closed-loop RK4 step (a closure, inlined by numba)."""
 
     @njit(inline="always", error_model="numpy")
     def step_lanes(buf: np.ndarray, c: tuple[float, ...], dt: float) -> None:
         """One RK4 step of every lane of the block (the vectorized loop)."""
-        half = 0.5 * dt
         for lane in range(BLOCK):
             x = (buf[0 * BLOCK + lane], buf[1 * BLOCK + lane], buf[2 * BLOCK + lane], buf[3 * BLOCK + lane],
                  buf[4 * BLOCK + lane], buf[5 * BLOCK + lane], buf[6 * BLOCK + lane], buf[7 * BLOCK + lane],
                  buf[8 * BLOCK + lane])
-            j1, j2, j3, jw = buf[_F_J1 * BLOCK + lane], buf[_F_J2 * BLOCK + lane], buf[_F_J3 * BLOCK + lane], \
-                buf[_F_JW * BLOCK + lane]
-            gmax, hmax, tau_h, itau = buf[_F_GMAX * BLOCK + lane], buf[_F_HMAX * BLOCK + lane], \
-                buf[_F_TAUH * BLOCK + lane], buf[_F_ITAU * BLOCK + lane]
-            mi1, mi2, mi3 = buf[_F_MI1 * BLOCK + lane], buf[_F_MI2 * BLOCK + lane], buf[_F_MI3 * BLOCK + lane]
-            ji1, ji2 = buf[_F_JI1 * BLOCK + lane], buf[_F_JI2 * BLOCK + lane]
+            plant = (buf[(_F_PLANT + 0) * BLOCK + lane], buf[(_F_PLANT + 1) * BLOCK + lane],
+                     buf[(_F_PLANT + 2) * BLOCK + lane], buf[(_F_PLANT + 3) * BLOCK + lane],
+                     buf[(_F_PLANT + 4) * BLOCK + lane], buf[(_F_PLANT + 5) * BLOCK + lane],
+                     buf[(_F_PLANT + 6) * BLOCK + lane], buf[(_F_PLANT + 7) * BLOCK + lane],
+                     buf[(_F_PLANT + 8) * BLOCK + lane], buf[(_F_PLANT + 9) * BLOCK + lane],
+                     buf[(_F_PLANT + 10) * BLOCK + lane], buf[(_F_PLANT + 11) * BLOCK + lane],
+                     buf[(_F_PLANT + 12) * BLOCK + lane])
             cn = (buf[(_F_CIN + 0) * BLOCK + lane], buf[(_F_CIN + 1) * BLOCK + lane],
                   buf[(_F_CIN + 2) * BLOCK + lane], buf[(_F_CIN + 3) * BLOCK + lane],
                   buf[(_F_CIN + 4) * BLOCK + lane], buf[(_F_CIN + 5) * BLOCK + lane],
                   buf[(_F_CIN + 6) * BLOCK + lane], buf[(_F_CIN + 7) * BLOCK + lane],
                   buf[(_F_CIN + 8) * BLOCK + lane])
             psi_f, phi_f, h0 = buf[_F_PSIF * BLOCK + lane], buf[_F_PHIF * BLOCK + lane], buf[_F_H0 * BLOCK + lane]
-            plant = (j1, j2, j3, jw, gmax, hmax, mi1, mi2, mi3, ji1, ji2, itau, tau_h)
-            # the four stages written out: (point, weight) = (x, 1), (x + dt/2 k, 2), (x + dt/2 k, 2), (x + dt k, 1)
-            k, f = stage(x, cn, psi_f, phi_f, h0, plant, c)
-            s = rk4_sum(RK4_ZERO, k, 1.0)
-            k, f2 = stage(rk4_point(x, k, half), cn, psi_f, phi_f, h0, plant, c)
-            s = rk4_sum(s, k, 2.0)
-            f = max(f, f2)
-            k, f2 = stage(rk4_point(x, k, half), cn, psi_f, phi_f, h0, plant, c)
-            s = rk4_sum(s, k, 2.0)
-            f = max(f, f2)
-            k, f2 = stage(rk4_point(x, k, dt), cn, psi_f, phi_f, h0, plant, c)
-            s = rk4_sum(s, k, 1.0)
-            f = max(f, f2)
-            x = rk4_finish(x, s, dt)
+            x, f = closed_loop_step(x, cn, psi_f, phi_f, h0, plant, c, dt)
             for j in range(STATE_SIZE):
                 buf[j * BLOCK + lane] = x[j]
             buf[_F_FLAG * BLOCK + lane] = f
@@ -132,8 +97,8 @@ def _make_step(law: Any) -> Any:
     return step_lanes
 
 
-_step_lanes_libm = _make_step(wheel_momentum_command)
-_step_lanes_simd = _make_step(wheel_momentum_command_simd)
+_step_lanes_libm = _make_step(_closed_loop_step)
+_step_lanes_simd = _make_step(make_closed_loop_step(wheel_momentum_command_simd))
 
 
 @njit(cache=True, error_model="numpy")
@@ -155,10 +120,8 @@ def _load(buf: np.ndarray, lane: int, i: int, x0: np.ndarray, p: np.ndarray, cin
     pi = p[i]
     for j in range(STATE_SIZE):
         buf[j * BLOCK + lane] = x0[i, j]
-    for f, col in ((_F_J1, P_J), (_F_J2, P_J + 1), (_F_J3, P_J + 2), (_F_JW, P_JW), (_F_GMAX, P_GMAX),
-                   (_F_HMAX, P_HMAX), (_F_MI1, P_MINV), (_F_MI2, P_MINV + 1), (_F_MI3, P_MINV + 2),
-                   (_F_JI1, P_JINV), (_F_JI2, P_JINV + 1), (_F_ITAU, P_ITAUH), (_F_TAUH, P_TAUH)):
-        buf[f * BLOCK + lane] = pi[col]
+    for j in range(N_PLANT):
+        buf[(_F_PLANT + j) * BLOCK + lane] = pi[PLANT_COLUMNS[j]]
     for j in range(9):
         buf[(_F_CIN + j) * BLOCK + lane] = cin[i, j]
     buf[_F_PSIF * BLOCK + lane] = target[i, 0]

@@ -357,6 +357,15 @@ def _first_nonfinite(actions: FloatArray) -> int:
 UNKNOWN_MODE = -2
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def check_step(actions: FloatArray, mode: int) -> int:
+    """What a step kernel returns before touching anything: ``UNKNOWN_MODE``, the first row
+    whose action is not finite, or -1 when the step can go ahead."""
+    if mode != TORQUE and mode != MOMENTUM and mode != INCREMENT:
+        return UNKNOWN_MODE
+    return _first_nonfinite(actions)
+
+
 @njit(cache=True, error_model="numpy")
 def step(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray, rw: FloatArray,
          n_sub: int, obs: ObsArray, terms: FloatArray, clipped: FloatArray) -> int:
@@ -371,10 +380,8 @@ def step(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: Flo
     The period is ``rw[RW_DT]``, in ``n_sub`` RK4 steps. A compiled
     function called directly: the single env's step pays no Python wrapper.
     """
-    if mode != TORQUE and mode != MOMENTUM and mode != INCREMENT:
-        return UNKNOWN_MODE
-    bad = _first_nonfinite(actions)
-    if bad >= 0:
+    bad = check_step(actions, mode)
+    if bad != -1:
         return bad
     _step_blocks(0, (x.shape[0] + BLOCK - 1) // BLOCK, x, actions, mode, p, task, rw, n_sub, obs, terms, clipped)
     return -1
@@ -385,10 +392,8 @@ def step_parallel(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, 
                   rw: FloatArray, n_sub: int, obs: ObsArray, terms: FloatArray, clipped: FloatArray,
                   n_chunks: int) -> int:
     """:func:`step` with the blocks split in ``n_chunks`` chunks over the CPU cores (bit-identical)."""
-    if mode != TORQUE and mode != MOMENTUM and mode != INCREMENT:
-        return UNKNOWN_MODE
-    bad = _first_nonfinite(actions)
-    if bad >= 0:
+    bad = check_step(actions, mode)
+    if bad != -1:
         return bad
     n_blocks = (x.shape[0] + BLOCK - 1) // BLOCK
     chunks = max(1, min(n_blocks, n_chunks))

@@ -20,10 +20,10 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
 
-from ssap_env.dynamics import BLOCK, INCREMENT, MOMENTUM, TORQUE
+from ssap_env.dynamics import BLOCK
 from ssap_env.info import derived_row
 from ssap_env.layout import T_SUCCESS
-from ssap_env.transition import UNKNOWN_MODE, _first_nonfinite, _step_blocks
+from ssap_env.transition import _step_blocks, check_step
 
 __all__ = ["step_finished", "step_finished_parallel", "finish_rows"]
 
@@ -75,10 +75,8 @@ def step_finished(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, 
                   steps: NDArray[np.int64], max_steps: int, period: float, degrees: FloatArray, flags: BoolArray,
                   effort: FloatArray, time: FloatArray, ends: BoolArray) -> int:
     """:func:`ssap_env.transition.step`, then every row finished (serial); same return codes."""
-    if mode != TORQUE and mode != MOMENTUM and mode != INCREMENT:
-        return UNKNOWN_MODE
-    bad = _first_nonfinite(actions)
-    if bad >= 0:
+    bad = check_step(actions, mode)
+    if bad != -1:
         return bad
     _step_and_finish(0, (x.shape[0] + BLOCK - 1) // BLOCK, x, actions, mode, p, task, rw, n_sub, obs, terms,
                      clipped, steps, max_steps, period, degrees, flags, effort, time, ends)
@@ -92,10 +90,8 @@ def step_finished_parallel(x: FloatArray, actions: FloatArray, mode: int, p: Flo
                            degrees: FloatArray, flags: BoolArray, effort: FloatArray, time: FloatArray,
                            ends: BoolArray, n_chunks: int) -> int:
     """:func:`step_finished` with the blocks split in ``n_chunks`` chunks over the cores (bit-identical)."""
-    if mode != TORQUE and mode != MOMENTUM and mode != INCREMENT:
-        return UNKNOWN_MODE
-    bad = _first_nonfinite(actions)
-    if bad >= 0:
+    bad = check_step(actions, mode)
+    if bad != -1:
         return bad
     n_blocks = (x.shape[0] + BLOCK - 1) // BLOCK
     chunks = max(1, min(n_blocks, n_chunks))
