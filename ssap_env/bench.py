@@ -4,15 +4,19 @@ Prints, and with ``--out`` writes as ``bench.md`` and ``bench.json``:
 
 * this machine's FP64 peak as numba's own code reaches it (a multiply-add microbenchmark
   that vectorizes like the kernel: separate multiply and add, no FMA, the vector width
-  LLVM picks), per core;
+  LLVM picks), on one core and on every core at once: a virtual machine's cores may share
+  a physical core's FP units, and the second figure says how much a second core can add;
 * ``Pendulum-v1`` and ``gym.make("UnderactuatedPointing-v0")`` steps/s at a 0.1 s control
   period and at the default period, measured in the same run;
 * the native vector env at 1, 64, 1024 and 4096 copies, on one core (``threads=1``) and
   on every core (``threads="auto"``), and the bare compiled step (no Python wrapper);
 
 each vector figure with ns per RK4 substep, GFLOP/s (from the flop counts below) and the
-percentage of the measured peak of the cores it used. ``--load`` keeps one core busy with
-another process during the vector figures (the "threads under load" check).
+percentage of the measured peak of the cores it used (one core's, or every core's at once).
+``--load`` keeps one core busy with another process during the vector figures (the
+"threads under load" check). ``--scaling-rounds K`` prints instead the two-core speed-up
+round by round, beside the peak kernel's in the same rounds: the ceiling this machine sets
+right then for code that keeps the FP units busy.
 
 Flop counts, by hand from :func:`ssap_env.dynamics.rk4_substep` (a negation or abs counts
 as one, comparisons as none): per stage the wheel servo 25, the derivative 58, the RK4
@@ -38,7 +42,7 @@ from typing import Any
 import gymnasium as gym
 import numba
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 import ssap_env
 from ssap_env.env import DEFAULT_CONTROL_PERIOD
@@ -47,6 +51,11 @@ ENV_ID = "UnderactuatedPointing-v0"
 FLOPS_PER_SUBSTEP = {"momentum": 539, "torque": 439}
 FLOPS_OBSERVE = 240
 PEAK_LANES = 64  # independent multiply-add chains: enough to hide the latency at any vector width
+#: dependent multiply-adds per element between its load and its store. With one, the store
+#: port caps the loop at half the FP units' rate (Zen 3 stores one 256-bit vector per cycle:
+#: 22 against 39 GFLOP/s measured on one core); with eight, the chains' latency caps it (25)
+PEAK_DEPTH = 4
+PEAK_FLOPS = 2 * PEAK_DEPTH * PEAK_LANES  # per iteration of one row
 
 
 @njit(cache=True, error_model="numpy")
@@ -54,21 +63,44 @@ def _peak_kernel(x: Any, n_iter: int) -> None:
     a, b = 0.999999, 1e-9
     for _ in range(n_iter):
         for j in range(PEAK_LANES):
-            x[j] = x[j] * a + b
+            x[j] = (((x[j] * a + b) * a + b) * a + b) * a + b  # PEAK_DEPTH multiply-adds
 
 
-def fp64_peak(seconds: float = 0.5) -> float:
-    """GFLOP/s of one core on independent multiply-add chains (2 flops each), best of 3."""
-    x = np.ones(PEAK_LANES)
-    _peak_kernel(x, 10)
-    n = 1_000_000
-    best = 0.0
-    for _ in range(3):
+@njit(cache=True, parallel=True, error_model="numpy")
+def _peak_kernel_parallel(x: Any, n_iter: int) -> None:
+    for c in prange(x.shape[0]):  # one row per thread (512 bytes apart: no shared cache line)
+        _peak_kernel(x[c], n_iter)
+
+
+def _time_peak(threads: int, n_iter: int) -> float:
+    """Seconds for ``threads`` rows of ``n_iter`` iterations, one row per core."""
+    if threads == 1:
+        x = np.ones(PEAK_LANES)
         t0 = time.perf_counter()
-        _peak_kernel(x, n)
-        dt = time.perf_counter() - t0
-        best = max(best, 2 * PEAK_LANES * n / dt / 1e9)
-        n = max(1, int(n * seconds / max(dt, 1e-6)))
+        _peak_kernel(x, n_iter)
+        return time.perf_counter() - t0
+    previous = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    try:
+        x = np.ones((threads, PEAK_LANES))
+        t0 = time.perf_counter()
+        _peak_kernel_parallel(x, n_iter)
+        return time.perf_counter() - t0
+    finally:
+        numba.set_num_threads(previous)
+
+
+def fp64_peak(seconds: float = 0.5, threads: int = 1) -> float:
+    """GFLOP/s of ``threads`` cores together on independent multiply-add chains, best of 3."""
+    if not isinstance(threads, int) or isinstance(threads, bool) or threads < 1:
+        raise ValueError(f"threads must be a positive integer, got {threads!r}")
+    _time_peak(threads, 10)  # compiles, and starts the thread pool
+    n = 100_000
+    best = 0.0
+    for _ in range(4):
+        dt = _time_peak(threads, n)
+        best = max(best, PEAK_FLOPS * threads * n / dt / 1e9)
+        n = max(1, int(n * seconds / 3 / max(dt, 1e-6)))
     return best
 
 
@@ -118,11 +150,14 @@ def _vector_rate(num_envs: int, control_period: float, env_steps: int, repeats: 
     return best, mode
 
 
-def _scaling_rounds(num_envs: int, period: float, rounds: int, steps: int = 100) -> list[float]:
-    """Two-core over one-core speed of the vector env, round by round (alternating, same process).
+def _scaling_rounds(num_envs: int, period: float, rounds: int, steps: int = 100
+                    ) -> tuple[list[float], list[float]]:
+    """Two-core over one-core speed, round by round (alternating, same process): of the vector
+    env, and of the FP peak kernel (what this machine's cores give together right then).
 
     The best-of-three figures hide how much the parallel step varies from one stretch of
-    steps to the next (how libgomp's worker threads wait between steps); this shows it.
+    steps to the next (how libgomp's worker threads wait between steps, and on a virtual
+    machine what else the host runs on the physical cores); this shows it.
     """
     cores = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
     envs = [ssap_env.UnderactuatedPointingVectorEnv(num_envs, control_period=period, threads=t) for t in (1, cores)]
@@ -131,7 +166,8 @@ def _scaling_rounds(num_envs: int, period: float, rounds: int, steps: int = 100)
         env.reset(seed=0)
         for k in range(10):
             env.step(actions[k % 8])
-    ratios = []
+    fp64_peak(0.01, cores)  # compiles the peak kernels
+    ratios, machine = [], []
     for _ in range(rounds):
         seconds = []
         for env in envs:
@@ -140,9 +176,11 @@ def _scaling_rounds(num_envs: int, period: float, rounds: int, steps: int = 100)
                 env.step(actions[k % 8])
             seconds.append(time.perf_counter() - t0)
         ratios.append(seconds[0] / seconds[1])
+        n_iter = max(1, int(100_000 * seconds[0] / max(_time_peak(1, 100_000), 1e-9)))  # as long as the env's
+        machine.append(cores * _time_peak(1, n_iter) / _time_peak(cores, n_iter))
     for env in envs:
         env.close()
-    return ratios
+    return ratios, machine
 
 
 def _busy(stop: Any) -> None:
@@ -171,12 +209,13 @@ def main(argv: list[str] | None = None) -> None:
         wait = os.environ.get("OMP_WAIT_POLICY", "(unset)")
         found, rows = [], []
         for n in args.sizes:
-            ratios = _scaling_rounds(n, 0.1, args.scaling_rounds)
-            rows.append({"num_envs": n, "period": 0.1, "omp_wait_policy": wait, "ratios": ratios})
-            found.append(f"vector env, {n} envs, period 0.1 s, {cores} cores / 1 core, OMP_WAIT_POLICY {wait}, "
-                         f"{len(ratios)} rounds: " + " ".join(f"{r:.2f}" for r in ratios)
-                         + f" (median {float(np.median(ratios)):.2f})")
-            print(found[-1], flush=True)
+            ratios, machine = _scaling_rounds(n, 0.1, args.scaling_rounds)
+            rows.append({"num_envs": n, "period": 0.1, "omp_wait_policy": wait, "ratios": ratios,
+                         "fp_peak_ratios": machine})
+            for what, values in ((f"vector env, {n} envs, period 0.1 s", ratios), ("  FP peak kernel", machine)):
+                found.append(f"{what}, {cores} cores / 1 core, OMP_WAIT_POLICY {wait}, {len(values)} rounds: "
+                             + " ".join(f"{r:.2f}" for r in values) + f" (median {float(np.median(values)):.2f})")
+                print(found[-1], flush=True)
         if args.out is not None:
             _write(args.out, "scaling" if wait == "(unset)" else f"scaling_{wait}", argv, found,
                    {"cores": cores, "rounds": rows})
@@ -184,9 +223,11 @@ def main(argv: list[str] | None = None) -> None:
     lines = [f"ssap_env {ssap_env.__version__}, numpy {np.__version__}, numba {numba.__version__}, "
              f"gymnasium {gym.__version__}, {platform.processor() or platform.machine()}, {cores} numba threads"]
     peak = fp64_peak()
-    lines.append(f"FP64 peak of numba code (multiply + add, no FMA), one core: {peak:.1f} GFLOP/s")
-    summary: dict[str, Any] = {"peak_gflops_per_core": peak, "cores": cores, "load": args.load, "single": {},
-                               "vector": []}
+    peak_all = fp64_peak(threads=cores)
+    lines.append(f"FP64 peak of numba code (multiply + add, no FMA): one core {peak:.1f} GFLOP/s, "
+                 f"{cores} cores at once {peak_all:.1f} GFLOP/s ({peak_all / peak:.2f}x one core)")
+    summary: dict[str, Any] = {"peak_gflops_per_core": peak, "peak_gflops_all_cores": peak_all, "cores": cores,
+                               "load": args.load, "single": {}, "vector": []}
     print("\n".join(lines), flush=True)
 
     def say(line: str) -> None:
@@ -217,7 +258,8 @@ def main(argv: list[str] | None = None) -> None:
                         gflops = rate * flops / 1e9
                         row = {"period": period, "num_envs": n, "threads": threads, "bare_kernel": bare,
                                "env_steps_per_s": rate, "ns_per_substep": 1e9 / (rate * n_sub) * used,
-                               "gflops": gflops, "percent_of_peak": 100 * gflops / (peak * used), "ran": mode}
+                               "gflops": gflops, "percent_of_peak": 100 * gflops / (peak if used == 1 else peak_all),
+                               "ran": mode}
                         summary["vector"].append(row)
                         what = f"{'bare step' if bare else 'vector env'}, {n} envs, period {period:g} s, {label}"
                         say(f"{what:<52s} {rate:>12,.0f} env-steps/s  {row['ns_per_substep']:6.1f} ns/substep/core"
