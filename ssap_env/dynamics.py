@@ -91,6 +91,7 @@ __all__ = [
     "INTEGRATOR_MODES",
     "increment_command",
     "BLOCK",
+    "SCALAR_LANES",
     "body_momentum",
     "state_derivative",
     "limit_torque",
@@ -120,6 +121,11 @@ INTEGRATOR_MODES = {"torque": TORQUE, "momentum": MOMENTUM}
 
 #: envs per SIMD block: 16 float64 lanes = two AVX-512 or four AVX2 registers per quantity
 BLOCK = 16
+#: up to this many rows, a block's lanes are integrated one by one, not as BLOCK SIMD lanes.
+#: Measured (10 substeps, one core: ``_propagate_blocks`` timed in one process): 1 row
+#: 1.8 us, 2 rows 2.8 us one by one; a SIMD block 15.6 us whatever its row count; 3 rows one by
+#: one were no faster than the block
+SCALAR_LANES = 2
 
 # Block buffer fields (each BLOCK floats): the state, the held command, the parameters
 # the stage needs, and the step accumulators.
@@ -344,40 +350,57 @@ def gather_block(buf: FloatArray, lo: int, count: int, x: FloatArray, p: FloatAr
 def _substep_lanes(buf: FloatArray, mode: int, dt: float) -> None:
     """One RK4 step of every lane of a block; the loop LLVM turns into SIMD."""
     for lane in range(BLOCK):
-        x = (buf[0 * BLOCK + lane], buf[1 * BLOCK + lane], buf[2 * BLOCK + lane], buf[3 * BLOCK + lane],
-             buf[4 * BLOCK + lane], buf[5 * BLOCK + lane], buf[6 * BLOCK + lane], buf[7 * BLOCK + lane],
-             buf[8 * BLOCK + lane])
-        x, e1, e2, e3, ft, fh = rk4_substep(
-            x, buf[B_U * BLOCK + lane], buf[(B_U + 1) * BLOCK + lane], mode, dt,
-            buf[B_J1 * BLOCK + lane], buf[B_J2 * BLOCK + lane], buf[B_J3 * BLOCK + lane],
-            buf[B_JW * BLOCK + lane], buf[B_GMAX * BLOCK + lane], buf[B_HMAX * BLOCK + lane],
-            buf[B_MI1 * BLOCK + lane], buf[B_MI2 * BLOCK + lane], buf[B_MI3 * BLOCK + lane],
-            buf[B_JI1 * BLOCK + lane], buf[B_JI2 * BLOCK + lane], buf[B_ITAU * BLOCK + lane],
-            buf[B_ACC * BLOCK + lane], buf[(B_ACC + 1) * BLOCK + lane], buf[(B_ACC + 2) * BLOCK + lane],
-            buf[(B_ACC + 3) * BLOCK + lane], buf[(B_ACC + 4) * BLOCK + lane])
-        buf[0 * BLOCK + lane] = x[0]
-        buf[1 * BLOCK + lane] = x[1]
-        buf[2 * BLOCK + lane] = x[2]
-        buf[3 * BLOCK + lane] = x[3]
-        buf[4 * BLOCK + lane] = x[4]
-        buf[5 * BLOCK + lane] = x[5]
-        buf[6 * BLOCK + lane] = x[6]
-        buf[7 * BLOCK + lane] = x[7]
-        buf[8 * BLOCK + lane] = x[8]
-        buf[B_ACC * BLOCK + lane] = e1
-        buf[(B_ACC + 1) * BLOCK + lane] = e2
-        buf[(B_ACC + 2) * BLOCK + lane] = e3
-        buf[(B_ACC + 3) * BLOCK + lane] = ft
-        buf[(B_ACC + 4) * BLOCK + lane] = fh
+        _substep_lane(buf, lane, mode, dt)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def integrate_block(buf: FloatArray, mode: int, n_sub: int, dt: float) -> None:
+def _substep_lane(buf: FloatArray, lane: int, mode: int, dt: float) -> None:
+    """One RK4 step of one lane of a block, in place (the same arithmetic in a SIMD lane or alone)."""
+    x = (buf[0 * BLOCK + lane], buf[1 * BLOCK + lane], buf[2 * BLOCK + lane], buf[3 * BLOCK + lane],
+         buf[4 * BLOCK + lane], buf[5 * BLOCK + lane], buf[6 * BLOCK + lane], buf[7 * BLOCK + lane],
+         buf[8 * BLOCK + lane])
+    x, e1, e2, e3, ft, fh = rk4_substep(
+        x, buf[B_U * BLOCK + lane], buf[(B_U + 1) * BLOCK + lane], mode, dt,
+        buf[B_J1 * BLOCK + lane], buf[B_J2 * BLOCK + lane], buf[B_J3 * BLOCK + lane],
+        buf[B_JW * BLOCK + lane], buf[B_GMAX * BLOCK + lane], buf[B_HMAX * BLOCK + lane],
+        buf[B_MI1 * BLOCK + lane], buf[B_MI2 * BLOCK + lane], buf[B_MI3 * BLOCK + lane],
+        buf[B_JI1 * BLOCK + lane], buf[B_JI2 * BLOCK + lane], buf[B_ITAU * BLOCK + lane],
+        buf[B_ACC * BLOCK + lane], buf[(B_ACC + 1) * BLOCK + lane], buf[(B_ACC + 2) * BLOCK + lane],
+        buf[(B_ACC + 3) * BLOCK + lane], buf[(B_ACC + 4) * BLOCK + lane])
+    buf[0 * BLOCK + lane] = x[0]
+    buf[1 * BLOCK + lane] = x[1]
+    buf[2 * BLOCK + lane] = x[2]
+    buf[3 * BLOCK + lane] = x[3]
+    buf[4 * BLOCK + lane] = x[4]
+    buf[5 * BLOCK + lane] = x[5]
+    buf[6 * BLOCK + lane] = x[6]
+    buf[7 * BLOCK + lane] = x[7]
+    buf[8 * BLOCK + lane] = x[8]
+    buf[B_ACC * BLOCK + lane] = e1
+    buf[(B_ACC + 1) * BLOCK + lane] = e2
+    buf[(B_ACC + 2) * BLOCK + lane] = e3
+    buf[(B_ACC + 3) * BLOCK + lane] = ft
+    buf[(B_ACC + 4) * BLOCK + lane] = fh
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def integrate_block(buf: FloatArray, mode: int, n_sub: int, dt: float, count: int) -> None:
     """``n_sub`` RK4 steps of length ``dt`` of a gathered block with its held commands.
 
-    The mode test sits outside the lane loop so that each loop is branch-free in it.
+    The mode test sits outside the lane loop so that each loop is branch-free in it. A block
+    of at most :data:`SCALAR_LANES` rows (the single env's) integrates those lanes alone: the
+    SIMD loop would compute all :data:`BLOCK` of them. Each lane's arithmetic is the same
+    either way (no FMA, no reassociation), so the results are bit-identical.
     """
-    if mode == MOMENTUM:
+    if count <= SCALAR_LANES:
+        for lane in range(count):
+            if mode == MOMENTUM:
+                for _ in range(n_sub):
+                    _substep_lane(buf, lane, MOMENTUM, dt)
+            elif mode == TORQUE:
+                for _ in range(n_sub):
+                    _substep_lane(buf, lane, TORQUE, dt)
+    elif mode == MOMENTUM:
         for _ in range(n_sub):
             _substep_lanes(buf, MOMENTUM, dt)
     elif mode == TORQUE:
@@ -406,7 +429,7 @@ def _propagate_blocks(b_lo: int, b_hi: int, x: FloatArray, u: FloatArray, p: Flo
             i = lo + min(lane, count - 1)
             buf[B_U * BLOCK + lane] = u[i, 0]
             buf[(B_U + 1) * BLOCK + lane] = u[i, 1]
-        integrate_block(buf, mode, n_sub, dt)
+        integrate_block(buf, mode, n_sub, dt, count)
         scatter_state(buf, lo, count, x)
         for lane in range(count):
             for j in range(N_ACC):

@@ -328,7 +328,7 @@ def _step_blocks(b_lo: int, b_hi: int, x: FloatArray, actions: FloatArray, mode:
                                                             rw[RW_DT])
                 buf[(B_U + 1) * BLOCK + lane] = increment_command(x[i, X_H + 1], a2, p[i, P_GMAX], p[i, P_HMAX],
                                                                   p[i, P_TAUH], rw[RW_DT])
-        integrate_block(buf, MOMENTUM if mode == INCREMENT else mode, n_sub, dt)
+        integrate_block(buf, MOMENTUM if mode == INCREMENT else mode, n_sub, dt, count)
         scatter_state(buf, lo, count, x)
         for lane in range(count):
             i = lo + lane

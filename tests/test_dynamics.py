@@ -7,7 +7,7 @@ import pytest
 from conftest import DATA
 
 from ssap_env.attitude import eigenaxis_angle, quat_conjugate, quat_multiply
-from ssap_env.dynamics import kinetic_energy, propagate, total_momentum_inertial
+from ssap_env.dynamics import BLOCK, SCALAR_LANES, kinetic_energy, propagate, total_momentum_inertial
 from ssap_env.params import SpacecraftParams
 
 CASES = json.loads((DATA / "basilisk" / "cases.json").read_text())["cases"]
@@ -119,6 +119,28 @@ def test_batch_equals_rows_and_mixed_parameters(rng):
     for i in range(2):
         xi, _ = propagate(x[i:i + 1], u[i:i + 1], rows[i], 3.0)
         np.testing.assert_array_equal(xb[i], xi[0])
+
+
+@pytest.mark.parametrize("mode", ["torque", "momentum"])
+def test_rows_integrated_alone_match_their_simd_lanes_bit_for_bit(rng, mode):
+    """A block of at most SCALAR_LANES rows (the single env) skips the SIMD lane loop: same bits."""
+    n = BLOCK + 3  # a full SIMD block and a remainder block of 3 (still SIMD)
+    x = np.empty((n, 9))
+    q = rng.normal(size=(n, 4))
+    x[:, :4] = q / np.linalg.norm(q, axis=1, keepdims=True)
+    x[:, 4:7] = rng.normal(0, 0.05, (n, 3))
+    x[:, 7:9] = rng.uniform(-1.9, 1.9, (n, 2))
+    u = rng.uniform(-0.05, 0.05, (n, 2)) if mode == "torque" else rng.uniform(-2.4, 2.4, (n, 2))
+    x[[0, BLOCK], 7] = 2.0  # at the wheel-momentum limit (2 N m s), driven outward: that branch too
+    u[[0, BLOCK], 0] = 0.05 if mode == "torque" else 2.4
+    rows = np.stack([SpacecraftParams(max_torque=g).as_row() for g in rng.uniform(0.005, 0.02, n)])
+    xb, accb = propagate(x, u, rows, 2.0, mode=mode)
+    assert accb[:, 3].any() and accb[:, 4].any()  # some rows hit the torque limit, some the momentum limit
+    for lo in range(0, n, SCALAR_LANES):
+        part = slice(lo, min(n, lo + SCALAR_LANES))
+        xs, accs = propagate(x[part], u[part], rows[part], 2.0, mode=mode)
+        np.testing.assert_array_equal(xs, xb[part])
+        np.testing.assert_array_equal(accs, accb[part])
 
 
 def test_propagate_rejects_bad_input():
