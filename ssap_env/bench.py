@@ -167,6 +167,7 @@ def _scaling_rounds(num_envs: int, period: float, rounds: int, steps: int = 100
         for k in range(10):
             env.step(actions[k % 8])
     fp64_peak(0.01, cores)  # compiles the peak kernels
+    iter_seconds = _time_peak(1, 100_000) / 100_000  # to time the peak kernel as long as the env's round
     ratios, machine = [], []
     for _ in range(rounds):
         seconds = []
@@ -176,7 +177,7 @@ def _scaling_rounds(num_envs: int, period: float, rounds: int, steps: int = 100
                 env.step(actions[k % 8])
             seconds.append(time.perf_counter() - t0)
         ratios.append(seconds[0] / seconds[1])
-        n_iter = max(1, int(100_000 * seconds[0] / max(_time_peak(1, 100_000), 1e-9)))  # as long as the env's
+        n_iter = max(1, int(seconds[0] / max(iter_seconds, 1e-12)))
         machine.append(cores * _time_peak(1, n_iter) / _time_peak(cores, n_iter))
     for env in envs:
         env.close()
