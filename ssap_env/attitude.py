@@ -45,7 +45,7 @@ FloatArray = NDArray[np.float64]
 
 
 # ----------------------------------------------------------------------------- compiled scalar helpers
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _qmul(a0: float, a1: float, a2: float, a3: float, b0: float, b1: float, b2: float, b3: float):  # type: ignore[no-untyped-def]
     """Hamilton product a (x) b, scalar first."""
     return (
@@ -56,7 +56,7 @@ def _qmul(a0: float, a1: float, a2: float, a3: float, b0: float, b1: float, b2: 
     )
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _dcm_entries(q0: float, q1: float, q2: float, q3: float):  # type: ignore[no-untyped-def]
     """C_NB(q) (body -> inertial) entries, row-major, as a 9-tuple (allocation-free)."""
     return (
@@ -66,7 +66,7 @@ def _dcm_entries(q0: float, q1: float, q2: float, q3: float):  # type: ignore[no
     )
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _dcm_product_entries(c: FloatArray, at: int, q0: float, q1: float, q2: float, q3: float):  # type: ignore[no-untyped-def]
     """Entries (row-major 9-tuple) of C C_NB(q), C the 3x3 matrix stored row-major in ``c[at:at + 9]``.
 
@@ -76,7 +76,7 @@ def _dcm_product_entries(c: FloatArray, at: int, q0: float, q1: float, q2: float
                                  c[at + 7], c[at + 8], q0, q1, q2, q3)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def frame_product_entries(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float, d0: float, d1: float,
                           d2: float, q0: float, q1: float, q2: float, q3: float) -> tuple[float, ...]:
     """:func:`_dcm_product_entries` with the rows (a, b, d) of C as scalars (for SIMD lanes)."""
@@ -88,7 +88,7 @@ def frame_product_entries(a0: float, a1: float, a2: float, b0: float, b1: float,
     )
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _dcm(q0: float, q1: float, q2: float, q3: float, out: FloatArray) -> None:
     """Write C_NB(q) (body -> inertial) into the 3x3 array ``out``."""
     e = _dcm_entries(q0, q1, q2, q3)
@@ -96,7 +96,7 @@ def _dcm(q0: float, q1: float, q2: float, q3: float, out: FloatArray) -> None:
         out[k // 3, k % 3] = e[k]
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _angle(q0: float, q1: float, q2: float, q3: float) -> float:
     """Eigenaxis angle in [0, pi] of a unit quaternion (q and -q alike).
 
@@ -106,14 +106,14 @@ def _angle(q0: float, q1: float, q2: float, q3: float) -> float:
     return 2.0 * math.atan2(math.sqrt(q1 * q1 + q2 * q2 + q3 * q3), abs(q0))
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _error_angle(r0: float, r1: float, r2: float, r3: float, q0: float, q1: float, q2: float, q3: float) -> float:
     """Eigenaxis angle Delta-theta between attitude q and reference r: angle of r* (x) q."""
     e = _qmul(r0, -r1, -r2, -r3, q0, q1, q2, q3)
     return _angle(e[0], e[1], e[2], e[3])
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _rotation_vector(q0: float, q1: float, q2: float, q3: float, r0: float, r1: float, r2: float,
                      r3: float) -> tuple[float, float, float, float, float, float, float]:
     """Rotation from attitude q to attitude r, in q's body components: (e1, e2, e3, p0, p1, p2, p3).
@@ -156,7 +156,7 @@ def _quat_from_dcm_row(c: FloatArray, out: FloatArray) -> None:
     out[0], out[1], out[2], out[3] = q0 * n, q1 * n, q2 * n, q3 * n
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def euler313_entries(t11: float, t12: float, t13: float, t23: float, t31: float, t32: float, t33: float
                      ) -> tuple[float, float, float, float, float, float]:
     """(Psi, Theta, Phi, sin Theta, sin Phi, cos Phi) from entries t_ij of T_BN (paper Section 2.2).
@@ -178,7 +178,7 @@ def euler313_entries(t11: float, t12: float, t13: float, t23: float, t31: float,
     return psi, theta, phi, sth, t13 * inv, t23 * inv
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _euler313(t: FloatArray) -> tuple[float, float, float]:
     """(Psi, Theta, Phi) from the matrix T_BN (see :func:`euler313_entries`)."""
     e = euler313_entries(t[0, 0], t[0, 1], t[0, 2], t[1, 2], t[2, 0], t[2, 1], t[2, 2])

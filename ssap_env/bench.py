@@ -126,9 +126,10 @@ def _vector_rate(num_envs: int, control_period: float, env_steps: int, repeats: 
     env.reset(seed=0)
     steps = max(20, env_steps // num_envs)
     actions = np.random.default_rng(0).uniform(-1, 1, size=(8, num_envs, 2))
-    if bare:  # the compiled step alone, as the vector env calls it
-        from ssap_env.transition import step
+    if bare:  # the compiled step alone (the single env's kernel, without the vector env's bookkeeping)
+        from ssap_env.transition import step_kernel
 
+        step = step_kernel()
         args = (env._x, env._p, env._task, env.scenario.reward_config, env.scenario.n_substeps, env._obs,
                 env._terms, env._clip)
 

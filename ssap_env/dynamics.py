@@ -1,4 +1,4 @@
-"""Exact coupled body/wheel dynamics and the RK4 integrator (compiled, batched, SIMD).
+"""Exact coupled body/wheel dynamics and the RK4 integrator (compiled, batched, vectorized).
 
 State row ``x`` (float64, :data:`ssap_env.layout.STATE`): ``q0 q1 q2 q3 | w1 w2 w3 | h1 h2``
 -- attitude quaternion of B relative to N (scalar first, see :mod:`ssap_env.attitude`),
@@ -18,25 +18,32 @@ servo of paper Eq. 22 (``mode="momentum"``); the analytic controller of
 goes through :func:`limit_torque`: ``|g_i| <= g_max`` and a wheel at ``|h_i| >= h_max``
 is not driven further outward. Laws are evaluated at every RK4 stage.
 
-How the kernel is laid out, and why (issue "The kernel at the machine's limit"):
+How the kernel is laid out, and why (issues "The kernel at the machine's limit" and "A first
+result in a minute"):
 
 * The physics is written once, as scalar functions of scalars (:func:`body_momentum`,
   :func:`state_derivative`, :func:`servo_torque`, :func:`limit_torque`,
-  :func:`rk4_substep`), inlined by numba into every caller: the env kernel below, the
-  Monte Carlo closed loop and the observation-driven policies. No arrays are passed
-  to them, so the four RK4 stages live in registers instead of a work array, and
-  there are no out-of-line calls or reference counts on the hot path.
+  :func:`rk4_substep`), used by every caller: the env kernel below, the Monte Carlo
+  closed loop and the observation-driven policies. No arrays are passed to them, so the
+  four RK4 stages live in registers, and there are no out-of-line calls on the hot path.
+* They are inlined by LLVM (``forceinline=True``: LLVM's ``alwaysinline``), not by numba
+  (``inline="always"``). numba's own inliner copies and re-types the callee's IR at each
+  call site, nested inlining multiplies that, and the env step took 100-140 s to compile
+  that way; each function is now compiled once and LLVM inlines it in a fraction of a
+  second (``python -m ssap_env.compile_times``).
 * The env kernel works on *blocks* of :data:`BLOCK` envs gathered into one flat
-  structure-of-arrays buffer (``buf[field * BLOCK + lane]``). Its innermost loop runs
-  over the lanes of a block with a trip count fixed at compile time and every access
-  at a constant offset from one base pointer, so LLVM vectorizes it (one SIMD lane per
-  env) without run-time aliasing checks. The stage loop is written out inside
-  :func:`rk4_substep` for the same reason: a loop over stages would hide the
-  per-stage constants (0.5 dt, dt, the weights 1, 2, 2, 1) from the vectorizer.
-* The last block of a batch is padded with copies of its last env, which are
-  computed and thrown away, so any batch size works.
+  structure-of-arrays buffer (``buf[field * BLOCK + lane]``). The innermost loop of
+  :func:`integrate_block` runs over the lanes of a block, every access at a constant
+  offset from one base pointer, and LLVM vectorizes it: one SIMD lane per env (packed
+  AVX2 arithmetic on a Zen 3 core). Its trip count is a run-time value on purpose: with
+  the constant ``BLOCK`` LLVM unrolled the loop instead and vectorized nothing. The stage
+  loop is written out inside :func:`rk4_substep`, so the per-stage constants (0.5 dt, dt,
+  the weights 1, 2, 2, 1) stay visible to the vectorizer.
+* The action mode is a run-time argument: LLVM unswitches the lane loop on it (one
+  vectorized loop per mode) while numba compiles the substep once.
 * Same arithmetic in the same order as the row-by-row kernel it replaced, no
-  fastmath, no FMA contraction: results are bit-identical (``tests/test_golden.py``).
+  fastmath, no FMA contraction: results are bit-identical (``tests/test_golden.py``),
+  whether a lane runs in a SIMD register or in the loop's scalar remainder.
 
 All public functions take arrays with a leading batch axis; the parameter rows come from
 :meth:`ssap_env.params.SpacecraftParams.as_row` (one row per batch element, so the
@@ -46,6 +53,7 @@ batch may mix parameter values).
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import numba
 import numpy as np
@@ -91,7 +99,7 @@ __all__ = [
     "INTEGRATOR_MODES",
     "increment_command",
     "BLOCK",
-    "SCALAR_LANES",
+    "ROW0",
     "body_momentum",
     "state_derivative",
     "limit_torque",
@@ -119,13 +127,12 @@ TORQUE, MOMENTUM, INCREMENT = MODES["torque"], MODES["momentum"], MODES["increme
 #: the modes :func:`propagate` integrates (a command held over an interval)
 INTEGRATOR_MODES = {"torque": TORQUE, "momentum": MOMENTUM}
 
-#: envs per SIMD block: 16 float64 lanes = two AVX-512 or four AVX2 registers per quantity
+#: 0 as a run-time integer, for the first row or block of a serial call into a shared kernel. numba compiles
+#: a separate copy of a callee for each literal argument value (``f(0, n)`` and ``f(lo, n)`` would be two), and
+#: a numpy integer global is not a literal
+ROW0: int = cast(int, np.intp(0))
+#: envs per block (the lanes of the SIMD loop): 16 float64 lanes = four AVX2 or two AVX-512 registers per quantity
 BLOCK = 16
-#: up to this many rows, a block's lanes are integrated one by one, not as BLOCK SIMD lanes.
-#: Measured (10 substeps, one core: ``_propagate_blocks`` timed in one process): 1 row
-#: 1.8 us, 2 rows 2.8 us one by one; a SIMD block 15.6 us whatever its row count; 3 rows one by
-#: one were no faster than the block
-SCALAR_LANES = 2
 
 # Block buffer fields (each BLOCK floats): the state, the held command, the parameters
 # the stage needs, and the step accumulators.
@@ -141,7 +148,7 @@ BUFFER_SIZE = B_FIELDS * BLOCK
 
 
 # ----------------------------------------------------------------------------- the physics, once
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def increment_command(h: float, a: float, gmax: float, hmax: float, tau_h: float, period: float) -> float:
     """Momentum command of an ``"increment"`` action a in [-1, 1]: clip(h + a^3 g_max (2 tau_h + period), +-h_max).
 
@@ -156,14 +163,14 @@ def increment_command(h: float, a: float, gmax: float, hmax: float, tau_h: float
     return min(hmax, max(-hmax, u))
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def body_momentum(w1: float, w2: float, w3: float, h1: float, h2: float, j1: float, j2: float,
                   j3: float) -> tuple[float, float, float]:
     """Total angular momentum in body components, H_B = J w + S h, N m s."""
     return j1 * w1 + h1, j2 * w2 + h2, j3 * w3
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def limit_torque_each(h1: float, h2: float, g1: float, g2: float, gm1: float, gm2: float,
                       hmax: float) -> tuple[float, float, float, float]:
     """Actuator limits with a torque limit per wheel (gm1, gm2); returns (g1, g2, torque_limited, momentum_limited).
@@ -190,14 +197,14 @@ def limit_torque_each(h1: float, h2: float, g1: float, g2: float, gm1: float, gm
     return g1, g2, tsat, hsat
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def limit_torque(h1: float, h2: float, g1: float, g2: float, gmax: float,
                  hmax: float) -> tuple[float, float, float, float]:
     """:func:`limit_torque_each` with the same torque limit g_max on both wheels."""
     return limit_torque_each(h1, h2, g1, g2, gmax, gmax, hmax)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def servo_torque(w1: float, w2: float, w3: float, h1: float, h2: float, hdot1: float, hdot2: float,
                  j1: float, j2: float, j3: float, jw: float, ji1: float, ji2: float) -> tuple[float, float]:
     """Motor torque that makes dh/dt equal (hdot1, hdot2) exactly, before limits.
@@ -212,7 +219,7 @@ def servo_torque(w1: float, w2: float, w3: float, h1: float, h2: float, hdot1: f
     return hdot1 + jw * wd1, hdot2 + jw * wd2
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def state_derivative(x: State9, g1: float, g2: float, j1: float, j2: float, j3: float, jw: float, mi1: float,
                      mi2: float, mi3: float) -> State9:
     """dx/dt (a 9-tuple) of the state 9-tuple ``x`` for the (already limited) motor torque (g1, g2).
@@ -228,7 +235,7 @@ def state_derivative(x: State9, g1: float, g2: float, j1: float, j2: float, j3: 
     return 0.5 * qd0, 0.5 * qd1, 0.5 * qd2, 0.5 * qd3, wd1, wd2, wd3, g1 - jw * wd1, g2 - jw * wd2
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def held_law(x: State9, u1: float, u2: float, mode: int, j1: float, j2: float, j3: float, jw: float, gmax: float,
              hmax: float, ji1: float, ji2: float, itau: float) -> tuple[float, float, float, float]:
     """Motor torque and limit flags of a held command at state ``x``: ``MOMENTUM`` (servo, Eq. 22) or ``TORQUE``."""
@@ -248,21 +255,21 @@ def held_law(x: State9, u1: float, u2: float, mode: int, j1: float, j2: float, j
 RK4_ZERO: State9 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def rk4_point(x: State9, k: State9, c: float) -> State9:
     """Stage state x + c k (9-tuples)."""
     return (x[0] + c * k[0], x[1] + c * k[1], x[2] + c * k[2], x[3] + c * k[3], x[4] + c * k[4],
             x[5] + c * k[5], x[6] + c * k[6], x[7] + c * k[7], x[8] + c * k[8])
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def rk4_sum(s: State9, k: State9, w: float) -> State9:
     """Weighted sum of the stage derivatives, s + w k (9-tuples)."""
     return (s[0] + w * k[0], s[1] + w * k[1], s[2] + w * k[2], s[3] + w * k[3], s[4] + w * k[4],
             s[5] + w * k[5], s[6] + w * k[6], s[7] + w * k[7], s[8] + w * k[8])
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def rk4_finish(x: State9, s: State9, dt: float) -> State9:
     """x + dt/6 s, with the quaternion renormalized (RK4 does not keep its norm)."""
     d6 = dt / 6.0
@@ -272,7 +279,7 @@ def rk4_finish(x: State9, s: State9, dt: float) -> State9:
             x[7] + d6 * s[7], x[8] + d6 * s[8])
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def rk4_substep(x: State9, u1: float, u2: float, mode: int, dt: float, j1: float, j2: float, j3: float, jw: float,
                 gmax: float, hmax: float, mi1: float, mi2: float, mi3: float, ji1: float, ji2: float,
                 itau: float, e1: float, e2: float, e3: float, ft: float,
@@ -318,15 +325,14 @@ def rk4_substep(x: State9, u1: float, u2: float, mode: int, dt: float, j1: float
 
 
 # ----------------------------------------------------------------------------- blocked SoA integrator
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def gather_block(buf: FloatArray, lo: int, count: int, x: FloatArray, p: FloatArray) -> None:
-    """Copy ``count`` (<= BLOCK) state and parameter rows from ``lo`` into the block buffer.
+    """Copy ``count`` (<= BLOCK) state and parameter rows from ``lo`` into lanes 0.. of the block buffer.
 
-    Lanes past ``count`` repeat the last row: computed like the others, never stored.
     The accumulators start at zero; the caller fills the command lanes ``B_U``.
     """
-    for lane in range(BLOCK):
-        i = lo + min(lane, count - 1)
+    for lane in range(count):
+        i = lo + lane
         for j in range(STATE_SIZE):
             buf[(B_X + j) * BLOCK + lane] = x[i, j]
         pi = p[i]
@@ -346,14 +352,7 @@ def gather_block(buf: FloatArray, lo: int, count: int, x: FloatArray, p: FloatAr
             buf[(B_ACC + j) * BLOCK + lane] = 0.0
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _substep_lanes(buf: FloatArray, mode: int, dt: float) -> None:
-    """One RK4 step of every lane of a block; the loop LLVM turns into SIMD."""
-    for lane in range(BLOCK):
-        _substep_lane(buf, lane, mode, dt)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _substep_lane(buf: FloatArray, lane: int, mode: int, dt: float) -> None:
     """One RK4 step of one lane of a block, in place (the same arithmetic in a SIMD lane or alone)."""
     x = (buf[0 * BLOCK + lane], buf[1 * BLOCK + lane], buf[2 * BLOCK + lane], buf[3 * BLOCK + lane],
@@ -383,32 +382,24 @@ def _substep_lane(buf: FloatArray, lane: int, mode: int, dt: float) -> None:
     buf[(B_ACC + 4) * BLOCK + lane] = fh
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def integrate_block(buf: FloatArray, mode: int, n_sub: int, dt: float, count: int) -> None:
-    """``n_sub`` RK4 steps of length ``dt`` of a gathered block with its held commands.
+    """``n_sub`` RK4 steps of length ``dt`` of the first ``count`` lanes of a gathered block, held commands.
 
-    The mode test sits outside the lane loop so that each loop is branch-free in it. A block
-    of at most :data:`SCALAR_LANES` rows (the single env's) integrates those lanes alone: the
-    SIMD loop would compute all :data:`BLOCK` of them. Each lane's arithmetic is the same
-    either way (no FMA, no reassociation), so the results are bit-identical.
+    The lane loop's trip count is ``count``, known only at run time: LLVM then vectorizes it
+    (one SIMD lane per env, a scalar loop for the remainder), where a constant trip count
+    made it unroll the loop 16 times instead and vectorize nothing. ``mode`` is a run-time
+    value too: LLVM unswitches the loop on it (one vectorized loop per mode, as fast as
+    separately compiled ones) while numba compiles the substep once. Each lane's arithmetic
+    is the same in a SIMD lane or in the remainder loop (no FMA, no reassociation), so the
+    results do not depend on how many envs share a block.
     """
-    if count <= SCALAR_LANES:
+    for _ in range(n_sub):
         for lane in range(count):
-            if mode == MOMENTUM:
-                for _ in range(n_sub):
-                    _substep_lane(buf, lane, MOMENTUM, dt)
-            elif mode == TORQUE:
-                for _ in range(n_sub):
-                    _substep_lane(buf, lane, TORQUE, dt)
-    elif mode == MOMENTUM:
-        for _ in range(n_sub):
-            _substep_lanes(buf, MOMENTUM, dt)
-    elif mode == TORQUE:
-        for _ in range(n_sub):
-            _substep_lanes(buf, TORQUE, dt)
+            _substep_lane(buf, lane, mode, dt)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def scatter_state(buf: FloatArray, lo: int, count: int, x: FloatArray) -> None:
     """Copy the first ``count`` lanes' states back into rows ``lo...``."""
     for lane in range(count):
@@ -425,10 +416,9 @@ def _propagate_blocks(b_lo: int, b_hi: int, x: FloatArray, u: FloatArray, p: Flo
         lo = b * BLOCK
         count = min(BLOCK, n - lo)
         gather_block(buf, lo, count, x, p)
-        for lane in range(BLOCK):
-            i = lo + min(lane, count - 1)
-            buf[B_U * BLOCK + lane] = u[i, 0]
-            buf[(B_U + 1) * BLOCK + lane] = u[i, 1]
+        for lane in range(count):
+            buf[B_U * BLOCK + lane] = u[lo + lane, 0]
+            buf[(B_U + 1) * BLOCK + lane] = u[lo + lane, 1]
         integrate_block(buf, mode, n_sub, dt, count)
         scatter_state(buf, lo, count, x)
         for lane in range(count):
@@ -531,7 +521,7 @@ __all__ += ["momentum_body", "check_mode", "PARALLEL_MIN_ROWS", "X_Q", "X_W", "X
 FAULT_NONE, FAULT_TORQUE_DROP, FAULT_STUCK = 0, 1, 2
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def friction_torque(h: float, jw: float, fc: float, cv: float, w_lin: float) -> float:
     """Friction torque on a wheel of momentum h (relative to the body), N m; never adds energy.
 
@@ -546,7 +536,7 @@ def friction_torque(h: float, jw: float, fc: float, cv: float, w_lin: float) -> 
     return -(s * fc + cv * om)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def external_torque(x: State9, t: float, r: FloatArray, j1: float, j2: float, j3: float) -> tuple[float, float, float]:
     """External torque on the body at state ``x`` and time ``t``, body components, N m."""
     q0, q1, q2, q3 = x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3]
@@ -582,7 +572,7 @@ def external_torque(x: State9, t: float, r: FloatArray, j1: float, j2: float, j3
     return t1, t2, t3
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def state_derivative_ext(x: State9, g1: float, g2: float, t1: float, t2: float, t3: float, j1: float, j2: float,
                          j3: float, jw: float, mi1: float, mi2: float, mi3: float) -> State9:
     """:func:`state_derivative` with an external body torque (t1, t2, t3); (g1, g2) is the net wheel torque."""
@@ -595,7 +585,7 @@ def state_derivative_ext(x: State9, g1: float, g2: float, t1: float, t2: float, 
     return 0.5 * qd0, 0.5 * qd1, 0.5 * qd2, 0.5 * qd3, wd1, wd2, wd3, g1 - jw * wd1, g2 - jw * wd2
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _realistic_stage(x: State9, t: float, u1: float, u2: float, n1: float, n2: float, mode: int, fault: bool,
                      p: FloatArray, r: FloatArray) -> tuple[State9, float, float, float, float]:
     """Derivative at one RK4 stage; returns (dx/dt, motor g1, motor g2, torque flag, momentum flag)."""
@@ -643,7 +633,7 @@ def _realistic_stage(x: State9, t: float, u1: float, u2: float, n1: float, n2: f
     return k, g1, g2, ft, fh
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def realistic_substep(x: State9, t: float, u1: float, u2: float, n1: float, n2: float, mode: int, dt: float,
                       p: FloatArray, r: FloatArray, acc: FloatArray) -> State9:
     """One RK4 step from time ``t`` with held command (u1, u2) and torque noise (n1, n2); adds to ``acc``.
@@ -684,7 +674,7 @@ def realistic_substep(x: State9, t: float, u1: float, u2: float, n1: float, n2: 
     return rk4_finish(x, s, dt)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _realistic_row(i: int, x: FloatArray, u: FloatArray, noise: FloatArray, p: FloatArray, r: FloatArray,
                    t0: FloatArray, mode: int, dt: float, acc: FloatArray, trace: FloatArray) -> None:
     xi = x[i]

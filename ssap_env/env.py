@@ -18,7 +18,7 @@ from ssap_env.params import SpacecraftParams
 from ssap_env.realism import Realism
 from ssap_env.realism_runtime import RealisticPath
 from ssap_env.scenario import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT, Scenario
-from ssap_env.transition import observe, step
+from ssap_env.transition import kernel_variant, observe_kernel, step_kernel
 
 __all__ = ["UnderactuatedPointingEnv", "DEFAULT_TIME_LIMIT", "DEFAULT_CONTROL_PERIOD", "make_env"]
 
@@ -242,6 +242,9 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         low, high = layout.bounds(np.float32)
         self.observation_space = spaces.Box(low, high, shape=(layout.size,), dtype=np.float32)
         self._mode = MODES[action_mode]
+        # this variant's compiled kernels (each compiled on its first call, for this variant only)
+        self._step_kernel = step_kernel(*kernel_variant(observation, shaping_weight))
+        self._observe_kernel = observe_kernel(self.scenario.observation)
         self._x: NDArray[np.float64] | None = None
         self._act = np.zeros((1, 2))
         self._obs = np.zeros((1, layout.size), dtype=np.float32)
@@ -279,7 +282,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         self._geometry = d["geometry"]
         self._time = 0.0
         if self._real is None:
-            observe(self._x, self._p, self._task, self.scenario.reward_config, self._obs, self._terms)
+            self._observe_kernel(self._x, self._p, self._task, self.scenario.reward_config, self._obs, self._terms)
         else:
             self._real.reset_one(0, self.np_random, d, self._mode)
             self._real.observe(np.arange(1), self._x, self._p, self._task, self.scenario.reward_config, self._obs,
@@ -299,8 +302,8 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
             raise ValueError(f"action must have shape (2,) (one entry per wheel), got shape {a.shape}")
         self._act[0] = a
         if self._real is None:
-            bad = step(self._x, self._act, self._mode, self._p, self._task, self.scenario.reward_config,
-                       self.scenario.n_substeps, self._obs, self._terms, self._clip)
+            bad = self._step_kernel(self._x, self._act, self._mode, self._p, self._task, self.scenario.reward_config,
+                                    self.scenario.n_substeps, self._obs, self._terms, self._clip)
         else:
             bad = self._real.step(self._x, self._act, self._mode, self._p, self._task, self.scenario.reward_config,
                                   self._obs, self._terms, self._clip, [self.np_random])
@@ -335,7 +338,14 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_renderer"] = None
+        # the compiled kernels are found again by variant (numba's cache has them), not pickled
+        del state["_step_kernel"], state["_observe_kernel"]
         return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._step_kernel = step_kernel(*kernel_variant(self.scenario.observation, self.scenario.shaping_weight))
+        self._observe_kernel = observe_kernel(self.scenario.observation)
 
 
 def _render_manual(doc: str) -> str:

@@ -35,7 +35,7 @@ _RAD_TO_DEG = 180.0 / math.pi  # x * _RAD_TO_DEG is np.degrees(x), bit for bit
 _ATTITUDE, _RATES, _WHEELS = STATE["attitude"], STATE["rates"], STATE["wheel_momentum"]
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def derived_row(i: int, terms: NDArray[np.float64], clipped: NDArray[np.float64], steps: NDArray[np.int64],
                 period: float, degrees: NDArray[np.float64], flags: NDArray[np.bool_], effort: NDArray[np.float64],
                 time: NDArray[np.float64]) -> None:

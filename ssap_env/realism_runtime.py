@@ -31,7 +31,7 @@ from ssap_env.layout import N_REALISM, P_GMAX, P_HMAX, REALISM, STATE, STATE_SIZ
 from ssap_env.realism import ARCSEC, Realism
 from ssap_env.realism_geometry import follow_momentum
 from ssap_env.scenario import Scenario
-from ssap_env.transition import evaluate_rows, increment_commands, observe, state_potentials
+from ssap_env.transition import evaluate_rows, increment_commands, observe_kernel, state_potentials
 
 __all__ = ["RealisticPath", "REALISM_INFO_KEYS"]
 
@@ -69,6 +69,8 @@ class RealisticPath:
         lam, eta = sensor_angles(scenario.sigma_b)
         self._lam, self._eta = float(lam), float(eta)
         self._obs_size = scenario.observation_layout.size
+        self._precision = scenario.observation == "precision"
+        self._observe = observe_kernel(scenario.observation)
         self._obs_scratch = np.zeros((n, self._obs_size), dtype=np.float32)
         self._terms_scratch = np.zeros((n, TERM_SIZE))
 
@@ -93,9 +95,9 @@ class RealisticPath:
         """Reset observation of rows ``idx``: terms from the true state, observation from the measured one."""
         o = np.empty((len(idx), self._obs_size), dtype=np.float32)
         t = np.empty((len(idx), TERM_SIZE))
-        observe(x[idx], p[idx], task[idx], rw, o, t)
+        self._observe(x[idx], p[idx], task[idx], rw, o, t)
         terms[idx] = t
-        observe(self.measured[idx], p[idx], task[idx], rw, o, t)
+        self._observe(self.measured[idx], p[idx], task[idx], rw, o, t)
         obs[idx] = o
 
     # ------------------------------------------------------------------ steps
@@ -134,8 +136,8 @@ class RealisticPath:
             self._follow_momentum(x, p, task)
         self._measure(idx, z)
         a_sq = np.sum(a * a, axis=1)
-        evaluate_rows(x, p, task, rw, acc, a_sq, self._obs_scratch, terms, phi_before)
-        evaluate_rows(self.measured, p, task, rw, acc, a_sq, obs, self._terms_scratch, phi_before)
+        evaluate_rows(x, p, task, rw, acc, a_sq, self._obs_scratch, terms, phi_before, self._precision)
+        evaluate_rows(self.measured, p, task, rw, acc, a_sq, obs, self._terms_scratch, phi_before, self._precision)
         return -1
 
     def _follow_momentum(self, x: FloatArray, p: FloatArray, task: FloatArray) -> None:

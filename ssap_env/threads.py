@@ -77,6 +77,16 @@ class KernelChooser:
         self._next_probe = PROBE_EVERY
         self._probing = False
 
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        del state["serial"], state["parallel"]  # compiled kernels: the owner hands them back (rebind)
+        return state
+
+    def rebind(self, serial: Callable[..., int], parallel: Callable[..., int]) -> None:
+        """Give an unpickled chooser its kernels again (its timings and probe schedule are kept)."""
+        self.serial = serial
+        self.parallel = parallel
+
     @property
     def mode(self) -> str:
         """``"serial"`` or ``"parallel"``: what the next ordinary call will use."""

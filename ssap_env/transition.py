@@ -14,10 +14,12 @@ and then each env's observation and reward terms are written by :func:`_evaluate
 
 from __future__ import annotations
 
+import functools
 import math
+from typing import Any
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 from numpy.typing import NDArray
 
 from ssap_env.attitude import _dcm_entries, _dcm_product_entries, _error_angle, _rotation_vector
@@ -29,6 +31,7 @@ from ssap_env.dynamics import (
     INCREMENT,
     MOMENTUM,
     N_ACC,
+    ROW0,
     TORQUE,
     body_momentum,
     gather_block,
@@ -60,8 +63,8 @@ from ssap_env.layout import (
     OBS,
     OBS_HIGH,
     OBS_LOW,
-    OBS_PRECISION_SIZE,
     OBS_SIZE,
+    OBSERVATIONS,
     P_GMAX,
     P_HMAX,
     P_TAUH,
@@ -105,7 +108,9 @@ from ssap_env.layout import (
 )
 
 __all__ = ["OBS_SIZE", "OBS_LOW", "OBS_HIGH", "TASK_SIZE", "TERM_SIZE", "TERM_NAMES", "N_REWARD_CONFIG",
-           "observe", "step", "step_parallel", "task_rows", "OBS", "TERMS", "TASK"]
+           "observe", "observe_kernel", "step_kernel", "observation_precision", "kernel_variant", "potentials",
+           "variant_rows", "check_step", "UNKNOWN_MODE",
+           "task_rows", "OBS", "TERMS", "TASK"]
 
 FloatArray = NDArray[np.float64]
 #: observations are float32 (the Gymnasium space's dtype); everything else is float64
@@ -113,7 +118,7 @@ ObsArray = NDArray[np.float32]
 N_PARAM_OBS = TASK.field("param_obs").size
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _nearer_rest(task: FloatArray, q0: float, q1: float, q2: float, q3: float) -> tuple[float, int]:
     """(Delta-theta, index) of the nearer of the task's two rest attitudes to attitude q."""
     best = math.pi
@@ -126,7 +131,7 @@ def _nearer_rest(task: FloatArray, q0: float, q1: float, q2: float, q3: float) -
     return best, nearer
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _potential(best: float, rate: float, success: float, rw: FloatArray) -> float:
     """Shaping potential Phi = -ln(1 + Delta-theta / tol) - ln(1 + |w| / tol_rate); 0 once the criterion holds.
 
@@ -138,7 +143,7 @@ def _potential(best: float, rate: float, success: float, rw: FloatArray) -> floa
     return -(math.log1p(best / rw[RW_ANGLE]) + math.log1p(rate / rw[RW_RATE_TOL]))
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _state_potential(x: FloatArray, task: FloatArray, rw: FloatArray) -> float:
     """:func:`_potential` of a state row (the shaping term's Phi(s) before a step)."""
     best, _ = _nearer_rest(task, x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3])
@@ -147,7 +152,7 @@ def _state_potential(x: FloatArray, task: FloatArray, rw: FloatArray) -> float:
     return _potential(best, rate, success, rw)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _symlog(v: float, floor: float, inv_span: float) -> float:
     """sign(v) min(1, ln(1 + |v| / floor) inv_span) (:data:`ssap_env.layout.OBS_PRECISION`)."""
     m = min(1.0, math.log1p(abs(v) / floor) * inv_span)
@@ -186,7 +191,7 @@ def _precision_entries(x: FloatArray, p: FloatArray, task: FloatArray, obs: ObsA
     obs[O_HOFF + 1] = _symlog(h2 - (c01 * hb1 + c11 * hb2 + c21 * hb3), PRECISION_MOMENTUM_FLOOR, span)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, e1: float, e2: float, esq: float,
               tsat: float, hsat: float, obs: ObsArray, terms: FloatArray, a_sq: float) -> None:
     """Write the observation and reward terms of one state row (the step's accumulators given).
@@ -266,7 +271,7 @@ def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, e1
     terms[T_R_SHAPE] = 0.0
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _add_shaping(terms: FloatArray, rw: FloatArray, phi_before: float) -> None:
     """Add the shaping term w (gamma Phi(s') - Phi(s)) to a row of terms written by :func:`_evaluate`.
 
@@ -278,57 +283,78 @@ def _add_shaping(terms: FloatArray, rw: FloatArray, phi_before: float) -> None:
     terms[T_R_SHAPE] = r_shape
 
 
-@njit(cache=True, error_model="numpy")
-def observe(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, obs: ObsArray,
-            terms: FloatArray) -> None:
-    """Observation and terms of a batch without moving it (used at reset; reward 0; serial: cheap)."""
-    precision = obs.shape[1] == OBS_PRECISION_SIZE
-    for i in range(x.shape[0]):
-        _evaluate(x[i], p[i], task[i], rw, 0.0, 0.0, 0.0, 0.0, 0.0, obs[i], terms[i], 0.0)
-        if precision:
-            _precision_entries(x[i], p[i], task[i], obs[i])
-        for name in (T_REWARD, T_R_ATT, T_R_RATE, T_R_EFFORT, T_R_SUCCESS, T_R_TIME, T_R_SHAPE):
-            terms[i, name] = 0.0
+def _make_observe(precision: bool) -> Any:
+    @njit(cache=True, error_model="numpy")
+    def observe(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, obs: ObsArray,
+                terms: FloatArray) -> None:
+        for i in range(x.shape[0]):
+            _evaluate(x[i], p[i], task[i], rw, 0.0, 0.0, 0.0, 0.0, 0.0, obs[i], terms[i], 0.0)
+            if precision:
+                _precision_entries(x[i], p[i], task[i], obs[i])
+            for name in (T_REWARD, T_R_ATT, T_R_RATE, T_R_EFFORT, T_R_SUCCESS, T_R_TIME, T_R_SHAPE):
+                terms[i, name] = 0.0
+
+    return observe
+
+
+def observation_precision(observation: str) -> bool:
+    """True for the precision observation; raises naming the allowed observations."""
+    if observation not in OBSERVATIONS:
+        raise ValueError(f"observation must be one of {sorted(OBSERVATIONS)}, got {observation!r}")
+    return observation == "precision"
+
+
+@functools.cache
+def observe_kernel(observation: str) -> Any:
+    """``observe(x, p, task, rw, obs, terms)``: observation and terms of a batch without moving it.
+
+    Used at reset (reward 0; serial: cheap). One compiled kernel per observation
+    (:data:`ssap_env.layout.OBSERVATIONS`), built on first use, so that a standard env
+    never compiles the precision entries (see :func:`step_kernel`).
+    """
+    return _make_observe(observation_precision(observation))
+
+
+def observe(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, obs: ObsArray, terms: FloatArray,
+            observation: str = "standard") -> None:
+    """:func:`observe_kernel` of ``observation``, called once (tools and tests; the envs keep the kernel)."""
+    observe_kernel(observation)(x, p, task, rw, obs, terms)
 
 
 @njit(cache=True, error_model="numpy")
 def _step_blocks(b_lo: int, b_hi: int, x: FloatArray, actions: FloatArray, mode: int, p: FloatArray,
                  task: FloatArray, rw: FloatArray, n_sub: int, obs: ObsArray, terms: FloatArray,
                  clipped: FloatArray) -> None:
+    """Blocks ``b_lo`` to ``b_hi`` of a batch step: the standard observation and the terms without shaping.
+
+    The shaping term and the precision entries are passes of their own (:func:`variant_rows`), in the
+    kernels of the variants that have them: v0's kernels never compile them."""
     buf = np.empty(BUFFER_SIZE)
-    phi = np.zeros(BLOCK)
-    shaping = rw[RW_SHAPE] != 0.0
-    precision = obs.shape[1] == OBS_PRECISION_SIZE
     n = x.shape[0]
     dt = rw[RW_DT] / n_sub
+    held = TORQUE if mode == TORQUE else MOMENTUM  # an increment action is integrated as a momentum command
     for b in range(b_lo, b_hi):
         lo = b * BLOCK
         count = min(BLOCK, n - lo)
         gather_block(buf, lo, count, x, p)
-        if shaping:  # Phi of the states before the step (its own loop: v0's path stays as it was)
-            for lane in range(count):
-                phi[lane] = _state_potential(x[lo + lane], task[lo + lane], rw)
-        for lane in range(BLOCK):
-            i = lo + min(lane, count - 1)
+        for lane in range(count):
+            i = lo + lane
             a1 = min(1.0, max(-1.0, actions[i, 0]))
             a2 = min(1.0, max(-1.0, actions[i, 1]))
-            if lane < count:
-                clipped[i] = 1.0 if (a1 != actions[i, 0] or a2 != actions[i, 1]) else 0.0
+            clipped[i] = 1.0 if (a1 != actions[i, 0] or a2 != actions[i, 1]) else 0.0
             # an explicit dispatch: a mode added to MODES must be handled here too
             if mode == TORQUE:
-                scale = p[i, P_GMAX]
+                buf[B_U * BLOCK + lane] = a1 * p[i, P_GMAX]
+                buf[(B_U + 1) * BLOCK + lane] = a2 * p[i, P_GMAX]
             elif mode == MOMENTUM:
-                scale = p[i, P_HMAX]
-            else:
-                scale = math.nan
-            buf[B_U * BLOCK + lane] = a1 * scale
-            buf[(B_U + 1) * BLOCK + lane] = a2 * scale
-            if mode == INCREMENT:
+                buf[B_U * BLOCK + lane] = a1 * p[i, P_HMAX]
+                buf[(B_U + 1) * BLOCK + lane] = a2 * p[i, P_HMAX]
+            elif mode == INCREMENT:
                 buf[B_U * BLOCK + lane] = increment_command(x[i, X_H], a1, p[i, P_GMAX], p[i, P_HMAX], p[i, P_TAUH],
                                                             rw[RW_DT])
                 buf[(B_U + 1) * BLOCK + lane] = increment_command(x[i, X_H + 1], a2, p[i, P_GMAX], p[i, P_HMAX],
                                                                   p[i, P_TAUH], rw[RW_DT])
-        integrate_block(buf, MOMENTUM if mode == INCREMENT else mode, n_sub, dt, count)
+        integrate_block(buf, held, n_sub, dt, count)
         scatter_state(buf, lo, count, x)
         for lane in range(count):
             i = lo + lane
@@ -337,12 +363,27 @@ def _step_blocks(b_lo: int, b_hi: int, x: FloatArray, actions: FloatArray, mode:
             _evaluate(x[i], p[i], task[i], rw, buf[B_ACC * BLOCK + lane], buf[(B_ACC + 1) * BLOCK + lane],
                       buf[(B_ACC + 2) * BLOCK + lane], buf[(B_ACC + 3) * BLOCK + lane],
                       buf[(B_ACC + 4) * BLOCK + lane], obs[i], terms[i], a1 * a1 + a2 * a2)
+
+
+@njit(cache=True, error_model="numpy")
+def potentials(lo: int, hi: int, x: FloatArray, task: FloatArray, rw: FloatArray) -> FloatArray:
+    """Shaping potential Phi of state rows ``lo`` to ``hi`` (before their step)."""
+    phi = np.empty(hi - lo)
+    for i in range(lo, hi):
+        phi[i - lo] = _state_potential(x[i], task[i], rw)
+    return phi
+
+
+@njit(cache=True, error_model="numpy")
+def variant_rows(lo: int, hi: int, x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, obs: ObsArray,
+                 terms: FloatArray, shaping: bool, phi: FloatArray, precision: bool) -> None:
+    """After the step of rows ``lo`` to ``hi``: the shaping term (Phi before the step in ``phi``) and the
+    precision entries, each where the variant has it."""
+    for i in range(lo, hi):
         if shaping:
-            for lane in range(count):
-                _add_shaping(terms[lo + lane], rw, phi[lane])
+            _add_shaping(terms[i], rw, phi[i - lo])
         if precision:
-            for lane in range(count):
-                _precision_entries(x[lo + lane], p[lo + lane], task[lo + lane], obs[lo + lane])
+            _precision_entries(x[i], p[i], task[i], obs[i])
 
 
 @njit(cache=True, error_model="numpy")
@@ -357,7 +398,7 @@ def _first_nonfinite(actions: FloatArray) -> int:
 UNKNOWN_MODE = -2
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def check_step(actions: FloatArray, mode: int) -> int:
     """What a step kernel returns before touching anything: ``UNKNOWN_MODE``, the first row
     whose action is not finite, or -1 when the step can go ahead."""
@@ -366,41 +407,51 @@ def check_step(actions: FloatArray, mode: int) -> int:
     return _first_nonfinite(actions)
 
 
-@njit(cache=True, error_model="numpy")
-def step(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray, rw: FloatArray,
-         n_sub: int, obs: ObsArray, terms: FloatArray, clipped: FloatArray) -> int:
-    """Apply normalized actions in [-1, 1]^2 for one control period, in place (serial).
+def _make_step(precision: bool, shaping: bool) -> Any:
+    @njit(cache=True, error_model="numpy")
+    def step(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray, rw: FloatArray,
+             n_sub: int, obs: ObsArray, terms: FloatArray, clipped: FloatArray) -> int:
+        bad = check_step(actions, mode)
+        if bad != -1:
+            return bad
+        n = x.shape[0]
+        # precision and shaping are constants of this kernel: numba drops the branches, and the code they
+        # call, from the kernels of the variants without them. ROW0: see ssap_env.dynamics.
+        phi = potentials(ROW0, n, x, task, rw) if shaping else np.empty(0)
+        _step_blocks(ROW0, (n + BLOCK - 1) // BLOCK, x, actions, mode, p, task, rw, n_sub, obs, terms, clipped)
+        if shaping or precision:
+            variant_rows(ROW0, n, x, p, task, rw, obs, terms, shaping, phi, precision)
+        return -1
 
-    Returns the index of the first row whose action is not finite (nothing is
-    changed then), ``UNKNOWN_MODE`` for a mode code not in ``MODES``, or -1. Actions
-    outside [-1, 1] are clipped and flagged in ``clipped``. Mode ``MODES["torque"]``
-    scales actions by g_max (motor torque), ``MODES["momentum"]`` by h_max (commanded
-    wheel momentum), ``MODES["increment"]`` adds a^3 g_max (2 tau_h + dt) to each wheel's
-    momentum (:func:`ssap_env.dynamics.increment_command`) for the momentum command.
-    The period is ``rw[RW_DT]``, in ``n_sub`` RK4 steps. A compiled
-    function called directly: the single env's step pays no Python wrapper.
+    return step
+
+
+def kernel_variant(observation: str, shaping_weight: float) -> tuple[str, bool]:
+    """The arguments of :func:`step_kernel` for an env's ``observation`` and ``shaping_weight`` keywords."""
+    observation_precision(observation)
+    return observation, shaping_weight != 0.0
+
+
+@functools.cache
+def step_kernel(observation: str = "standard", shaping: bool = False) -> Any:
+    """``step(x, actions, mode, p, task, rw, n_sub, obs, terms, clipped) -> int`` of one variant (serial).
+
+    Applies normalized actions in [-1, 1]^2 for one control period, in place, and returns
+    the index of the first row whose action is not finite (nothing is changed then),
+    ``UNKNOWN_MODE`` for a mode code not in ``MODES``, or -1. Actions outside [-1, 1] are
+    clipped and flagged in ``clipped``. Mode ``MODES["torque"]`` scales actions by g_max
+    (motor torque), ``MODES["momentum"]`` by h_max (commanded wheel momentum),
+    ``MODES["increment"]`` adds a^3 g_max (2 tau_h + dt) to each wheel's momentum
+    (:func:`ssap_env.dynamics.increment_command`) for the momentum command. The period is
+    ``rw[RW_DT]``, in ``n_sub`` RK4 steps. ``shaping``: the reward config's shaping weight
+    is not 0. A compiled function called directly: the single env's step pays no Python
+    wrapper.
+
+    One kernel per variant (observation, shaping), built on first use with both as
+    constants: numba compiles only the code that variant runs (v0's kernel has neither
+    the precision entries nor the shaping term), and caches it per machine.
     """
-    bad = check_step(actions, mode)
-    if bad != -1:
-        return bad
-    _step_blocks(0, (x.shape[0] + BLOCK - 1) // BLOCK, x, actions, mode, p, task, rw, n_sub, obs, terms, clipped)
-    return -1
-
-
-@njit(cache=True, parallel=True, error_model="numpy")
-def step_parallel(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray,
-                  rw: FloatArray, n_sub: int, obs: ObsArray, terms: FloatArray, clipped: FloatArray,
-                  n_chunks: int) -> int:
-    """:func:`step` with the blocks split in ``n_chunks`` chunks over the CPU cores (bit-identical)."""
-    bad = check_step(actions, mode)
-    if bad != -1:
-        return bad
-    n_blocks = (x.shape[0] + BLOCK - 1) // BLOCK
-    chunks = max(1, min(n_blocks, n_chunks))
-    for c in prange(chunks):
-        _step_blocks(c * n_blocks // chunks, (c + 1) * n_blocks // chunks, x, actions, mode, p, task, rw, n_sub,
-                     obs, terms, clipped)
-    return -1
+    return _make_step(observation_precision(observation), bool(shaping))
 
 
 def task_rows(geo_c_in: FloatArray, geo_quat: FloatArray, sigma_b: FloatArray, alpha: FloatArray,
@@ -426,14 +477,13 @@ assert N_ACC == 5 and OBS_SIZE == OBS.size
 
 @njit(cache=True, error_model="numpy")
 def evaluate_rows(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, acc: FloatArray,
-                  a_sq: FloatArray, obs: ObsArray, terms: FloatArray, phi_before: FloatArray) -> None:
+                  a_sq: FloatArray, obs: ObsArray, terms: FloatArray, phi_before: FloatArray, precision: bool) -> None:
     """:func:`_evaluate` for a batch with the step's accumulators ``acc`` (N, N_ACC) given (the realistic path).
 
     The realistic path calls it twice: with the true state for the terms, and with the
     measured state for the observation. ``phi_before``: :func:`state_potentials` of the
-    true states before the step.
+    true states before the step; ``precision``: the observation has the precision entries.
     """
-    precision = obs.shape[1] == OBS_PRECISION_SIZE
     for i in range(x.shape[0]):
         _evaluate(x[i], p[i], task[i], rw, acc[i, 0], acc[i, 1], acc[i, 2], acc[i, 3], acc[i, 4], obs[i], terms[i],
                   a_sq[i])

@@ -26,8 +26,8 @@ from ssap_env.params import SpacecraftParams
 from ssap_env.realism_runtime import RealisticPath
 from ssap_env.scenario import Scenario
 from ssap_env.threads import KernelChooser, parse_threads
-from ssap_env.transition import observe
-from ssap_env.vector_step import finish_rows, step_finished, step_finished_parallel
+from ssap_env.transition import kernel_variant, observe_kernel
+from ssap_env.vector_step import finish_rows, step_finished_kernels
 
 __all__ = ["UnderactuatedPointingVectorEnv"]
 
@@ -113,9 +113,11 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         n = self.num_envs
         self._mode = MODES[action_mode]
+        self._variant = kernel_variant(self.scenario.observation, self.scenario.shaping_weight)
         self.threads = parse_threads(threads)
-        self._kernel = KernelChooser(step_finished, step_finished_parallel, self.threads,
+        self._kernel = KernelChooser(*step_finished_kernels(*self._variant), self.threads,
                                      enabled=n >= PARALLEL_MIN_ROWS)
+        self._observe_kernel = observe_kernel(self.scenario.observation)
         self._x = np.zeros((n, STATE_SIZE))
         self._p = np.zeros((n, N_PARAMS))
         self._task = np.zeros((n, TASK_SIZE))
@@ -147,7 +149,7 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         if self._real is not None:
             self._real.observe(idx, self._x, self._p, self._task, self.scenario.reward_config, self._obs, self._terms)
             return
-        observe(self._x[idx], self._p[idx], self._task[idx], self.scenario.reward_config, obs, terms)
+        self._observe_kernel(self._x[idx], self._p[idx], self._task[idx], self.scenario.reward_config, obs, terms)
         self._obs[idx] = obs
         self._terms[idx] = terms
 
@@ -275,6 +277,16 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         if self._real is not None:
             info.update(self._real.info())
         info.update(dict.fromkeys(["_" + key for key in info], self._mask))
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        del state["_observe_kernel"]  # compiled kernels are found again by variant, not pickled
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._kernel.rebind(*step_finished_kernels(*self._variant))
+        self._observe_kernel = observe_kernel(self.scenario.observation)
 
     @property
     def states(self) -> NDArray[np.float64]:

@@ -16,22 +16,25 @@ are bit-identical to the unfused step (tests/test_vector_env.py).
 
 from __future__ import annotations
 
+import functools
+from typing import Any
+
 import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
 
-from ssap_env.dynamics import BLOCK
+from ssap_env.dynamics import BLOCK, ROW0
 from ssap_env.info import derived_row
 from ssap_env.layout import T_SUCCESS
-from ssap_env.transition import _step_blocks, check_step
+from ssap_env.transition import _step_blocks, check_step, observation_precision, potentials, variant_rows
 
-__all__ = ["step_finished", "step_finished_parallel", "finish_rows"]
+__all__ = ["step_finished_kernels", "finish_rows"]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, forceinline=True, error_model="numpy")
 def _finish_row(i: int, terms: FloatArray, clipped: FloatArray, steps: NDArray[np.int64], max_steps: int,
                 period: float, advance: bool, degrees: FloatArray, flags: BoolArray, effort: FloatArray,
                 time: FloatArray, ends: BoolArray) -> None:
@@ -58,44 +61,62 @@ def finish_rows(rows: NDArray[np.intp], terms: FloatArray, clipped: FloatArray, 
         _finish_row(i, terms, clipped, steps, max_steps, period, advance, degrees, flags, effort, time, ends)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _step_and_finish(b_lo: int, b_hi: int, x: FloatArray, actions: FloatArray, mode: int, p: FloatArray,
-                     task: FloatArray, rw: FloatArray, n_sub: int, obs: NDArray[np.float32], terms: FloatArray,
-                     clipped: FloatArray, steps: NDArray[np.int64], max_steps: int, period: float,
-                     degrees: FloatArray, flags: BoolArray, effort: FloatArray, time: FloatArray,
-                     ends: BoolArray) -> None:
-    _step_blocks(b_lo, b_hi, x, actions, mode, p, task, rw, n_sub, obs, terms, clipped)
-    for i in range(b_lo * BLOCK, min(x.shape[0], b_hi * BLOCK)):
+@njit(cache=True, forceinline=True, error_model="numpy")
+def _finish_rows(lo: int, hi: int, terms: FloatArray, clipped: FloatArray, steps: NDArray[np.int64], max_steps: int,
+                 period: float, degrees: FloatArray, flags: BoolArray, effort: FloatArray, time: FloatArray,
+                 ends: BoolArray) -> None:
+    for i in range(lo, hi):
         _finish_row(i, terms, clipped, steps, max_steps, period, True, degrees, flags, effort, time, ends)
 
 
-@njit(cache=True, error_model="numpy")
-def step_finished(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray, rw: FloatArray,
-                  n_sub: int, obs: NDArray[np.float32], terms: FloatArray, clipped: FloatArray,
-                  steps: NDArray[np.int64], max_steps: int, period: float, degrees: FloatArray, flags: BoolArray,
-                  effort: FloatArray, time: FloatArray, ends: BoolArray) -> int:
-    """:func:`ssap_env.transition.step`, then every row finished (serial); same return codes."""
-    bad = check_step(actions, mode)
-    if bad != -1:
-        return bad
-    _step_and_finish(0, (x.shape[0] + BLOCK - 1) // BLOCK, x, actions, mode, p, task, rw, n_sub, obs, terms,
-                     clipped, steps, max_steps, period, degrees, flags, effort, time, ends)
-    return -1
+def _make_step_finished(precision: bool, shaping: bool) -> tuple[Any, Any]:
+    @njit(cache=True, error_model="numpy")
+    def step_finished(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray,
+                      rw: FloatArray, n_sub: int, obs: NDArray[np.float32], terms: FloatArray, clipped: FloatArray,
+                      steps: NDArray[np.int64], max_steps: int, period: float, degrees: FloatArray, flags: BoolArray,
+                      effort: FloatArray, time: FloatArray, ends: BoolArray) -> int:
+        bad = check_step(actions, mode)
+        if bad != -1:
+            return bad
+        n = x.shape[0]
+        # as in ssap_env.transition.step_kernel's step
+        phi = potentials(ROW0, n, x, task, rw) if shaping else np.empty(0)
+        _step_blocks(ROW0, (n + BLOCK - 1) // BLOCK, x, actions, mode, p, task, rw, n_sub, obs, terms, clipped)
+        if shaping or precision:
+            variant_rows(ROW0, n, x, p, task, rw, obs, terms, shaping, phi, precision)
+        _finish_rows(ROW0, n, terms, clipped, steps, max_steps, period, degrees, flags, effort, time, ends)
+        return -1
+
+    @njit(cache=True, parallel=True, error_model="numpy")
+    def step_finished_parallel(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray,
+                               rw: FloatArray, n_sub: int, obs: NDArray[np.float32], terms: FloatArray,
+                               clipped: FloatArray, steps: NDArray[np.int64], max_steps: int, period: float,
+                               degrees: FloatArray, flags: BoolArray, effort: FloatArray, time: FloatArray,
+                               ends: BoolArray, n_chunks: int) -> int:
+        bad = check_step(actions, mode)
+        if bad != -1:
+            return bad
+        n = x.shape[0]
+        n_blocks = (n + BLOCK - 1) // BLOCK
+        chunks = max(1, min(n_blocks, n_chunks))
+        for c in prange(chunks):
+            b_lo, b_hi = c * n_blocks // chunks, (c + 1) * n_blocks // chunks
+            lo, hi = b_lo * BLOCK, min(n, b_hi * BLOCK)
+            phi = potentials(lo, hi, x, task, rw) if shaping else np.empty(0)
+            _step_blocks(b_lo, b_hi, x, actions, mode, p, task, rw, n_sub, obs, terms, clipped)
+            if shaping or precision:
+                variant_rows(lo, hi, x, p, task, rw, obs, terms, shaping, phi, precision)
+            _finish_rows(lo, hi, terms, clipped, steps, max_steps, period, degrees, flags, effort, time, ends)
+        return -1
+
+    return step_finished, step_finished_parallel
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def step_finished_parallel(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray,
-                           rw: FloatArray, n_sub: int, obs: NDArray[np.float32], terms: FloatArray,
-                           clipped: FloatArray, steps: NDArray[np.int64], max_steps: int, period: float,
-                           degrees: FloatArray, flags: BoolArray, effort: FloatArray, time: FloatArray,
-                           ends: BoolArray, n_chunks: int) -> int:
-    """:func:`step_finished` with the blocks split in ``n_chunks`` chunks over the cores (bit-identical)."""
-    bad = check_step(actions, mode)
-    if bad != -1:
-        return bad
-    n_blocks = (x.shape[0] + BLOCK - 1) // BLOCK
-    chunks = max(1, min(n_blocks, n_chunks))
-    for c in prange(chunks):
-        _step_and_finish(c * n_blocks // chunks, (c + 1) * n_blocks // chunks, x, actions, mode, p, task, rw, n_sub,
-                         obs, terms, clipped, steps, max_steps, period, degrees, flags, effort, time, ends)
-    return -1
+@functools.cache
+def step_finished_kernels(observation: str = "standard", shaping: bool = False) -> tuple[Any, Any]:
+    """(serial, parallel) kernels of one variant: :func:`ssap_env.transition.step_kernel`'s step, then
+    every row finished; the parallel one takes ``n_chunks`` last and splits the blocks over the cores
+    (bit-identical). Same arguments before those and the same return codes as the transition's step;
+    built per variant on first use, like it.
+    """
+    return _make_step_finished(observation_precision(observation), bool(shaping))

@@ -291,7 +291,15 @@ def test_comparison_does_not_depend_on_workers(tmp_path, worker_counts, monkeypa
     if not (compare.AGENTS_DIR / "ppo" / "card.json").exists():
         pytest.skip("no shipped ppo agent")
     seen: list[tuple[int, ...]] = []
-    _spy(monkeypatch, vector_env, "step_finished_parallel", seen)
+    kernels = vector_env.step_finished_kernels
+
+    def spied_kernels(*variant: Any) -> tuple[Any, Any]:
+        serial, parallel = kernels(*variant)
+        box = type("Box", (), {"kernel": parallel})
+        _spy(monkeypatch, box, "kernel", seen)
+        return serial, box.kernel
+
+    monkeypatch.setattr(vector_env, "step_finished_kernels", spied_kernels)
     outs: list[dict[str, np.ndarray]] = []
     summarize = compare.summarize
 

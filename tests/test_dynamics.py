@@ -7,7 +7,7 @@ import pytest
 from conftest import DATA
 
 from ssap_env.attitude import eigenaxis_angle, quat_conjugate, quat_multiply
-from ssap_env.dynamics import BLOCK, SCALAR_LANES, kinetic_energy, propagate, total_momentum_inertial
+from ssap_env.dynamics import BLOCK, kinetic_energy, propagate, total_momentum_inertial
 from ssap_env.params import SpacecraftParams
 
 CASES = json.loads((DATA / "basilisk" / "cases.json").read_text())["cases"]
@@ -123,8 +123,8 @@ def test_batch_equals_rows_and_mixed_parameters(rng):
 
 @pytest.mark.parametrize("mode", ["torque", "momentum"])
 def test_rows_integrated_alone_match_their_simd_lanes_bit_for_bit(rng, mode):
-    """A block of at most SCALAR_LANES rows (the single env) skips the SIMD lane loop: same bits."""
-    n = BLOCK + 3  # a full SIMD block and a remainder block of 3 (still SIMD)
+    """A row alone (the vectorized loop's scalar remainder) gets the same bits as in a full SIMD block."""
+    n = BLOCK + 3  # a full block and a remainder block of 3
     x = np.empty((n, 9))
     q = rng.normal(size=(n, 4))
     x[:, :4] = q / np.linalg.norm(q, axis=1, keepdims=True)
@@ -136,11 +136,10 @@ def test_rows_integrated_alone_match_their_simd_lanes_bit_for_bit(rng, mode):
     rows = np.stack([SpacecraftParams(max_torque=g).as_row() for g in rng.uniform(0.005, 0.02, n)])
     xb, accb = propagate(x, u, rows, 2.0, mode=mode)
     assert accb[:, 3].any() and accb[:, 4].any()  # some rows hit the torque limit, some the momentum limit
-    for lo in range(0, n, SCALAR_LANES):
-        part = slice(lo, min(n, lo + SCALAR_LANES))
-        xs, accs = propagate(x[part], u[part], rows[part], 2.0, mode=mode)
-        np.testing.assert_array_equal(xs, xb[part])
-        np.testing.assert_array_equal(accs, accb[part])
+    for i in range(n):
+        xs, accs = propagate(x[i:i + 1], u[i:i + 1], rows[i:i + 1], 2.0, mode=mode)
+        np.testing.assert_array_equal(xs[0], xb[i])
+        np.testing.assert_array_equal(accs[0], accb[i])
 
 
 def test_propagate_rejects_bad_input():

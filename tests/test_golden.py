@@ -7,9 +7,7 @@ of a zero counts.
 
 import numpy as np
 import pytest
-from golden_cases import GOLDEN, NUM_ENVS, compute
-
-from ssap_env.dynamics import BLOCK
+from golden_cases import GOLDEN, compute
 
 
 @pytest.fixture(scope="module")
@@ -21,10 +19,6 @@ def now():
 def recorded():
     with np.load(GOLDEN) as f:
         return {k: f[k] for k in f.files}
-
-
-def test_cases_cover_a_remainder_block():
-    assert NUM_ENVS % BLOCK != 0 and NUM_ENVS > BLOCK
 
 
 def test_same_keys(now, recorded):

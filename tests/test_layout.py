@@ -94,12 +94,12 @@ def test_reward_terms_sum_to_the_reward_and_reach_info():
 
 def test_unknown_action_mode_code_is_refused_by_the_kernel():
     """The mode dispatch is explicit: a code outside MODES changes nothing and says so (not momentum mode)."""
-    from ssap_env.transition import UNKNOWN_MODE, step
+    from ssap_env.transition import UNKNOWN_MODE, step_kernel
 
     env = gym.make("UnderactuatedPointing-v0").unwrapped
     env.reset(seed=0)
     before = env._x.copy()
-    bad = step(env._x, np.zeros((1, 2)), 7, env._p, env._task, env.scenario.reward_config, env.scenario.n_substeps,
-               env._obs, env._terms, env._clip)
+    bad = step_kernel()(env._x, np.zeros((1, 2)), 7, env._p, env._task, env.scenario.reward_config,
+                        env.scenario.n_substeps, env._obs, env._terms, env._clip)
     assert bad == UNKNOWN_MODE
     np.testing.assert_array_equal(env._x, before)
