@@ -29,11 +29,11 @@ from typing import Any
 
 import numba
 import numpy as np
-from numba import njit
 
 from baselines.campaigns import CASES, run_campaign, statistics
 from baselines.closed_loop import MATH_LIBS
 from ssap_env.files import atomic_write_text
+from ssap_env.jit import kernel
 from ssap_env.scenario import DEFAULT_TIME_LIMIT
 
 __all__ = ["main", "libm_costs"]
@@ -42,13 +42,13 @@ __all__ = ["main", "libm_costs"]
 _FIGURES = ("final_attitude_error", "final_rate", "max_wheel_momentum", "torque_limited_time")
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _atan2_loop(y: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
     for i in range(y.size):
         out[i] = math.atan2(y[i], x[i])
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _asin_loop(x: np.ndarray, out: np.ndarray) -> None:
     for i in range(x.size):
         out[i] = math.asin(x[i])

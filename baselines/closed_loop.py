@@ -24,7 +24,6 @@ from typing import Any
 
 import numba
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
 from baselines.law import ControllerParams, wheel_momentum_command
@@ -40,6 +39,7 @@ from ssap_env.dynamics import (
     rk4_sum,
     state_derivative,
 )
+from ssap_env.jit import kernel
 from ssap_env.layout import (
     N_PARAMS,
     P_DT,
@@ -66,7 +66,7 @@ T_F, FINAL_ATT, FINAL_RATE, MAX_H, INIT_ATT, TORQUE_TIME = range(6)
 N_RUN_STATS = 6
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@kernel(inline=True)
 def stage_command(x: State9, p: FloatArray, cin: FloatArray, psi_f: float, phi_f: float,
                   c: FloatArray, h0: float) -> tuple[float, float]:
     """Wheel-momentum command for the state 9-tuple ``x`` (target frame rows ``cin``, (9,)).
@@ -81,7 +81,7 @@ def stage_command(x: State9, p: FloatArray, cin: FloatArray, psi_f: float, phi_f
     return h1d, h2d
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@kernel(inline=True)
 def momentum_norm(x: State9, p: FloatArray) -> float:
     """|H| = |J w + S h| of a state row, N m s."""
     hb1, hb2, hb3 = body_momentum(x[X_W], x[X_W + 1], x[X_W + 2], x[X_H], x[X_H + 1], p[P_J], p[P_J + 1],
@@ -96,21 +96,21 @@ PLANT_COLUMNS = (P_J, P_J + 1, P_J + 2, P_JW, P_GMAX, P_HMAX, P_MINV, P_MINV + 1
 N_PLANT = len(PLANT_COLUMNS)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@kernel(inline=True)
 def plant_constants(p: FloatArray) -> tuple[float, ...]:
     """The entries :data:`PLANT_COLUMNS` of the parameter row ``p``, as a tuple."""
     return (p[P_J], p[P_J + 1], p[P_J + 2], p[P_JW], p[P_GMAX], p[P_HMAX], p[P_MINV], p[P_MINV + 1], p[P_MINV + 2],
             p[P_JINV], p[P_JINV + 1], p[P_ITAUH], p[P_TAUH])
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@kernel(inline=True)
 def frame_rows(cin: FloatArray) -> tuple[float, ...]:
     """The target frame C_IN, stored row-major in ``cin`` (9,), as a tuple."""
     return (cin[0], cin[1], cin[2], cin[3], cin[4], cin[5], cin[6], cin[7], cin[8])
 
 
-def make_closed_loop_step(law: Any) -> Any:
-    """One RK4 step of the closed loop over the given build of the law (closures, inlined by numba).
+def make_closed_loop_step(law: Any, contract: bool = False) -> Any:
+    """One RK4 step of the closed loop over the given build of the law (closures, inlined by LLVM).
 
     The step takes scalars only, so the same code serves one run (:func:`simulate_history`)
     and the SIMD lanes of :mod:`baselines.closed_loop_blocks`: ``step(x, cn, psi_f, phi_f,
@@ -118,7 +118,7 @@ def make_closed_loop_step(law: Any) -> Any:
     :func:`plant_constants`, ``c`` the controller row (array or tuple).
     """
 
-    @njit(inline="always", error_model="numpy")
+    @kernel(inline=True, contract=contract, cache=False)
     def stage(xs: State9, cn: tuple[float, ...], psi_f: float, phi_f: float, h0: float, plant: tuple[float, ...],
               c: Any) -> tuple[State9, float]:
         """The law at one RK4 stage: command, servo torque, limits, derivative; returns (k, torque flag)."""
@@ -131,7 +131,7 @@ def make_closed_loop_step(law: Any) -> Any:
         g1, g2, tsat, _ = held_law(xs, u1, u2, MOMENTUM, j1, j2, j3, jw, gmax, hmax, ji1, ji2, itau)
         return state_derivative(xs, g1, g2, j1, j2, j3, jw, mi1, mi2, mi3), tsat
 
-    @njit(inline="always", error_model="numpy")
+    @kernel(inline=True, contract=contract, cache=False)
     def step(x: State9, cn: tuple[float, ...], psi_f: float, phi_f: float, h0: float, plant: tuple[float, ...],
              c: Any, dt: float) -> tuple[State9, float]:
         half = 0.5 * dt
@@ -155,18 +155,18 @@ def make_closed_loop_step(law: Any) -> Any:
 _closed_loop_step = make_closed_loop_step(wheel_momentum_command)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@kernel(inline=True)
 def _row(x: FloatArray) -> State9:
     return (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8])
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@kernel(inline=True)
 def _attitude_error(x: State9, qref: FloatArray) -> float:
     """Eigenaxis angle between the attitude of the state ``x`` and ``qref``, rad."""
     return _error_angle(qref[0], qref[1], qref[2], qref[3], x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3])
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@kernel(inline=True)
 def within_angle(x: State9, qref: FloatArray, angle_tol: float, lo: float, hi: float) -> bool:
     """``_attitude_error(x, qref) < angle_tol``, with the atan2 only where the answer is close.
 
@@ -263,7 +263,7 @@ def run_closed_loop(x0: FloatArray, params: FloatArray, c_in: FloatArray, target
                           final_state=final)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _history(x0: FloatArray, p: FloatArray, cin: FloatArray, psi_f: float, phi_f: float, c: FloatArray,
              n_steps: int, dt: float, every: int, out_x: FloatArray, out_u: FloatArray, out_g: FloatArray) -> None:
     x = _row(x0)

@@ -31,7 +31,7 @@ import math
 from typing import Any
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
 from baselines.closed_loop import (
     FINAL_ATT,
@@ -50,6 +50,7 @@ from baselines.closed_loop import (
     within_angle,
 )
 from baselines.law import wheel_momentum_command_simd
+from ssap_env.jit import kernel
 from ssap_env.layout import STATE_SIZE, X_H, X_W
 
 __all__ = ["BLOCK", "CHUNKS_PER_THREAD", "run_parallel_libm", "run_parallel_simd"]
@@ -66,10 +67,10 @@ _F_PSIF, _F_PHIF, _F_H0, _F_FLAG = range(_F_CIN + 9, _F_CIN + 13)
 _FIELDS = _F_FLAG + 1
 
 
-def _make_step(closed_loop_step: Any) -> Any:
-    """The block step over the given build of the closed-loop RK4 step (a closure, inlined by numba)."""
+def _make_step(closed_loop_step: Any, contract: bool = False) -> Any:
+    """The block step over the given build of the closed-loop RK4 step (a closure, inlined by LLVM)."""
 
-    @njit(inline="always", error_model="numpy")
+    @kernel(inline=True, contract=contract, cache=False)
     def step_lanes(buf: np.ndarray, c: tuple[float, ...], dt: float) -> None:
         """One RK4 step of every lane of the block (the vectorized loop)."""
         for lane in range(BLOCK):
@@ -98,22 +99,22 @@ def _make_step(closed_loop_step: Any) -> Any:
 
 
 _step_lanes_libm = _make_step(_closed_loop_step)
-_step_lanes_simd = _make_step(make_closed_loop_step(wheel_momentum_command_simd))
+_step_lanes_simd = _make_step(make_closed_loop_step(wheel_momentum_command_simd, contract=True), contract=True)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _step_libm(buf: np.ndarray, c: tuple[float, ...], dt: float) -> None:
     _step_lanes_libm(buf, c, dt)
 
 
 # the opt-in build's step, compiled apart so that its flags reach no bookkeeping: "contract"
 # alone of the fastmath flags (FMA; nothing reassociated, no finite-math assumptions)
-@njit(cache=True, error_model="numpy", fastmath={"contract"})
+@kernel(contract=True)
 def _step_simd(buf: np.ndarray, c: tuple[float, ...], dt: float) -> None:
     _step_lanes_simd(buf, c, dt)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@kernel(inline=True)
 def _load(buf: np.ndarray, lane: int, i: int, x0: np.ndarray, p: np.ndarray, cin: np.ndarray,
           target: np.ndarray) -> None:
     """Put run ``i`` into ``lane``."""
@@ -130,9 +131,9 @@ def _load(buf: np.ndarray, lane: int, i: int, x0: np.ndarray, p: np.ndarray, cin
 
 
 def _make_rows(step_block: Any) -> Any:
-    """The loop over a chunk's runs around the given block step (a closure, inlined by numba)."""
+    """The loop over a chunk's runs around the given block step (a closure, inlined by LLVM)."""
 
-    @njit(inline="always", error_model="numpy")
+    @kernel(inline=True, cache=False)
     def run_rows(lo: int, hi: int, x0: np.ndarray, p: np.ndarray, cin: np.ndarray, target: np.ndarray,
                  qref: np.ndarray, c_row: np.ndarray, t_max: float, dt: float, angle_tol: float, rate_tol: float,
                  tan_lo: float, tan_hi: float, stats: np.ndarray, final: np.ndarray) -> None:
@@ -209,7 +210,7 @@ _rows_libm = _make_rows(_step_libm)
 _rows_simd = _make_rows(_step_simd)
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@kernel(parallel=True)
 def run_parallel_libm(x0: np.ndarray, p: np.ndarray, cin: np.ndarray, target: np.ndarray, qref: np.ndarray,
                       c: np.ndarray, t_max: float, dt: float, angle_tol: float, rate_tol: float, tan_lo: float,
                       tan_hi: float, stats: np.ndarray, final: np.ndarray, n_chunks: int) -> None:
@@ -220,7 +221,7 @@ def run_parallel_libm(x0: np.ndarray, p: np.ndarray, cin: np.ndarray, target: np
                    angle_tol, rate_tol, tan_lo, tan_hi, stats, final)
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@kernel(parallel=True)
 def run_parallel_simd(x0: np.ndarray, p: np.ndarray, cin: np.ndarray, target: np.ndarray, qref: np.ndarray,
                       c: np.ndarray, t_max: float, dt: float, angle_tol: float, rate_tol: float, tan_lo: float,
                       tan_hi: float, stats: np.ndarray, final: np.ndarray, n_chunks: int) -> None:

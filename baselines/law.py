@@ -39,11 +39,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
 from baselines import vector_math
 from ssap_env.attitude import euler313_entries
+from ssap_env.jit import kernel
 
 __all__ = ["ControllerParams", "wheel_momentum_command", "wheel_momentum_command_simd", "CTRL_SIZE"]
 
@@ -103,7 +103,7 @@ class ControllerParams:
                          self.k_psi, self.kappa, 1.0 if self.wrap_errors else 0.0])
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@kernel(inline=True)
 def _wrap(a: float) -> float:
     """Angle wrapped to [-pi, pi)."""
     # np.floor, not math.floor: the same value, but a float (math.floor returns an int,
@@ -111,7 +111,7 @@ def _wrap(a: float) -> float:
     return float(a - 2.0 * math.pi * np.floor((a + math.pi) / (2.0 * math.pi)))
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@kernel(inline=True, contract=True)
 def euler313_entries_simd(t11: float, t12: float, t13: float, t23: float, t31: float, t32: float, t33: float
                           ) -> tuple[float, float, float, float, float, float]:
     """:func:`ssap_env.attitude.euler313_entries` with :mod:`baselines.vector_math`, branch-free.
@@ -131,15 +131,15 @@ def euler313_entries_simd(t11: float, t12: float, t13: float, t23: float, t31: f
     return psi, theta, phi, sth, y * inv, x * inv
 
 
-def _make_law(euler313_fn: Any, asin_fn: Any, exp_fn: Any) -> Any:
+def _make_law(euler313_fn: Any, asin_fn: Any, exp_fn: Any, contract: bool = False) -> Any:
     """The law of the module docstring over the given Euler-angle, asin and exp functions.
 
     Written once and compiled twice: with libm (:func:`wheel_momentum_command`, the
     default everywhere) and with the vectorizable functions of :mod:`baselines.vector_math`
-    (:func:`wheel_momentum_command_simd`, the opt-in SIMD closed loop).
+    (:func:`wheel_momentum_command_simd`, the opt-in SIMD closed loop, with FMA contraction).
     """
 
-    @njit(inline="always", error_model="numpy")
+    @kernel(inline=True, contract=contract, cache=False)
     def law(t11: float, t12: float, t13: float, t23: float, t31: float, t32: float, t33: float,
             h1: float, h2: float, j1: float, j2: float, j3: float, h0: float, g_max: float,
             tau_h: float, psi_f: float, phi_f: float, c: FloatArray) -> tuple[float, float]:
@@ -189,4 +189,4 @@ def _make_law(euler313_fn: Any, asin_fn: Any, exp_fn: Any) -> Any:
 #: and ``c`` the ``ControllerParams.as_row()``.
 wheel_momentum_command = _make_law(euler313_entries, math.asin, math.exp)
 #: the same law with :mod:`baselines.vector_math` (a few ulp from libm; opt-in only)
-wheel_momentum_command_simd = _make_law(euler313_entries_simd, vector_math.asin, vector_math.exp)
+wheel_momentum_command_simd = _make_law(euler313_entries_simd, vector_math.asin, vector_math.exp, contract=True)

@@ -21,13 +21,13 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
 from baselines.law import ControllerParams, wheel_momentum_command
 from ssap_env.attitude import quat_error_angle, quat_from_dcm
 from ssap_env.dynamics import INCREMENT, MODES, MOMENTUM, limit_torque, servo_torque
 from ssap_env.geometry import rest_euler_angles, sensor_angles, target_elevation
+from ssap_env.jit import kernel
 from ssap_env.layout import (
     O_CIB,
     O_GMAX,
@@ -86,7 +86,7 @@ def _nearest_solution(o: Observation) -> NDArray[np.int64]:
     return nearest
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _actions_kernel(obs: FloatArray, targets: FloatArray, consts: FloatArray, c: FloatArray, mode: int,
                     out: FloatArray) -> None:
     j_nom1, j_nom2, j_nom3, g_nom, h_max, w_scale, tau_h, jw = consts[0], consts[1], consts[2], consts[3], \

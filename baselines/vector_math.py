@@ -24,8 +24,10 @@ import math
 
 import numpy as np
 from llvmlite import ir
-from numba import njit, types
+from numba import types
 from numba.extending import intrinsic
+
+from ssap_env.jit import kernel
 
 __all__ = ["atan2", "asin", "exp"]
 
@@ -75,7 +77,7 @@ def _float_to_bits(typingctx, value):  # type: ignore[no-untyped-def]
     return sig, codegen
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@kernel(inline=True, contract=True)
 def _atan_ratio(mn: float, mx: float) -> float:
     """atan(mn / mx) for 0 <= mn <= mx, mx > 0 (Cephes' reduction at 0.66 written as selects).
 
@@ -91,7 +93,7 @@ def _atan_ratio(mn: float, mx: float) -> float:
     return (_PIO4 + (r + 0.5 * _MOREBITS)) if big else r
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@kernel(inline=True, contract=True)
 def atan2(y: float, x: float) -> float:
     """Angle of the point (x, y), rad, in [-pi, pi]; see the module docstring."""
     ax = abs(x)
@@ -104,13 +106,13 @@ def atan2(y: float, x: float) -> float:
     return math.copysign(r, y)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@kernel(inline=True, contract=True)
 def asin(x: float) -> float:
     """Arcsine, rad, for -1 <= x <= 1: atan2(x, sqrt((1 - x)(1 + x)))."""
     return atan2(x, math.sqrt((1.0 - x) * (1.0 + x)))
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@kernel(inline=True, contract=True)
 def exp(x: float) -> float:
     """e^x for finite x <= 709; 0 below -708.39 (see the module docstring)."""
     xc = max(x, _EXP_MIN)

@@ -25,8 +25,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
+
+from ssap_env.jit import kernel
 
 __all__ = [
     "quat_multiply",
@@ -45,7 +46,7 @@ FloatArray = NDArray[np.float64]
 
 
 # ----------------------------------------------------------------------------- compiled scalar helpers
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def _qmul(a0: float, a1: float, a2: float, a3: float, b0: float, b1: float, b2: float, b3: float):  # type: ignore[no-untyped-def]
     """Hamilton product a (x) b, scalar first."""
     return (
@@ -56,7 +57,7 @@ def _qmul(a0: float, a1: float, a2: float, a3: float, b0: float, b1: float, b2: 
     )
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def _dcm_entries(q0: float, q1: float, q2: float, q3: float):  # type: ignore[no-untyped-def]
     """C_NB(q) (body -> inertial) entries, row-major, as a 9-tuple (allocation-free)."""
     return (
@@ -66,7 +67,7 @@ def _dcm_entries(q0: float, q1: float, q2: float, q3: float):  # type: ignore[no
     )
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def _dcm_product_entries(c: FloatArray, at: int, q0: float, q1: float, q2: float, q3: float):  # type: ignore[no-untyped-def]
     """Entries (row-major 9-tuple) of C C_NB(q), C the 3x3 matrix stored row-major in ``c[at:at + 9]``.
 
@@ -76,7 +77,7 @@ def _dcm_product_entries(c: FloatArray, at: int, q0: float, q1: float, q2: float
                                  c[at + 7], c[at + 8], q0, q1, q2, q3)
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def frame_product_entries(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float, d0: float, d1: float,
                           d2: float, q0: float, q1: float, q2: float, q3: float) -> tuple[float, ...]:
     """:func:`_dcm_product_entries` with the rows (a, b, d) of C as scalars (for SIMD lanes)."""
@@ -88,7 +89,7 @@ def frame_product_entries(a0: float, a1: float, a2: float, b0: float, b1: float,
     )
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def _dcm(q0: float, q1: float, q2: float, q3: float, out: FloatArray) -> None:
     """Write C_NB(q) (body -> inertial) into the 3x3 array ``out``."""
     e = _dcm_entries(q0, q1, q2, q3)
@@ -96,7 +97,7 @@ def _dcm(q0: float, q1: float, q2: float, q3: float, out: FloatArray) -> None:
         out[k // 3, k % 3] = e[k]
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def _angle(q0: float, q1: float, q2: float, q3: float) -> float:
     """Eigenaxis angle in [0, pi] of a unit quaternion (q and -q alike).
 
@@ -106,14 +107,14 @@ def _angle(q0: float, q1: float, q2: float, q3: float) -> float:
     return 2.0 * math.atan2(math.sqrt(q1 * q1 + q2 * q2 + q3 * q3), abs(q0))
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def _error_angle(r0: float, r1: float, r2: float, r3: float, q0: float, q1: float, q2: float, q3: float) -> float:
     """Eigenaxis angle Delta-theta between attitude q and reference r: angle of r* (x) q."""
     e = _qmul(r0, -r1, -r2, -r3, q0, q1, q2, q3)
     return _angle(e[0], e[1], e[2], e[3])
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def _rotation_vector(q0: float, q1: float, q2: float, q3: float, r0: float, r1: float, r2: float,
                      r3: float) -> tuple[float, float, float, float, float, float, float]:
     """Rotation from attitude q to attitude r, in q's body components: (e1, e2, e3, p0, p1, p2, p3).
@@ -129,7 +130,7 @@ def _rotation_vector(q0: float, q1: float, q2: float, q3: float, r0: float, r1: 
     return k * p1, k * p2, k * p3, p0, p1, p2, p3
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _quat_from_dcm_row(c: FloatArray, out: FloatArray) -> None:
     """Shepperd's method (largest pivot) for C_NB -> q, scalar first, q0 >= 0."""
     tr = c[0, 0] + c[1, 1] + c[2, 2]
@@ -156,7 +157,7 @@ def _quat_from_dcm_row(c: FloatArray, out: FloatArray) -> None:
     out[0], out[1], out[2], out[3] = q0 * n, q1 * n, q2 * n, q3 * n
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def euler313_entries(t11: float, t12: float, t13: float, t23: float, t31: float, t32: float, t33: float
                      ) -> tuple[float, float, float, float, float, float]:
     """(Psi, Theta, Phi, sin Theta, sin Phi, cos Phi) from entries t_ij of T_BN (paper Section 2.2).
@@ -178,7 +179,7 @@ def euler313_entries(t11: float, t12: float, t13: float, t23: float, t31: float,
     return psi, theta, phi, sth, t13 * inv, t23 * inv
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def _euler313(t: FloatArray) -> tuple[float, float, float]:
     """(Psi, Theta, Phi) from the matrix T_BN (see :func:`euler313_entries`)."""
     e = euler313_entries(t[0, 0], t[0, 1], t[0, 2], t[1, 2], t[2, 0], t[2, 1], t[2, 2])
@@ -186,38 +187,38 @@ def _euler313(t: FloatArray) -> tuple[float, float, float]:
 
 
 # ----------------------------------------------------------------------------- batched loops
-@njit(cache=True, error_model="numpy")
+@kernel
 def _quat_multiply_batch(a: FloatArray, b: FloatArray, out: FloatArray) -> None:
     for i in range(a.shape[0]):
         r = _qmul(a[i, 0], a[i, 1], a[i, 2], a[i, 3], b[i, 0], b[i, 1], b[i, 2], b[i, 3])
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = r
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _dcm_batch(q: FloatArray, out: FloatArray) -> None:
     for i in range(q.shape[0]):
         _dcm(q[i, 0], q[i, 1], q[i, 2], q[i, 3], out[i])
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _quat_from_dcm_batch(c: FloatArray, out: FloatArray) -> None:
     for i in range(c.shape[0]):
         _quat_from_dcm_row(c[i], out[i])
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _euler313_batch(t: FloatArray, out: FloatArray) -> None:
     for i in range(t.shape[0]):
         out[i, 0], out[i, 1], out[i, 2] = _euler313(t[i])
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _angle_batch(q: FloatArray, out: FloatArray) -> None:
     for i in range(q.shape[0]):
         out[i] = _angle(q[i, 0], q[i, 1], q[i, 2], q[i, 3])
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _error_angle_batch(q: FloatArray, r: FloatArray, out: FloatArray) -> None:
     for i in range(q.shape[0]):
         out[i] = _error_angle(r[i, 0], r[i, 1], r[i, 2], r[i, 3], q[i, 0], q[i, 1], q[i, 2], q[i, 3])

@@ -42,10 +42,11 @@ from typing import Any
 import gymnasium as gym
 import numba
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
 import ssap_env
 from ssap_env.env import DEFAULT_CONTROL_PERIOD
+from ssap_env.jit import kernel
 
 ENV_ID = "UnderactuatedPointing-v0"
 FLOPS_PER_SUBSTEP = {"momentum": 539, "torque": 439}
@@ -58,7 +59,7 @@ PEAK_DEPTH = 4
 PEAK_FLOPS = 2 * PEAK_DEPTH * PEAK_LANES  # per iteration of one row
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _peak_kernel(x: Any, n_iter: int) -> None:
     a, b = 0.999999, 1e-9
     for _ in range(n_iter):
@@ -66,7 +67,7 @@ def _peak_kernel(x: Any, n_iter: int) -> None:
             x[j] = (((x[j] * a + b) * a + b) * a + b) * a + b  # PEAK_DEPTH multiply-adds
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@kernel(parallel=True)
 def _peak_kernel_parallel(x: Any, n_iter: int) -> None:
     for c in prange(x.shape[0]):  # one row per thread (512 bytes apart: no shared cache line)
         _peak_kernel(x[c], n_iter)

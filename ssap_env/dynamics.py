@@ -57,10 +57,11 @@ from typing import cast
 
 import numba
 import numpy as np
-from numba import njit, prange
+from numba import prange
 from numpy.typing import NDArray
 
 from ssap_env.attitude import _qmul
+from ssap_env.jit import kernel
 from ssap_env.layout import (
     N_PARAMS,
     P_DT,
@@ -148,7 +149,7 @@ BUFFER_SIZE = B_FIELDS * BLOCK
 
 
 # ----------------------------------------------------------------------------- the physics, once
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def increment_command(h: float, a: float, gmax: float, hmax: float, tau_h: float, period: float) -> float:
     """Momentum command of an ``"increment"`` action a in [-1, 1]: clip(h + a^3 g_max (2 tau_h + period), +-h_max).
 
@@ -163,14 +164,14 @@ def increment_command(h: float, a: float, gmax: float, hmax: float, tau_h: float
     return min(hmax, max(-hmax, u))
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def body_momentum(w1: float, w2: float, w3: float, h1: float, h2: float, j1: float, j2: float,
                   j3: float) -> tuple[float, float, float]:
     """Total angular momentum in body components, H_B = J w + S h, N m s."""
     return j1 * w1 + h1, j2 * w2 + h2, j3 * w3
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def limit_torque_each(h1: float, h2: float, g1: float, g2: float, gm1: float, gm2: float,
                       hmax: float) -> tuple[float, float, float, float]:
     """Actuator limits with a torque limit per wheel (gm1, gm2); returns (g1, g2, torque_limited, momentum_limited).
@@ -197,14 +198,14 @@ def limit_torque_each(h1: float, h2: float, g1: float, g2: float, gm1: float, gm
     return g1, g2, tsat, hsat
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def limit_torque(h1: float, h2: float, g1: float, g2: float, gmax: float,
                  hmax: float) -> tuple[float, float, float, float]:
     """:func:`limit_torque_each` with the same torque limit g_max on both wheels."""
     return limit_torque_each(h1, h2, g1, g2, gmax, gmax, hmax)
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def servo_torque(w1: float, w2: float, w3: float, h1: float, h2: float, hdot1: float, hdot2: float,
                  j1: float, j2: float, j3: float, jw: float, ji1: float, ji2: float) -> tuple[float, float]:
     """Motor torque that makes dh/dt equal (hdot1, hdot2) exactly, before limits.
@@ -219,7 +220,7 @@ def servo_torque(w1: float, w2: float, w3: float, h1: float, h2: float, hdot1: f
     return hdot1 + jw * wd1, hdot2 + jw * wd2
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def state_derivative(x: State9, g1: float, g2: float, j1: float, j2: float, j3: float, jw: float, mi1: float,
                      mi2: float, mi3: float) -> State9:
     """dx/dt (a 9-tuple) of the state 9-tuple ``x`` for the (already limited) motor torque (g1, g2).
@@ -235,7 +236,7 @@ def state_derivative(x: State9, g1: float, g2: float, j1: float, j2: float, j3: 
     return 0.5 * qd0, 0.5 * qd1, 0.5 * qd2, 0.5 * qd3, wd1, wd2, wd3, g1 - jw * wd1, g2 - jw * wd2
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def held_law(x: State9, u1: float, u2: float, mode: int, j1: float, j2: float, j3: float, jw: float, gmax: float,
              hmax: float, ji1: float, ji2: float, itau: float) -> tuple[float, float, float, float]:
     """Motor torque and limit flags of a held command at state ``x``: ``MOMENTUM`` (servo, Eq. 22) or ``TORQUE``."""
@@ -245,7 +246,7 @@ def held_law(x: State9, u1: float, u2: float, mode: int, j1: float, j2: float, j
                               j1, j2, j3, jw, ji1, ji2)
     else:
         g1, g2 = u1, u2
-    return limit_torque(h1, h2, g1, g2, gmax, hmax)
+    return limit_torque_each(h1, h2, g1, g2, gmax, gmax, hmax)
 
 
 # RK4, one step = four stages; each caller writes its stages out (the torque law differs) as
@@ -255,21 +256,21 @@ def held_law(x: State9, u1: float, u2: float, mode: int, j1: float, j2: float, j
 RK4_ZERO: State9 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def rk4_point(x: State9, k: State9, c: float) -> State9:
     """Stage state x + c k (9-tuples)."""
     return (x[0] + c * k[0], x[1] + c * k[1], x[2] + c * k[2], x[3] + c * k[3], x[4] + c * k[4],
             x[5] + c * k[5], x[6] + c * k[6], x[7] + c * k[7], x[8] + c * k[8])
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def rk4_sum(s: State9, k: State9, w: float) -> State9:
     """Weighted sum of the stage derivatives, s + w k (9-tuples)."""
     return (s[0] + w * k[0], s[1] + w * k[1], s[2] + w * k[2], s[3] + w * k[3], s[4] + w * k[4],
             s[5] + w * k[5], s[6] + w * k[6], s[7] + w * k[7], s[8] + w * k[8])
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def rk4_finish(x: State9, s: State9, dt: float) -> State9:
     """x + dt/6 s, with the quaternion renormalized (RK4 does not keep its norm)."""
     d6 = dt / 6.0
@@ -279,7 +280,7 @@ def rk4_finish(x: State9, s: State9, dt: float) -> State9:
             x[7] + d6 * s[7], x[8] + d6 * s[8])
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def rk4_substep(x: State9, u1: float, u2: float, mode: int, dt: float, j1: float, j2: float, j3: float, jw: float,
                 gmax: float, hmax: float, mi1: float, mi2: float, mi3: float, ji1: float, ji2: float,
                 itau: float, e1: float, e2: float, e3: float, ft: float,
@@ -325,7 +326,7 @@ def rk4_substep(x: State9, u1: float, u2: float, mode: int, dt: float, j1: float
 
 
 # ----------------------------------------------------------------------------- blocked SoA integrator
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def gather_block(buf: FloatArray, lo: int, count: int, x: FloatArray, p: FloatArray) -> None:
     """Copy ``count`` (<= BLOCK) state and parameter rows from ``lo`` into lanes 0.. of the block buffer.
 
@@ -352,37 +353,7 @@ def gather_block(buf: FloatArray, lo: int, count: int, x: FloatArray, p: FloatAr
             buf[(B_ACC + j) * BLOCK + lane] = 0.0
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
-def _substep_lane(buf: FloatArray, lane: int, mode: int, dt: float) -> None:
-    """One RK4 step of one lane of a block, in place (the same arithmetic in a SIMD lane or alone)."""
-    x = (buf[0 * BLOCK + lane], buf[1 * BLOCK + lane], buf[2 * BLOCK + lane], buf[3 * BLOCK + lane],
-         buf[4 * BLOCK + lane], buf[5 * BLOCK + lane], buf[6 * BLOCK + lane], buf[7 * BLOCK + lane],
-         buf[8 * BLOCK + lane])
-    x, e1, e2, e3, ft, fh = rk4_substep(
-        x, buf[B_U * BLOCK + lane], buf[(B_U + 1) * BLOCK + lane], mode, dt,
-        buf[B_J1 * BLOCK + lane], buf[B_J2 * BLOCK + lane], buf[B_J3 * BLOCK + lane],
-        buf[B_JW * BLOCK + lane], buf[B_GMAX * BLOCK + lane], buf[B_HMAX * BLOCK + lane],
-        buf[B_MI1 * BLOCK + lane], buf[B_MI2 * BLOCK + lane], buf[B_MI3 * BLOCK + lane],
-        buf[B_JI1 * BLOCK + lane], buf[B_JI2 * BLOCK + lane], buf[B_ITAU * BLOCK + lane],
-        buf[B_ACC * BLOCK + lane], buf[(B_ACC + 1) * BLOCK + lane], buf[(B_ACC + 2) * BLOCK + lane],
-        buf[(B_ACC + 3) * BLOCK + lane], buf[(B_ACC + 4) * BLOCK + lane])
-    buf[0 * BLOCK + lane] = x[0]
-    buf[1 * BLOCK + lane] = x[1]
-    buf[2 * BLOCK + lane] = x[2]
-    buf[3 * BLOCK + lane] = x[3]
-    buf[4 * BLOCK + lane] = x[4]
-    buf[5 * BLOCK + lane] = x[5]
-    buf[6 * BLOCK + lane] = x[6]
-    buf[7 * BLOCK + lane] = x[7]
-    buf[8 * BLOCK + lane] = x[8]
-    buf[B_ACC * BLOCK + lane] = e1
-    buf[(B_ACC + 1) * BLOCK + lane] = e2
-    buf[(B_ACC + 2) * BLOCK + lane] = e3
-    buf[(B_ACC + 3) * BLOCK + lane] = ft
-    buf[(B_ACC + 4) * BLOCK + lane] = fh
-
-
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def integrate_block(buf: FloatArray, mode: int, n_sub: int, dt: float, count: int) -> None:
     """``n_sub`` RK4 steps of length ``dt`` of the first ``count`` lanes of a gathered block, held commands.
 
@@ -394,12 +365,31 @@ def integrate_block(buf: FloatArray, mode: int, n_sub: int, dt: float, count: in
     is the same in a SIMD lane or in the remainder loop (no FMA, no reassociation), so the
     results do not depend on how many envs share a block.
     """
+    # the lane's RK4 step is written here, not in a helper: each compiled helper level costs numba and
+    # LLVM another pass over the whole substep on a machine's first run
     for _ in range(n_sub):
         for lane in range(count):
-            _substep_lane(buf, lane, mode, dt)
+            x = (buf[0 * BLOCK + lane], buf[1 * BLOCK + lane], buf[2 * BLOCK + lane], buf[3 * BLOCK + lane],
+                 buf[4 * BLOCK + lane], buf[5 * BLOCK + lane], buf[6 * BLOCK + lane], buf[7 * BLOCK + lane],
+                 buf[8 * BLOCK + lane])
+            x, e1, e2, e3, ft, fh = rk4_substep(
+                x, buf[B_U * BLOCK + lane], buf[(B_U + 1) * BLOCK + lane], mode, dt,
+                buf[B_J1 * BLOCK + lane], buf[B_J2 * BLOCK + lane], buf[B_J3 * BLOCK + lane],
+                buf[B_JW * BLOCK + lane], buf[B_GMAX * BLOCK + lane], buf[B_HMAX * BLOCK + lane],
+                buf[B_MI1 * BLOCK + lane], buf[B_MI2 * BLOCK + lane], buf[B_MI3 * BLOCK + lane],
+                buf[B_JI1 * BLOCK + lane], buf[B_JI2 * BLOCK + lane], buf[B_ITAU * BLOCK + lane],
+                buf[B_ACC * BLOCK + lane], buf[(B_ACC + 1) * BLOCK + lane], buf[(B_ACC + 2) * BLOCK + lane],
+                buf[(B_ACC + 3) * BLOCK + lane], buf[(B_ACC + 4) * BLOCK + lane])
+            for j in range(STATE_SIZE):
+                buf[j * BLOCK + lane] = x[j]
+            buf[B_ACC * BLOCK + lane] = e1
+            buf[(B_ACC + 1) * BLOCK + lane] = e2
+            buf[(B_ACC + 2) * BLOCK + lane] = e3
+            buf[(B_ACC + 3) * BLOCK + lane] = ft
+            buf[(B_ACC + 4) * BLOCK + lane] = fh
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def scatter_state(buf: FloatArray, lo: int, count: int, x: FloatArray) -> None:
     """Copy the first ``count`` lanes' states back into rows ``lo...``."""
     for lane in range(count):
@@ -407,7 +397,7 @@ def scatter_state(buf: FloatArray, lo: int, count: int, x: FloatArray) -> None:
             x[lo + lane, j] = buf[(B_X + j) * BLOCK + lane]
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _propagate_blocks(b_lo: int, b_hi: int, x: FloatArray, u: FloatArray, p: FloatArray, n_sub: int, dt: float,
                       mode: int, acc: FloatArray) -> None:
     buf = np.empty(BUFFER_SIZE)
@@ -426,7 +416,7 @@ def _propagate_blocks(b_lo: int, b_hi: int, x: FloatArray, u: FloatArray, p: Flo
                 acc[lo + lane, j] = buf[(B_ACC + j) * BLOCK + lane]
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@kernel(parallel=True)
 def _propagate_parallel(x: FloatArray, u: FloatArray, p: FloatArray, n_sub: int, dt: float, mode: int,
                         acc: FloatArray, n_chunks: int) -> None:
     n_blocks = (x.shape[0] + BLOCK - 1) // BLOCK
@@ -521,7 +511,7 @@ __all__ += ["momentum_body", "check_mode", "PARALLEL_MIN_ROWS", "X_Q", "X_W", "X
 FAULT_NONE, FAULT_TORQUE_DROP, FAULT_STUCK = 0, 1, 2
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def friction_torque(h: float, jw: float, fc: float, cv: float, w_lin: float) -> float:
     """Friction torque on a wheel of momentum h (relative to the body), N m; never adds energy.
 
@@ -536,7 +526,7 @@ def friction_torque(h: float, jw: float, fc: float, cv: float, w_lin: float) -> 
     return -(s * fc + cv * om)
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def external_torque(x: State9, t: float, r: FloatArray, j1: float, j2: float, j3: float) -> tuple[float, float, float]:
     """External torque on the body at state ``x`` and time ``t``, body components, N m."""
     q0, q1, q2, q3 = x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3]
@@ -572,7 +562,7 @@ def external_torque(x: State9, t: float, r: FloatArray, j1: float, j2: float, j3
     return t1, t2, t3
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def state_derivative_ext(x: State9, g1: float, g2: float, t1: float, t2: float, t3: float, j1: float, j2: float,
                          j3: float, jw: float, mi1: float, mi2: float, mi3: float) -> State9:
     """:func:`state_derivative` with an external body torque (t1, t2, t3); (g1, g2) is the net wheel torque."""
@@ -585,7 +575,7 @@ def state_derivative_ext(x: State9, g1: float, g2: float, t1: float, t2: float, 
     return 0.5 * qd0, 0.5 * qd1, 0.5 * qd2, 0.5 * qd3, wd1, wd2, wd3, g1 - jw * wd1, g2 - jw * wd2
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def _realistic_stage(x: State9, t: float, u1: float, u2: float, n1: float, n2: float, mode: int, fault: bool,
                      p: FloatArray, r: FloatArray) -> tuple[State9, float, float, float, float]:
     """Derivative at one RK4 stage; returns (dx/dt, motor g1, motor g2, torque flag, momentum flag)."""
@@ -633,7 +623,7 @@ def _realistic_stage(x: State9, t: float, u1: float, u2: float, n1: float, n2: f
     return k, g1, g2, ft, fh
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def realistic_substep(x: State9, t: float, u1: float, u2: float, n1: float, n2: float, mode: int, dt: float,
                       p: FloatArray, r: FloatArray, acc: FloatArray) -> State9:
     """One RK4 step from time ``t`` with held command (u1, u2) and torque noise (n1, n2); adds to ``acc``.
@@ -674,7 +664,7 @@ def realistic_substep(x: State9, t: float, u1: float, u2: float, n1: float, n2: 
     return rk4_finish(x, s, dt)
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def _realistic_row(i: int, x: FloatArray, u: FloatArray, noise: FloatArray, p: FloatArray, r: FloatArray,
                    t0: FloatArray, mode: int, dt: float, acc: FloatArray, trace: FloatArray) -> None:
     xi = x[i]
@@ -690,7 +680,7 @@ def _realistic_row(i: int, x: FloatArray, u: FloatArray, noise: FloatArray, p: F
         xi[j] = s9[j]
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _realistic_rows(lo: int, hi: int, x: FloatArray, u: FloatArray, noise: FloatArray, p: FloatArray,
                     r: FloatArray, t0: FloatArray, mode: int, dt: float, acc: FloatArray, trace: FloatArray) -> None:
     for i in range(lo, hi):

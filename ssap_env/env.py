@@ -10,6 +10,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from ssap_env.compile_notice import FirstCall
 from ssap_env.dynamics import MODES
 from ssap_env.info import single_step_info
 from ssap_env.keywords import check_keywords, keyword_names
@@ -242,9 +243,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         low, high = layout.bounds(np.float32)
         self.observation_space = spaces.Box(low, high, shape=(layout.size,), dtype=np.float32)
         self._mode = MODES[action_mode]
-        # this variant's compiled kernels (each compiled on its first call, for this variant only)
-        self._step_kernel = step_kernel(*kernel_variant(observation, shaping_weight))
-        self._observe_kernel = observe_kernel(self.scenario.observation)
+        self._bind_kernels()
         self._x: NDArray[np.float64] | None = None
         self._act = np.zeros((1, 2))
         self._obs = np.zeros((1, layout.size), dtype=np.float32)
@@ -344,8 +343,16 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-        self._step_kernel = step_kernel(*kernel_variant(self.scenario.observation, self.scenario.shaping_weight))
-        self._observe_kernel = observe_kernel(self.scenario.observation)
+        self._bind_kernels()
+
+    def _bind_kernels(self) -> None:
+        """This variant's compiled kernels, each compiled (announced if it takes a while) on its first call."""
+        sc = self.scenario
+        self._step_kernel = FirstCall(self, "_step_kernel", step_kernel(*kernel_variant(sc.observation,
+                                                                                        sc.shaping_weight)),
+                                      f"the env step ({sc.observation} observation)")
+        self._observe_kernel = FirstCall(self, "_observe_kernel", observe_kernel(sc.observation),
+                                         f"the env reset ({sc.observation} observation)")
 
 
 def _render_manual(doc: str) -> str:

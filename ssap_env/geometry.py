@@ -53,12 +53,28 @@ FloatArray = NDArray[np.float64]
 FEASIBILITY_TOL = 1e-14
 
 
+# The reset of every episode goes through these helpers row by row: they do numpy's arithmetic
+# (np.linalg.norm along an axis, np.cross) on the same arrays, bit for bit, without its
+# per-call Python overhead (axis normalization, moveaxis), which was half of a reset's time.
+def _norm(a: FloatArray) -> FloatArray:
+    """``np.linalg.norm(a, axis=-1, keepdims=True)``: the same reduction, bit for bit."""
+    n: FloatArray = np.sqrt(np.add.reduce(a * a, axis=-1, keepdims=True))
+    return n
+
+
+def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``np.cross(a, b)`` of (..., 3) arrays: the same products and differences, bit for bit."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def _unit(v: ArrayLike, name: str) -> FloatArray:
     a = np.asarray(v, dtype=np.float64)
     if a.shape[-1:] != (3,):
         raise ValueError(f"Expected `{name}` to have shape (..., 3), got {a.shape}.")
-    n = np.linalg.norm(a, axis=-1, keepdims=True)
-    if not np.all(np.isfinite(a)) or np.any(n < 1e-12):
+    n = _norm(a)
+    if not np.isfinite(a).all() or (n < 1e-12).any():
         raise ValueError(f"`{name}` must be a finite vector of nonzero length, got {a.tolist()}")
     unit: FloatArray = a / n
     return unit
@@ -101,20 +117,20 @@ def target_frame(h_n: ArrayLike, tau_n: ArrayLike) -> FloatArray:
     o3 = _unit(h_n, "h_n")
     tau = _unit(tau_n, "tau_n")
     o3, tau = np.broadcast_arrays(o3, tau)
-    o2 = np.cross(o3, tau)
-    n2 = np.linalg.norm(o2, axis=-1, keepdims=True)
+    o2 = _cross(o3, tau)
+    n2 = _norm(o2)
     parallel = n2[..., 0] < 1e-12
     if np.any(parallel):
         # tau parallel to H: any o1 normal to H will do (paper, after Eq. 5); take the
         # one closest to N's x axis so that the choice is deterministic.
         ref = reference_axis(o3)
         o1p = ref - np.sum(ref * o3, axis=-1, keepdims=True) * o3
-        o1p /= np.linalg.norm(o1p, axis=-1, keepdims=True)
-        o2p = np.cross(o3, o1p)
+        o1p /= _norm(o1p)
+        o2p = _cross(o3, o1p)
         o2 = np.where(parallel[..., None], o2p, o2 / np.where(parallel[..., None], 1.0, n2))
     else:
         o2 = o2 / n2
-    o1 = np.cross(o2, o3)
+    o1 = _cross(o2, o3)
     return np.stack([o1, o2, o3], axis=-2)
 
 
@@ -123,7 +139,7 @@ def target_elevation(h_n: ArrayLike, tau_n: ArrayLike) -> FloatArray:
     hh = _unit(h_n, "h_n")
     tau = _unit(tau_n, "tau_n")
     s = np.sum(hh * tau, axis=-1)
-    c = np.linalg.norm(np.cross(hh, tau), axis=-1)
+    c = _norm(_cross(hh, tau))[..., 0]
     elevation: FloatArray = np.arctan2(s, c)
     return elevation
 
@@ -140,11 +156,17 @@ def check_feasible(sigma_b: ArrayLike, h_n: ArrayLike, tau_n: ArrayLike, name: s
     A margin down to ``-FEASIBILITY_TOL`` counts as on the boundary: a target built
     exactly on it comes out a few ulps outside about 10 % of the time.
     """
-    margin = np.atleast_1d(feasibility_margin(sigma_b, h_n, tau_n))
-    if np.any(margin < -FEASIBILITY_TOL):
-        lam, _ = sensor_angles(sigma_b)
-        alpha = target_elevation(h_n, tau_n)
-        i = int(np.argmin(margin))
+    lam, _ = sensor_angles(sigma_b)
+    alpha = target_elevation(h_n, tau_n)
+    _check_margin(lam, alpha, name)
+
+
+def _check_margin(lam: FloatArray, alpha: FloatArray, name: str) -> FloatArray:
+    """The Eq. 11 margin pi/2 - |lambda| - |alpha| of the given angles; raises as :func:`check_feasible`."""
+    margin: FloatArray = np.pi / 2 - np.abs(lam) - np.abs(alpha)
+    m = np.atleast_1d(margin)
+    if (m < -FEASIBILITY_TOL).any():
+        i = int(np.argmin(m))
         lam_i = float(np.atleast_1d(lam)[min(i, np.size(lam) - 1)])
         alpha_i = float(np.atleast_1d(alpha)[i])
         raise ValueError(
@@ -152,6 +174,7 @@ def check_feasible(sigma_b: ArrayLike, h_n: ArrayLike, tau_n: ArrayLike, name: s
             f"{np.degrees(abs(alpha_i)):.6g} deg, but Eq. 11 allows |alpha| <= 90 - |lambda| = "
             f"{90 - np.degrees(abs(lam_i)):.6g} deg for this sensor axis (lambda = {np.degrees(lam_i):.6g} deg)"
         )
+    return margin
 
 
 @dataclass(frozen=True)
@@ -220,13 +243,12 @@ def rest_attitudes(sigma_b: ArrayLike, h_n: ArrayLike, tau_n: ArrayLike) -> Geom
     h = np.atleast_2d(np.asarray(h_n, dtype=np.float64))
     tau = np.atleast_2d(_unit(tau_n, "tau_n"))
     sigma, h, tau = np.broadcast_arrays(sigma, h, tau)
-    check_feasible(sigma, h, tau)
-    h0 = np.linalg.norm(h, axis=-1)
     lam, eta = sensor_angles(sigma)
     alpha = target_elevation(h, tau)
+    margin = _check_margin(lam, alpha, "target")
+    h0 = _norm(h)[..., 0]
     c_in = target_frame(h, tau)
     euler = rest_euler_angles(lam, eta, alpha)
-    margin = np.pi / 2 - np.abs(lam) - np.abs(alpha)
     t_bi = dcm_from_euler313(euler)  # (N, 2, 3, 3)
     c_nb = np.einsum("nji,nklj->nkil", c_in, t_bi)  # C_NB = C_IN^T T_BI^T
     quat = quat_from_dcm(c_nb)

@@ -11,9 +11,9 @@ import math
 from typing import Any
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
+from ssap_env.jit import kernel
 from ssap_env.layout import REWARD_TERMS, STATE, T_ATT, T_EFF1, T_EFF2, T_HSAT, T_POINT, T_SUCCESS, T_TSAT, TERMS
 
 __all__ = ["step_info", "single_step_info", "derived_row", "derived_buffers", "info_from_columns", "FLAG_KEYS",
@@ -35,7 +35,7 @@ _RAD_TO_DEG = 180.0 / math.pi  # x * _RAD_TO_DEG is np.degrees(x), bit for bit
 _ATTITUDE, _RATES, _WHEELS = STATE["attitude"], STATE["rates"], STATE["wheel_momentum"]
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def derived_row(i: int, terms: NDArray[np.float64], clipped: NDArray[np.float64], steps: NDArray[np.int64],
                 period: float, degrees: NDArray[np.float64], flags: NDArray[np.bool_], effort: NDArray[np.float64],
                 time: NDArray[np.float64]) -> None:
@@ -54,7 +54,7 @@ def derived_row(i: int, terms: NDArray[np.float64], clipped: NDArray[np.float64]
     time[i] = steps[i] * period
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _derived_columns(terms: NDArray[np.float64], clipped: NDArray[np.float64], steps: NDArray[np.int64],
                      period: float, degrees: NDArray[np.float64], flags: NDArray[np.bool_],
                      effort: NDArray[np.float64], time: NDArray[np.float64]) -> None:

@@ -11,11 +11,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
 from ssap_env.attitude import _dcm_entries, _quat_from_dcm_row
 from ssap_env.geometry import FEASIBILITY_TOL
+from ssap_env.jit import kernel
 from ssap_env.layout import K_CIN, K_POBS, K_REST, K_TAU, P_HMAX, P_J, X_H, X_Q, X_W
 
 __all__ = ["follow_momentum"]
@@ -23,7 +23,7 @@ __all__ = ["follow_momentum"]
 FloatArray = NDArray[np.float64]
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def follow_momentum(x: FloatArray, p: FloatArray, lam: float, eta: float, tau: FloatArray, update_h: bool,
                     task: FloatArray, h_n: FloatArray, admissible: NDArray[np.bool_]) -> None:
     """H_N of every state row into ``h_n``; where the target ``tau`` (N, 3) stays admissible for it,

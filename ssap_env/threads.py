@@ -21,6 +21,8 @@ from typing import Any
 
 import numba
 
+from ssap_env.compile_notice import FirstCall
+
 __all__ = ["KernelChooser", "parse_threads"]
 
 #: every how many calls the way not in use is timed again (the machine's load changes); the
@@ -63,12 +65,14 @@ class KernelChooser:
         parallel: the parallel kernel, called with ``*args, n_chunks``.
         threads: ``None`` (auto), 1 (serial only) or the numba thread count for ``parallel``.
         enabled: False for batches too small to gain from threads (always serial).
+        what: what the kernels compute, with ``{way}`` where "serial" or "parallel" goes, for the
+            line that announces a slow first compile (:mod:`ssap_env.compile_notice`).
     """
 
     def __init__(self, serial: Callable[..., int], parallel: Callable[..., int], threads: int | None,
-                 enabled: bool = True) -> None:
-        self.serial = serial
-        self.parallel = parallel
+                 enabled: bool = True, what: str = "a {way} step kernel") -> None:
+        self.what = what
+        self.rebind(serial, parallel)
         self.threads = threads
         self.enabled = enabled and threads != 1
         self._cost = [0.0, 0.0]  # smoothed seconds per call: serial, parallel
@@ -83,9 +87,10 @@ class KernelChooser:
         return state
 
     def rebind(self, serial: Callable[..., int], parallel: Callable[..., int]) -> None:
-        """Give an unpickled chooser its kernels again (its timings and probe schedule are kept)."""
-        self.serial = serial
-        self.parallel = parallel
+        """Set the kernels (again, after unpickling: the timings and probe schedule are kept); each is
+        compiled, announced if that takes a while, on its first call."""
+        self.serial: Callable[..., int] = FirstCall(self, "serial", serial, self.what.format(way="serial"))
+        self.parallel: Callable[..., int] = FirstCall(self, "parallel", parallel, self.what.format(way="parallel"))
 
     @property
     def mode(self) -> str:

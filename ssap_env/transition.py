@@ -19,7 +19,6 @@ import math
 from typing import Any
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
 from ssap_env.attitude import _dcm_entries, _dcm_product_entries, _error_angle, _rotation_vector
@@ -39,6 +38,7 @@ from ssap_env.dynamics import (
     integrate_block,
     scatter_state,
 )
+from ssap_env.jit import kernel
 from ssap_env.layout import (
     K_CIN,
     K_JSHOWN,
@@ -118,7 +118,7 @@ ObsArray = NDArray[np.float32]
 N_PARAM_OBS = TASK.field("param_obs").size
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def _nearer_rest(task: FloatArray, q0: float, q1: float, q2: float, q3: float) -> tuple[float, int]:
     """(Delta-theta, index) of the nearer of the task's two rest attitudes to attitude q."""
     best = math.pi
@@ -131,7 +131,7 @@ def _nearer_rest(task: FloatArray, q0: float, q1: float, q2: float, q3: float) -
     return best, nearer
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def _potential(best: float, rate: float, success: float, rw: FloatArray) -> float:
     """Shaping potential Phi = -ln(1 + Delta-theta / tol) - ln(1 + |w| / tol_rate); 0 once the criterion holds.
 
@@ -143,7 +143,7 @@ def _potential(best: float, rate: float, success: float, rw: FloatArray) -> floa
     return -(math.log1p(best / rw[RW_ANGLE]) + math.log1p(rate / rw[RW_RATE_TOL]))
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def _state_potential(x: FloatArray, task: FloatArray, rw: FloatArray) -> float:
     """:func:`_potential` of a state row (the shaping term's Phi(s) before a step)."""
     best, _ = _nearer_rest(task, x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3])
@@ -152,7 +152,7 @@ def _state_potential(x: FloatArray, task: FloatArray, rw: FloatArray) -> float:
     return _potential(best, rate, success, rw)
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def _symlog(v: float, floor: float, inv_span: float) -> float:
     """sign(v) min(1, ln(1 + |v| / floor) inv_span) (:data:`ssap_env.layout.OBS_PRECISION`)."""
     m = min(1.0, math.log1p(abs(v) / floor) * inv_span)
@@ -161,7 +161,7 @@ def _symlog(v: float, floor: float, inv_span: float) -> float:
 
 # Not inlined: only the precision observation calls it, and inlining it into _evaluate slowed v0's step by ~65 ns
 # per env (LLVM optimizes the hot path worse with the large never-taken branch in it).
-@njit(cache=True, error_model="numpy")
+@kernel
 def _precision_entries(x: FloatArray, p: FloatArray, task: FloatArray, obs: ObsArray) -> None:
     """The fine-scale entries of the precision observation (:data:`ssap_env.layout.OBS_PRECISION`).
 
@@ -191,7 +191,7 @@ def _precision_entries(x: FloatArray, p: FloatArray, task: FloatArray, obs: ObsA
     obs[O_HOFF + 1] = _symlog(h2 - (c01 * hb1 + c11 * hb2 + c21 * hb3), PRECISION_MOMENTUM_FLOOR, span)
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, e1: float, e2: float, esq: float,
               tsat: float, hsat: float, obs: ObsArray, terms: FloatArray, a_sq: float) -> None:
     """Write the observation and reward terms of one state row (the step's accumulators given).
@@ -271,7 +271,7 @@ def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, e1
     terms[T_R_SHAPE] = 0.0
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def _add_shaping(terms: FloatArray, rw: FloatArray, phi_before: float) -> None:
     """Add the shaping term w (gamma Phi(s') - Phi(s)) to a row of terms written by :func:`_evaluate`.
 
@@ -284,7 +284,7 @@ def _add_shaping(terms: FloatArray, rw: FloatArray, phi_before: float) -> None:
 
 
 def _make_observe(precision: bool) -> Any:
-    @njit(cache=True, error_model="numpy")
+    @kernel
     def observe(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, obs: ObsArray,
                 terms: FloatArray) -> None:
         for i in range(x.shape[0]):
@@ -321,7 +321,7 @@ def observe(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, obs:
     observe_kernel(observation)(x, p, task, rw, obs, terms)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _step_blocks(b_lo: int, b_hi: int, x: FloatArray, actions: FloatArray, mode: int, p: FloatArray,
                  task: FloatArray, rw: FloatArray, n_sub: int, obs: ObsArray, terms: FloatArray,
                  clipped: FloatArray) -> None:
@@ -365,7 +365,7 @@ def _step_blocks(b_lo: int, b_hi: int, x: FloatArray, actions: FloatArray, mode:
                       buf[(B_ACC + 4) * BLOCK + lane], obs[i], terms[i], a1 * a1 + a2 * a2)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def potentials(lo: int, hi: int, x: FloatArray, task: FloatArray, rw: FloatArray) -> FloatArray:
     """Shaping potential Phi of state rows ``lo`` to ``hi`` (before their step)."""
     phi = np.empty(hi - lo)
@@ -374,7 +374,7 @@ def potentials(lo: int, hi: int, x: FloatArray, task: FloatArray, rw: FloatArray
     return phi
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def variant_rows(lo: int, hi: int, x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, obs: ObsArray,
                  terms: FloatArray, shaping: bool, phi: FloatArray, precision: bool) -> None:
     """After the step of rows ``lo`` to ``hi``: the shaping term (Phi before the step in ``phi``) and the
@@ -386,7 +386,7 @@ def variant_rows(lo: int, hi: int, x: FloatArray, p: FloatArray, task: FloatArra
             _precision_entries(x[i], p[i], task[i], obs[i])
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _first_nonfinite(actions: FloatArray) -> int:
     for i in range(actions.shape[0]):
         if not (math.isfinite(actions[i, 0]) and math.isfinite(actions[i, 1])):
@@ -398,7 +398,7 @@ def _first_nonfinite(actions: FloatArray) -> int:
 UNKNOWN_MODE = -2
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def check_step(actions: FloatArray, mode: int) -> int:
     """What a step kernel returns before touching anything: ``UNKNOWN_MODE``, the first row
     whose action is not finite, or -1 when the step can go ahead."""
@@ -408,7 +408,7 @@ def check_step(actions: FloatArray, mode: int) -> int:
 
 
 def _make_step(precision: bool, shaping: bool) -> Any:
-    @njit(cache=True, error_model="numpy")
+    @kernel
     def step(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray, rw: FloatArray,
              n_sub: int, obs: ObsArray, terms: FloatArray, clipped: FloatArray) -> int:
         bad = check_step(actions, mode)
@@ -475,7 +475,7 @@ def task_rows(geo_c_in: FloatArray, geo_quat: FloatArray, sigma_b: FloatArray, a
 assert N_ACC == 5 and OBS_SIZE == OBS.size
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def evaluate_rows(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, acc: FloatArray,
                   a_sq: FloatArray, obs: ObsArray, terms: FloatArray, phi_before: FloatArray, precision: bool) -> None:
     """:func:`_evaluate` for a batch with the step's accumulators ``acc`` (N, N_ACC) given (the realistic path).
@@ -493,7 +493,7 @@ def evaluate_rows(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray
             _precision_entries(x[i], p[i], task[i], obs[i])
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def state_potentials(x: FloatArray, task: FloatArray, rw: FloatArray) -> FloatArray:
     """Shaping potential Phi of each state row (0 where the shaping weight is 0)."""
     out = np.zeros(x.shape[0])
@@ -503,7 +503,7 @@ def state_potentials(x: FloatArray, task: FloatArray, rw: FloatArray) -> FloatAr
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def increment_commands(x: FloatArray, actions: FloatArray, p: FloatArray, period: float) -> FloatArray:
     """Momentum commands (N, 2), N m s, of clipped ``"increment"`` actions at states ``x`` (the realistic path)."""
     u = np.empty((x.shape[0], 2))

@@ -17,6 +17,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
+from ssap_env.compile_notice import FirstCall
 from ssap_env.dynamics import MODES, PARALLEL_MIN_ROWS
 from ssap_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT
 from ssap_env.info import derived_buffers, info_from_columns, step_info
@@ -116,8 +117,9 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         self._variant = kernel_variant(self.scenario.observation, self.scenario.shaping_weight)
         self.threads = parse_threads(threads)
         self._kernel = KernelChooser(*step_finished_kernels(*self._variant), self.threads,
-                                     enabled=n >= PARALLEL_MIN_ROWS)
-        self._observe_kernel = observe_kernel(self.scenario.observation)
+                                     enabled=n >= PARALLEL_MIN_ROWS,
+                                     what="the vector env step ({way}, " + f"{self.scenario.observation} observation)")
+        self._bind_observe()
         self._x = np.zeros((n, STATE_SIZE))
         self._p = np.zeros((n, N_PARAMS))
         self._task = np.zeros((n, TASK_SIZE))
@@ -286,7 +288,11 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self._kernel.rebind(*step_finished_kernels(*self._variant))
-        self._observe_kernel = observe_kernel(self.scenario.observation)
+        self._bind_observe()
+
+    def _bind_observe(self) -> None:
+        self._observe_kernel = FirstCall(self, "_observe_kernel", observe_kernel(self.scenario.observation),
+                                         f"the env reset ({self.scenario.observation} observation)")
 
     @property
     def states(self) -> NDArray[np.float64]:

@@ -20,11 +20,12 @@ import functools
 from typing import Any
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 from numpy.typing import NDArray
 
 from ssap_env.dynamics import BLOCK, ROW0
 from ssap_env.info import derived_row
+from ssap_env.jit import kernel
 from ssap_env.layout import T_SUCCESS
 from ssap_env.transition import _step_blocks, check_step, observation_precision, potentials, variant_rows
 
@@ -34,7 +35,7 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def _finish_row(i: int, terms: FloatArray, clipped: FloatArray, steps: NDArray[np.int64], max_steps: int,
                 period: float, advance: bool, degrees: FloatArray, flags: BoolArray, effort: FloatArray,
                 time: FloatArray, ends: BoolArray) -> None:
@@ -52,7 +53,7 @@ def _finish_row(i: int, terms: FloatArray, clipped: FloatArray, steps: NDArray[n
     derived_row(i, terms, clipped, steps, period, degrees, flags, effort, time)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def finish_rows(rows: NDArray[np.intp], terms: FloatArray, clipped: FloatArray, steps: NDArray[np.int64],
                 max_steps: int, period: float, advance: bool, degrees: FloatArray, flags: BoolArray,
                 effort: FloatArray, time: FloatArray, ends: BoolArray) -> None:
@@ -61,7 +62,7 @@ def finish_rows(rows: NDArray[np.intp], terms: FloatArray, clipped: FloatArray, 
         _finish_row(i, terms, clipped, steps, max_steps, period, advance, degrees, flags, effort, time, ends)
 
 
-@njit(cache=True, forceinline=True, error_model="numpy")
+@kernel(inline=True)
 def _finish_rows(lo: int, hi: int, terms: FloatArray, clipped: FloatArray, steps: NDArray[np.int64], max_steps: int,
                  period: float, degrees: FloatArray, flags: BoolArray, effort: FloatArray, time: FloatArray,
                  ends: BoolArray) -> None:
@@ -70,7 +71,7 @@ def _finish_rows(lo: int, hi: int, terms: FloatArray, clipped: FloatArray, steps
 
 
 def _make_step_finished(precision: bool, shaping: bool) -> tuple[Any, Any]:
-    @njit(cache=True, error_model="numpy")
+    @kernel
     def step_finished(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray,
                       rw: FloatArray, n_sub: int, obs: NDArray[np.float32], terms: FloatArray, clipped: FloatArray,
                       steps: NDArray[np.int64], max_steps: int, period: float, degrees: FloatArray, flags: BoolArray,
@@ -87,7 +88,7 @@ def _make_step_finished(precision: bool, shaping: bool) -> tuple[Any, Any]:
         _finish_rows(ROW0, n, terms, clipped, steps, max_steps, period, degrees, flags, effort, time, ends)
         return -1
 
-    @njit(cache=True, parallel=True, error_model="numpy")
+    @kernel(parallel=True)
     def step_finished_parallel(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray,
                                rw: FloatArray, n_sub: int, obs: NDArray[np.float32], terms: FloatArray,
                                clipped: FloatArray, steps: NDArray[np.int64], max_steps: int, period: float,

@@ -191,10 +191,14 @@ def _plots(outs: dict[str, dict[str, FloatArray]], period: float, out_dir: Path,
         save_figure(fig, out_dir / "tf_vs_topt.png")
         figs.append(("tf_vs_topt.png", "t_f against the minimum time t_opt, start by start"))
     fig, ax = plt.subplots(figsize=(6, 4))
+    # up to the end of the longest episode of any policy: the bands are flat after it
+    last = max(int(np.isfinite(out["pointing_error"]).sum(axis=1).max()) for out in outs.values())
     for name, out in outs.items():
-        err = np.degrees(_filled(out["pointing_error"]))
+        err = np.degrees(_filled(out["pointing_error"][:, :last]))
         tt = np.arange(err.shape[1]) * period
-        p10, p50, p90 = np.nanpercentile(err, [10, 50, 90], axis=0)
+        # no NaN left after _filled (every trace starts finite), so the plain percentile, which is
+        # much faster than nanpercentile's column-by-column loop
+        p10, p50, p90 = np.percentile(err, [10, 50, 90], axis=0)
         (line,) = ax.semilogy(tt, np.maximum(p50, 1e-4), label=name)
         ax.fill_between(tt, np.maximum(p10, 1e-4), np.maximum(p90, 1e-4), color=line.get_color(), alpha=0.2)
     ax.set_xlabel("t (s)")
