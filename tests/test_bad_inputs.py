@@ -1,8 +1,8 @@
 """Bad input across the public API: each gets a clear error naming the parameter, the value and the range.
 
-``CASES`` is the single source of the README's bad-input table: ``python tests/test_bad_inputs.py``
+``CASES`` is the single source of the bad-input table in docs/reliability.md: ``python tests/test_bad_inputs.py``
 prints the table from the messages the code really raises, and
-``test_readme_table_is_current`` fails when the README's copy is out of date.
+``test_readme_table_is_current`` fails when that copy is out of date.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from ssap_env.geometry import check_feasible, sample_admissible_targets
 from training.config import ConfigError, load_hyperparams
 
 ROOT = Path(__file__).resolve().parents[1]
-README = ROOT / "README.md"
+PAGE = ROOT / "docs" / "reliability.md"
 SHIPPED_PPO = ROOT / "training" / "agents" / "ppo"
 BEGIN, END = "<!-- bad-input table: python tests/test_bad_inputs.py -->", "<!-- end of bad-input table -->"
 NAN, INF = float("nan"), float("inf")
@@ -328,7 +328,7 @@ def _cell(text: str, limit: int = 170) -> str:
 
 
 def table(tmp: Path) -> str:
-    """The README's table, from the messages the code raises (``tmp`` shown as ``DIR``)."""
+    """The bad-input table (docs/reliability.md), from the messages the code raises (``tmp`` shown as ``DIR``)."""
     rows = [BEGIN, "", "| # | Input | Error |", "|---|---|---|"]
     for k, case in enumerate(CASES, 1):
         folder = tmp / f"case{k}"
@@ -339,11 +339,12 @@ def table(tmp: Path) -> str:
     return "\n".join([*rows, "", END])
 
 
-def test_readme_table_is_current(tmp_path: Path) -> None:
-    text = README.read_text()
-    assert BEGIN in text and END in text, "README lacks the bad-input table markers"
+def test_bad_input_table_is_current(tmp_path: Path) -> None:
+    text = PAGE.read_text()
+    assert BEGIN in text and END in text, "docs/reliability.md lacks the bad-input table markers"
     current = text[text.index(BEGIN): text.index(END) + len(END)]
-    assert current == table(tmp_path), "README's bad-input table is stale: run python tests/test_bad_inputs.py"
+    assert current == table(tmp_path), \
+        "the bad-input table of docs/reliability.md is stale: run python tests/test_bad_inputs.py"
 
 
 if __name__ == "__main__":

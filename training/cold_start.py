@@ -30,7 +30,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["SCENARIOS", "GOALS_S", "main"]
+__all__ = ["SCENARIOS", "GOALS_S", "main", "table"]
 
 #: the goals of the issue "A first result in a minute", s: (scenario, phase) -> (cold, warm)
 GOALS_S: dict[tuple[str, str], tuple[float | None, float | None]] = {
@@ -162,6 +162,25 @@ def _goal(name: str, phase: str, which: int, seconds: float) -> str:
     return f"<= {goal:g} s: {'met' if seconds <= goal else 'NOT met'}"
 
 
+TABLE_HEADER = ("| scenario | phase | cold (s) | warm (s) | goal |", "|---|---|---|---|---|")
+
+
+def scenario_rows(name: str, result: dict[str, Any]) -> list[str]:
+    """Markdown table rows of one scenario's summary entry (``{"cold": ..., "warm": ...}``)."""
+    rows = []
+    for phase, seconds in result["cold"]["phases"].items():
+        w = result["warm"]["phases"][phase]
+        goals = "; ".join(g for g in (_goal(name, phase, 0, seconds), _goal(name, phase, 1, w)) if g)
+        rows.append(f"| {name} | {phase} | {seconds:.1f} | {w:.1f} | {goals} |")
+    return rows
+
+
+def table(summary: dict[str, Any]) -> str:
+    """The phase table of a whole summary (``cold_start.json``)."""
+    return "\n".join([*TABLE_HEADER, *(r for name, res in summary["scenarios"].items()
+                                        for r in scenario_rows(name, res))])
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m training.cold_start", description=__doc__.splitlines()[0])
     parser.add_argument("--only", nargs="+", choices=list(SCENARIOS), default=list(SCENARIOS), metavar="NAME",
@@ -181,18 +200,14 @@ def main(argv: list[str] | None = None) -> int:
              "a new process, cold (empty NUMBA_CACHE_DIR) then warm (the cache the cold run filled)"]
     print(lines[0], flush=True)
     summary: dict[str, Any] = {"scenarios": {}}
-    rows = ["| scenario | phase | cold (s) | warm (s) | goal |", "|---|---|---|---|---|"]
+    rows = list(TABLE_HEADER)
     kernels: list[str] = []
     for name in args.only:
         with tempfile.TemporaryDirectory(prefix="numba-cold-") as cache:
             cold = _run(name, cache)
             warm = _run(name, cache)
         summary["scenarios"][name] = {"does": SCENARIOS[name][0], "cold": cold, "warm": warm}
-        mine = []
-        for phase, seconds in cold["phases"].items():
-            w = warm["phases"][phase]
-            goals = "; ".join(g for g in (_goal(name, phase, 0, seconds), _goal(name, phase, 1, w)) if g)
-            mine.append(f"| {name} | {phase} | {seconds:.1f} | {w:.1f} | {goals} |")
+        mine = scenario_rows(name, summary["scenarios"][name])
         rows += mine
         print("\n".join(mine), flush=True)
         kernels.append(f"{name} ({SCENARIOS[name][0]}): {cold['compile_s']:.1f} s compiling in the cold run, "

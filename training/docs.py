@@ -1,0 +1,178 @@
+"""The generated parts of the docs: ``python -m training.docs [--check]``.
+
+The README and the pages under ``docs/`` hold results as blocks between two markers,
+
+    <!-- generated: NAME -->
+    ...
+    <!-- end generated: NAME -->
+
+and each block is rendered here from the JSON summary that a command of the repo wrote
+under ``docs/results/`` (:data:`BLOCKS` names the command and the file). So a figure in the
+docs is never typed by hand: rerun the command, then this one. ``--check`` changes nothing
+and exits 1 when a page is not current (``tests/test_docs.py`` runs it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+__all__ = ["BLOCKS", "ROOT", "render_page", "main"]
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "docs" / "results"
+PAGES = ("README.md", "docs/speed.md", "docs/results.md", "docs/reliability.md")
+_BLOCK = re.compile(r"(<!-- generated: (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- end generated: (?P=name) -->)", re.S)
+
+
+@dataclass(frozen=True)
+class Block:
+    """A generated block: the summary it is rendered from and the command that writes it."""
+
+    source: str  # relative to docs/results/
+    command: str
+    render: Callable[[dict[str, Any]], str]
+
+
+def _md_table(header: list[str], rows: list[list[str]]) -> str:
+    from baselines.reporting import markdown_table
+
+    return markdown_table(header, rows)
+
+
+def _cold_start(s: dict[str, Any]) -> str:
+    from training.cold_start import table
+
+    return table(s)
+
+
+def _bench(s: dict[str, Any]) -> str:
+    single = s["single"]
+    pend = single["Pendulum-v1"]
+    lines = [f"FP64 peak of numba code (multiply + add, no FMA): {s['peak_gflops_per_core']:.1f} GFLOP/s on one core, "
+             f"{s['peak_gflops_all_cores']:.1f} on all {s['cores']} at once. "
+             f"{'Another process kept one core busy. ' if s['load'] else ''}"
+             f"Single env through `gym.make`: Pendulum-v1 {pend:,.0f} steps/s, "
+             + ", ".join(f"{k.replace(' period ', ' at ')} s {v:,.0f} ({v / pend:.2f}x)"
+                         for k, v in single.items() if k != "Pendulum-v1") + ".", ""]
+    rows = [[f"{r['period']:g}", f"{r['num_envs']:,}", "bare step" if r["bare_kernel"] else "vector env",
+             "1" if r["threads"] == 1 else f"{s['cores']} (auto)", f"{r['env_steps_per_s']:,.0f}",
+             f"{r['ns_per_substep']:.1f}", f"{r['percent_of_peak']:.1f} %", r["ran"]] for r in s["vector"]]
+    return "\n".join(lines) + "\n" + _md_table(
+        ["period (s)", "envs", "what", "threads", "env-steps/s", "ns / substep / core", "of peak", "kernel ran"], rows)
+
+
+_CAMPAIGNS = {"nominal": "nominal", "h0_minus": "H0 -50%", "h0_plus": "H0 +50%", "gmax_minus": "g_max -50%",
+              "gmax_plus": "g_max +50%"}
+
+
+def _bench_mc(s: dict[str, Any]) -> str:
+    runs = s["runs_per_campaign"]
+    rows = []
+    for build, loop in s["loops"].items():
+        total = runs * len(loop["per_campaign"])
+        rows.append([build, f"{total:,}", f"{loop['seconds']:.1f}", f"{total / loop['seconds']:,.0f}",
+                     f"{loop['rk4_stages'] / 1e9:.2f} G"])
+    header = ["build", "runs", "wall time (s)", "runs/s", "RK4 stages"]
+    text = f"{s['threads']} numba threads.\n\n" + _md_table(header, rows)
+    if "libm" in s["loops"] and "simd" in s["loops"]:
+        same = all(s["loops"]["libm"]["per_campaign"][c] == s["loops"]["simd"]["per_campaign"][c]
+                   for c in s["loops"]["libm"]["per_campaign"])
+        text += f"\n\nTable 1 rows of the two builds identical: {same}."
+    return text
+
+
+def _table1(s: dict[str, Any]) -> str:
+    from baselines.paper import STAT_KEYS, table1_rows
+
+    loop = s["loops"]["libm"]
+    header = ["case", *[f"{k} (ours / paper)" for k in STAT_KEYS], "worst", "converged", "runs"]
+    return (f"t_f in s, {s['runs_per_campaign']:,} runs per case, seed 0, the exact (libm) build; ours / paper "
+            "with the relative difference.\n\n" + _md_table(header, table1_rows(loop["per_campaign"])))
+
+
+def _pct(v: list[float]) -> str:
+    m, lo, hi = v
+    return f"{100 * m:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]"
+
+
+def _compare(s: dict[str, Any]) -> str:
+    paper = s["criteria"][0][0]
+    ceiling = (s.get("ceiling") or {}).get("policies") or {}
+    header = ["policy", f"success {paper}", "t_f p50 (s)", "t_f p90 (s)"]
+    if ceiling:
+        header += ["starts with t_opt", "t_f / t_opt p50", "t_f / t_opt p90"]
+    rows = []
+    for name, p in s["policies"].items():
+        _, _, p50, p90, _ = p["t_f"]
+        row = [name, _pct(p[paper]), "-" if math.isnan(p50) else f"{p50:.1f}", "-" if math.isnan(p90) else f"{p90:.1f}"]
+        if ceiling:
+            c = ceiling.get(name, {})
+            row += [f"{c['starts']}", f"{c['median']:.2f}", f"{c['p90']:.2f}"] if c.get("starts") else ["0", "-", "-"]
+        rows.append(row)
+    head = (f"{s['episodes']:,} starts (seed {s['seed']}, {s['env']}), every policy on the same starts; success with "
+            "95 % Wilson intervals, t_f over the successful runs")
+    if ceiling:
+        head += ("; t_opt: the best minimum-time solution IPOPT found for the start (`python -m baselines.optimal`, "
+                 "a local optimum: an upper bound on the true minimum time, not a proof of it)")
+    return head + ".\n\n" + _md_table(header, rows)
+
+
+#: block name -> how it is made
+BLOCKS: dict[str, Block] = {
+    "cold-start": Block("cold_start/cold_start.json", "python -m training.cold_start --out docs/results/cold_start",
+                        _cold_start),
+    "bench": Block("bench/bench.json", "python -m ssap_env.bench --out docs/results/bench", _bench),
+    "bench-load": Block("bench_load/bench.json",
+                        "python -m ssap_env.bench --sizes 4096 --load --steps 2000 --out docs/results/bench_load",
+                        _bench),
+    "bench-mc": Block("bench_mc/bench.json", "python -m baselines.bench --compare --out docs/results/bench_mc",
+                      _bench_mc),
+    "table1": Block("bench_mc/bench.json", "python -m baselines.bench --compare --out docs/results/bench_mc", _table1),
+    "compare": Block("compare/summary.json",
+                     "python -m training.compare --episodes 1000 --seed 12345 --out docs/results/compare", _compare),
+}
+
+
+def _render(name: str) -> str:
+    block = BLOCKS.get(name)
+    if block is None:
+        raise KeyError(f"unknown generated block {name!r}; known: {', '.join(BLOCKS)}")
+    path = RESULTS / block.source
+    summary = json.loads(path.read_text())
+    return (f"<!-- from docs/results/{block.source}, written by `{block.command}`; "
+            f"refresh with `python -m training.docs` -->\n{block.render(summary)}\n")
+
+
+def render_page(text: str) -> str:
+    """``text`` with every generated block rendered anew."""
+    return _BLOCK.sub(lambda m: m.group(1) + _render(m.group("name")) + m.group(4), text)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m training.docs", description=__doc__.splitlines()[0])
+    parser.add_argument("--check", action="store_true", help="change nothing; exit 1 if a page is not current")
+    args = parser.parse_args(argv)
+    stale = []
+    for page in PAGES:
+        path = ROOT / page
+        old = path.read_text()
+        new = render_page(old)
+        if new != old:
+            stale.append(page)
+            if not args.check:
+                path.write_text(new)
+    verb = "not current" if args.check else "rewritten"
+    print(f"{verb}: {', '.join(stale)}" if stale else "every generated block is current")
+    return 1 if stale and args.check else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
