@@ -14,7 +14,7 @@ Equations (paper Eqs. 1-4 with the wheel inertia coupling solved exactly)::
 A *law* turns the state and a command into the motor torque ``g``: zero-order-hold
 motor torque (``mode="torque"``), or a commanded wheel momentum tracked by the wheel
 servo of paper Eq. 22 (``mode="momentum"``); the analytic controller of
-:mod:`baselines.closed_loop` is a third law built from the same helpers. Every law
+:mod:`baselines.montecarlo.closed_loop` is a third law built from the same helpers. Every law
 goes through :func:`limit_torque`: ``|g_i| <= g_max`` and a wheel at ``|h_i| >= h_max``
 is not driven further outward. Laws are evaluated at every RK4 stage.
 

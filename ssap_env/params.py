@@ -59,7 +59,7 @@ class SpacecraftParams:
             Jw = 0.001 kg m^2 (H0 = 0.85 N m s held by one wheel alone is 8,100 rpm). The
             paper has no momentum limit; 2 N m s is above anything its runs reach: the
             analytic controller peaks at about 1.1 N m s in the nominal campaign and
-            1.5 N m s with H0 + 50 % (``python -m baselines.paper --table1`` prints the
+            1.5 N m s with H0 + 50 % (``python -m baselines.montecarlo.paper --table1`` prints the
             peaks), while faster policies (the residual agent, the minimum-time
             maneuvers) use up to the limit.
         wheel_time_constant: wheel servo time constant tau_h in s (paper Eq. 22).

@@ -21,7 +21,7 @@ def rng() -> np.random.Generator:
 def cluster():
     """A 2-CPU local Ray cluster on the loopback address (baselines.sweep.start_local_ray), per test module."""
     ray = pytest.importorskip("ray")
-    from baselines.sweep import start_local_ray
+    from baselines.sweep.run import start_local_ray
 
     if ray.is_initialized():
         ray.shutdown()

@@ -18,7 +18,7 @@ three cases: momentum_randomized, torque_randomized_p05 and wheel_limit. There 9
 entries differ, by at most 4 ulp. The current code matches fb4718d on that machine bit for bit,
 apart from the deliberate torque_limited change that the test names.
 
-Only public entry points are used (``gym.make``, ``gym.make_vec``, ``baselines.campaigns``),
+Only public entry points are used (``gym.make``, ``gym.make_vec``, ``baselines.montecarlo.campaigns``),
 so the cases run unchanged on the old and the new code.
 """
 
@@ -102,7 +102,7 @@ def _single_case(seed: int) -> dict[str, np.ndarray]:
 
 
 def _monte_carlo_case(case: str, runs: int, seed: int) -> dict[str, np.ndarray]:
-    from baselines.campaigns import CASES, run_campaign
+    from baselines.montecarlo.campaigns import CASES, run_campaign
 
     res = run_campaign(CASES[case], runs, seed=seed)
     return {k: v for k, v in res.items() if k != "x0"}

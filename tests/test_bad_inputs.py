@@ -19,10 +19,10 @@ import numpy as np
 import pytest
 
 import ssap_env
-from baselines.campaigns import CASES as CAMPAIGNS
-from baselines.campaigns import run_campaign
-from baselines.law import ControllerParams
-from baselines.policy import AnalyticPolicy
+from baselines.montecarlo.campaigns import CASES as CAMPAIGNS
+from baselines.montecarlo.campaigns import run_campaign
+from baselines.montecarlo.law import ControllerParams
+from baselines.policies.analytic import AnalyticPolicy
 from ssap_env import SpacecraftParams, UnderactuatedPointingEnv, UnderactuatedPointingVectorEnv
 from ssap_env.attitude import quat_normalize
 from ssap_env.geometry import check_feasible, sample_admissible_targets

@@ -1,4 +1,4 @@
-"""baselines.ceiling and training.compare --optimal: the minimum-time bound beside every policy."""
+"""baselines.optimal.ceiling and training.compare --optimal: the minimum-time bound beside every policy."""
 
 import json
 import math
@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from baselines.ceiling import load_bound, ratios
+from baselines.optimal.ceiling import load_bound, ratios
 from training.compare import initial_conditions
 
 

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from numba import njit
 
-from baselines.campaigns import CASES, paper_problem, run_states
-from baselines.closed_loop import _attitude_error, angle_test_bounds, run_closed_loop, within_angle
-from baselines.closed_loop_blocks import BLOCK
-from baselines.law import ControllerParams, wheel_momentum_command, wheel_momentum_command_simd
+from baselines.montecarlo.blocks import BLOCK
+from baselines.montecarlo.campaigns import CASES, paper_problem, run_states
+from baselines.montecarlo.closed_loop import _attitude_error, angle_test_bounds, run_closed_loop, within_angle
+from baselines.montecarlo.law import ControllerParams, wheel_momentum_command, wheel_momentum_command_simd
 from ssap_env.attitude import dcm_from_euler313
 from ssap_env.initial_states import paper_states
 
@@ -48,7 +48,7 @@ def test_a_run_gives_the_same_bits_in_any_block_chunk_or_company(math_lib):
 def test_the_simd_build_ends_the_runs_where_the_libm_build_does(case):
     """The opt-in build against the reference on 24 runs, torque-saturated ones included.
 
-    ``python -m baselines.bench --compare`` finds every one of the 50,000 Table 1 t_f
+    ``python -m baselines.montecarlo.bench --compare`` finds every one of the 50,000 Table 1 t_f
     unchanged; here every t_f within one step, and the final attitudes within 1e-9 rad.
     """
     p, geo, x0 = _starts(case, 24, seed=3)
@@ -140,7 +140,7 @@ def test_math_lib_is_checked():
 def test_the_bench_compares_the_builds_and_writes_its_summary(tmp_path, capsys):
     import json
 
-    from baselines.bench import main
+    from baselines.montecarlo.bench import main
 
     main(["--runs", "8", "--compare", "--out", str(tmp_path)])
     summary = json.loads((tmp_path / "bench.json").read_text())
@@ -157,7 +157,7 @@ def test_the_bench_compares_the_builds_and_writes_its_summary(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_paper_table1_runs_on_the_opt_in_build_and_says_so(tmp_path):
-    from baselines.paper import main
+    from baselines.montecarlo.paper import main
 
     assert main(["--table1", "--runs", "16", "--quiet", "--math", "simd", "--out", str(tmp_path)]) == 0
     report = (tmp_path / "report.md").read_text()

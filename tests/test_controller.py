@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 import ssap_env  # noqa: F401
-from baselines.campaigns import CASES, paper_problem, run_states
-from baselines.closed_loop import simulate_history
-from baselines.law import ControllerParams, wheel_momentum_command
-from baselines.policy import AnalyticPolicy, analytic_actions, rest_targets_from_observations
+from baselines.montecarlo.campaigns import CASES, paper_problem, run_states
+from baselines.montecarlo.closed_loop import simulate_history
+from baselines.montecarlo.law import ControllerParams, wheel_momentum_command
+from baselines.policies.analytic import AnalyticPolicy, analytic_actions, rest_targets_from_observations
 from ssap_env.attitude import dcm_from_euler313
 from ssap_env.initial_states import paper_states
 
@@ -150,7 +150,7 @@ def test_policy_targets_match_the_geometry():
 def test_small_seeded_monte_carlo():
     """200 nominal runs: all converge and the median t_f is near the 10,000-run median.
 
-    The 10,000-run nominal median (seed 0, ``python -m baselines.paper --table1``) is
+    The 10,000-run nominal median (seed 0, ``python -m baselines.montecarlo.paper --table1``) is
     266 s with std 69 s; the standard error of a 200-run median is about
     1.25 * 69 / sqrt(200) = 6 s, so +-26 s (about 4 standard errors) fails only for
     a real change of the controller or the plant. That band also lies within

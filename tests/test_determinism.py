@@ -261,8 +261,8 @@ def _spy(monkeypatch: pytest.MonkeyPatch, module: Any, name: str, seen: list[tup
 
 
 def test_monte_carlo_does_not_depend_on_workers(tmp_path, worker_counts, monkeypatch):
-    from baselines import closed_loop_blocks
-    from baselines.paper import main
+    from baselines.montecarlo import blocks as closed_loop_blocks
+    from baselines.montecarlo.paper import main
 
     seen: list[tuple[int, ...]] = []
     _spy(monkeypatch, closed_loop_blocks, "run_parallel_libm", seen)
@@ -328,7 +328,7 @@ def test_comparison_does_not_depend_on_workers(tmp_path, worker_counts, monkeypa
 
 @pytest.mark.parametrize("command", ["paper", "compare"])
 def test_workers_is_validated(command, tmp_path, capsys):
-    from baselines import paper
+    from baselines.montecarlo import paper
     from training import compare
 
     most = numba.config.NUMBA_NUM_THREADS

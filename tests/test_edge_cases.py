@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
-from baselines.campaigns import run_states
-from baselines.law import ControllerParams
-from baselines.policy import AnalyticPolicy
+from baselines.montecarlo.campaigns import run_states
+from baselines.montecarlo.law import ControllerParams
+from baselines.policies.analytic import AnalyticPolicy
 from ssap_env import SpacecraftParams, UnderactuatedPointingEnv
 from ssap_env.attitude import rotate
 from ssap_env.dynamics import total_momentum_inertial

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from baselines.campaigns import paper_problem
-from baselines.lqr import controllability_matrix, linear_model, lqr_design
+from baselines.montecarlo.campaigns import paper_problem
+from baselines.policies.lqr import controllability_matrix, linear_model, lqr_design
 
 J = np.array([10.0, 9.0, 8.0])
 
@@ -62,7 +62,7 @@ def test_lqr_policy_converges_from_a_small_error():
     from scipy.spatial.transform import Rotation
 
     import ssap_env
-    from baselines.lqr import LQRPolicy
+    from baselines.policies.lqr import LQRPolicy
     from ssap_env.attitude import quat_multiply
     from ssap_env.initial_states import rates_for_momentum
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import ssap_env  # noqa: F401  (registers the env ids)
-from baselines.optimal import (
+from baselines.optimal.solve import (
     PAPER_ANGLE_DEG,
     PAPER_RATE_DEG_S,
     OptimalOptions,
@@ -134,8 +134,8 @@ def test_wheel_limit_is_respected() -> None:
 def test_cli_solves_at_another_wheel_limit_and_records_it(tmp_path, capsys) -> None:
     import json
 
-    from baselines.ceiling import load_bound
-    from baselines.optimal_cli import main
+    from baselines.optimal.ceiling import load_bound
+    from baselines.optimal.cli import main
     from training.compare import initial_conditions
 
     with pytest.raises(SystemExit):

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from baselines.paper import main
+from baselines.montecarlo.paper import main
 
 
 def test_paper_command_small(tmp_path, capsys):

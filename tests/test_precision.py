@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import ssap_env
-from baselines.evaluation import rollout_from_states
-from baselines.policy import AnalyticPolicy
+from baselines.policies.analytic import AnalyticPolicy
+from baselines.policies.evaluation import rollout_from_states
 from ssap_env.attitude import dcm_from_quat, quat_conjugate, quat_multiply
 from ssap_env.layout import (
     OBS_PRECISION,

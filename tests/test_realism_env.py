@@ -166,7 +166,7 @@ def test_realistic_variant_is_registered_and_runs():
 
 def test_analytic_policy_still_succeeds_on_the_realistic_variant_hardware():
     """Smoke: the paper's law through the realistic hardware (ideal sensors) reaches 1 deg."""
-    from baselines.policy import AnalyticPolicy
+    from baselines.policies.analytic import AnalyticPolicy
 
     real = PRESETS["realistic"].replace(star_tracker_noise_arcsec=0.0, gyro_noise_rad_s_sqrt_hz=0.0,
                                         gyro_bias_rad_s=0.0, gyro_bias_walk_rad_s_sqrt_s=0.0, sensor_delay_s=0.0)

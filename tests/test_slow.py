@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from conftest import DATA
 
-from baselines.campaigns import CASES, PAPER_TABLE1, run_campaign, statistics
+from baselines.montecarlo.campaigns import CASES, PAPER_TABLE1, run_campaign, statistics
 
 GOLDEN_TABLE1 = json.loads((DATA / "golden_table1.json").read_text())
 
@@ -49,8 +49,8 @@ def test_table1_per_run_results_are_those_of_the_row_by_row_kernel(campaigns, ca
 @pytest.mark.slow
 @pytest.mark.parametrize("case", list(CASES))
 def test_the_opt_in_simd_build_keeps_every_table1_t_f(campaigns, case):
-    """``math_lib="simd"`` (vectorized atan2/asin/exp, FMA): as ``python -m baselines.bench --compare`` reports,
-    every one of the 10,000 t_f per case is the exact build's, so Table 1 is unchanged."""
+    """``math_lib="simd"`` (vectorized atan2/asin/exp, FMA): as ``python -m baselines.montecarlo.bench --compare``
+    reports, every one of the 10,000 t_f per case is the exact build's, so Table 1 is unchanged."""
     r = _campaign(campaigns, case)
     s = run_campaign(CASES[case], 10_000, seed=0, math_lib="simd")
     np.testing.assert_array_equal(s["t_f"], r["t_f"])

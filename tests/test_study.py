@@ -63,7 +63,7 @@ def test_multi_seed_run_trains_each_seed_once(cluster, tmp_path):
 def test_unreachable_address_writes_nothing(tmp_path):
     import socket
 
-    from baselines.sweep import SweepError
+    from baselines.sweep.run import SweepError
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -17,11 +17,11 @@ import pytest
 
 pytest.importorskip("ray")
 
-from baselines.campaigns import paper_problem, run_states  # noqa: E402
-from baselines.law import ControllerParams  # noqa: E402
-from baselines.sweep import SweepError, main, run_sweep  # noqa: E402
-from baselines.sweep_engine import METRICS, chunk_path, point_starts, run_direct  # noqa: E402
-from baselines.sweep_spec import SpecError, parse_spec  # noqa: E402
+from baselines.montecarlo.campaigns import paper_problem, run_states  # noqa: E402
+from baselines.montecarlo.law import ControllerParams  # noqa: E402
+from baselines.sweep.engine import METRICS, chunk_path, point_starts, run_direct  # noqa: E402
+from baselines.sweep.run import SweepError, main, run_sweep  # noqa: E402
+from baselines.sweep.spec import SpecError, parse_spec  # noqa: E402
 from ssap_env.params import SpacecraftParams  # noqa: E402
 
 SMALL = {"name": "small", "runs": 20, "seed": 3, "chunk_runs": 7,

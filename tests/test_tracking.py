@@ -1,4 +1,4 @@
-"""The tracking policy (baselines.tracking): near the bound on a paper start, helpers, bad input."""
+"""The tracking policy (baselines.policies.tracking): near the bound on a paper start, helpers, bad input."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import ssap_env  # noqa: F401  (registers the env ids)
-from baselines.optimal import Solve
-from baselines.tracking import TrackingOptions, TrackingPolicy, average_torque, decode_observation, plan_states
+from baselines.optimal.solve import Solve
+from baselines.policies.tracking import TrackingOptions, TrackingPolicy, average_torque, decode_observation, plan_states
 from ssap_env.params import SpacecraftParams
 
 
@@ -26,7 +26,7 @@ def test_plan_states_match_the_nodes() -> None:
     params = SpacecraftParams()
     x0 = np.array([1.0, 0, 0, 0, 0.001, 0, 0, 0.5, 0.1])
     g = np.array([[0.05, 0.0], [-0.05, 0.02], [0.0, -0.05]])
-    from baselines.optimal import replay
+    from baselines.optimal.solve import replay
 
     s = Solve("Solve_Succeeded", 0, 0.0, 3.0, np.zeros((4, 9)), g, 4, "test")
     nodes = replay(x0, s, params)
@@ -71,7 +71,7 @@ def test_bad_observation_is_rejected() -> None:
 
 
 def test_analytic_fallback_when_no_plan_converges() -> None:
-    from baselines.optimal import OptimalOptions
+    from baselines.optimal.solve import OptimalOptions
 
     env = gym.make("UnderactuatedPointing-v0", action_mode="torque", control_period=0.1)
     bad = OptimalOptions(intervals=10, substeps=1, refine=False, multistart=0, max_iter=1)

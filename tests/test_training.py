@@ -14,7 +14,7 @@ import pytest
 import torch
 
 import ssap_env  # noqa: F401
-from baselines.policy import AnalyticPolicy
+from baselines.policies.analytic import AnalyticPolicy
 from ssap_env.layout import O_ATT
 from ssap_env.sb3 import SB3VecEnv
 from training.callbacks import TqdmProgress, progress_callback

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from numba import njit
 
-from baselines import vector_math as vm
+from baselines.montecarlo import vector_math as vm
 
 ULP_BOUND = 2.0  # the bound the module's docstring states
 

@@ -80,7 +80,7 @@ def _vector() -> dict[str, float]:
 
 def _montecarlo() -> dict[str, float]:
     t0 = time.perf_counter()
-    from baselines.campaigns import CASES, run_campaign
+    from baselines.montecarlo.campaigns import CASES, run_campaign
 
     t1 = time.perf_counter()
     out = {"import": t1 - t0}

@@ -28,6 +28,7 @@ import math
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -35,16 +36,17 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from baselines.ceiling import Bound, load_bound, ratios
-from baselines.evaluation import rollout_from_states
-from baselines.policy import AnalyticPolicy
+from baselines.optimal.ceiling import Bound, load_bound, ratios
+from baselines.policies import registered
+from baselines.policies.evaluation import rollout_from_states
 from baselines.reporting import markdown_table, wilson_interval
 from baselines.workers import add_workers_argument, check_workers, parallel_workers
 from ssap_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT, UnderactuatedPointingEnv
 from ssap_env.files import atomic_write_text
 from ssap_env.params import SpacecraftParams
 
-__all__ = ["main", "initial_conditions", "summarize", "env_settings", "CRITERIA"]
+__all__ = ["main", "initial_conditions", "summarize", "env_settings", "policy_entries", "run_entries", "Entry",
+           "CRITERIA"]
 
 FloatArray = NDArray[np.float64]
 AGENTS_DIR = Path(__file__).parent / "agents"
@@ -153,10 +155,10 @@ def _ceiling_table(outs: dict[str, dict[str, FloatArray]], bound: Bound) -> tupl
     return text, figures
 
 
-def _plots(outs: dict[str, dict[str, FloatArray]], period: float, out_dir: Path,
+def _plots(outs: dict[str, dict[str, FloatArray]], periods: dict[str, float], out_dir: Path,
            bound: Bound | None = None) -> list[tuple[str, str]]:
     """The figures in ``out_dir`` (with the bound: its CDF and t_f against t_opt); (file name, caption) of each."""
-    from baselines.plots import plt, save_figure
+    from baselines.montecarlo.plots import plt, save_figure
 
     figs = []
     fig, ax = plt.subplots(figsize=(6, 4))
@@ -191,10 +193,11 @@ def _plots(outs: dict[str, dict[str, FloatArray]], period: float, out_dir: Path,
         save_figure(fig, out_dir / "tf_vs_topt.png")
         figs.append(("tf_vs_topt.png", "t_f against the minimum time t_opt, start by start"))
     fig, ax = plt.subplots(figsize=(6, 4))
-    # up to the end of the longest episode of any policy: the bands are flat after it
-    last = max(int(np.isfinite(out["pointing_error"]).sum(axis=1).max()) for out in outs.values())
+    # up to the end of the longest episode of any policy (in time: each has its control period)
+    end = max(int(np.isfinite(out["pointing_error"]).sum(axis=1).max()) * periods[name] for name, out in outs.items())
     for name, out in outs.items():
-        err = np.degrees(_filled(out["pointing_error"][:, :last]))
+        period = periods[name]
+        err = np.degrees(_filled(out["pointing_error"][:, :int(round(end / period))]))
         tt = np.arange(err.shape[1]) * period
         # no NaN left after _filled (every trace starts finite), so the plain percentile, which is
         # much faster than nanpercentile's column-by-column loop
@@ -211,7 +214,7 @@ def _plots(outs: dict[str, dict[str, FloatArray]], period: float, out_dir: Path,
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     for name, out in outs.items():
         k = int(np.isfinite(out["pointing_error"][0]).sum())
-        tt = np.arange(k) * period
+        tt = np.arange(k) * periods[name]
         axes[0].semilogy(tt, np.maximum(np.degrees(out["pointing_error"][0, :k]), 1e-5), label=name)
         axes[1].semilogy(tt, np.maximum(np.degrees(out["rate"][0, :k]), 1e-6), label=name)
     axes[0].set_ylabel("pointing error (deg)")
@@ -266,34 +269,62 @@ def _agent_name(path: Path) -> str:
     return f"{path.parent.name}/{path.name}" if path.is_file() else path.name
 
 
-def _policies(agent_paths: list[Path], algo: str | None, settings: dict[str, Any] | None, here: dict[str, Any]
-              ) -> dict[str, tuple[Callable[[Any], Any], dict[str, Any]]]:
-    """Policy factories by name with the interface keywords each runs with (:data:`INTERFACE_KEYS`).
+@dataclass(frozen=True)
+class Entry:
+    """One row of a comparison: how to build the policy, the interface keywords it runs with
+    (:data:`INTERFACE_KEYS`, or a registered policy's own ``env_kwargs``), and how many env
+    copies one policy object drives (None: a whole batch)."""
 
-    The analytic policy first (the comparison's own env), then each agent, checked
-    against ``settings`` unless None; ``here`` is the comparison's settings.
-    """
+    make: Callable[[Any], Any]
+    interface: dict[str, Any]
+    max_envs: int | None = None
+
+
+def policy_entries(names: list[str], agent_paths: list[Path], algo: str | None, settings: dict[str, Any] | None,
+                   here: dict[str, Any]) -> dict[str, Entry]:
+    """The rows of a comparison by name: the registered policies ``names`` (:mod:`baselines.policies`),
+    then each agent, checked against ``settings`` unless None; ``here`` is the comparison's settings."""
+    import importlib.util
+
+    from baselines import policies as registry
     from training.loading import Agent, load_agent
-
-    def analytic(env: Any) -> AnalyticPolicy:
-        return AnalyticPolicy(env)
 
     def shipped(agent: Agent) -> Callable[[Any], Agent]:
         return lambda _env: agent
 
-    policies: dict[str, tuple[Callable[[Any], Any], dict[str, Any]]] = {"analytic": (analytic, {})}
+    entries: dict[str, Entry] = {}
+    for name in names:
+        spec = registry.get(name)
+        missing = [m for m in spec.requires if importlib.util.find_spec(m) is None]
+        if missing:
+            raise ModuleNotFoundError(f"policy {name!r} needs {', '.join(missing)} (pip install -e '.[dev]' installs "
+                                      "every extra)")
+        entries[name] = Entry(spec.make, dict(spec.env_kwargs), spec.max_envs)
     for path in agent_paths:
         name = _agent_name(path)
-        if name in policies:  # two folders of the same name (e.g. a run's best/): tell them apart
+        if name in entries:  # two folders of the same name (e.g. a run's best/): tell them apart
             name = f"{path.parent.name}/{path.name}"
-        if name in policies:
-            raise ValueError(f"two agents named {name!r}: {path} and another; give distinct folders")
+        if name in entries:
+            raise ValueError(f"two policies named {name!r}: {path} and another; give distinct folders")
         agent = load_agent(path, algo=algo if path.is_file() or not (path / "card.json").exists() else None)
         why = None if settings is None else _env_mismatch(name, agent, settings)
         if why is not None:
             raise ValueError(why)
-        policies[name] = (shipped(agent), interface_of(agent, here))
-    return policies
+        entries[name] = Entry(shipped(agent), interface_of(agent, here))
+    return entries
+
+
+def run_entries(entries: dict[str, Entry], states: FloatArray, targets: FloatArray, env_kwargs: dict[str, Any],
+                time_limit: float, seed: int, criteria: list[tuple[float, float]],
+                progress: Callable[[int], None] | None = None) -> dict[str, dict[str, FloatArray]]:
+    """Every entry on the same starts (:func:`rollout_from_states`), each through its own interface."""
+    outs: dict[str, dict[str, FloatArray]] = {}
+    for name, entry in entries.items():
+        outs[name] = rollout_from_states(entry.make, states, targets=targets,
+                                         env_kwargs={**env_kwargs, **entry.interface}, time_limit=time_limit,
+                                         seed=seed, progress=progress, criteria=criteria,
+                                         **({} if entry.max_envs is None else {"batch": entry.max_envs}))
+    return outs
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -303,6 +334,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m training.compare", description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=1000, help="starts per policy (default 1000)")
     parser.add_argument("--seed", type=int, default=12345, help="seed of the starts (default 12345)")
+    parser.add_argument("--policies", nargs="*", default=["analytic"], metavar="NAME",
+                        help="registered policies to run besides the agents (baselines.policies; default analytic; "
+                             "registered: " + ", ".join(registered()) + ")")
     parser.add_argument("--agents", type=Path, nargs="*", default=None,
                         help="agent folders or bare SB3 model.zip files (default: every folder in training/agents/)")
     parser.add_argument("--algo", choices=("ppo", "sac"), default=None,
@@ -337,7 +371,11 @@ def main(argv: list[str] | None = None) -> int:
     agent_paths = sorted(p for p in AGENTS_DIR.iterdir() if (p / "card.json").exists()) \
         if args.agents is None and AGENTS_DIR.exists() else list(args.agents or [])
     here = env_settings(args.env, {**env_kwargs, "time_limit": args.time_limit})
-    policies = _policies(agent_paths, args.algo, None if args.allow_env_mismatch else here, here)
+    unknown = [n for n in args.policies if n not in registered()]
+    if unknown:
+        parser.error(f"--policies: no policy registered as {', '.join(map(repr, unknown))}; registered: "
+                     f"{', '.join(registered())}")
+    policies = policy_entries(args.policies, agent_paths, args.algo, None if args.allow_env_mismatch else here, here)
     t0 = time.perf_counter()
     states, targets = initial_conditions(args.episodes, args.seed, env_kwargs)
     optimal = args.optimal
@@ -346,15 +384,11 @@ def main(argv: list[str] | None = None) -> int:
         optimal = SHIPPED_BOUND
     bound = None if optimal is None else load_bound(optimal, states, SpacecraftParams.coerce(env_kwargs.get("params")))
     criteria = [(angle, rate) for _, angle, rate in CRITERIA]
-    outs: dict[str, dict[str, FloatArray]] = {}
     with tqdm(total=args.episodes * len(policies), desc="episodes", unit="ep", disable=args.quiet) as bar, \
             parallel_workers(args.workers, torch_threads=bool(agent_paths)):
-        for name, (factory, interface) in policies.items():
-            outs[name] = rollout_from_states(factory, states, targets=targets, env_kwargs={**env_kwargs, **interface},
-                                             time_limit=args.time_limit, seed=args.seed, progress=bar.update,
-                                             criteria=criteria)
+        outs = run_entries(policies, states, targets, env_kwargs, args.time_limit, args.seed, criteria, bar.update)
     summaries = {name: summarize(out) for name, out in outs.items()}
-    interfaces = {name: interface for name, (_, interface) in policies.items() if interface}
+    interfaces = {name: e.interface for name, e in policies.items() if e.interface}
     table = _table(summaries)
     if interfaces:
         table += "\n\nThrough their own interface (same starts, physics and criterion): " + "; ".join(
@@ -364,8 +398,9 @@ def main(argv: list[str] | None = None) -> int:
         table += "\n\n" + ceiling_text
     print(table)
     args.out.mkdir(parents=True, exist_ok=True)
-    period = float(env_kwargs.get("control_period", DEFAULT_CONTROL_PERIOD))
-    figs = _plots(outs, period, args.out, bound)
+    periods = {name: float({**env_kwargs, **e.interface}.get("control_period", DEFAULT_CONTROL_PERIOD))
+               for name, e in policies.items()}
+    figs = _plots(outs, periods, args.out, bound)
     # Command and timing on lines of their own: the rest depends only on the arguments that
     # choose the runs, not on --workers or the machine (tests/test_determinism.py).
     wall = f"Wall time: {time.perf_counter() - t0:.0f} s (workers: {args.workers})."

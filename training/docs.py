@@ -90,7 +90,7 @@ def _bench_mc(s: dict[str, Any]) -> str:
 
 
 def _table1(s: dict[str, Any]) -> str:
-    from baselines.paper import STAT_KEYS, table1_rows
+    from baselines.montecarlo.paper import STAT_KEYS, table1_rows
 
     loop = s["loops"]["libm"]
     header = ["case", *[f"{k} (ours / paper)" for k in STAT_KEYS], "worst", "converged", "runs"]
@@ -125,6 +125,7 @@ def _compare(s: dict[str, Any]) -> str:
     return head + ".\n\n" + _md_table(header, rows)
 
 
+_MC_BENCH = "python -m baselines.montecarlo.bench --compare --out docs/results/bench_mc"
 #: block name -> how it is made
 BLOCKS: dict[str, Block] = {
     "cold-start": Block("cold_start/cold_start.json", "python -m training.cold_start --out docs/results/cold_start",
@@ -133,9 +134,8 @@ BLOCKS: dict[str, Block] = {
     "bench-load": Block("bench_load/bench.json",
                         "python -m ssap_env.bench --sizes 4096 --load --steps 2000 --out docs/results/bench_load",
                         _bench),
-    "bench-mc": Block("bench_mc/bench.json", "python -m baselines.bench --compare --out docs/results/bench_mc",
-                      _bench_mc),
-    "table1": Block("bench_mc/bench.json", "python -m baselines.bench --compare --out docs/results/bench_mc", _table1),
+    "bench-mc": Block("bench_mc/bench.json", _MC_BENCH, _bench_mc),
+    "table1": Block("bench_mc/bench.json", _MC_BENCH, _table1),
     "compare": Block("compare/summary.json",
                      "python -m training.compare --episodes 1000 --seed 12345 --out docs/results/compare", _compare),
 }

@@ -6,7 +6,7 @@
     agent = load_agent("runs/ppo")            # or a name under training/agents/, e.g. load_agent("ppo")
     env = agent.make_env()                    # gym.make with the env id and keywords it was trained on
     obs, _ = env.reset(seed=0)
-    action, _ = agent.predict(obs)            # same signature as baselines.policy.AnalyticPolicy.predict
+    action, _ = agent.predict(obs)            # same signature as baselines.policies.analytic.AnalyticPolicy.predict
 
 **Only load trusted files**: ``model.zip`` and ``vecnormalize.pkl`` are unpickled, and
 unpickling can run arbitrary code.
@@ -57,7 +57,7 @@ class Agent:
         self.analytic = None
         self.residual_scale: float | None = None
         if residual is not None:
-            from baselines.policy import AnalyticPolicy
+            from baselines.policies.analytic import AnalyticPolicy
             from ssap_env.env import UnderactuatedPointingEnv
             from training.residual import DEFAULT_RESIDUAL_SCALE
 

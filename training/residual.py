@@ -1,7 +1,7 @@
 """Residual RL: the agent's action is a bounded correction to the analytic controller's.
 
 The env receives ``clip(a_analytic + residual_scale * clip(a_agent, -1, 1), -1, 1)``,
-where ``a_analytic`` is :class:`baselines.policy.AnalyticPolicy` acting on the current
+where ``a_analytic`` is :class:`baselines.policies.analytic.AnalyticPolicy` acting on the current
 *raw* observation. With a zero agent action the env gets exactly the analytic action,
 so training starts from the paper's controller (100 % success) and only has to learn
 the improvement; ``residual_scale`` (default 0.2) bounds how far it can deviate.
@@ -29,8 +29,8 @@ import numpy as np
 from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from baselines.law import ControllerParams
-from baselines.policy import AnalyticPolicy
+from baselines.montecarlo.law import ControllerParams
+from baselines.policies.analytic import AnalyticPolicy
 from ssap_env.layout import O_ATT
 
 __all__ = ["DEFAULT_RESIDUAL_SCALE", "ResidualActionWrapper", "ResidualVecEnvWrapper", "residual_action",

@@ -25,11 +25,18 @@ from typing import Any
 import numpy as np
 
 import ssap_env
-from baselines.evaluation import rollout_from_states
 from baselines.workers import add_workers_argument, check_workers, parallel_workers
 from ssap_env.files import atomic_write, atomic_write_text
 from ssap_env.realism import PRESETS
-from training.compare import AGENTS_DIR, CRITERIA, _policies, env_settings, initial_conditions, summarize
+from training.compare import (
+    AGENTS_DIR,
+    CRITERIA,
+    env_settings,
+    initial_conditions,
+    policy_entries,
+    run_entries,
+    summarize,
+)
 
 __all__ = ["LEVELS", "main"]
 
@@ -117,6 +124,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=12345, help="seed of the starts (default 12345)")
     parser.add_argument("--env", default="UnderactuatedPointing-v0", choices=list(ssap_env.ENV_IDS),
                         help="base env of the knob levels (default UnderactuatedPointing-v0)")
+    parser.add_argument("--policies", nargs="*", default=["analytic"], metavar="NAME",
+                        help="registered policies besides the agents (baselines.policies; default analytic)")
     parser.add_argument("--agents", type=Path, nargs="*", default=None,
                         help="agent folders (default: every folder in training/agents/); agents of another "
                              "interface (e.g. UnderactuatedPointingPrecision-v0) run through their own")
@@ -133,7 +142,14 @@ def main(argv: list[str] | None = None) -> int:
     agents = list(args.agents) if args.agents is not None else (
         sorted(p for p in AGENTS_DIR.iterdir() if (p / "card.json").exists()) if AGENTS_DIR.exists() else [])
     # agents of other interfaces (Precision-v0) run through their own: the same starts, physics and realism
-    policies = _policies(agents, None, None, env_settings(args.env, {"time_limit": args.time_limit}))
+    from baselines.policies import registered
+
+    unknown = [n for n in args.policies if n not in registered()]
+    if unknown:
+        parser.error(f"--policies: no policy registered as {', '.join(map(repr, unknown))}; registered: "
+                     f"{', '.join(registered())}")
+    here = env_settings(args.env, {"time_limit": args.time_limit})
+    policies = policy_entries(args.policies, agents, None, None, here)
     criteria = [(angle, rate) for _, angle, rate in CRITERIA]
     base_kwargs = dict(ssap_env.ENV_IDS[args.env])
     cases: list[tuple[str, str, dict[str, Any]]] = [("ideal", "none", base_kwargs)]
@@ -161,9 +177,8 @@ def main(argv: list[str] | None = None) -> int:
             entry = {"level": label, "policies": per_policy}
             lines += [f"\n## {knob}: {label}\n", "| policy | success 0.1 deg | success 1 deg | t_f median (s) | "
                       "t_f p90 (s) | final att. err median (deg) | effort (N m s) |", "|---|---|---|---|---|---|---|"]
-            for name, (factory, interface) in policies.items():
-                out = rollout_from_states(factory, states, targets=targets, env_kwargs={**kwargs, **interface},
-                                          time_limit=args.time_limit, seed=args.seed, criteria=criteria)
+            outs = run_entries(policies, states, targets, kwargs, args.time_limit, args.seed, criteria)
+            for name, out in outs.items():
                 s = _summary(out)
                 per_policy[name] = s
                 lines.append(_row(name, s))

@@ -289,7 +289,7 @@ def _trial_task(spec: StudySpec, out: str, storage: str, task: int) -> int:
 def run_study(spec: StudySpec, out: Path, *, storage: str | None = None, address: str | None = None,
               workers: int | None = None) -> dict[str, Any]:
     """Create or continue the study and run trials on Ray until ``n_trials`` have finished."""
-    from baselines.sweep import connect
+    from baselines.sweep.run import connect
 
     started = connect(address, workers)  # an unreachable --address fails here, before anything is written
     try:

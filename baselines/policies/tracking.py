@@ -11,7 +11,7 @@ leaves is second order in the step), and compares the measured state with the pl
 prediction: when the attitude or rate deviation passes a threshold it re-plans from the
 measured state, warm started from the rest of the current plan (shrinking horizon).
 When the plan has run out, an LQR about the chosen rest attitude (paper Eq. 15, gains from
-:func:`baselines.lqr.lqr_design`) closes the remaining error.
+:func:`baselines.policies.lqr.lqr_design`) closes the remaining error.
 """
 
 from __future__ import annotations
@@ -24,9 +24,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from baselines.lqr import lqr_design
-from baselines.optimal import OptimalOptions, Solve, solve_min_time, solve_to_attitude
-from baselines.policy import scenario_of
+from baselines.optimal.solve import OptimalOptions, Solve, solve_min_time, solve_to_attitude
+from baselines.policies.analytic import scenario_of
+from baselines.policies.lqr import lqr_design
 from ssap_env.attitude import dcm_from_quat, quat_error_angle, quat_from_dcm
 from ssap_env.dynamics import propagate
 from ssap_env.geometry import rest_attitudes
@@ -151,8 +151,8 @@ class TrackingPolicy:
         sc = scenario_of(env)
         if sc.action_mode != "torque":
             raise ValueError(f"TrackingPolicy needs action_mode='torque', the env has {sc.action_mode!r}")
-        from baselines.law import ControllerParams
-        from baselines.policy import AnalyticPolicy
+        from baselines.montecarlo.law import ControllerParams
+        from baselines.policies.analytic import AnalyticPolicy
 
         self.options = options or TrackingOptions()
         # flies when no plan converged (never seen on the paper's starts; kept so the policy always acts)
@@ -308,7 +308,7 @@ def evaluate(episodes: int, seed: int, *, control_period: float = 0.1, time_limi
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m baselines.tracking --episodes 50 --seed 12345 --out DIR``: JSON per episode and a summary."""
+    """``python -m baselines.policies.tracking --episodes 50 --seed 12345 --out DIR``: JSON per episode, a summary."""
     import argparse
     import json
     import sys
@@ -316,7 +316,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from tqdm import tqdm
 
-    parser = argparse.ArgumentParser(prog="python -m baselines.tracking", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m baselines.policies.tracking", description=__doc__.split("\n")[0])
     parser.add_argument("--episodes", type=int, default=50)
     parser.add_argument("--seed", type=int, default=12345)
     parser.add_argument("--control-period", type=float, default=0.1)
@@ -329,7 +329,7 @@ def main(argv: list[str] | None = None) -> int:
     wall = np.array([r["wall_s"] for r in res])
     ok = np.isfinite(t_f)
     summary = {
-        "command": "python -m baselines.tracking " + " ".join(argv if argv is not None else sys.argv[1:]),
+        "command": "python -m baselines.policies.tracking " + " ".join(argv if argv is not None else sys.argv[1:]),
         "episodes": len(res), "success_rate": float(ok.mean()),
         "median_t_f_s": float(np.median(t_f[ok])) if ok.any() else math.nan,
         "median_t_plan_s": float(np.nanmedian(t_plan)),

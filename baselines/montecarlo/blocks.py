@@ -1,24 +1,24 @@
 """The closed-loop engine: the analytic law in every RK4 stage, 8 runs per SIMD block.
 
-This is the Monte Carlo engine behind :func:`baselines.closed_loop.run_closed_loop`, in
+This is the Monte Carlo engine behind :func:`baselines.montecarlo.closed_loop.run_closed_loop`, in
 two builds of one source:
 
 * ``libm`` (the default): the law with libm's atan2, asin and exp, no fastmath. Its
   per-run results are bit-identical to the row-by-row loop that came before it
   (``tests/test_slow.py`` pins all 50,000 Table 1 runs). libm's scalar calls stay
   scalar; everything around them runs on packed lanes.
-* ``simd`` (opt-in): the law with :mod:`baselines.vector_math`'s functions (within 2 ulp
+* ``simd`` (opt-in): the law with :mod:`baselines.montecarlo.vector_math`'s functions (within 2 ulp
   of libm), and FMA contraction allowed, so that the whole stage vectorizes. The libm
   build cannot go below its libm calls, three atan2 and one asin per stage
-  (``python -m baselines.bench`` prints that floor). Results differ in the last bits, so
-  a run could end one step earlier or later. ``python -m baselines.bench --compare``
+  (``python -m baselines.montecarlo.bench`` prints that floor). Results differ in the last bits, so
+  a run could end one step earlier or later. ``python -m baselines.montecarlo.bench --compare``
   checks it run by run on the Table 1 campaigns.
 
 Layout (as in :mod:`ssap_env.dynamics`): a block holds :data:`BLOCK` runs in one flat
 structure-of-arrays buffer, ``buf[field * BLOCK + lane]``. The lane loop of
 :func:`_make_step` has a fixed trip count and constant offsets, so it compiles to packed
 instructions, one lane per run, with the four RK4 stages of
-:func:`baselines.closed_loop.make_closed_loop_step` inlined in it. Between
+:func:`baselines.montecarlo.closed_loop.make_closed_loop_step` inlined in it. Between
 steps, a lane whose run has ended is refilled with the next run. Lanes left with no run
 keep integrating their last state, and their results are thrown away. A lane's
 arithmetic does not depend on its neighbours, so no result depends on the block, the
@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 from numba import prange
 
-from baselines.closed_loop import (
+from baselines.montecarlo.closed_loop import (
     FINAL_ATT,
     FINAL_RATE,
     INIT_ATT,
@@ -49,7 +49,7 @@ from baselines.closed_loop import (
     momentum_norm,
     within_angle,
 )
-from baselines.law import wheel_momentum_command_simd
+from baselines.montecarlo.law import wheel_momentum_command_simd
 from ssap_env.jit import kernel
 from ssap_env.layout import STATE_SIZE, X_H, X_W
 
@@ -137,7 +137,7 @@ def _make_rows(step_block: Any) -> Any:
     def run_rows(lo: int, hi: int, x0: np.ndarray, p: np.ndarray, cin: np.ndarray, target: np.ndarray,
                  qref: np.ndarray, c_row: np.ndarray, t_max: float, dt: float, angle_tol: float, rate_tol: float,
                  tan_lo: float, tan_hi: float, stats: np.ndarray, final: np.ndarray) -> None:
-        """Runs ``lo..hi`` through one block (stopping rule: see :mod:`baselines.closed_loop`)."""
+        """Runs ``lo..hi`` through one block (stopping rule: see :mod:`baselines.montecarlo.closed_loop`)."""
         if hi <= lo:
             return
         c = (c_row[0], c_row[1], c_row[2], c_row[3], c_row[4], c_row[5], c_row[6])

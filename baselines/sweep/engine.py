@@ -5,7 +5,7 @@ Starts: run r of point p is row r % SEED_BLOCK of ``paper_states`` drawn from
 ``common_starts``). ``paper_states`` draws row by row, so a chunk that covers part of a
 block regenerates the block's prefix and takes its rows: the starts of a run depend on
 (seed, point, run) only, never on ``chunk_runs`` or the number of workers. Each run's
-arithmetic in :func:`baselines.closed_loop.run_closed_loop` is independent of the other
+arithmetic in :func:`baselines.montecarlo.closed_loop.run_closed_loop` is independent of the other
 rows and of the thread count, so the results are bit-identical to one direct call.
 """
 
@@ -21,8 +21,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from numpy.typing import NDArray
 
-from baselines.campaigns import run_states
-from baselines.sweep_spec import PARAMETERS, SEED_BLOCK, Point, SweepSpec
+from baselines.montecarlo.campaigns import run_states
+from baselines.sweep.spec import PARAMETERS, SEED_BLOCK, Point, SweepSpec
 from ssap_env.files import atomic_write
 from ssap_env.geometry import Geometry, rest_attitudes, sensor_axis
 from ssap_env.initial_states import paper_states

@@ -3,7 +3,7 @@
 Starts: ``--sampler compare`` (default) is exactly ``training.compare --seed S``: start i
 is ``env.reset(seed=S + i)`` of the default env (the paper's Monte Carlo distribution and
 target), so results match ``training.compare --seed S --episodes n`` start by start;
-``--sampler campaign`` is ``baselines.campaigns.run_campaign(seed=S)``'s
+``--sampler campaign`` is ``baselines.montecarlo.campaigns.run_campaign(seed=S)``'s
 ``paper_states(default_rng(S), n)`` with the paper's target.
 
 Per start (one atomic JSON file ``DIR/starts/start_IIIII.json``, so ``--resume`` skips
@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from baselines.optimal import (
+from baselines.optimal.solve import (
     PAPER_ANGLE_DEG,
     PAPER_RATE_DEG_S,
     OptimalOptions,
@@ -63,7 +63,7 @@ def starts(n: int, seed: int, sampler: str) -> tuple[FloatArray, FloatArray, Flo
             x[i], tau[i] = env.state, info["target"]
         return x, tau, sigma
     if sampler == "campaign":
-        from baselines.campaigns import paper_problem
+        from baselines.montecarlo.campaigns import paper_problem
         from ssap_env.initial_states import paper_states
 
         p = SpacecraftParams()

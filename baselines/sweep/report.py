@@ -13,7 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from baselines.sweep_spec import Point, SweepSpec  # noqa: E402
+from baselines.sweep.spec import Point, SweepSpec  # noqa: E402
 from ssap_env.files import atomic_write  # noqa: E402
 
 __all__ = ["point_statistics", "write_summary", "heat_maps"]

@@ -1,8 +1,8 @@
 """Monte Carlo maps on Ray: ``python -m baselines.sweep SPEC.yml --out DIR``.
 
-Runs the design of a spec (:mod:`baselines.sweep_spec`: grid or random over the fields of
+Runs the design of a spec (:mod:`baselines.sweep.spec`: grid or random over the fields of
 ``SpacecraftParams``, the target geometry and ``ControllerParams``; N starts per point from
-the paper's distribution) on the compiled closed loop of :mod:`baselines.closed_loop`, one
+the paper's distribution) on the compiled closed loop of :mod:`baselines.montecarlo.closed_loop`, one
 Ray task per chunk of runs, one numba thread per task.
 
 * Ray: by default an in-process local cluster (``ray.init``) of ``--workers`` CPUs
@@ -15,7 +15,7 @@ Ray task per chunk of runs, one numba thread per task.
   time), ``summary.md`` / ``summary.json`` (statistics per point), ``timing.json`` and
   ``sweep_<name>_<x>_<y>.png`` heat maps of the spec's ``plots``.
 * Results depend on (seed, point, run) only: bit-identical to the direct engine
-  (:func:`baselines.sweep_engine.run_direct`) for any ``--workers`` and ``chunk_runs``.
+  (:func:`baselines.sweep.engine.run_direct`) for any ``--workers`` and ``chunk_runs``.
 * Faults: a killed worker's task is retried by Ray (``max_retries``); ``--resume``
   keeps the finished chunk files of an interrupted sweep and runs the rest.
 * Bad input (unknown names, out-of-range values, an empty design, an unreachable
@@ -37,9 +37,9 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from baselines.sweep_engine import chunk_path, chunk_plan, chunk_table, read_chunk, run_chunk, sort_table, write_table
-from baselines.sweep_report import heat_maps, point_statistics, write_summary
-from baselines.sweep_spec import SpecError, SweepSpec, load_spec
+from baselines.sweep.engine import chunk_path, chunk_plan, chunk_table, read_chunk, run_chunk, sort_table, write_table
+from baselines.sweep.report import heat_maps, point_statistics, write_summary
+from baselines.sweep.spec import SpecError, SweepSpec, load_spec
 from ssap_env.files import atomic_write
 
 __all__ = ["main", "run_sweep", "start_local_ray", "connect", "loopback_environment", "SweepError"]

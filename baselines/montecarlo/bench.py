@@ -1,4 +1,4 @@
-"""Monte Carlo speed benchmark: ``python -m baselines.bench``.
+"""Monte Carlo speed benchmark: ``python -m baselines.montecarlo.bench``.
 
 Times the continuous-time closed loop on the paper's campaigns: the nominal 10,000-run
 campaign and all five Table 1 campaigns (50,000 runs), with the compiled kernels already
@@ -30,8 +30,8 @@ from typing import Any
 import numba
 import numpy as np
 
-from baselines.campaigns import CASES, run_campaign, statistics
-from baselines.closed_loop import MATH_LIBS
+from baselines.montecarlo.campaigns import CASES, run_campaign, statistics
+from baselines.montecarlo.closed_loop import MATH_LIBS
 from ssap_env.files import atomic_write_text
 from ssap_env.jit import kernel
 from ssap_env.scenario import DEFAULT_TIME_LIMIT
@@ -123,7 +123,7 @@ def _compare(exact: dict[str, Any], simd: dict[str, Any]) -> tuple[list[str], di
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m baselines.bench", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m baselines.montecarlo.bench", description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=10_000, help="runs per campaign (default 10000)")
     parser.add_argument("--math", choices=MATH_LIBS, default="libm",
                         help="closed loop to time: libm (exact, default) or simd (opt-in, not bit-identical)")
@@ -161,7 +161,7 @@ def main(argv: list[str] | None = None) -> None:
         lines += ["simd against libm, run by run:"] + cmp_lines
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
-        cmd = "python -m baselines.bench" + (f" --runs {args.runs}" if args.runs != 10_000 else "") + (
+        cmd = "python -m baselines.montecarlo.bench" + (f" --runs {args.runs}" if args.runs != 10_000 else "") + (
             " --compare" if args.compare else f" --math {args.math}" if args.math != "libm" else "")
         atomic_write_text(args.out / "bench.md", f"`{cmd} --out {args.out}`\n\n```\n" + "\n".join(lines) + "\n```\n")
         atomic_write_text(args.out / "bench.json", json.dumps(summary, indent=2) + "\n")

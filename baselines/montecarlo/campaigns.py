@@ -2,7 +2,7 @@
 
 A campaign draws ``runs`` initial states from the paper's distribution with one seeded
 generator (so the starts do not depend on how the work is split), runs the
-continuous-time closed loop of :mod:`baselines.closed_loop` in chunks (progress bar;
+continuous-time closed loop of :mod:`baselines.montecarlo.closed_loop` in chunks (progress bar;
 each finished chunk is saved at once, so ``resume=True`` picks up an interrupted
 campaign and gives the same final table) and returns per-run results.
 """
@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from baselines.closed_loop import CampaignResult, run_closed_loop
-from baselines.law import ControllerParams
+from baselines.montecarlo.closed_loop import CampaignResult, run_closed_loop
+from baselines.montecarlo.law import ControllerParams
 from ssap_env.files import atomic_write
 from ssap_env.geometry import Geometry, rest_attitudes, sensor_axis
 from ssap_env.initial_states import paper_states
@@ -109,7 +109,7 @@ def run_campaign(case: Case, runs: int, *, seed: int = 0, controller: Controller
     """All runs of one campaign; per-run arrays (see :class:`CampaignResult`) plus ``x0``.
 
     ``math_lib="simd"`` runs the opt-in vectorized loop (see
-    :func:`baselines.closed_loop.run_closed_loop`); its saved chunks are named apart.
+    :func:`baselines.montecarlo.closed_loop.run_closed_loop`); its saved chunks are named apart.
 
     With ``work_dir``, each chunk of ``chunk_runs`` is saved there as it finishes, and
     ``resume`` loads the chunks already present (checked against the same seed and runs).

@@ -4,7 +4,7 @@ This is the paper's set-up (Section 4: the controller is part of the integrated
 dynamics, maximum step 50 ms) and the engine of the Monte Carlo tools. The physics is
 :mod:`ssap_env.dynamics` (its RK4 stage helpers and the wheel-servo law); only the
 torque law differs from the env's: at every stage the wheel-momentum command of
-:func:`baselines.law.wheel_momentum_command` is recomputed and fed to the servo.
+:func:`baselines.montecarlo.law.wheel_momentum_command` is recomputed and fed to the servo.
 
 A run ends at t_f, the first step end where the eigenaxis error to the target rest
 attitude is below ``angle_tol`` and |w| below ``rate_tol`` (paper: 0.1 deg and
@@ -12,7 +12,7 @@ attitude is below ``angle_tol`` and |w| below ``rate_tol`` (paper: 0.1 deg and
 
 This module holds the public entry points and the one-run helpers (:func:`simulate_history`
 flies a run step by step and records it). The Monte Carlo engine behind
-:func:`run_closed_loop` is :mod:`baselines.closed_loop_blocks`. It flies blocks of runs on
+:func:`run_closed_loop` is :mod:`baselines.montecarlo.blocks`. It flies blocks of runs on
 SIMD lanes, in the exact libm build (the default) or in the opt-in ``simd`` build.
 """
 
@@ -26,7 +26,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from baselines.law import ControllerParams, wheel_momentum_command
+from baselines.montecarlo.law import ControllerParams, wheel_momentum_command
 from ssap_env.attitude import _dcm_product_entries, _error_angle, _qmul, frame_product_entries
 from ssap_env.dynamics import (
     MOMENTUM,
@@ -113,7 +113,7 @@ def make_closed_loop_step(law: Any, contract: bool = False) -> Any:
     """One RK4 step of the closed loop over the given build of the law (closures, inlined by LLVM).
 
     The step takes scalars only, so the same code serves one run (:func:`simulate_history`)
-    and the SIMD lanes of :mod:`baselines.closed_loop_blocks`: ``step(x, cn, psi_f, phi_f,
+    and the SIMD lanes of :mod:`baselines.montecarlo.blocks`: ``step(x, cn, psi_f, phi_f,
     h0, plant, c, dt) -> (x, torque-limit flag)``, ``cn`` = :func:`frame_rows`, ``plant`` =
     :func:`plant_constants`, ``c`` the controller row (array or tuple).
     """
@@ -231,7 +231,7 @@ def run_closed_loop(x0: FloatArray, params: FloatArray, c_in: FloatArray, target
             target rest attitude. target_quat: (N, 4) the same attitude (for Delta-theta).
         chunks: work split for the cores (default 4 per thread). Results do not depend on it.
         math_lib: ``"libm"`` (default; bit-identical, the reference) or ``"simd"``, the
-            opt-in build of :mod:`baselines.closed_loop_blocks` (vectorized atan2, asin and
+            opt-in build of :mod:`baselines.montecarlo.blocks` (vectorized atan2, asin and
             exp within 2 ulp of libm, FMA contraction: faster, not bit-identical).
     """
     if math_lib not in MATH_LIBS:
@@ -246,7 +246,7 @@ def run_closed_loop(x0: FloatArray, params: FloatArray, c_in: FloatArray, target
     stats = np.empty((n, N_RUN_STATS))
     final = np.empty((n, STATE_SIZE))
     # the engine is built on this module's stage helpers, hence imported here
-    from baselines import closed_loop_blocks as blocks
+    from baselines.montecarlo import blocks
 
     n_chunks = max(1, min(n, chunks or blocks.CHUNKS_PER_THREAD * numba.get_num_threads()))
     dt = float(p[0, P_DT])

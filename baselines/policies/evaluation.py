@@ -1,6 +1,6 @@
 """Run any policy with SB3's ``predict`` through the native vector env from given starts.
 
-Used for the analytic policy at several control periods (``python -m baselines.paper``)
+Used for the analytic policy at several control periods (``python -m baselines.montecarlo.paper``)
 and for the agent comparison (``python -m training.compare``): every policy sees the
 same explicit initial states, each copy runs one episode, and per-run figures and
 per-step error traces are returned.

@@ -3,11 +3,11 @@
 One scalar kernel, :func:`wheel_momentum_command`, maps the attitude relative to the
 target frame F_I (as the matrix T_BI), the wheel momenta and the plant constants to
 the wheel-momentum command h_bar_des of Eq. 28. Everything that uses the controller
-calls it: the continuous-time closed loop of :mod:`baselines.closed_loop` (inside
-every RK4 stage) and the observation-driven policy of :mod:`baselines.policy`.
+calls it: the continuous-time closed loop of :mod:`baselines.montecarlo.closed_loop` (inside
+every RK4 stage) and the observation-driven policy of :mod:`baselines.policies.analytic`.
 
 Law, step by step (paper equation numbers; errata in ``docs/errata.md``,
-each checked against Table 1 by ``python -m baselines.paper``):
+each checked against Table 1 by ``python -m baselines.montecarlo.paper``):
 
 1. 3-1-3 angles (Psi, Theta, Phi) of B relative to F_I from T_BI (Section 2.2).
 2. Precession: Psi_dot_des = e_Psi / tau_Psi, e_Psi = wrap(Psi_f - Psi) (Eq. 20),
@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from baselines import vector_math
+from baselines.montecarlo import vector_math
 from ssap_env.attitude import euler313_entries
 from ssap_env.jit import kernel
 
@@ -114,7 +114,7 @@ def _wrap(a: float) -> float:
 @kernel(inline=True, contract=True)
 def euler313_entries_simd(t11: float, t12: float, t13: float, t23: float, t31: float, t32: float, t33: float
                           ) -> tuple[float, float, float, float, float, float]:
-    """:func:`ssap_env.attitude.euler313_entries` with :mod:`baselines.vector_math`, branch-free.
+    """:func:`ssap_env.attitude.euler313_entries` with :mod:`baselines.montecarlo.vector_math`, branch-free.
 
     The singular case picks its atan2 arguments (y, x) by selects, and sin Phi, cos Phi
     as their ratios to their norm (exact for Phi = atan2(y, x)) instead of calling sin and
@@ -135,7 +135,7 @@ def _make_law(euler313_fn: Any, asin_fn: Any, exp_fn: Any, contract: bool = Fals
     """The law of the module docstring over the given Euler-angle, asin and exp functions.
 
     Written once and compiled twice: with libm (:func:`wheel_momentum_command`, the
-    default everywhere) and with the vectorizable functions of :mod:`baselines.vector_math`
+    default everywhere) and with the vectorizable functions of :mod:`baselines.montecarlo.vector_math`
     (:func:`wheel_momentum_command_simd`, the opt-in SIMD closed loop, with FMA contraction).
     """
 
@@ -188,5 +188,5 @@ def _make_law(euler313_fn: Any, asin_fn: Any, exp_fn: Any, contract: bool = Fals
 #: h0 = |H| (N m s), g_max (N m), tau_h (s), (psi_f, phi_f) the target rest angles (rad)
 #: and ``c`` the ``ControllerParams.as_row()``.
 wheel_momentum_command = _make_law(euler313_entries, math.asin, math.exp)
-#: the same law with :mod:`baselines.vector_math` (a few ulp from libm; opt-in only)
+#: the same law with :mod:`baselines.montecarlo.vector_math` (a few ulp from libm; opt-in only)
 wheel_momentum_command_simd = _make_law(euler313_entries_simd, vector_math.asin, vector_math.exp, contract=True)

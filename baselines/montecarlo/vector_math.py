@@ -2,7 +2,7 @@
 
 Why: glibc's scalar ``atan2`` costs ~25 ns and ``asin`` ~10 ns on this machine. The
 analytic law needs three atan2 and one asin per RK4 stage, so the exact closed loop has a
-floor of ~80 ns per stage that no restructuring lowers (``python -m baselines.bench``
+floor of ~80 ns per stage that no restructuring lowers (``python -m baselines.montecarlo.bench``
 prints it). These versions are plain float64 arithmetic: the Cephes rational
 approximations, with range reduction by selects instead of branches. So a loop over the
 lanes of a block compiles to packed SIMD instructions.
@@ -10,9 +10,9 @@ lanes of a block compiles to packed SIMD instructions.
 They are *not* glibc's functions: results differ from libm by up to 2 units in the last
 place (tests/test_vector_math.py checks the bound on about a million inputs). So
 everything computed with them is a different, opt-in build (``math_lib="simd"`` in
-:func:`baselines.closed_loop.run_closed_loop`), and the default stays bit-identical to
+:func:`baselines.montecarlo.closed_loop.run_closed_loop`), and the default stays bit-identical to
 libm. The functions use no fastmath flags: every operation is IEEE, in the order written.
-(The simd build's step does allow FMA contraction; see :mod:`baselines.closed_loop_blocks`.)
+(The simd build's step does allow FMA contraction; see :mod:`baselines.montecarlo.blocks`.)
 
 Domain: finite inputs; NaN and infinities are not handled. ``exp`` flushes results
 below 2^-1022 (x < -708.39) to 0 and is accurate for x <= 709.

@@ -1,4 +1,4 @@
-"""Reproduce the paper's results: ``python -m baselines.paper --all --out results/``.
+"""Reproduce the paper's results: ``python -m baselines.montecarlo.paper --all --out results/``.
 
 Sections (each a flag; ``--all`` runs every one):
 
@@ -31,15 +31,22 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from baselines.campaigns import CASES, PAPER_TABLE1, PAPER_WORST_NOMINAL, paper_problem, run_campaign, run_states
-from baselines.campaigns import statistics as tf_statistics
-from baselines.closed_loop import MATH_LIBS, simulate_history
-from baselines.evaluation import rollout_from_states
-from baselines.law import ControllerParams
-from baselines.lqr import LQRPolicy
-from baselines.policy import AnalyticPolicy
+from baselines.montecarlo.campaigns import (
+    CASES,
+    PAPER_TABLE1,
+    PAPER_WORST_NOMINAL,
+    paper_problem,
+    run_campaign,
+    run_states,
+)
+from baselines.montecarlo.campaigns import statistics as tf_statistics
+from baselines.montecarlo.closed_loop import MATH_LIBS, simulate_history
+from baselines.montecarlo.law import ControllerParams
+from baselines.montecarlo.rest_to_rest import CASE_A, CASE_B, READINGS, rest_state, rest_states_grid
+from baselines.policies.analytic import AnalyticPolicy
+from baselines.policies.evaluation import rollout_from_states
+from baselines.policies.lqr import LQRPolicy
 from baselines.reporting import Report, markdown_table
-from baselines.rest_to_rest import CASE_A, CASE_B, READINGS, rest_state, rest_states_grid
 from baselines.workers import add_workers_argument, check_workers, parallel_workers
 from ssap_env.initial_states import paper_states, rates_for_momentum
 from ssap_env.params import SpacecraftParams
@@ -64,7 +71,7 @@ def table1_rows(stats: dict[str, dict[str, float]]) -> list[list[Any]]:
 
 
 def section_table1(args: argparse.Namespace, rep: Report) -> None:
-    from baselines.plots import history_figure, pdf_figure, scatter_figure
+    from baselines.montecarlo.plots import history_figure, pdf_figure, scatter_figure
 
     ctrl = ControllerParams()
     results: dict[str, dict[str, np.ndarray]] = {}
@@ -113,7 +120,7 @@ def section_table1(args: argparse.Namespace, rep: Report) -> None:
 
 
 def section_rest_to_rest(args: argparse.Namespace, rep: Report) -> None:
-    from baselines.plots import history_figure, tf_map_figure
+    from baselines.montecarlo.plots import history_figure, tf_map_figure
 
     p = SpacecraftParams()
     geo = paper_problem(p.residual_momentum)
@@ -162,7 +169,7 @@ def _spin_of(x: np.ndarray, geo: Any) -> float:
 
 
 def section_boundary(args: argparse.Namespace, rep: Report) -> None:
-    from baselines.plots import admissible_region_figure, history_figure
+    from baselines.montecarlo.plots import admissible_region_figure, history_figure
 
     p = SpacecraftParams()
     alpha = math.pi / 2 - PAPER_SENSOR_ELEVATION
@@ -266,7 +273,7 @@ def _median(t_f: np.ndarray) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m baselines.paper", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m baselines.montecarlo.paper", description=__doc__.splitlines()[0])
     for flag in ("table1", "rest-to-rest", "boundary", "env-periods", "lqr"):
         parser.add_argument(f"--{flag}", action="store_true", help=f"run the {flag} section")
     parser.add_argument("--all", action="store_true", help="run every section")
@@ -281,7 +288,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--resume", action="store_true", help="reuse finished campaign chunks in OUT/runs")
     parser.add_argument("--math", choices=MATH_LIBS, default="libm",
                         help="Table 1 closed loop: libm (exact, default) or simd (opt-in, faster, not bit-identical; "
-                             "python -m baselines.bench --compare shows what it changes)")
+                             "python -m baselines.montecarlo.bench --compare shows what it changes)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     add_workers_argument(parser)
     args = parser.parse_args(argv)
@@ -309,7 +316,7 @@ def main(argv: list[str] | None = None) -> int:
     # the same arguments whatever --workers or the machine (tests/test_determinism.py).
     wall = (f"Wall time: {time.perf_counter() - t0:.0f} s ({', '.join(times)}; workers: {args.workers}"
             + ("; reused chunks not rerun" if args.resume else "") + ").")
-    path = rep.write(f"# Reproduction of Avanzini et al. (2022)\n\nCommand: `python -m baselines.paper "
+    path = rep.write(f"# Reproduction of Avanzini et al. (2022)\n\nCommand: `python -m baselines.montecarlo.paper "
                      f"{' '.join(argv if argv is not None else sys.argv[1:])}`\n\n{wall}")
     print(wall)
     print(f"report: {path}")

@@ -2,7 +2,7 @@
 
 A spec names parameters in one flat namespace (the fields of
 :class:`ssap_env.params.SpacecraftParams` with the inertia as ``J1``, ``J2``, ``J3``, the
-target geometry in degrees, the fields of :class:`baselines.law.ControllerParams`) and a
+target geometry in degrees, the fields of :class:`baselines.montecarlo.law.ControllerParams`) and a
 design over them::
 
     name: h0_gmax
@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from baselines.law import ControllerParams
+from baselines.montecarlo.law import ControllerParams
 from ssap_env.params import SpacecraftParams
 from ssap_env.scenario import PAPER_SENSOR_ELEVATION, PAPER_TARGET_ELEVATION
 

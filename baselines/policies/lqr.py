@@ -28,7 +28,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
-from baselines.policy import rest_targets_from_observations, scenario_of
+from baselines.policies.analytic import rest_targets_from_observations, scenario_of
 from ssap_env.attitude import euler313_from_dcm
 from ssap_env.layout import decode_observation
 
@@ -102,7 +102,7 @@ class LQRPolicy:
     attitude, u = -K x, and commands the motor torque g = -u (the wheel servo is not
     used: the LQR acts on dh/dt directly), clipped to g_max. Gains are designed per
     target at the first call and cached by target. Local by design: see
-    ``python -m baselines.paper --lqr`` for its region of attraction.
+    ``python -m baselines.montecarlo.paper --lqr`` for its region of attraction.
     """
 
     def __init__(self, env: Any, *, q_diag: Any = None, r_diag: Any = None) -> None:

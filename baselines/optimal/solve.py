@@ -2,7 +2,7 @@
 
 :func:`solve_to_attitude` finds the fastest piecewise-constant motor-torque history
 (|g_i| <= g_max, |h_i| <= h_max, free final time) that brings a state to rest at a
-given attitude, with the env's exact dynamics and RK4 (:mod:`baselines.optimal_nlp`,
+given attitude, with the env's exact dynamics and RK4 (:mod:`baselines.optimal.nlp`,
 CasADi + IPOPT, direct multiple shooting). :func:`solve_min_time` does it for both
 rest attitudes of an admissible target (paper Eq. 13), warm started from the analytic
 law's trajectory (a second, interpolated guess if that fails), refines the control grid
@@ -13,7 +13,7 @@ fraction of a degree with an LQR when the replay alone misses the paper's criter
 
 ``python -m baselines.optimal --starts 200 --seed 12345 --out results/optimal`` solves
 the starts of ``training.compare --seed 12345`` (``env.reset(seed=seed + i)`` of the
-default env) start by start; see :mod:`baselines.optimal_cli`.
+default env) start by start; see :mod:`baselines.optimal.cli`.
 """
 
 from __future__ import annotations
@@ -26,10 +26,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from baselines.campaigns import run_states
-from baselines.closed_loop import simulate_history
-from baselines.law import ControllerParams
-from baselines.optimal_nlp import STATE_SIZE, T_REF, W_REF, NLPKey, build_nlp
+from baselines.montecarlo.campaigns import run_states
+from baselines.montecarlo.closed_loop import simulate_history
+from baselines.montecarlo.law import ControllerParams
+from baselines.optimal.nlp import STATE_SIZE, T_REF, W_REF, NLPKey, build_nlp
 from ssap_env.attitude import quat_error_angle
 from ssap_env.dynamics import propagate, total_momentum_inertial
 from ssap_env.geometry import Geometry, rest_attitudes
@@ -420,12 +420,12 @@ def close_with_lqr(x: Any, target: Any, sigma_b: Any, params: SpacecraftParams |
     """Fly the env's LQR (torque mode) from state ``x`` until the paper's criterion; (time s, state, success).
 
     Returns time 0 when ``x`` already meets the criterion. The LQR aims at the first
-    Eq. 13 rest attitude (``baselines.lqr.LQRPolicy``); the env's criterion is the nearer one.
+    Eq. 13 rest attitude (``baselines.policies.lqr.LQRPolicy``); the env's criterion is the nearer one.
     """
     import gymnasium as gym
 
     import ssap_env  # noqa: F401  (registers the env ids)
-    from baselines.lqr import LQRPolicy
+    from baselines.policies.lqr import LQRPolicy
 
     params = params or SpacecraftParams()
     x = _check_state(x, "x")
@@ -447,9 +447,3 @@ def close_with_lqr(x: Any, target: Any, sigma_b: Any, params: SpacecraftParams |
     state = np.concatenate([info["attitude"], info["rates"], info["wheel_momentum"]])
     env.close()
     return t, state, bool(info["is_success"])
-
-
-if __name__ == "__main__":
-    from baselines.optimal_cli import main
-
-    raise SystemExit(main())

@@ -1,4 +1,4 @@
-"""Ray's overhead against the direct engine: ``python -m baselines.sweep_bench SPEC.yml --workers 2``.
+"""Ray's overhead against the direct engine: ``python -m baselines.sweep.bench SPEC.yml --workers 2``.
 
 Runs the same spec twice on this machine: the direct engine in this process (one
 ``run_closed_loop`` call per point on ``--workers`` numba threads, after a warm-up call)
@@ -19,13 +19,13 @@ from pathlib import Path
 import numba
 import pyarrow.parquet as pq
 
-from baselines.sweep import PROJECTED_RUNS, _print_timing, run_sweep
-from baselines.sweep_engine import run_chunk, run_direct
-from baselines.sweep_spec import load_spec
+from baselines.sweep.engine import run_chunk, run_direct
+from baselines.sweep.run import PROJECTED_RUNS, _print_timing, run_sweep
+from baselines.sweep.spec import load_spec
 
 
 def main(argv: list[str] | None = None) -> dict[str, float]:
-    p = argparse.ArgumentParser(prog="python -m baselines.sweep_bench", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m baselines.sweep.bench", description=__doc__.split("\n\n")[0])
     p.add_argument("spec", type=Path)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--out", type=Path, default=None, help="sweep folder (default: a temporary one)")

@@ -8,7 +8,7 @@ batch of observations (vector envs, Monte Carlo through the env).
 From the observation (see :class:`ssap_env.env.UnderactuatedPointingEnv`) it rebuilds
 T_BI (= C_IB^T), w, h, J, |H|, g_max, the sensor angles (lambda, eta) and the target
 elevation alpha, hence the target rest angles of Eq. 13, and evaluates the compiled
-law of :mod:`baselines.law`. In ``"momentum"`` mode the action is h_bar_des / h_max
+law of :mod:`baselines.montecarlo.law`. In ``"momentum"`` mode the action is h_bar_des / h_max
 (the env's wheel servo is the paper's Eq. 22); in ``"torque"`` mode it is the servo
 torque g = (h_bar_des - h)/tau_h + Jw dw/dt, clipped to g_max, over g_max, held for
 one control period.
@@ -23,7 +23,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from baselines.law import ControllerParams, wheel_momentum_command
+from baselines.montecarlo.law import ControllerParams, wheel_momentum_command
 from ssap_env.attitude import quat_error_angle, quat_from_dcm
 from ssap_env.dynamics import INCREMENT, MODES, MOMENTUM, limit_torque, servo_torque
 from ssap_env.geometry import rest_euler_angles, sensor_angles, target_elevation
