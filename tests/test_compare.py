@@ -6,7 +6,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from training.compare import AGENTS_DIR, main
+from training.compare import main
+from training.loading import AGENTS_DIR
 
 SHIPPED = sorted(p.name for p in AGENTS_DIR.iterdir() if (p / "card.json").exists()) if AGENTS_DIR.exists() else []
 

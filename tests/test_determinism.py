@@ -287,8 +287,9 @@ def test_comparison_does_not_depend_on_workers(tmp_path, worker_counts, monkeypa
 
     from ssap_env import vector_env
     from training import compare
+    from training.loading import AGENTS_DIR
 
-    if not (compare.AGENTS_DIR / "ppo" / "card.json").exists():
+    if not (AGENTS_DIR / "ppo" / "card.json").exists():
         pytest.skip("no shipped ppo agent")
     seen: list[tuple[int, ...]] = []
     kernels = vector_env.step_finished_kernels
@@ -311,7 +312,7 @@ def test_comparison_does_not_depend_on_workers(tmp_path, worker_counts, monkeypa
     threads = torch.get_num_threads()
     for w in worker_counts:
         # 70 episodes: above PARALLEL_MIN_ROWS, so the env steps with the chunked parallel kernel
-        argv = ["--episodes", "70", "--time-limit", "300", "--quiet", "--agents", str(compare.AGENTS_DIR / "ppo"),
+        argv = ["--episodes", "70", "--time-limit", "300", "--quiet", "--agents", str(AGENTS_DIR / "ppo"),
                 "--allow-env-mismatch", "--workers", str(w), "--out", str(tmp_path / f"w{w}")]
         assert compare.main(argv) == 0
     assert torch.get_num_threads() == threads  # restored

@@ -36,7 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from baselines.optimal.ceiling import Bound, load_bound, ratios
+from baselines.optimal.ceiling import SHIPPED, Bound, load_bound, ratios
 from baselines.policies import registered
 from baselines.policies.evaluation import rollout_from_states
 from baselines.reporting import markdown_table, wilson_interval
@@ -44,16 +44,15 @@ from baselines.workers import add_workers_argument, check_workers, parallel_work
 from ssap_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT, UnderactuatedPointingEnv
 from ssap_env.files import atomic_write_text
 from ssap_env.params import SpacecraftParams
+from training.loading import AGENTS_DIR
 
 __all__ = ["main", "initial_conditions", "summarize", "env_settings", "policy_entries", "run_entries", "Entry",
            "CRITERIA"]
 
 FloatArray = NDArray[np.float64]
-AGENTS_DIR = Path(__file__).parent / "agents"
-ROOT = Path(__file__).resolve().parent.parent
 #: minimum-time maneuvers of the first 200 starts of seed 12345 (python -m baselines.optimal --starts 200
-#: --seed 12345; docs/data/optimal_s12345_n200.md), used by default for those starts
-SHIPPED_BOUND = ROOT / "docs" / "data" / "optimal_s12345_n200.json"
+#: --seed 12345; baselines/optimal/data/optimal_s12345_n200.md), used by default for those starts
+SHIPPED_BOUND = "s12345_n200"  # baselines.optimal.ceiling.SHIPPED
 SHIPPED_SEED, SHIPPED_ENV = 12345, "UnderactuatedPointing-v0"
 #: success criteria: (name, attitude error deg, rate deg/s); the first is the paper's (docs/errata.md item 6)
 CRITERIA = (("paper (0.1 deg, 0.01 deg/s)", 0.1, 0.01), ("1 deg, 0.1 deg/s", 1.0, 0.1), ("5 deg, 0.5 deg/s", 5.0, 0.5))
@@ -351,10 +350,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="run agents whose card names other env settings than this comparison's")
     parser.add_argument("--out", type=Path, default=Path("results/compare"), help="report folder")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    parser.add_argument("--optimal", type=Path, default=None, metavar="PATH",
+    parser.add_argument("--optimal", default=None, metavar="PATH",
                         help="minimum-time results for these starts (python -m baselines.optimal --out DIR, same "
                              "--seed; DIR or DIR/results.json): adds t_f / t_opt per policy. Default: the shipped "
-                             f"bound {SHIPPED_BOUND.relative_to(ROOT)} with the default seed and env")
+                             f"bound {SHIPPED_BOUND!r} with the default seed and env; shipped: {', '.join(SHIPPED)}")
     parser.add_argument("--no-optimal", action="store_true", help="no minimum-time column, even the shipped one")
     add_workers_argument(parser)
     args = parser.parse_args(argv)
@@ -380,7 +379,7 @@ def main(argv: list[str] | None = None) -> int:
     states, targets = initial_conditions(args.episodes, args.seed, env_kwargs)
     optimal = args.optimal
     if optimal is None and not args.no_optimal and args.seed == SHIPPED_SEED and args.env == SHIPPED_ENV \
-            and not args.env_kwargs and SHIPPED_BOUND.exists():
+            and not args.env_kwargs:
         optimal = SHIPPED_BOUND
     bound = None if optimal is None else load_bound(optimal, states, SpacecraftParams.coerce(env_kwargs.get("params")))
     criteria = [(angle, rate) for _, angle, rate in CRITERIA]

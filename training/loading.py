@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import pickle
 import zipfile
+from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
@@ -26,8 +27,8 @@ from numpy.typing import NDArray
 
 __all__ = ["AGENTS_DIR", "Agent", "load_agent"]
 
-#: Where shipped agents live, one folder per name.
-AGENTS_DIR = Path(__file__).parent / "agents"
+#: Where shipped agents live, one folder per name (package data: in a clone, an editable or a regular install).
+AGENTS_DIR = Path(str(files("training") / "agents"))
 _MODEL_NAMES = ("model.zip", "best_model.zip")
 # Inference needs no schedules: replacing them avoids unpickling closures saved by another Python.
 _CUSTOM_OBJECTS = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}

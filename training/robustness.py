@@ -29,7 +29,6 @@ from baselines.workers import add_workers_argument, check_workers, parallel_work
 from ssap_env.files import atomic_write, atomic_write_text
 from ssap_env.realism import PRESETS
 from training.compare import (
-    AGENTS_DIR,
     CRITERIA,
     env_settings,
     initial_conditions,
@@ -37,6 +36,7 @@ from training.compare import (
     run_entries,
     summarize,
 )
+from training.loading import AGENTS_DIR
 
 __all__ = ["LEVELS", "main"]
 

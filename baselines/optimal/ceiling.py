@@ -20,11 +20,27 @@ from numpy.typing import NDArray
 
 from ssap_env.params import SpacecraftParams
 
-__all__ = ["Bound", "load_bound", "ratios"]
+__all__ = ["Bound", "load_bound", "ratios", "SHIPPED", "shipped_bound"]
 
 FloatArray = NDArray[np.float64]
 #: what a policy's t_f is compared with, best first: the time to meet the criterion, else to rest
 BOUND_KEYS = ("t_criterion_s", "t_opt_s")
+
+
+#: bounds shipped inside the package (``baselines/optimal/data/``, report beside each), by name: the
+#: comparison's first 200 starts of seed 12345 (``python -m baselines.optimal --starts 200 --seed 12345``),
+#: at the default wheel limit and at h_max = 1 N m s (``--max-wheel-momentum 1.0``)
+SHIPPED = {"s12345_n200": "optimal_s12345_n200.json", "s12345_n200_hmax1": "optimal_s12345_n200_hmax1.json"}
+
+
+def shipped_bound(name: str = "s12345_n200") -> Path:
+    """The file of a shipped bound, found through :mod:`importlib.resources` (so in any install, not
+    only in a clone)."""
+    from importlib.resources import files
+
+    if name not in SHIPPED:
+        raise KeyError(f"no shipped bound named {name!r}; shipped: {', '.join(SHIPPED)}")
+    return Path(str(files("baselines.optimal") / "data" / SHIPPED[name]))
 
 
 @dataclass(frozen=True)
@@ -37,14 +53,15 @@ class Bound:
 
 
 def load_bound(path: Path | str, states: FloatArray, params: SpacecraftParams | None = None) -> Bound:
-    """The bound for ``states`` (N, 9) from an optimal-results file or its folder.
+    """The bound for ``states`` (N, 9) from an optimal-results file, its folder, or a shipped name (:data:`SHIPPED`).
 
     Each record's start must equal ``states[index]`` exactly (same sampler and seed), and
     the file's spacecraft parameters (``meta["params"]``; files without it were solved
     with the defaults) must be ``params`` (default: the defaults); starts the file does
     not cover are NaN.
     """
-    p = Path(path)
+    shipped = str(path) in SHIPPED
+    p = shipped_bound(str(path)) if shipped else Path(path)
     if p.is_dir():
         p = p / "results.json"
     if not p.exists():
@@ -72,7 +89,7 @@ def load_bound(path: Path | str, states: FloatArray, params: SpacecraftParams | 
                              f"the file was made by {data.get('meta', {}).get('command', '?')!r}")
         t[i] = _num(r.get(key))
     try:
-        shown = p.resolve().relative_to(Path.cwd())
+        shown = Path("baselines/optimal/data", p.name) if shipped else p.resolve().relative_to(Path.cwd())
     except ValueError:
         shown = p
     return Bound(t=t, key=key, source=f"{shown} ({data.get('meta', {}).get('command', '?')})")
