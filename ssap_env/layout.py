@@ -305,8 +305,9 @@ OBS_PRECISION_LOW, OBS_PRECISION_HIGH = OBS_PRECISION.bounds(np.float32)
 O_EVEC = OBS_PRECISION.at("error_vector")
 O_WFINE = OBS_PRECISION.at("rates_fine")
 O_HOFF = OBS_PRECISION.at("wheel_momentum_offset")
-#: observation layouts by the env's ``observation`` keyword
+#: observation layouts by the env's ``observation`` keyword; each starts with the standard entries
 OBSERVATIONS = {"standard": OBS, "precision": OBS_PRECISION}
+assert all(layout.fields[:len(OBS.fields)] == OBS.fields for layout in OBSERVATIONS.values())
 O_CIB = OBS.at("c_ib")
 O_W = OBS.at("rates")
 O_H = OBS.at("wheel_momentum")
@@ -365,14 +366,15 @@ class Observation:
         return tau
 
 
-def decode_observation(observations: Any, scales: ObservationScales) -> Observation:
-    """SI quantities from observations of shape (N, OBS_SIZE) (float32 or float64).
-
-    A precision observation (N, OBS_PRECISION_SIZE) decodes the same: its first OBS_SIZE entries are these.
-    """
+def decode_observation(observations: Any, scales: ObservationScales, observation: str = "standard") -> Observation:
+    """SI quantities of the standard entries from observations (N, size) of the named layout
+    (:data:`OBSERVATIONS`; float32 or float64): every layout starts with :data:`OBS`'s entries."""
+    layout = OBSERVATIONS.get(observation)
+    if layout is None:
+        raise ValueError(f"observation must be one of {sorted(OBSERVATIONS)}, got {observation!r}")
     o = np.asarray(observations, dtype=np.float64)
-    if o.ndim != 2 or o.shape[1] not in (OBS_SIZE, OBS_PRECISION_SIZE):
-        raise ValueError(f"observations must have shape (N, {OBS_SIZE}) or (N, {OBS_PRECISION_SIZE}) (precision), "
+    if o.ndim != 2 or o.shape[1] != layout.size:
+        raise ValueError(f"observations must have shape (N, {layout.size}) ({observation!r} observation), "
                          f"got {o.shape}")
     v = OBS.unpack(o[:, :OBS_SIZE])
     return Observation(

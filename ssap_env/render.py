@@ -57,7 +57,7 @@ def render_frame(x: NDArray[np.float64], task: NDArray[np.float64], time: float,
                     arrowprops={"arrowstyle": "->", "color": color, "lw": 2.2, "linestyle": style, "alpha": alpha})
         ax.text(1.1 * p2[0], 1.1 * p2[1], label, color=color, fontsize=9, ha="center", va="center", alpha=alpha,
                 bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.7, "pad": 1})
-    w = np.degrees(np.linalg.norm(x[4:7]))
+    w = np.degrees(np.linalg.norm(x[STATE["rates"]]))
     info = (f"t = {time:.1f} s   |w| = {w:.3f} deg/s\n"
             f"pointing error {pointing_deg:.2f} deg\nattitude error {attitude_deg:.2f} deg")
     ax.text(0.0, -1.55, info, fontsize=8.5, family="monospace", ha="center", va="center")

@@ -23,6 +23,7 @@ from baselines.montecarlo.law import ControllerParams
 from ssap_env.files import atomic_write
 from ssap_env.geometry import Geometry, rest_attitudes, sensor_axis
 from ssap_env.initial_states import paper_states
+from ssap_env.layout import STATE
 from ssap_env.params import SpacecraftParams
 from ssap_env.scenario import DEFAULT_TIME_LIMIT, PAPER_SENSOR_ELEVATION, PAPER_TARGET_ELEVATION
 
@@ -78,7 +79,7 @@ def _solution_index(controller: ControllerParams, geo: Geometry, x0: FloatArray)
         return np.ones(len(x0), dtype=np.int64)
     from ssap_env.attitude import quat_error_angle
 
-    errs = np.stack([quat_error_angle(x0[:, 0:4], geo.quat[0, k]) for k in range(2)], axis=1)
+    errs = np.stack([quat_error_angle(x0[:, STATE["attitude"]], geo.quat[0, k]) for k in range(2)], axis=1)
     return np.asarray(np.argmin(errs, axis=1), dtype=np.int64)
 
 

@@ -49,6 +49,7 @@ from baselines.policies.lqr import LQRPolicy
 from baselines.reporting import Report, markdown_table
 from baselines.workers import add_workers_argument, check_workers, parallel_workers
 from ssap_env.initial_states import paper_states, rates_for_momentum
+from ssap_env.layout import STATE
 from ssap_env.params import SpacecraftParams
 from ssap_env.scenario import DEFAULT_TIME_LIMIT, PAPER_SENSOR_ELEVATION, PAPER_TARGET_ELEVATION
 
@@ -164,7 +165,7 @@ def section_rest_to_rest(args: argparse.Namespace, rep: Report) -> None:
 def _spin_of(x: np.ndarray, geo: Any) -> float:
     from ssap_env.attitude import dcm_from_quat, euler313_from_dcm
 
-    t_bi = (geo.c_in[0] @ dcm_from_quat(x[0:4])).T
+    t_bi = (geo.c_in[0] @ dcm_from_quat(x[STATE["attitude"]])).T
     return float(euler313_from_dcm(t_bi)[2])
 
 

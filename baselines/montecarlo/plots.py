@@ -16,6 +16,7 @@ from numpy.typing import NDArray  # noqa: E402
 
 from ssap_env.attitude import dcm_from_quat, euler313_from_dcm  # noqa: E402
 from ssap_env.files import atomic_write  # noqa: E402
+from ssap_env.layout import STATE
 
 __all__ = ["pdf_figure", "scatter_figure", "history_figure", "tf_map_figure", "admissible_region_figure",
            "save_figure", "plt"]
@@ -80,7 +81,7 @@ def scatter_figure(results: Mapping[str, tuple[FloatArray, FloatArray]], labels:
 def history_figure(hist: Mapping[str, FloatArray], c_in: FloatArray, path: Path, title: str) -> None:
     """Rates, 3-1-3 angles (relative to F_I), motor torques and wheel momenta against time."""
     t, x = hist["t"], hist["x"]
-    t_bi = np.swapaxes(np.einsum("ij,njk->nik", c_in, dcm_from_quat(x[:, 0:4])), -1, -2)
+    t_bi = np.swapaxes(np.einsum("ij,njk->nik", c_in, dcm_from_quat(x[:, STATE["attitude"]])), -1, -2)
     euler = np.degrees(euler313_from_dcm(t_bi))
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
     ax = axes[0, 0]

@@ -41,6 +41,7 @@ from baselines.optimal.solve import (
     replay,
     solve_min_time,
 )
+from ssap_env.layout import STATE
 from ssap_env.params import SpacecraftParams
 
 __all__ = ["main", "starts", "solve_start"]
@@ -129,7 +130,7 @@ def solve_start(index: int, x0: FloatArray, target: FloatArray, sigma: FloatArra
                     "fine_rate_deg_s": rate_f, "fine_meets_criterion": met_f, "closing_time_s": t_close,
                     "closing_success": closed, "t_success_s": s.t + t_close,
                     "saturated_fraction": float(np.mean(np.abs(s.g) > 0.99 * params.max_torque)),
-                    "peak_wheel_momentum": float(np.max(np.abs(xf[:, 7:9])))})
+                    "peak_wheel_momentum": float(np.max(np.abs(xf[:, STATE["wheel_momentum"]])))})
     rec["wall_time_s"] = time.perf_counter() - wall
     return rec
 

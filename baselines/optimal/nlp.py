@@ -30,6 +30,10 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from ssap_env.layout import STATE
+
+_Q, _W, _H = STATE["attitude"], STATE["rates"], STATE["wheel_momentum"]  # slices of a state row
+
 __all__ = ["NLPKey", "build_nlp", "W_REF", "T_REF", "STATE_SIZE"]
 
 FloatArray = NDArray[np.float64]
@@ -94,7 +98,7 @@ def _interval_function(key: NLPKey) -> ca.Function:
         k4 = _derivative(x + h * k3, g, key)
         x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
         # the env renormalizes the quaternion after every RK4 step (rk4_finish)
-        x = ca.vertcat(x[0:4] / ca.norm_2(x[0:4]), x[4:])
+        x = ca.vertcat(x[_Q] / ca.norm_2(x[_Q]), x[_Q.stop:])
     return ca.Function("interval", [xs, u, tau], [x / scale])
 
 
@@ -138,9 +142,9 @@ def build_nlp(key: NLPKey) -> tuple[ca.Function, dict[str, FloatArray]]:
     lbz[0], ubz[0] = 1e-3, 1e3
     nodes = slice(1, 1 + STATE_SIZE * (n + 1))
     lo, hi = lbz[nodes].reshape(n + 1, STATE_SIZE), ubz[nodes].reshape(n + 1, STATE_SIZE)
-    lo[:, 0:4], hi[:, 0:4] = -1.0, 1.0
+    lo[:, _Q], hi[:, _Q] = -1.0, 1.0
     # a small margin: the env stops a wheel at h_max inside an interval, the NLP only sees the nodes
-    lo[:, 7:9], hi[:, 7:9] = -(1.0 - 1e-3), 1.0 - 1e-3
+    lo[:, _H], hi[:, _H] = -(1.0 - 1e-3), 1.0 - 1e-3
     lbz[nodes], ubz[nodes] = lo.reshape(-1), hi.reshape(-1)
     ctrl = slice(1 + STATE_SIZE * (n + 1), None)
     ulo, uhi = np.full((n, 2), -1.0), np.full((n, 2), 1.0)

@@ -33,7 +33,10 @@ from baselines.optimal.nlp import STATE_SIZE, T_REF, W_REF, NLPKey, build_nlp
 from ssap_env.attitude import quat_error_angle
 from ssap_env.dynamics import propagate, total_momentum_inertial
 from ssap_env.geometry import Geometry, rest_attitudes
+from ssap_env.layout import STATE
 from ssap_env.params import SpacecraftParams
+
+_Q, _W, _H = STATE["attitude"], STATE["rates"], STATE["wheel_momentum"]  # slices of a state row
 
 __all__ = ["OptimalOptions", "Solve", "Maneuver", "solve_to_attitude", "solve_min_time", "replay",
            "criterion_errors", "close_with_lqr", "analytic_guess", "interpolated_guess", "PAPER_ANGLE_DEG",
@@ -157,15 +160,15 @@ class Maneuver:
 
 def _scale(x: FloatArray, h_max: float) -> FloatArray:
     s = np.asarray(x, dtype=np.float64).copy()
-    s[..., 4:7] /= W_REF
-    s[..., 7:9] /= h_max
+    s[..., _W] /= W_REF
+    s[..., _H] /= h_max
     return s
 
 
 def _unscale(s: FloatArray, h_max: float) -> FloatArray:
     x = np.asarray(s, dtype=np.float64).copy()
-    x[..., 4:7] *= W_REF
-    x[..., 7:9] *= h_max
+    x[..., _W] *= W_REF
+    x[..., _H] *= h_max
     return x
 
 
@@ -174,8 +177,8 @@ def _check_state(x0: Any, name: str = "x0") -> FloatArray:
     if x.shape != (STATE_SIZE,) or not np.all(np.isfinite(x)):
         raise ValueError(f"{name} must be a finite state row of shape (9,) (q0..q3, w1..w3 rad/s, h1 h2 N m s), "
                          f"got shape {x.shape}")
-    if abs(np.linalg.norm(x[0:4]) - 1.0) > 1e-6:
-        raise ValueError(f"{name}[0:4] must be a unit quaternion, got norm {np.linalg.norm(x[0:4]):.9g}")
+    if abs(np.linalg.norm(x[_Q]) - 1.0) > 1e-6:
+        raise ValueError(f"{name}[_Q] must be a unit quaternion, got norm {np.linalg.norm(x[_Q]):.9g}")
     return x
 
 
@@ -223,7 +226,7 @@ def _path_guess(x0: FloatArray, waypoints: list[FloatArray], h_f: FloatArray, in
             q[k] = -q[k]
     dt = t_guess / intervals
     x = np.zeros((intervals + 1, STATE_SIZE))
-    x[:, 0:4] = q
+    x[:, _Q] = q
     dq: FloatArray = np.asarray(np.gradient(q, dt, axis=0))
     # w = 2 vec(q* (x) dq/dt)
     x[:, 4] = 2 * (q[:, 0] * dq[:, 1] - q[:, 1] * dq[:, 0] - q[:, 2] * dq[:, 3] + q[:, 3] * dq[:, 2])
@@ -231,7 +234,7 @@ def _path_guess(x0: FloatArray, waypoints: list[FloatArray], h_f: FloatArray, in
     x[:, 6] = 2 * (q[:, 0] * dq[:, 3] - q[:, 3] * dq[:, 0] - q[:, 1] * dq[:, 2] + q[:, 2] * dq[:, 1])
     x[-1, 4:7] = 0.0
     lin = np.linspace(0.0, 1.0, intervals + 1)[:, None]
-    x[:, 7:9] = (1 - lin) * x0[7:9] + lin * h_f
+    x[:, _H] = (1 - lin) * x0[_H] + lin * h_f
     x[0] = x0
     return t_guess, x, np.zeros((intervals, 2))
 
@@ -248,8 +251,8 @@ def interpolated_guess(x0: FloatArray, q_f: FloatArray, h_f: FloatArray, interva
     T is twice the eigenaxis bang-bang time (one wheel's authority; the body cannot
     rotate about e3 directly).
     """
-    theta = float(quat_error_angle(x0[0:4], q_f))
-    return _path_guess(x0, [x0[0:4], q_f], h_f, intervals, 2.0 * bang_bang_time(max(theta, 0.05), inertia, g_max))
+    theta = float(quat_error_angle(x0[_Q], q_f))
+    return _path_guess(x0, [x0[_Q], q_f], h_f, intervals, 2.0 * bang_bang_time(max(theta, 0.05), inertia, g_max))
 
 
 def random_guess(rng: np.random.Generator, x0: FloatArray, q_f: FloatArray, h_f: FloatArray, intervals: int,
@@ -258,7 +261,7 @@ def random_guess(rng: np.random.Generator, x0: FloatArray, q_f: FloatArray, h_f:
 
     The problem has several local minima (different rotation routes); these guesses explore them.
     """
-    q_mid = _slerp(x0[0:4], q_f, np.array([0.5]))[0]
+    q_mid = _slerp(x0[_Q], q_f, np.array([0.5]))[0]
     axis = rng.normal(size=3)
     axis /= np.linalg.norm(axis)
     angle = rng.uniform(0.0, math.pi / 2)
@@ -267,9 +270,9 @@ def random_guess(rng: np.random.Generator, x0: FloatArray, q_f: FloatArray, h_f:
     b0, b1, b2, b3 = dq
     q_way = np.array([w0 * b0 - w1 * b1 - w2 * b2 - w3 * b3, w0 * b1 + w1 * b0 + w2 * b3 - w3 * b2,
                       w0 * b2 - w1 * b3 + w2 * b0 + w3 * b1, w0 * b3 + w1 * b2 - w2 * b1 + w3 * b0])
-    theta = float(quat_error_angle(x0[0:4], q_f))
+    theta = float(quat_error_angle(x0[_Q], q_f))
     t_guess = rng.uniform(1.0, 3.0) * bang_bang_time(max(theta, 0.05), inertia, g_max)
-    return _path_guess(x0, [x0[0:4], q_way, q_f], h_f, intervals, t_guess)
+    return _path_guess(x0, [x0[_Q], q_way, q_f], h_f, intervals, t_guess)
 
 
 def _solve(x0: FloatArray, q_f: FloatArray, params: SpacecraftParams, options: OptimalOptions, key: NLPKey,
@@ -411,8 +414,8 @@ def replay(x0: Any, solve: Solve, params: SpacecraftParams | None = None, *,
 def criterion_errors(x: Any, q_rest: Any) -> tuple[float, float]:
     """(attitude error to q_rest in deg, |w| in deg/s) of a state row: the paper's criterion quantities."""
     x = np.asarray(x, dtype=np.float64)
-    return (math.degrees(float(quat_error_angle(x[0:4], np.asarray(q_rest)))),
-            math.degrees(float(np.linalg.norm(x[4:7]))))
+    return (math.degrees(float(quat_error_angle(x[_Q], np.asarray(q_rest)))),
+            math.degrees(float(np.linalg.norm(x[_W]))))
 
 
 def close_with_lqr(x: Any, target: Any, sigma_b: Any, params: SpacecraftParams | None = None, *,
@@ -432,9 +435,9 @@ def close_with_lqr(x: Any, target: Any, sigma_b: Any, params: SpacecraftParams |
     env = gym.make("UnderactuatedPointing-v0", action_mode="torque", control_period=control_period,
                    params=params, sensor_axis=list(np.asarray(sigma_b, dtype=np.float64)),
                    max_episode_steps=int(math.ceil(t_max / control_period)))
-    obs, info = env.reset(options={"attitude": x[0:4], "rates": x[4:7], "wheel_momentum": x[7:9],
+    obs, info = env.reset(options={"attitude": x[_Q], "rates": x[_W], "wheel_momentum": x[_H],
                                    "target": np.asarray(target, dtype=np.float64)})
-    if info["attitude_error_deg"] < PAPER_ANGLE_DEG and np.degrees(np.linalg.norm(x[4:7])) < PAPER_RATE_DEG_S:
+    if info["attitude_error_deg"] < PAPER_ANGLE_DEG and np.degrees(np.linalg.norm(x[_W])) < PAPER_RATE_DEG_S:
         return 0.0, x, True
     policy = LQRPolicy(env)
     t = 0.0

@@ -35,8 +35,8 @@ from ssap_env.layout import (
     O_H0,
     O_J,
     O_W,
-    OBS_PRECISION_SIZE,
     OBS_SIZE,
+    OBSERVATIONS,
     Observation,
     ObservationScales,
     decode_observation,
@@ -65,12 +65,13 @@ def rest_euler_from_observations(o: Observation) -> FloatArray:
     return rest_euler_angles(lam, eta, alpha)
 
 
-def rest_targets_from_observations(obs: FloatArray) -> FloatArray:
-    """(N, 2, 2) target angles (Psi_f, Phi_f) of both Eq. 13 solutions, from observations.
+def rest_targets_from_observations(obs: FloatArray, observation: str = "standard") -> FloatArray:
+    """(N, 2, 2) target angles (Psi_f, Phi_f) of both Eq. 13 solutions, from observations of the
+    named layout.
 
     Only direction entries are read, so no scales are needed.
     """
-    o = decode_observation(obs, _UNIT_SCALES)
+    o = decode_observation(obs, _UNIT_SCALES, observation)
     return rest_euler_from_observations(o)[..., [0, 2]]
 
 
@@ -146,6 +147,9 @@ class AnalyticPolicy:
         self.action_mode: str = sc.action_mode
         self._c = self.controller.as_row()
         self.scales = sc.observation_scales
+        #: the observation layout of the env it was built for (its standard entries are read)
+        self.observation: str = sc.observation
+        self._width = OBSERVATIONS[sc.observation].size
         self._consts = np.array([*p.inertia, p.max_torque, p.max_wheel_momentum, sc.w_scale,
                                  p.wheel_time_constant, p.wheel_inertia, sc.control_period])
 
@@ -166,18 +170,18 @@ class AnalyticPolicy:
 
     def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[NDArray[np.float32], Any]:
-        """Actions for one observation (OBS_SIZE,) or a batch (N, OBS_SIZE); deterministic always.
+        """Actions for one observation or a batch (N, ...) of the env's layout; deterministic always.
 
-        A precision observation is read through its first OBS_SIZE entries.
+        Every layout is read through its first OBS_SIZE entries, the standard ones.
 
         Returns ``(actions, state)``: ``state`` is None except with
         ``target_solution="nearest"``, where it carries the chosen solution per env.
         """
         obs = np.asarray(observation, dtype=np.float64)
         single = obs.ndim == 1
-        if obs.shape[-1] not in (OBS_SIZE, OBS_PRECISION_SIZE) or obs.ndim not in (1, 2):
-            raise ValueError(f"observation must have shape ({OBS_SIZE},) or (N, {OBS_SIZE}) (or {OBS_PRECISION_SIZE} "
-                             f"entries, precision), got {obs.shape}")
+        if obs.ndim not in (1, 2) or obs.shape[-1] != self._width:
+            raise ValueError(f"observation must have shape ({self._width},) or (N, {self._width}) (the "
+                             f"{self.observation!r} observation of the env this policy was built for), got {obs.shape}")
         obs = obs[..., :OBS_SIZE]
         if not np.all(np.isfinite(obs)):
             raise ValueError("observation must be finite")

@@ -14,8 +14,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ssap_env.layout import STATE
 from ssap_env.scenario import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT
 from ssap_env.vector_env import UnderactuatedPointingVectorEnv
+
+_Q, _W, _H = STATE["attitude"], STATE["rates"], STATE["wheel_momentum"]  # slices of a state row
 
 __all__ = ["rollout_from_states"]
 
@@ -64,7 +67,7 @@ def rollout_from_states(policy_factory: Callable[[UnderactuatedPointingVectorEnv
         venv = UnderactuatedPointingVectorEnv(m, max_episode_steps=steps, **kwargs)
         policy = policy_factory(venv)
         xs = x0[lo:hi]
-        options = {"attitude": xs[:, 0:4], "rates": xs[:, 4:7], "wheel_momentum": xs[:, 7:9]}
+        options = {"attitude": xs[:, _Q], "rates": xs[:, _W], "wheel_momentum": xs[:, _H]}
         if targets is not None:
             options["target"] = np.asarray(targets, dtype=np.float64)[lo:hi]
         obs, info = venv.reset(seed=seed + lo, options=options)
@@ -73,11 +76,11 @@ def rollout_from_states(policy_factory: Callable[[UnderactuatedPointingVectorEnv
         state = None
         sl = slice(lo, hi)
         out["attitude_error"][sl, 0] = np.radians(info["attitude_error_deg"])
-        out["rate"][sl, 0] = np.linalg.norm(venv.states[:, 4:7], axis=1)
+        out["rate"][sl, 0] = np.linalg.norm(venv.states[:, _W], axis=1)
         out["pointing_error"][sl, 0] = np.radians(info["pointing_error_deg"])
         _reached(out["t_reached"][sl], np.radians(info["attitude_error_deg"]),
-                 np.linalg.norm(venv.states[:, 4:7], axis=1), limits, 0.0)
-        peak = np.abs(xs[:, 7:9]).max(axis=1)
+                 np.linalg.norm(venv.states[:, _W], axis=1), limits, 0.0)
+        peak = np.abs(xs[:, _H]).max(axis=1)
         limited = np.zeros(m)
         for k in range(steps):
             actions, state = policy.predict(obs, state=state, episode_start=starts, deterministic=True)

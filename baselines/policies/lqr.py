@@ -111,6 +111,7 @@ class LQRPolicy:
             raise ValueError(f"LQRPolicy needs action_mode='torque', the env has {sc.action_mode!r}")
         self.params = sc.params
         self.scales = sc.observation_scales
+        self.observation: str = sc.observation  # the env's observation layout
         self.q_diag, self.r_diag = q_diag, r_diag
         self._gains: dict[tuple[float, float], tuple[FloatArray, LinearModel]] = {}
 
@@ -119,9 +120,9 @@ class LQRPolicy:
         obs = np.asarray(observation, dtype=np.float64)
         single = obs.ndim == 1
         obs2 = obs[None] if single else obs
-        targets = rest_targets_from_observations(obs2)[:, 0]
+        targets = rest_targets_from_observations(obs2, self.observation)[:, 0]
         p = self.params
-        o = decode_observation(obs2, self.scales)
+        o = decode_observation(obs2, self.scales, self.observation)
         h0 = o.residual_momentum
         h_f = h0[:, None] * np.stack([np.sin(targets[:, 1]), np.cos(targets[:, 1])], axis=-1)
         psi = euler313_from_dcm(o.t_bi)[:, 0]

@@ -30,7 +30,11 @@ from baselines.policies.lqr import lqr_design
 from ssap_env.attitude import dcm_from_quat, quat_error_angle, quat_from_dcm
 from ssap_env.dynamics import propagate
 from ssap_env.geometry import rest_attitudes
+from ssap_env.layout import OBS, STATE, ObservationScales
+from ssap_env.layout import decode_observation as layout_decode
 from ssap_env.params import SpacecraftParams
+
+_Q, _W, _H = STATE["attitude"], STATE["rates"], STATE["wheel_momentum"]  # slices of a state row
 
 __all__ = ["TrackingOptions", "TrackingPolicy", "decode_observation", "plan_states", "average_torque"]
 
@@ -71,19 +75,18 @@ class TrackingOptions:
 def decode_observation(obs: Any, nominal: SpacecraftParams, w_scale: float) -> dict[str, Any]:
     """State in the target frame F_I (taken as inertial), parameters, sensor axis and target, from one observation."""
     o = np.asarray(obs, dtype=np.float64).reshape(-1)
-    if o.shape != (30,) or not np.all(np.isfinite(o)):
-        raise ValueError(f"observation must be a finite vector of shape (30,), got shape {o.shape}")
-    u, _, vt = np.linalg.svd(o[0:9].reshape(3, 3))
+    if o.shape != (OBS.size,) or not np.all(np.isfinite(o)):
+        raise ValueError(f"observation must be a finite vector of shape ({OBS.size},), got shape {o.shape}")
+    scales = ObservationScales(w_scale, nominal.max_wheel_momentum, nominal.inertia, nominal.max_torque)
+    d = layout_decode(o[None], scales)
+    u, _, vt = np.linalg.svd(d.c_ib[0])
     c_ib = u @ vt  # nearest rotation: the observation is float32
-    q = quat_from_dcm(c_ib)
-    h_max = nominal.max_wheel_momentum
-    x = np.concatenate([q, o[9:12] * w_scale, o[12:14] * h_max])
-    params = nominal.replace(inertia=tuple(float(v) for v in o[25:28] * np.array(nominal.inertia)),
-                             max_torque=float(o[29] * nominal.max_torque))
-    sigma = o[14:17] / np.linalg.norm(o[14:17])
-    tau_i = c_ib @ o[17:20]
+    x = np.concatenate([quat_from_dcm(c_ib), d.rates[0], d.wheel_momentum[0]])
+    params = nominal.replace(inertia=tuple(float(v) for v in d.inertia[0]), max_torque=float(d.max_torque[0]))
+    sigma = d.sensor_axis[0] / np.linalg.norm(d.sensor_axis[0])
+    tau_i = c_ib @ d.target[0]
     return {"x": x, "params": params, "sigma": sigma, "target": tau_i / np.linalg.norm(tau_i),
-            "h0": float(o[28] * h_max)}
+            "h0": float(d.residual_momentum[0])}
 
 
 def average_torque(g: FloatArray, t_total: float, a: float, b: float) -> FloatArray:
@@ -186,7 +189,7 @@ class TrackingPolicy:
             self.stats["plan_t"].append(best.t_opt)
             self._rest = best.rest
         else:
-            errs = [float(quat_error_angle(d["x"][0:4], self._geo.quat[0, k])) for k in range(2)]
+            errs = [float(quat_error_angle(d["x"][_Q], self._geo.quat[0, k])) for k in range(2)]
             self._rest = int(np.argmin(errs))
 
     def _replan(self, d: dict[str, Any], plan: _Plan) -> None:
@@ -215,11 +218,11 @@ class TrackingPolicy:
             self._gain = (gain, model, h_f, float(self._geo.euler[0, k, 0]))
             self.stats["handover_time"] = self._time
         gain, model, h_f, psi_f = self._gain
-        t_bi = dcm_from_quat(d["x"][0:4]).T
+        t_bi = dcm_from_quat(d["x"][_Q]).T
         psi = math.atan2(t_bi[2, 0], -t_bi[2, 1])
         e_psi = (psi - psi_f + math.pi) % (2 * math.pi) - math.pi
         wheel = model.wheel - 1
-        e = np.concatenate([[e_psi], d["x"][4:7], [d["x"][7 + wheel] - h_f[wheel]]])
+        e = np.concatenate([[e_psi], d["x"][_W], [d["x"][7 + wheel] - h_f[wheel]]])
         out: FloatArray = gain @ e  # g = -u, u = -K e
         return out
 
@@ -250,8 +253,8 @@ class TrackingPolicy:
                 self._plan = plan = None
             else:
                 pred = plan_states(plan.x0, plan.solve, d["params"], np.array([elapsed]))[0]
-                dev_att = math.degrees(float(quat_error_angle(d["x"][0:4], pred[0:4])))
-                dev_rate = math.degrees(float(np.linalg.norm(d["x"][4:7] - pred[4:7])))
+                dev_att = math.degrees(float(quat_error_angle(d["x"][_Q], pred[_Q])))
+                dev_rate = math.degrees(float(np.linalg.norm(d["x"][_W] - pred[_W])))
                 if (plan.solve.t - elapsed > self.options.min_replan_horizon
                         and (dev_att > self.options.replan_angle_deg or dev_rate > self.options.replan_rate_deg_s)):
                     self._replan(d, plan)
