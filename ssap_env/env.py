@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -14,10 +15,10 @@ from ssap_env.compile_notice import FirstCall
 from ssap_env.dynamics import MODES
 from ssap_env.info import single_step_info
 from ssap_env.keywords import check_keywords, keyword_names
-from ssap_env.layout import OBS, OBS_PRECISION, OBS_SIZE, T_ATT, T_POINT, T_REWARD, T_SUCCESS, TERM_SIZE
+from ssap_env.layout import OBS, OBS_SIZE, OBSERVATIONS, T_ATT, T_POINT, T_REWARD, T_SUCCESS, TERM_SIZE
 from ssap_env.params import SpacecraftParams
 from ssap_env.realism import Realism
-from ssap_env.realism_runtime import RealisticPath
+from ssap_env.realism.runtime import RealisticPath
 from ssap_env.scenario import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT, Scenario
 from ssap_env.transition import kernel_variant, observe_kernel, step_kernel
 
@@ -79,14 +80,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     or learned, can act from the observation alone; 25-29 carry the randomized
     parameters.
 
-    ``observation="precision"`` (Precision): ``Box(low, high, ({precision_size},))``, the entries above,
-    then (:data:`ssap_env.layout.OBS_PRECISION`; symlog(x; x0, x_max) = sign(x) ln(1 +
-    |x| / x0) / ln(1 + x_max / x0), saturated at +-1, linear below x0)::
-
-    {precision_table}
-
-    In the standard entries 0.1 deg is 5.6e-4 of the error entry's range and invisible in
-    C_IB; here it is 0.28 of the error vector's.
+    {variant_tables}
 
     ## Rewards
     Per step of length dt = control_period::
@@ -254,7 +248,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         # Nominal until the first reset draws the episode's (possibly randomized) parameters.
         self._episode_params: SpacecraftParams = self.scenario.params
         knobs = self.scenario.realism_knobs
-        # any knob on: the realistic path (ssap_env.realism_runtime); all off: the ideal v0 kernel, untouched
+        # any knob on: the realistic path (ssap_env.realism.runtime); all off: the ideal v0 kernel, untouched
         self._real = None if knobs.is_ideal else RealisticPath(knobs, self.scenario, self.time_limit, 1)
 
     @property
@@ -356,11 +350,19 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
 
 
 def _render_manual(doc: str) -> str:
-    """The manual's generated parts: the observation table comes from the layout that the kernel writes."""
+    """The manual's generated parts: the observation tables come from the layouts that the kernel writes
+    (every layout of :data:`ssap_env.layout.OBSERVATIONS` beyond the standard one gets its paragraph)."""
     table = OBS.markdown().replace("\n", "\n    ")
-    rows = OBS_PRECISION.markdown(first=len(OBS.fields)).replace("\n", "\n    ")
+    variants = []
+    for name, layout in OBSERVATIONS.items():
+        if name == "standard":
+            continue
+        rows = layout.markdown(first=len(OBS.fields)).replace("\n", "\n    ")
+        text = textwrap.fill(f'``observation="{name}"`` ({layout.title}): ``Box(low, high, ({layout.size},))``, the '
+                             f"entries above, then: {layout.doc}", width=100, subsequent_indent="    ")
+        variants.append(f"{text} Entries::\n\n    {rows}\n")
     return (doc.replace("{observation_table}", table).replace("{obs_size}", str(OBS_SIZE))
-            .replace("{precision_table}", rows).replace("{precision_size}", str(OBS_PRECISION.size)))
+            .replace("{variant_tables}", "\n    ".join(variants)))
 
 
 UnderactuatedPointingEnv.__doc__ = _render_manual(UnderactuatedPointingEnv.__doc__ or "")

@@ -7,8 +7,10 @@ entry -- is declared here and nowhere else; the kernels read the module-level in
 offsets below (numba freezes module globals into compile-time constants), Python code
 reads named slices (``OBS["rates"]``), and the env manual's observation table, the
 observation bounds and :func:`decode_observation` are derived from the same
-declarations. Adding an observation entry or a reward term means: one line here and
-the one function that computes it (``transition._evaluate``).
+declarations. The realism row is declared beside its knobs (:mod:`ssap_env.realism.knobs`),
+so that a new imperfection is its knob, its row entry and its function in one package.
+Adding an observation entry or a reward term means one line here and the lines that compute
+it in :mod:`ssap_env.transition` (docs/extending.md).
 
 Anchors: MuJoCo's ``observation_structure``, gymnax's ``EnvState``/``EnvParams``.
 """
@@ -24,7 +26,7 @@ from numpy.typing import NDArray
 
 __all__ = [
     "Field", "Layout", "STATE", "PARAMS", "TASK", "REWARD_CONFIG", "TERMS", "OBS",
-    "ObservationScales", "Observation", "decode_observation", "REALISM", "OBS_PRECISION", "OBSERVATIONS",
+    "ObservationScales", "Observation", "decode_observation", "OBS_PRECISION", "OBSERVATIONS",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -45,8 +47,10 @@ class Field:
 class Layout:
     """Ordered fields of one packed row; ``layout[name]`` is the field's slice."""
 
-    def __init__(self, title: str, fields: list[Field]) -> None:
+    def __init__(self, title: str, fields: list[Field], doc: str = "") -> None:
         self.title = title
+        #: what the env manual says about the row (an observation layout's paragraph; ssap_env.env)
+        self.doc = doc
         self.fields = tuple(fields)
         self.offsets: dict[str, int] = {}
         at = 0
@@ -229,43 +233,6 @@ T_R_SHAPE = TERMS.at("reward_shaping")
 #: the reward terms that sum to the reward (in ``info`` under these names)
 REWARD_TERMS = ("reward_attitude", "reward_rate", "reward_effort", "reward_success", "reward_time", "reward_shaping")
 
-# ----------------------------------------------------------------------------- realism (actuators, environment, faults)
-#: per-episode row of the realistic kernel (:mod:`ssap_env.realism`); only that kernel reads it
-REALISM = Layout("realism row", [
-    Field("friction_coulomb", 1, "Coulomb wheel friction f_c, N m"),
-    Field("friction_viscous", 1, "viscous wheel friction c_v, N m s/rad"),
-    Field("friction_linear_speed", 1, "friction is linear in the wheel speed below this (Basilisk omegaLimitCycle), "
-                                      "rad/s"),
-    Field("inv_max_wheel_speed", 1, "1 / wheel speed where the motor torque reaches 0, s/rad (0: no limit)"),
-    Field("torque_body", 3, "constant external torque, body components, N m"),
-    Field("torque_inertial", 3, "constant external torque, inertial components, N m"),
-    Field("gravity_gradient", 1, "3 n^2 of the circular orbit (0: no gravity gradient), 1/s^2"),
-    Field("orbit_rate", 1, "mean motion n, rad/s"),
-    Field("orbit_axes", 6, "orbit plane axes a, b (N components): r/|r| = cos(u) a + sin(u) b"),
-    Field("orbit_phase", 1, "argument of latitude u at t = 0, rad"),
-    Field("fault_kind", 1, "0 none, 1 torque limit drop, 2 stuck wheel"),
-    Field("fault_wheel", 1, "faulty wheel, 0 (e1) or 1 (e2)"),
-    Field("fault_start", 1, "fault start time, s"),
-    Field("fault_end", 1, "fault end time, s (inf: permanent)"),
-    Field("fault_fraction", 1, "torque limit fraction left to the faulty wheel"),
-])
-N_REALISM = REALISM.size
-R_FC = REALISM.at("friction_coulomb")
-R_CV = REALISM.at("friction_viscous")
-R_WLC = REALISM.at("friction_linear_speed")
-R_IWMAX = REALISM.at("inv_max_wheel_speed")
-R_TB = REALISM.at("torque_body")
-R_TN = REALISM.at("torque_inertial")
-R_GG = REALISM.at("gravity_gradient")
-R_ORATE = REALISM.at("orbit_rate")
-R_OAXES = REALISM.at("orbit_axes")
-R_OPHASE = REALISM.at("orbit_phase")
-R_FKIND = REALISM.at("fault_kind")
-R_FWHEEL = REALISM.at("fault_wheel")
-R_FSTART = REALISM.at("fault_start")
-R_FEND = REALISM.at("fault_end")
-R_FFRAC = REALISM.at("fault_fraction")
-
 # ----------------------------------------------------------------------------- observation
 OBS = Layout("observation", [
     Field("c_ib", 9, "C_IB, body -> target frame F_I rotation matrix (row-major); F_I has o3 along H and tau "
@@ -299,7 +266,9 @@ OBS_PRECISION = Layout("precision observation", [
     Field("wheel_momentum_offset", 2, "h - h_rest: wheel momenta minus their values at rest in the nearer rest "
                                       "attitude (the H of the current state)", "symlog(x; 1e-4 N m s, 2.2 h_max)",
           -1.0, 1.0),
-])
+], doc="symlog(x; x0, x_max) = sign(x) ln(1 + |x| / x0) / ln(1 + x_max / x0), saturated at +-1, linear below x0. "
+       "In the standard entries 0.1 deg is 5.6e-4 of the error entry's range and invisible in C_IB; here it is 0.28 "
+       "of the error vector's.")
 OBS_PRECISION_SIZE = OBS_PRECISION.size
 OBS_PRECISION_LOW, OBS_PRECISION_HIGH = OBS_PRECISION.bounds(np.float32)
 O_EVEC = OBS_PRECISION.at("error_vector")
@@ -308,6 +277,9 @@ O_HOFF = OBS_PRECISION.at("wheel_momentum_offset")
 #: observation layouts by the env's ``observation`` keyword; each starts with the standard entries
 OBSERVATIONS = {"standard": OBS, "precision": OBS_PRECISION}
 assert all(layout.fields[:len(OBS.fields)] == OBS.fields for layout in OBSERVATIONS.values())
+#: the kernels' code of each observation layout (0: the standard one, no entries beyond it)
+OBSERVATION_CODES = {name: code for code, name in enumerate(OBSERVATIONS)}
+assert OBSERVATION_CODES["standard"] == 0
 O_CIB = OBS.at("c_ib")
 O_W = OBS.at("rates")
 O_H = OBS.at("wheel_momentum")

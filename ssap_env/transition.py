@@ -64,6 +64,7 @@ from ssap_env.layout import (
     OBS_HIGH,
     OBS_LOW,
     OBS_SIZE,
+    OBSERVATION_CODES,
     OBSERVATIONS,
     P_GMAX,
     P_HMAX,
@@ -108,8 +109,8 @@ from ssap_env.layout import (
 )
 
 __all__ = ["OBS_SIZE", "OBS_LOW", "OBS_HIGH", "TASK_SIZE", "TERM_SIZE", "TERM_NAMES", "N_REWARD_CONFIG",
-           "observe", "observe_kernel", "step_kernel", "observation_precision", "kernel_variant", "potentials",
-           "variant_rows", "check_step", "UNKNOWN_MODE",
+           "observe", "observe_kernel", "step_kernel", "observation_code", "observation_entries", "kernel_variant",
+           "potentials", "variant_rows", "check_step", "UNKNOWN_MODE",
            "task_rows", "OBS", "TERMS", "TASK"]
 
 FloatArray = NDArray[np.float64]
@@ -283,25 +284,36 @@ def _add_shaping(terms: FloatArray, rw: FloatArray, phi_before: float) -> None:
     terms[T_R_SHAPE] = r_shape
 
 
-def _make_observe(precision: bool) -> Any:
+_PRECISION = OBSERVATION_CODES["precision"]
+
+
+@kernel(inline=True)
+def observation_entries(code: int, x: FloatArray, p: FloatArray, task: FloatArray, obs: ObsArray) -> None:
+    """The entries of observation ``code`` beyond the standard ones (:data:`ssap_env.layout.OBSERVATION_CODES`),
+    written after :func:`_evaluate`: one branch per observation layout that has them."""
+    if code == _PRECISION:
+        _precision_entries(x, p, task, obs)
+
+
+def _make_observe(code: int) -> Any:
     @kernel
     def observe(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, obs: ObsArray,
                 terms: FloatArray) -> None:
         for i in range(x.shape[0]):
             _evaluate(x[i], p[i], task[i], rw, 0.0, 0.0, 0.0, 0.0, 0.0, obs[i], terms[i], 0.0)
-            if precision:
-                _precision_entries(x[i], p[i], task[i], obs[i])
+            if code != 0:
+                observation_entries(code, x[i], p[i], task[i], obs[i])
             for name in (T_REWARD, T_R_ATT, T_R_RATE, T_R_EFFORT, T_R_SUCCESS, T_R_TIME, T_R_SHAPE):
                 terms[i, name] = 0.0
 
     return observe
 
 
-def observation_precision(observation: str) -> bool:
-    """True for the precision observation; raises naming the allowed observations."""
+def observation_code(observation: str) -> int:
+    """The kernels' code of an observation layout by name; raises naming the allowed ones."""
     if observation not in OBSERVATIONS:
         raise ValueError(f"observation must be one of {sorted(OBSERVATIONS)}, got {observation!r}")
-    return observation == "precision"
+    return OBSERVATION_CODES[observation]
 
 
 @functools.cache
@@ -312,7 +324,7 @@ def observe_kernel(observation: str) -> Any:
     (:data:`ssap_env.layout.OBSERVATIONS`), built on first use, so that a standard env
     never compiles the precision entries (see :func:`step_kernel`).
     """
-    return _make_observe(observation_precision(observation))
+    return _make_observe(observation_code(observation))
 
 
 def observe(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, obs: ObsArray, terms: FloatArray,
@@ -376,14 +388,14 @@ def potentials(lo: int, hi: int, x: FloatArray, task: FloatArray, rw: FloatArray
 
 @kernel
 def variant_rows(lo: int, hi: int, x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, obs: ObsArray,
-                 terms: FloatArray, shaping: bool, phi: FloatArray, precision: bool) -> None:
+                 terms: FloatArray, shaping: bool, phi: FloatArray, code: int) -> None:
     """After the step of rows ``lo`` to ``hi``: the shaping term (Phi before the step in ``phi``) and the
-    precision entries, each where the variant has it."""
+    entries of observation ``code`` beyond the standard ones, each where the variant has it."""
     for i in range(lo, hi):
         if shaping:
             _add_shaping(terms[i], rw, phi[i - lo])
-        if precision:
-            _precision_entries(x[i], p[i], task[i], obs[i])
+        if code != 0:
+            observation_entries(code, x[i], p[i], task[i], obs[i])
 
 
 @kernel
@@ -407,7 +419,7 @@ def check_step(actions: FloatArray, mode: int) -> int:
     return _first_nonfinite(actions)
 
 
-def _make_step(precision: bool, shaping: bool) -> Any:
+def _make_step(code: int, shaping: bool) -> Any:
     @kernel
     def step(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray, rw: FloatArray,
              n_sub: int, obs: ObsArray, terms: FloatArray, clipped: FloatArray) -> int:
@@ -415,12 +427,12 @@ def _make_step(precision: bool, shaping: bool) -> Any:
         if bad != -1:
             return bad
         n = x.shape[0]
-        # precision and shaping are constants of this kernel: numba drops the branches, and the code they
-        # call, from the kernels of the variants without them. ROW0: see ssap_env.dynamics.
+        # the observation code and shaping are constants of this kernel: numba drops the branches, and the code
+        # they call, from the kernels of the variants without them. ROW0: see ssap_env.dynamics.
         phi = potentials(ROW0, n, x, task, rw) if shaping else np.empty(0)
         _step_blocks(ROW0, (n + BLOCK - 1) // BLOCK, x, actions, mode, p, task, rw, n_sub, obs, terms, clipped)
-        if shaping or precision:
-            variant_rows(ROW0, n, x, p, task, rw, obs, terms, shaping, phi, precision)
+        if shaping or code != 0:
+            variant_rows(ROW0, n, x, p, task, rw, obs, terms, shaping, phi, code)
         return -1
 
     return step
@@ -428,7 +440,7 @@ def _make_step(precision: bool, shaping: bool) -> Any:
 
 def kernel_variant(observation: str, shaping_weight: float) -> tuple[str, bool]:
     """The arguments of :func:`step_kernel` for an env's ``observation`` and ``shaping_weight`` keywords."""
-    observation_precision(observation)
+    observation_code(observation)
     return observation, shaping_weight != 0.0
 
 
@@ -451,7 +463,7 @@ def step_kernel(observation: str = "standard", shaping: bool = False) -> Any:
     constants: numba compiles only the code that variant runs (v0's kernel has neither
     the precision entries nor the shaping term), and caches it per machine.
     """
-    return _make_step(observation_precision(observation), bool(shaping))
+    return _make_step(observation_code(observation), bool(shaping))
 
 
 def task_rows(geo_c_in: FloatArray, geo_quat: FloatArray, sigma_b: FloatArray, alpha: FloatArray,
@@ -477,20 +489,20 @@ assert N_ACC == 5 and OBS_SIZE == OBS.size
 
 @kernel
 def evaluate_rows(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, acc: FloatArray,
-                  a_sq: FloatArray, obs: ObsArray, terms: FloatArray, phi_before: FloatArray, precision: bool) -> None:
+                  a_sq: FloatArray, obs: ObsArray, terms: FloatArray, phi_before: FloatArray, code: int) -> None:
     """:func:`_evaluate` for a batch with the step's accumulators ``acc`` (N, N_ACC) given (the realistic path).
 
     The realistic path calls it twice: with the true state for the terms, and with the
     measured state for the observation. ``phi_before``: :func:`state_potentials` of the
-    true states before the step; ``precision``: the observation has the precision entries.
+    true states before the step; ``code``: the observation's (:func:`observation_code`).
     """
     for i in range(x.shape[0]):
         _evaluate(x[i], p[i], task[i], rw, acc[i, 0], acc[i, 1], acc[i, 2], acc[i, 3], acc[i, 4], obs[i], terms[i],
                   a_sq[i])
         if rw[RW_SHAPE] != 0.0:
             _add_shaping(terms[i], rw, phi_before[i])
-        if precision:
-            _precision_entries(x[i], p[i], task[i], obs[i])
+        if code != 0:
+            observation_entries(code, x[i], p[i], task[i], obs[i])
 
 
 @kernel

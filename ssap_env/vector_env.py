@@ -24,7 +24,7 @@ from ssap_env.info import derived_buffers, info_from_columns, step_info
 from ssap_env.keywords import check_keywords, keyword_names
 from ssap_env.layout import N_PARAMS, STATE_SIZE, T_REWARD, TASK_SIZE, TERM_SIZE
 from ssap_env.params import SpacecraftParams
-from ssap_env.realism_runtime import RealisticPath
+from ssap_env.realism.runtime import RealisticPath
 from ssap_env.scenario import Scenario
 from ssap_env.threads import KernelChooser, parse_threads
 from ssap_env.transition import kernel_variant, observe_kernel
@@ -132,7 +132,7 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         self._mask = np.ones(n, dtype=bool)
         self._started = False
         knobs = self.scenario.realism_knobs
-        # any realism knob on: the realistic path, shared with the single env (ssap_env.realism_runtime)
+        # any realism knob on: the realistic path, shared with the single env (ssap_env.realism.runtime)
         self._real = None if knobs.is_ideal else RealisticPath(knobs, self.scenario, float(time_limit), n)
 
     # ------------------------------------------------------------------ resets

@@ -27,7 +27,7 @@ from ssap_env.dynamics import BLOCK, ROW0
 from ssap_env.info import derived_row
 from ssap_env.jit import kernel
 from ssap_env.layout import T_SUCCESS
-from ssap_env.transition import _step_blocks, check_step, observation_precision, potentials, variant_rows
+from ssap_env.transition import _step_blocks, check_step, observation_code, potentials, variant_rows
 
 __all__ = ["step_finished_kernels", "finish_rows"]
 
@@ -70,7 +70,7 @@ def _finish_rows(lo: int, hi: int, terms: FloatArray, clipped: FloatArray, steps
         _finish_row(i, terms, clipped, steps, max_steps, period, True, degrees, flags, effort, time, ends)
 
 
-def _make_step_finished(precision: bool, shaping: bool) -> tuple[Any, Any]:
+def _make_step_finished(code: int, shaping: bool) -> tuple[Any, Any]:
     @kernel
     def step_finished(x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray,
                       rw: FloatArray, n_sub: int, obs: NDArray[np.float32], terms: FloatArray, clipped: FloatArray,
@@ -83,8 +83,8 @@ def _make_step_finished(precision: bool, shaping: bool) -> tuple[Any, Any]:
         # as in ssap_env.transition.step_kernel's step
         phi = potentials(ROW0, n, x, task, rw) if shaping else np.empty(0)
         _step_blocks(ROW0, (n + BLOCK - 1) // BLOCK, x, actions, mode, p, task, rw, n_sub, obs, terms, clipped)
-        if shaping or precision:
-            variant_rows(ROW0, n, x, p, task, rw, obs, terms, shaping, phi, precision)
+        if shaping or code != 0:
+            variant_rows(ROW0, n, x, p, task, rw, obs, terms, shaping, phi, code)
         _finish_rows(ROW0, n, terms, clipped, steps, max_steps, period, degrees, flags, effort, time, ends)
         return -1
 
@@ -105,8 +105,8 @@ def _make_step_finished(precision: bool, shaping: bool) -> tuple[Any, Any]:
             lo, hi = b_lo * BLOCK, min(n, b_hi * BLOCK)
             phi = potentials(lo, hi, x, task, rw) if shaping else np.empty(0)
             _step_blocks(b_lo, b_hi, x, actions, mode, p, task, rw, n_sub, obs, terms, clipped)
-            if shaping or precision:
-                variant_rows(lo, hi, x, p, task, rw, obs, terms, shaping, phi, precision)
+            if shaping or code != 0:
+                variant_rows(lo, hi, x, p, task, rw, obs, terms, shaping, phi, code)
             _finish_rows(lo, hi, terms, clipped, steps, max_steps, period, degrees, flags, effort, time, ends)
         return -1
 
@@ -120,4 +120,4 @@ def step_finished_kernels(observation: str = "standard", shaping: bool = False) 
     (bit-identical). Same arguments before those and the same return codes as the transition's step;
     built per variant on first use, like it.
     """
-    return _make_step_finished(observation_precision(observation), bool(shaping))
+    return _make_step_finished(observation_code(observation), bool(shaping))

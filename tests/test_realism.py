@@ -17,12 +17,13 @@ from ssap_env.dynamics import (
     TORQUE,
     kinetic_energy,
     propagate,
-    propagate_realistic,
     total_momentum_inertial,
 )
-from ssap_env.layout import N_REALISM, OBS, REALISM
+from ssap_env.layout import OBS
 from ssap_env.params import SpacecraftParams
 from ssap_env.realism import ARCSEC, Realism
+from ssap_env.realism.dynamics import propagate_realistic
+from ssap_env.realism.knobs import N_REALISM, REALISM
 
 BSK = DATA / "basilisk_realism"
 BSK_CASES = json.loads((BSK / "cases.json").read_text())["cases"]

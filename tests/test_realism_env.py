@@ -222,11 +222,11 @@ def test_fault_window_is_checked_against_the_time_limit():
 
 
 def test_compiled_geometry_matches_rest_attitudes(rng):
-    """ssap_env.realism_geometry recomputes exactly what geometry.rest_attitudes gives for the current H."""
+    """ssap_env.realism.geometry recomputes exactly what geometry.rest_attitudes gives for the current H."""
     from ssap_env.geometry import rest_attitudes, sample_admissible_targets, sensor_angles
     from ssap_env.initial_states import shoemake_quaternions
     from ssap_env.layout import TASK
-    from ssap_env.realism_geometry import follow_momentum
+    from ssap_env.realism.geometry import follow_momentum
 
     n = 200
     sigma = np.array([math.cos(0.4), math.sin(0.4) * 0.3, math.sin(0.4)])

@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 from tqdm import tqdm
 
 from baselines.optimal.ceiling import SHIPPED, Bound, load_bound, ratios
-from baselines.policies import registered
+from baselines.policies import registered, resolve
 from baselines.policies.evaluation import rollout_from_states
 from baselines.reporting import markdown_table, wilson_interval
 from baselines.workers import add_workers_argument, check_workers, parallel_workers
@@ -335,7 +335,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=12345, help="seed of the starts (default 12345)")
     parser.add_argument("--policies", nargs="*", default=["analytic"], metavar="NAME",
                         help="registered policies to run besides the agents (baselines.policies; default analytic; "
-                             "registered: " + ", ".join(registered()) + ")")
+                             "registered: " + ", ".join(registered()) + "; MODULE:NAME imports MODULE first)")
     parser.add_argument("--agents", type=Path, nargs="*", default=None,
                         help="agent folders or bare SB3 model.zip files (default: every folder in training/agents/)")
     parser.add_argument("--algo", choices=("ppo", "sac"), default=None,
@@ -370,10 +370,10 @@ def main(argv: list[str] | None = None) -> int:
     agent_paths = sorted(p for p in AGENTS_DIR.iterdir() if (p / "card.json").exists()) \
         if args.agents is None and AGENTS_DIR.exists() else list(args.agents or [])
     here = env_settings(args.env, {**env_kwargs, "time_limit": args.time_limit})
-    unknown = [n for n in args.policies if n not in registered()]
-    if unknown:
-        parser.error(f"--policies: no policy registered as {', '.join(map(repr, unknown))}; registered: "
-                     f"{', '.join(registered())}")
+    try:
+        args.policies = [resolve(n) for n in args.policies]
+    except KeyError as e:
+        parser.error(f"--policies: {e.args[0]}")
     policies = policy_entries(args.policies, agent_paths, args.algo, None if args.allow_env_mismatch else here, here)
     t0 = time.perf_counter()
     states, targets = initial_conditions(args.episodes, args.seed, env_kwargs)

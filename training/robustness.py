@@ -125,7 +125,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--env", default="UnderactuatedPointing-v0", choices=list(ssap_env.ENV_IDS),
                         help="base env of the knob levels (default UnderactuatedPointing-v0)")
     parser.add_argument("--policies", nargs="*", default=["analytic"], metavar="NAME",
-                        help="registered policies besides the agents (baselines.policies; default analytic)")
+                        help="registered policies besides the agents (baselines.policies; default analytic; "
+                             "MODULE:NAME imports MODULE first)")
     parser.add_argument("--agents", type=Path, nargs="*", default=None,
                         help="agent folders (default: every folder in training/agents/); agents of another "
                              "interface (e.g. UnderactuatedPointingPrecision-v0) run through their own")
@@ -142,12 +143,12 @@ def main(argv: list[str] | None = None) -> int:
     agents = list(args.agents) if args.agents is not None else (
         sorted(p for p in AGENTS_DIR.iterdir() if (p / "card.json").exists()) if AGENTS_DIR.exists() else [])
     # agents of other interfaces (Precision-v0) run through their own: the same starts, physics and realism
-    from baselines.policies import registered
+    from baselines.policies import resolve
 
-    unknown = [n for n in args.policies if n not in registered()]
-    if unknown:
-        parser.error(f"--policies: no policy registered as {', '.join(map(repr, unknown))}; registered: "
-                     f"{', '.join(registered())}")
+    try:
+        args.policies = [resolve(n) for n in args.policies]
+    except KeyError as e:
+        parser.error(f"--policies: {e.args[0]}")
     here = env_settings(args.env, {"time_limit": args.time_limit})
     policies = policy_entries(args.policies, agents, None, None, here)
     criteria = [(angle, rate) for _, angle, rate in CRITERIA]

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Protocol, runtime_checkable
 
-__all__ = ["Policy", "PolicySpec", "register", "registered", "get", "make_policy"]
+__all__ = ["Policy", "PolicySpec", "register", "registered", "get", "make_policy", "resolve"]
 
 
 @runtime_checkable
@@ -87,6 +87,21 @@ def get(name: str) -> PolicySpec:
         return _REGISTRY[name]
     except KeyError:
         raise KeyError(f"no policy registered as {name!r}; registered: {', '.join(_REGISTRY)}") from None
+
+
+def resolve(name: str) -> str:
+    """The registry name of ``name``: ``"analytic"``, or ``"module:name"``, which imports ``module`` first
+    (where its :func:`register` call runs) -- how a command reaches a policy registered outside this package."""
+    if ":" in name:
+        module, name = name.split(":", 1)
+        import importlib
+
+        try:
+            importlib.import_module(module)
+        except ImportError as e:
+            raise KeyError(f"cannot import {module!r} to find policy {name!r}: {e}") from None
+    get(name)
+    return name
 
 
 def make_policy(name: str, env: Any) -> Policy:

@@ -5,7 +5,7 @@ the env copies: the episode's :data:`~ssap_env.layout.REALISM` rows (friction, t
 limit, external torque, fault), the commands still in the delay line, the recent true states
 (sensor delay), the gyro biases and the measured states. A step clips and scales the
 actions, feeds the delayed commands and the motor torque noise to the compiled kernel
-(:func:`ssap_env.dynamics.propagate_realistic`), recomputes the pointing geometry from the
+(:func:`ssap_env.realism.dynamics.propagate_realistic`), recomputes the pointing geometry from the
 current H when an external torque is on, and writes the reward terms from the true state
 and the observation from the measured one (:func:`ssap_env.transition.evaluate_rows`).
 
@@ -24,14 +24,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ssap_env.attitude import quat_multiply, rotate
-from ssap_env.dynamics import INCREMENT, MOMENTUM, TORQUE, momentum_body, propagate_realistic
+from ssap_env.attitude import rotate
+from ssap_env.dynamics import INCREMENT, MOMENTUM, TORQUE, momentum_body
 from ssap_env.geometry import sensor_angles
-from ssap_env.layout import N_REALISM, P_GMAX, P_HMAX, REALISM, STATE, STATE_SIZE, TERM_SIZE
-from ssap_env.realism import ARCSEC, Realism
-from ssap_env.realism_geometry import follow_momentum
+from ssap_env.layout import P_GMAX, P_HMAX, STATE, STATE_SIZE, TERM_SIZE
+from ssap_env.realism.dynamics import propagate_realistic
+from ssap_env.realism.geometry import follow_momentum
+from ssap_env.realism.knobs import N_REALISM, REALISM, Realism
+from ssap_env.realism.sensors import gyro_rates, star_tracker_attitude
 from ssap_env.scenario import Scenario
-from ssap_env.transition import evaluate_rows, increment_commands, observe_kernel, state_potentials
+from ssap_env.transition import evaluate_rows, increment_commands, observation_code, observe_kernel, state_potentials
 
 __all__ = ["RealisticPath", "REALISM_INFO_KEYS"]
 
@@ -69,7 +71,7 @@ class RealisticPath:
         lam, eta = sensor_angles(scenario.sigma_b)
         self._lam, self._eta = float(lam), float(eta)
         self._obs_size = scenario.observation_layout.size
-        self._precision = scenario.observation == "precision"
+        self._observation = observation_code(scenario.observation)
         self._observe = observe_kernel(scenario.observation)
         self._obs_scratch = np.zeros((n, self._obs_size), dtype=np.float32)
         self._terms_scratch = np.zeros((n, TERM_SIZE))
@@ -136,8 +138,8 @@ class RealisticPath:
             self._follow_momentum(x, p, task)
         self._measure(idx, z)
         a_sq = np.sum(a * a, axis=1)
-        evaluate_rows(x, p, task, rw, acc, a_sq, self._obs_scratch, terms, phi_before, self._precision)
-        evaluate_rows(self.measured, p, task, rw, acc, a_sq, obs, self._terms_scratch, phi_before, self._precision)
+        evaluate_rows(x, p, task, rw, acc, a_sq, self._obs_scratch, terms, phi_before, self._observation)
+        evaluate_rows(self.measured, p, task, rw, acc, a_sq, obs, self._terms_scratch, phi_before, self._observation)
         return -1
 
     def _follow_momentum(self, x: FloatArray, p: FloatArray, task: FloatArray) -> None:
@@ -182,17 +184,10 @@ class RealisticPath:
             self.bias[idx] += sd * z["bias"]
         m = self.history[idx, 0].copy()
         if "star_tracker" in z:
-            # a small rotation about the body axes: q_meas = q (x) exp(dtheta / 2)
-            dth = r.star_tracker_noise_arcsec * ARCSEC * z["star_tracker"]
-            ang = np.linalg.norm(dth, axis=1)
-            safe = np.where(ang > 0, ang, 1.0)
-            dq = np.concatenate([np.cos(0.5 * ang)[:, None],
-                                 dth * np.where(ang > 0, np.sin(0.5 * ang) / safe, 0.5)[:, None]], axis=1)
-            m[:, STATE["attitude"]] = quat_multiply(m[:, STATE["attitude"]], dq)
-        rates = m[:, STATE["rates"]] + self.bias[idx]
-        if "gyro" in z:
-            rates = rates + r.gyro_noise_rad_s_sqrt_hz / math.sqrt(period) * z["gyro"]
-        m[:, STATE["rates"]] = rates
+            m[:, STATE["attitude"]] = star_tracker_attitude(m[:, STATE["attitude"]], r.star_tracker_noise_arcsec,
+                                                            z["star_tracker"])
+        m[:, STATE["rates"]] = gyro_rates(m[:, STATE["rates"]], self.bias[idx], r.gyro_noise_rad_s_sqrt_hz, period,
+                                          z.get("gyro"))
         self.measured[idx] = m
 
     # ------------------------------------------------------------------ info

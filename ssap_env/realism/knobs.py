@@ -1,10 +1,11 @@
-"""Opt-in imperfections: sensors, actuators, disturbances, faults (issue 11; docs/realism.md).
+"""The knobs of the opt-in imperfections, their presets, and the per-episode row the kernel reads.
 
 :class:`Realism` holds every knob in physical units; all are off by default, and with all
 of them off the env runs the ideal kernel of ``UnderactuatedPointing-v0`` unchanged. Any knob
-on selects the realistic path (:mod:`ssap_env.realism_runtime`, kernel
-:func:`ssap_env.dynamics.propagate_realistic`). :data:`PRESETS` names the sets the env
-accepts by name (``realism="realistic"``).
+on selects the realistic path (:mod:`ssap_env.realism.runtime`, kernel
+:func:`ssap_env.realism.dynamics.propagate_realistic`). :data:`PRESETS` names the sets the env
+accepts by name (``realism="realistic"``). :data:`REALISM` is the row :meth:`Realism.draw_row`
+packs for the kernel.
 """
 
 from __future__ import annotations
@@ -19,11 +20,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ssap_env.keywords import check_keywords
-from ssap_env.layout import N_REALISM, REALISM
+from ssap_env.layout import Field, Layout
 from ssap_env.params import SpacecraftParams
 
 __all__ = ["Realism", "PRESETS", "FAULTS", "KNOWLEDGE", "as_realism", "EARTH_MU", "EARTH_RADIUS",
-           "ARCSEC", "RPM"]
+           "ARCSEC", "RPM", "REALISM", "N_REALISM", "REALISTIC", "KNOBS"]
 
 FloatArray = NDArray[np.float64]
 ARCSEC = math.pi / (180.0 * 3600.0)  # rad
@@ -34,6 +35,45 @@ FAULTS = {"none": 0, "torque_drop": 1, "stuck": 2}
 KNOWLEDGE = ("drawn", "nominal")
 #: the default linear band of the friction law through zero speed: Basilisk's omegaLimitCycle
 BASILISK_OMEGA_LIMIT_CYCLE = 1e-4  # rad/s
+
+
+# ----------------------------------------------------------------------------- realism (actuators, environment, faults)
+#: per-episode row of the realistic kernel (:mod:`ssap_env.realism.dynamics`); only that kernel reads it. A knob
+#: that the kernel needs is one Field here, packed by :meth:`Realism.draw_row`
+REALISM = Layout("realism row", [
+    Field("friction_coulomb", 1, "Coulomb wheel friction f_c, N m"),
+    Field("friction_viscous", 1, "viscous wheel friction c_v, N m s/rad"),
+    Field("friction_linear_speed", 1, "friction is linear in the wheel speed below this (Basilisk omegaLimitCycle), "
+                                      "rad/s"),
+    Field("inv_max_wheel_speed", 1, "1 / wheel speed where the motor torque reaches 0, s/rad (0: no limit)"),
+    Field("torque_body", 3, "constant external torque, body components, N m"),
+    Field("torque_inertial", 3, "constant external torque, inertial components, N m"),
+    Field("gravity_gradient", 1, "3 n^2 of the circular orbit (0: no gravity gradient), 1/s^2"),
+    Field("orbit_rate", 1, "mean motion n, rad/s"),
+    Field("orbit_axes", 6, "orbit plane axes a, b (N components): r/|r| = cos(u) a + sin(u) b"),
+    Field("orbit_phase", 1, "argument of latitude u at t = 0, rad"),
+    Field("fault_kind", 1, "0 none, 1 torque limit drop, 2 stuck wheel"),
+    Field("fault_wheel", 1, "faulty wheel, 0 (e1) or 1 (e2)"),
+    Field("fault_start", 1, "fault start time, s"),
+    Field("fault_end", 1, "fault end time, s (inf: permanent)"),
+    Field("fault_fraction", 1, "torque limit fraction left to the faulty wheel"),
+])
+N_REALISM = REALISM.size
+R_FC = REALISM.at("friction_coulomb")
+R_CV = REALISM.at("friction_viscous")
+R_WLC = REALISM.at("friction_linear_speed")
+R_IWMAX = REALISM.at("inv_max_wheel_speed")
+R_TB = REALISM.at("torque_body")
+R_TN = REALISM.at("torque_inertial")
+R_GG = REALISM.at("gravity_gradient")
+R_ORATE = REALISM.at("orbit_rate")
+R_OAXES = REALISM.at("orbit_axes")
+R_OPHASE = REALISM.at("orbit_phase")
+R_FKIND = REALISM.at("fault_kind")
+R_FWHEEL = REALISM.at("fault_wheel")
+R_FSTART = REALISM.at("fault_start")
+R_FEND = REALISM.at("fault_end")
+R_FFRAC = REALISM.at("fault_fraction")
 
 
 def _nonneg(name: str, value: Any, unit: str, high: float = math.inf) -> float:
