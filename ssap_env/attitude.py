@@ -47,7 +47,7 @@ FloatArray = NDArray[np.float64]
 
 # ----------------------------------------------------------------------------- compiled scalar helpers
 @kernel(inline=True)
-def _qmul(a0: float, a1: float, a2: float, a3: float, b0: float, b1: float, b2: float, b3: float):  # type: ignore[no-untyped-def]
+def qmul(a0: float, a1: float, a2: float, a3: float, b0: float, b1: float, b2: float, b3: float):  # type: ignore[no-untyped-def]
     """Hamilton product a (x) b, scalar first."""
     return (
         a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
@@ -58,7 +58,7 @@ def _qmul(a0: float, a1: float, a2: float, a3: float, b0: float, b1: float, b2: 
 
 
 @kernel(inline=True)
-def _dcm_entries(q0: float, q1: float, q2: float, q3: float):  # type: ignore[no-untyped-def]
+def dcm_entries(q0: float, q1: float, q2: float, q3: float):  # type: ignore[no-untyped-def]
     """C_NB(q) (body -> inertial) entries, row-major, as a 9-tuple (allocation-free)."""
     return (
         q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3, 2.0 * (q1 * q2 - q0 * q3), 2.0 * (q1 * q3 + q0 * q2),
@@ -68,7 +68,7 @@ def _dcm_entries(q0: float, q1: float, q2: float, q3: float):  # type: ignore[no
 
 
 @kernel(inline=True)
-def _dcm_product_entries(c: FloatArray, at: int, q0: float, q1: float, q2: float, q3: float):  # type: ignore[no-untyped-def]
+def dcm_product_entries(c: FloatArray, at: int, q0: float, q1: float, q2: float, q3: float):  # type: ignore[no-untyped-def]
     """Entries (row-major 9-tuple) of C C_NB(q), C the 3x3 matrix stored row-major in ``c[at:at + 9]``.
 
     With C = C_IN this is C_IB (body -> target frame), whose transpose is the paper's T_BI.
@@ -80,8 +80,8 @@ def _dcm_product_entries(c: FloatArray, at: int, q0: float, q1: float, q2: float
 @kernel(inline=True)
 def frame_product_entries(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float, d0: float, d1: float,
                           d2: float, q0: float, q1: float, q2: float, q3: float) -> tuple[float, ...]:
-    """:func:`_dcm_product_entries` with the rows (a, b, d) of C as scalars (for SIMD lanes)."""
-    n00, n01, n02, n10, n11, n12, n20, n21, n22 = _dcm_entries(q0, q1, q2, q3)
+    """:func:`dcm_product_entries` with the rows (a, b, d) of C as scalars (for SIMD lanes)."""
+    n00, n01, n02, n10, n11, n12, n20, n21, n22 = dcm_entries(q0, q1, q2, q3)
     return (
         a0 * n00 + a1 * n10 + a2 * n20, a0 * n01 + a1 * n11 + a2 * n21, a0 * n02 + a1 * n12 + a2 * n22,
         b0 * n00 + b1 * n10 + b2 * n20, b0 * n01 + b1 * n11 + b2 * n21, b0 * n02 + b1 * n12 + b2 * n22,
@@ -92,7 +92,7 @@ def frame_product_entries(a0: float, a1: float, a2: float, b0: float, b1: float,
 @kernel(inline=True)
 def _dcm(q0: float, q1: float, q2: float, q3: float, out: FloatArray) -> None:
     """Write C_NB(q) (body -> inertial) into the 3x3 array ``out``."""
-    e = _dcm_entries(q0, q1, q2, q3)
+    e = dcm_entries(q0, q1, q2, q3)
     for k in range(9):
         out[k // 3, k % 3] = e[k]
 
@@ -108,21 +108,21 @@ def _angle(q0: float, q1: float, q2: float, q3: float) -> float:
 
 
 @kernel(inline=True)
-def _error_angle(r0: float, r1: float, r2: float, r3: float, q0: float, q1: float, q2: float, q3: float) -> float:
+def error_angle(r0: float, r1: float, r2: float, r3: float, q0: float, q1: float, q2: float, q3: float) -> float:
     """Eigenaxis angle Delta-theta between attitude q and reference r: angle of r* (x) q."""
-    e = _qmul(r0, -r1, -r2, -r3, q0, q1, q2, q3)
+    e = qmul(r0, -r1, -r2, -r3, q0, q1, q2, q3)
     return _angle(e[0], e[1], e[2], e[3])
 
 
 @kernel(inline=True)
-def _rotation_vector(q0: float, q1: float, q2: float, q3: float, r0: float, r1: float, r2: float,
+def rotation_vector(q0: float, q1: float, q2: float, q3: float, r0: float, r1: float, r2: float,
                      r3: float) -> tuple[float, float, float, float, float, float, float]:
     """Rotation from attitude q to attitude r, in q's body components: (e1, e2, e3, p0, p1, p2, p3).
 
     p = q* (x) r with p0 >= 0 (r = q (x) p, the shorter way round); e = axis * angle, angle
     = 2 atan2(|p_v|, p0) in [0, pi] (e -> 2 p_v as the angle -> 0).
     """
-    p0, p1, p2, p3 = _qmul(q0, -q1, -q2, -q3, r0, r1, r2, r3)
+    p0, p1, p2, p3 = qmul(q0, -q1, -q2, -q3, r0, r1, r2, r3)
     if p0 < 0.0:
         p0, p1, p2, p3 = -p0, -p1, -p2, -p3
     nv = math.sqrt(p1 * p1 + p2 * p2 + p3 * p3)
@@ -131,7 +131,7 @@ def _rotation_vector(q0: float, q1: float, q2: float, q3: float, r0: float, r1: 
 
 
 @kernel
-def _quat_from_dcm_row(c: FloatArray, out: FloatArray) -> None:
+def quat_from_dcm_row(c: FloatArray, out: FloatArray) -> None:
     """Shepperd's method (largest pivot) for C_NB -> q, scalar first, q0 >= 0."""
     tr = c[0, 0] + c[1, 1] + c[2, 2]
     k = 0
@@ -190,7 +190,7 @@ def _euler313(t: FloatArray) -> tuple[float, float, float]:
 @kernel
 def _quat_multiply_batch(a: FloatArray, b: FloatArray, out: FloatArray) -> None:
     for i in range(a.shape[0]):
-        r = _qmul(a[i, 0], a[i, 1], a[i, 2], a[i, 3], b[i, 0], b[i, 1], b[i, 2], b[i, 3])
+        r = qmul(a[i, 0], a[i, 1], a[i, 2], a[i, 3], b[i, 0], b[i, 1], b[i, 2], b[i, 3])
         out[i, 0], out[i, 1], out[i, 2], out[i, 3] = r
 
 
@@ -203,7 +203,7 @@ def _dcm_batch(q: FloatArray, out: FloatArray) -> None:
 @kernel
 def _quat_from_dcm_batch(c: FloatArray, out: FloatArray) -> None:
     for i in range(c.shape[0]):
-        _quat_from_dcm_row(c[i], out[i])
+        quat_from_dcm_row(c[i], out[i])
 
 
 @kernel
@@ -221,7 +221,7 @@ def _angle_batch(q: FloatArray, out: FloatArray) -> None:
 @kernel
 def _error_angle_batch(q: FloatArray, r: FloatArray, out: FloatArray) -> None:
     for i in range(q.shape[0]):
-        out[i] = _error_angle(r[i, 0], r[i, 1], r[i, 2], r[i, 3], q[i, 0], q[i, 1], q[i, 2], q[i, 3])
+        out[i] = error_angle(r[i, 0], r[i, 1], r[i, 2], r[i, 3], q[i, 0], q[i, 1], q[i, 2], q[i, 3])
 
 
 # ----------------------------------------------------------------------------- public API

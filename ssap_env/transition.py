@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ssap_env.attitude import _dcm_entries, _dcm_product_entries, _error_angle, _rotation_vector
+from ssap_env.attitude import dcm_entries, dcm_product_entries, error_angle, rotation_vector
 from ssap_env.dynamics import (
     B_ACC,
     B_U,
@@ -126,7 +126,7 @@ def _nearer_rest(task: FloatArray, q0: float, q1: float, q2: float, q3: float) -
     nearer = 0
     for k in range(2):
         o = K_REST + 4 * k
-        e = _error_angle(task[o], task[o + 1], task[o + 2], task[o + 3], q0, q1, q2, q3)
+        e = error_angle(task[o], task[o + 1], task[o + 2], task[o + 3], q0, q1, q2, q3)
         if e < best:
             best, nearer = e, k
     return best, nearer
@@ -171,7 +171,7 @@ def _precision_entries(x: FloatArray, p: FloatArray, task: FloatArray, obs: ObsA
     """
     _, nearer = _nearer_rest(task, x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3])
     o = K_REST + 4 * nearer
-    e1, e2, e3, p0, p1, p2, p3 = _rotation_vector(x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3],
+    e1, e2, e3, p0, p1, p2, p3 = rotation_vector(x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3],
                                                   task[o], task[o + 1], task[o + 2], task[o + 3])
     span = 1.0 / math.log1p(math.pi / PRECISION_ANGLE_FLOOR)
     obs[O_EVEC] = _symlog(e1, PRECISION_ANGLE_FLOOR, span)
@@ -186,7 +186,7 @@ def _precision_entries(x: FloatArray, p: FloatArray, task: FloatArray, obs: ObsA
     h1, h2 = x[X_H], x[X_H + 1]
     # with the inertia the observation shows (a flight computer told the nominal J computes H with it)
     hb1, hb2, hb3 = body_momentum(w1, w2, w3, h1, h2, task[K_JSHOWN], task[K_JSHOWN + 1], task[K_JSHOWN + 2])
-    c00, c01, _, c10, c11, _, c20, c21, _ = _dcm_entries(p0, p1, p2, p3)
+    c00, c01, _, c10, c11, _, c20, c21, _ = dcm_entries(p0, p1, p2, p3)
     span = 1.0 / math.log1p(2.2 * p[P_HMAX] / PRECISION_MOMENTUM_FLOOR)
     obs[O_HOFF] = _symlog(h1 - (c00 * hb1 + c10 * hb2 + c20 * hb3), PRECISION_MOMENTUM_FLOOR, span)
     obs[O_HOFF + 1] = _symlog(h2 - (c01 * hb1 + c11 * hb2 + c21 * hb3), PRECISION_MOMENTUM_FLOOR, span)
@@ -201,7 +201,7 @@ def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, e1
     are passes of their own. Allocation-free: this runs once per env step on the hot path.
     """
     q0, q1, q2, q3 = x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3]
-    c_ib = _dcm_product_entries(task, K_CIN, q0, q1, q2, q3)  # C_IB = C_IN C_NB
+    c_ib = dcm_product_entries(task, K_CIN, q0, q1, q2, q3)  # C_IB = C_IN C_NB
     ta, tb, tc = task[K_TAU], task[K_TAU + 1], task[K_TAU + 2]
     s0, s1, s2 = task[K_SIGMA], task[K_SIGMA + 1], task[K_SIGMA + 2]
     t0 = 0.0
@@ -240,7 +240,7 @@ def _evaluate(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, e1
     best = math.pi
     for k in range(2):
         o = K_REST + 4 * k
-        best = min(best, _error_angle(task[o], task[o + 1], task[o + 2], task[o + 3], q0, q1, q2, q3))
+        best = min(best, error_angle(task[o], task[o + 1], task[o + 2], task[o + 3], q0, q1, q2, q3))
     obs[O_ATT] = best / math.pi
     obs[O_POINT] = pointing / math.pi
     for j in range(N_PARAM_OBS):
@@ -334,7 +334,7 @@ def observe(x: FloatArray, p: FloatArray, task: FloatArray, rw: FloatArray, obs:
 
 
 @kernel
-def _step_blocks(b_lo: int, b_hi: int, x: FloatArray, actions: FloatArray, mode: int, p: FloatArray,
+def step_blocks(b_lo: int, b_hi: int, x: FloatArray, actions: FloatArray, mode: int, p: FloatArray,
                  task: FloatArray, rw: FloatArray, n_sub: int, obs: ObsArray, terms: FloatArray,
                  clipped: FloatArray) -> None:
     """Blocks ``b_lo`` to ``b_hi`` of a batch step: the standard observation and the terms without shaping.
@@ -430,7 +430,7 @@ def _make_step(code: int, shaping: bool) -> Any:
         # the observation code and shaping are constants of this kernel: numba drops the branches, and the code
         # they call, from the kernels of the variants without them. ROW0: see ssap_env.dynamics.
         phi = potentials(ROW0, n, x, task, rw) if shaping else np.empty(0)
-        _step_blocks(ROW0, (n + BLOCK - 1) // BLOCK, x, actions, mode, p, task, rw, n_sub, obs, terms, clipped)
+        step_blocks(ROW0, (n + BLOCK - 1) // BLOCK, x, actions, mode, p, task, rw, n_sub, obs, terms, clipped)
         if shaping or code != 0:
             variant_rows(ROW0, n, x, p, task, rw, obs, terms, shaping, phi, code)
         return -1

@@ -27,7 +27,7 @@ from ssap_env.dynamics import BLOCK, ROW0
 from ssap_env.info import derived_row
 from ssap_env.jit import kernel
 from ssap_env.layout import T_SUCCESS
-from ssap_env.transition import _step_blocks, check_step, observation_code, potentials, variant_rows
+from ssap_env.transition import check_step, observation_code, potentials, step_blocks, variant_rows
 
 __all__ = ["step_finished_kernels", "finish_rows"]
 
@@ -82,7 +82,7 @@ def _make_step_finished(code: int, shaping: bool) -> tuple[Any, Any]:
         n = x.shape[0]
         # as in ssap_env.transition.step_kernel's step
         phi = potentials(ROW0, n, x, task, rw) if shaping else np.empty(0)
-        _step_blocks(ROW0, (n + BLOCK - 1) // BLOCK, x, actions, mode, p, task, rw, n_sub, obs, terms, clipped)
+        step_blocks(ROW0, (n + BLOCK - 1) // BLOCK, x, actions, mode, p, task, rw, n_sub, obs, terms, clipped)
         if shaping or code != 0:
             variant_rows(ROW0, n, x, p, task, rw, obs, terms, shaping, phi, code)
         _finish_rows(ROW0, n, terms, clipped, steps, max_steps, period, degrees, flags, effort, time, ends)
@@ -104,7 +104,7 @@ def _make_step_finished(code: int, shaping: bool) -> tuple[Any, Any]:
             b_lo, b_hi = c * n_blocks // chunks, (c + 1) * n_blocks // chunks
             lo, hi = b_lo * BLOCK, min(n, b_hi * BLOCK)
             phi = potentials(lo, hi, x, task, rw) if shaping else np.empty(0)
-            _step_blocks(b_lo, b_hi, x, actions, mode, p, task, rw, n_sub, obs, terms, clipped)
+            step_blocks(b_lo, b_hi, x, actions, mode, p, task, rw, n_sub, obs, terms, clipped)
             if shaping or code != 0:
                 variant_rows(lo, hi, x, p, task, rw, obs, terms, shaping, phi, code)
             _finish_rows(lo, hi, terms, clipped, steps, max_steps, period, degrees, flags, effort, time, ends)

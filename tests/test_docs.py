@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import pytest
 
@@ -33,3 +34,18 @@ def test_a_stale_block_is_rewritten_and_an_unknown_one_named() -> None:
 
 def test_readme_stays_a_front_door() -> None:
     assert len((docs.ROOT / "README.md").read_text().splitlines()) <= 250
+
+
+def test_where_things_live_names_files_that_exist() -> None:
+    """Every module the README's table names exists (a bare name is relative to the row's first path's folder)."""
+    text = (docs.ROOT / "README.md").read_text()
+    table = text[text.index("## Where things live"):text.index("## Documentation")]
+    rows = [line for line in table.splitlines() if line.startswith("| ") and "`" in line.split("|")[-2]]
+    assert len(rows) >= 10
+    for row in rows:
+        paths = re.findall(r"`([\w./*-]+(?:\.py|/))`", row.split("|")[-2])
+        assert paths, row
+        base = Path(paths[0]).parent if paths[0].endswith(".py") else Path(paths[0])
+        for p in paths:
+            candidates = [docs.ROOT / p, docs.ROOT / base / p]
+            assert any(c.exists() for c in candidates), f"README names {p!r}, which does not exist ({row[:60]}...)"

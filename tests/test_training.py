@@ -310,3 +310,25 @@ def test_init_from_rejects_bad_sources(tmp_path, extra, match):
     with pytest.raises(ConfigError, match=match):
         main(["--algo", "ppo", "--out", str(tmp_path / "x"), "--hyperparams", _hp(tmp_path, "ppo"),
               "--timesteps", "64", *extra, *FAST])
+
+
+def test_train_options_are_the_command_line() -> None:
+    """training.train.run's typed options and the CLI are one thing: argv() parses back to the same values."""
+    import dataclasses
+
+    from training.train import TrainOptions, parse_args
+
+    opts = TrainOptions(algo="sac", out=Path("runs/x"), env="UnderactuatedPointingPrecision-v0", seed=3,
+                        timesteps=1000, env_kwargs=("rate_weight:2.0",), hyperparams=Path("h.yml"), resume=True,
+                        residual=True, init_from="ppo", init_log_std=-1.0, eval_episodes=5, eval_freq=0, eval_seed=7,
+                        checkpoint_freq=100, torch_threads=2, device="cpu", progress_bar=False, verbose=1)
+    ns = vars(parse_args(opts.argv()))
+    for f in dataclasses.fields(TrainOptions):
+        want = getattr(opts, f.name)
+        if f.name == "progress_bar":
+            assert ns["no_progress_bar"] is (not want)
+        elif f.name == "env_kwargs":
+            assert tuple(ns["env_kwargs"]) == want
+        else:
+            assert ns[f.name] == want, f.name
+    assert vars(parse_args(TrainOptions(algo="ppo", out=Path("o")).argv()))["env_kwargs"] is None

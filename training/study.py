@@ -217,7 +217,8 @@ def _suggest_value(trial: Any, name: str, dist: Any) -> Any:
 
 def _objective(spec: StudySpec, out: Path, trial: Any) -> float:
     """Train every seed budget by budget (``--resume`` between budgets), report the mean metric after each."""
-    from training.train import main as train_main
+    from training.train import TrainOptions
+    from training.train import run as train_run
 
     t0 = time.perf_counter()
     folder = out / "trials" / f"trial_{trial.number:04d}"
@@ -237,17 +238,15 @@ def _objective(spec: StudySpec, out: Path, trial: Any) -> float:
         per_seed = {}
         for seed in seeds:
             run = folder / f"seed_{seed}"
-            argv = ["--algo", spec.algo, "--env", spec.env, "--seed", str(seed), "--timesteps", str(budget),
-                    "--out", str(run), "--hyperparams", str(hp), "--eval-episodes", str(spec.eval_episodes),
-                    "--eval-freq", str(spec.eval_freq), "--no-progress-bar"]
-            argv += (["--residual"] if spec.residual else []) + (["--resume"] if i else [])
-            argv += ["--env-kwargs", *spec.env_kwargs] if spec.env_kwargs else []
+            options = TrainOptions(algo=spec.algo, env=spec.env, seed=seed, timesteps=budget, out=run, hyperparams=hp,
+                                   eval_episodes=spec.eval_episodes, eval_freq=spec.eval_freq, progress_bar=False,
+                                   residual=spec.residual, resume=bool(i), env_kwargs=tuple(spec.env_kwargs or ()))
             try:
-                result = train_main(argv)
+                result = train_run(options)
             except Exception as e:
                 import traceback
 
-                card.update(state="FAIL", error=f"{type(e).__name__}: {e}", failed_argv=argv,
+                card.update(state="FAIL", error=f"{type(e).__name__}: {e}", failed_argv=options.argv(),
                             traceback=traceback.format_exc().splitlines()[-12:])
                 _write_json(folder / "trial.json", card)
                 raise

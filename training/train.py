@@ -75,7 +75,8 @@ from ssap_env.files import atomic_write, atomic_write_text
 from training.checkpoints import last_checkpoint
 from training.config import HYPERPARAMS_DIR, ConfigError, Prepared, load_hyperparams, parse_env_kwargs, prepare
 
-__all__ = ["ALGOS", "Built", "Plan", "build", "learn", "main", "parse_args", "plan_run", "write_card"]
+__all__ = ["ALGOS", "Built", "Plan", "TrainOptions", "build", "learn", "main", "parse_args", "plan_run", "run",
+           "write_card"]
 
 ALGOS = ("ppo", "sac")
 DEFAULT_EVAL_SEED = 1_000_003  # far from the training seeds: evaluation starts are held out
@@ -113,6 +114,63 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--no-progress-bar", action="store_true")
     p.add_argument("--verbose", type=int, default=0, help="SB3 verbosity (1: log tables)")
     return p.parse_args(argv)
+
+
+@dataclass(frozen=True)
+class TrainOptions:
+    """The options of ``python -m training.train``, typed: what :func:`run` takes (``training.study`` calls it).
+
+    Each field is the flag of the same name (``env_kwargs``: ``KEY:VALUE`` strings; ``progress_bar=False`` is
+    ``--no-progress-bar``); :meth:`argv` is the equivalent command line, which the run's card records.
+    """
+
+    algo: str
+    out: Path
+    env: str = "UnderactuatedPointing-v0"
+    seed: int = 0
+    timesteps: int | None = None
+    env_kwargs: tuple[str, ...] = ()
+    hyperparams: Path | None = None
+    resume: bool = False
+    residual: bool = False
+    init_from: str | None = None
+    init_log_std: float | None = None
+    eval_episodes: int | None = None
+    eval_freq: int | None = None
+    eval_seed: int = DEFAULT_EVAL_SEED
+    checkpoint_freq: int | None = None
+    torch_threads: int = 1
+    device: str = "cpu"
+    progress_bar: bool = True
+    verbose: int = 0
+
+    def argv(self) -> list[str]:
+        """The command line of these options (flags left at their defaults are left out)."""
+        out = ["--algo", self.algo, "--env", self.env, "--seed", str(self.seed), "--out", str(self.out)]
+        for flag, value in (("--timesteps", self.timesteps), ("--hyperparams", self.hyperparams),
+                            ("--init-from", self.init_from), ("--init-log-std", self.init_log_std),
+                            ("--eval-episodes", self.eval_episodes), ("--eval-freq", self.eval_freq),
+                            ("--checkpoint-freq", self.checkpoint_freq)):
+            if value is not None:
+                out += [flag, str(value)]
+        if self.eval_seed != DEFAULT_EVAL_SEED:
+            out += ["--eval-seed", str(self.eval_seed)]
+        if self.torch_threads != 1:
+            out += ["--torch-threads", str(self.torch_threads)]
+        if self.device != "cpu":
+            out += ["--device", self.device]
+        if self.verbose:
+            out += ["--verbose", str(self.verbose)]
+        out += ["--resume"] * self.resume + ["--residual"] * self.residual
+        out += [] if self.progress_bar else ["--no-progress-bar"]
+        if self.env_kwargs:
+            out += ["--env-kwargs", *self.env_kwargs]
+        return out
+
+
+def run(options: TrainOptions) -> dict[str, Any]:
+    """Train as ``python -m training.train`` with ``options`` would; returns the card."""
+    return main(options.argv())
 
 
 def _git_commit() -> tuple[str, bool | None]:

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from baselines.montecarlo.law import ControllerParams, wheel_momentum_command
-from ssap_env.attitude import _dcm_product_entries, _error_angle, _qmul, frame_product_entries
+from ssap_env.attitude import dcm_product_entries, error_angle, frame_product_entries, qmul
 from ssap_env.dynamics import (
     MOMENTUM,
     RK4_ZERO,
@@ -74,7 +74,7 @@ def stage_command(x: State9, p: FloatArray, cin: FloatArray, psi_f: float, phi_f
     ``h0`` = |H|, constant along a run (computed once by :func:`momentum_norm`).
     """
     # C_IB = C_IN C_NB; T_BI = C_IB^T, so t_ij = C_IB[j, i]
-    m = _dcm_product_entries(cin, 0, x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3])
+    m = dcm_product_entries(cin, 0, x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3])
     t11, t12, t13, t23, t31, t32, t33 = m[0], m[3], m[6], m[7], m[2], m[5], m[8]
     h1d, h2d = wheel_momentum_command(t11, t12, t13, t23, t31, t32, t33, x[X_H], x[X_H + 1], p[P_J], p[P_J + 1],
                                       p[P_J + 2], h0, p[P_GMAX], p[P_TAUH], psi_f, phi_f, c)
@@ -163,7 +163,7 @@ def _row(x: FloatArray) -> State9:
 @kernel(inline=True)
 def _attitude_error(x: State9, qref: FloatArray) -> float:
     """Eigenaxis angle between the attitude of the state ``x`` and ``qref``, rad."""
-    return _error_angle(qref[0], qref[1], qref[2], qref[3], x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3])
+    return error_angle(qref[0], qref[1], qref[2], qref[3], x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3])
 
 
 @kernel(inline=True)
@@ -176,7 +176,7 @@ def within_angle(x: State9, qref: FloatArray, angle_tol: float, lo: float, hi: f
     Outside the bracket the answer is certain, and inside it the exact test decides. So
     the answer is always the exact test's, at the cost of one quaternion product.
     """
-    e0, e1, e2, e3 = _qmul(qref[0], -qref[1], -qref[2], -qref[3], x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3])
+    e0, e1, e2, e3 = qmul(qref[0], -qref[1], -qref[2], -qref[3], x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3])
     v = e1 * e1 + e2 * e2 + e3 * e3
     s = e0 * e0
     if v < lo * s:

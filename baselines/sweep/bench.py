@@ -20,7 +20,7 @@ import numba
 import pyarrow.parquet as pq
 
 from baselines.sweep.engine import run_chunk, run_direct
-from baselines.sweep.run import PROJECTED_RUNS, _print_timing, run_sweep
+from baselines.sweep.run import PROJECTED_RUNS, print_timing, run_sweep
 from baselines.sweep.spec import load_spec
 
 
@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
                 raise AssertionError(f"Ray and direct results differ in column {c}")
     print(f"Ray, {args.workers} workers: {runs} runs in {t_ray:.1f} s with cluster start/stop and summary "
           f"({runs / t_ray:.0f} runs/s), {timing['wall_s']:.1f} s for the tasks ({runs / timing['wall_s']:.0f} runs/s)")
-    _print_timing(timing)
+    print_timing(timing)
     result = {"runs": runs, "workers": args.workers, "direct_s": t_direct, "ray_total_s": t_ray,
               "ray_tasks_s": timing["wall_s"], "overhead_total": t_ray / t_direct - 1,
               "overhead_tasks": timing["wall_s"] / t_direct - 1,

@@ -42,7 +42,7 @@ from baselines.sweep.report import heat_maps, point_statistics, write_summary
 from baselines.sweep.spec import SpecError, SweepSpec, load_spec
 from ssap_env.files import atomic_write
 
-__all__ = ["main", "run_sweep", "start_local_ray", "connect", "loopback_environment", "SweepError"]
+__all__ = ["main", "run_sweep", "start_local_ray", "connect", "loopback_environment", "SweepError", "print_timing"]
 
 #: retries of a task whose worker process died (Ray's own retry of system failures)
 MAX_RETRIES = 5
@@ -274,7 +274,7 @@ def _finish(spec: SweepSpec, out: Path) -> None:
         heat_maps(spec, rows, out, x, y)
 
 
-def _print_timing(t: dict[str, Any]) -> None:
+def print_timing(t: dict[str, Any]) -> None:
     print(f"{t['runs']} runs in {t['tasks']} tasks on {t['workers']} workers: {t['wall_s']:.1f} s wall, "
           f"{t['runs_per_s'] or 0:.0f} runs/s")
     if "projected_wall_s" in t:
@@ -304,7 +304,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                        progress=not args.quiet)
     infeasible = sum(not p.feasible for p in spec.points)
     print(f"{spec.name}: {len(spec.points)} points ({infeasible} infeasible) x {spec.runs} runs -> {args.out}")
-    _print_timing(timing)
+    print_timing(timing)
     return timing
 
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from ssap_env.attitude import _qmul
+from ssap_env.attitude import qmul
 from ssap_env.dynamics import (
     MOMENTUM,
     N_ACC,
@@ -51,7 +51,7 @@ def state_derivative_ext(x: State9, g1: float, g2: float, t1: float, t2: float, 
     wd1 = (t1 - g1 - (w2 * hb3 - w3 * hb2)) * mi1
     wd2 = (t2 - g2 - (w3 * hb1 - w1 * hb3)) * mi2
     wd3 = (t3 - (w1 * hb2 - w2 * hb1)) * mi3
-    qd0, qd1, qd2, qd3 = _qmul(x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3], 0.0, w1, w2, w3)
+    qd0, qd1, qd2, qd3 = qmul(x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3], 0.0, w1, w2, w3)
     return 0.5 * qd0, 0.5 * qd1, 0.5 * qd2, 0.5 * qd3, wd1, wd2, wd3, g1 - jw * wd1, g2 - jw * wd2
 
 

@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from ssap_env.attitude import _dcm_entries, _quat_from_dcm_row
+from ssap_env.attitude import dcm_entries, quat_from_dcm_row
 from ssap_env.geometry import FEASIBILITY_TOL
 from ssap_env.jit import kernel
 from ssap_env.layout import K_CIN, K_POBS, K_REST, K_TAU, P_HMAX, P_J, X_H, X_Q, X_W
@@ -36,7 +36,7 @@ def follow_momentum(x: FloatArray, p: FloatArray, lam: float, eta: float, tau: F
     for i in range(x.shape[0]):
         xi = x[i]
         pi_ = p[i]
-        n00, n01, n02, n10, n11, n12, n20, n21, n22 = _dcm_entries(xi[X_Q], xi[X_Q + 1], xi[X_Q + 2], xi[X_Q + 3])
+        n00, n01, n02, n10, n11, n12, n20, n21, n22 = dcm_entries(xi[X_Q], xi[X_Q + 1], xi[X_Q + 2], xi[X_Q + 3])
         b0 = pi_[P_J] * xi[X_W] + xi[X_H]
         b1 = pi_[P_J + 1] * xi[X_W + 1] + xi[X_H + 1]
         b2 = pi_[P_J + 2] * xi[X_W + 2]
@@ -75,7 +75,7 @@ def follow_momentum(x: FloatArray, p: FloatArray, lam: float, eta: float, tau: F
                 for b in range(3):
                     # C_NB = C_IN^T T_BI^T: C_NB[a, b] = sum_j C_IN[j, a] T_BI[b, j]
                     c[a, b] = cin[a] * tb[3 * b] + cin[3 + a] * tb[3 * b + 1] + cin[6 + a] * tb[3 * b + 2]
-            _quat_from_dcm_row(c, task[i, K_REST + 4 * sol:K_REST + 4 * sol + 4])
+            quat_from_dcm_row(c, task[i, K_REST + 4 * sol:K_REST + 4 * sol + 4])
         task[i, K_TAU] = math.cos(alpha)
         task[i, K_TAU + 1] = 0.0
         task[i, K_TAU + 2] = math.sin(alpha)
