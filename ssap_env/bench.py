@@ -16,7 +16,11 @@ percentage of the measured peak of the cores it used (one core's, or every core'
 ``--load`` keeps one core busy with another process during the vector figures (the
 "threads under load" check). ``--scaling-rounds K`` prints instead the two-core speed-up
 round by round, beside the peak kernel's in the same rounds: the ceiling this machine sets
-right then for code that keeps the FP units busy.
+right then for code that keeps the FP units busy. ``--load-rounds K`` checks ``threads="auto"``
+under load: with another process keeping one core busy, K rounds of the default against
+``threads=1`` (4096 envs at 0.1 s unless ``--sizes`` says otherwise; each setting warmed up
+20 steps, then the best of 3 x 100 steps), first alternating in one process, then each
+setting in a fresh process; each round prints the ratio and the chooser's decision.
 
 Flop counts, by hand from :func:`ssap_env.dynamics.rk4_substep` (a negation or abs counts
 as one, comparisons as none): per stage the wheel servo 25, the derivative 58, the RK4
@@ -34,6 +38,7 @@ import json
 import multiprocessing as mp
 import os
 import platform
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -186,6 +191,74 @@ def _scaling_rounds(num_envs: int, period: float, rounds: int, steps: int = 100
     return ratios, machine
 
 
+#: the goal of the "threads under load" check: the default keeps this share of one thread's speed in every round
+LOAD_GOAL = 0.9
+
+
+def _timed_rounds(env: Any, actions: Any, steps: int = 100, repeats: int = 3) -> float:
+    """Best of ``repeats`` runs of ``steps`` steps, env-steps/s."""
+    best = 0.0
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for k in range(steps):
+            env.step(actions[k % len(actions)])
+        best = max(best, steps * env.num_envs / (time.perf_counter() - t0))
+    return best
+
+
+def _load_env(threads: Any, num_envs: int, period: float) -> tuple[Any, Any]:
+    env = ssap_env.UnderactuatedPointingVectorEnv(num_envs, control_period=period, threads=threads)
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).uniform(-1, 1, size=(8, num_envs, 2))
+    for k in range(20):  # warm-up, as a user's first steps
+        env.step(actions[k % 8])
+    return env, actions
+
+
+def _load_child(threads: str, num_envs: int, period: float) -> None:
+    """A fresh process's figure for ``--load-rounds``: one JSON line."""
+    env, actions = _load_env(threads if threads == "auto" else int(threads), num_envs, period)
+    rate = _timed_rounds(env, actions)
+    print(json.dumps({"rate": rate, "choice": env.kernel_choice}))
+
+
+def _choice_text(choice: dict[str, Any]) -> str:
+    switches = ", ".join(f"{s['to']} at call {s['call']}" for s in choice["switches"]) or "none"
+    return f"{choice['mode']} ({choice['why']}; switches: {switches})"
+
+
+def _load_rounds(rounds: int, num_envs: int, period: float, say: Any) -> dict[str, Any]:
+    """The default against ``threads=1`` under a busy core, round by round, in one process then in fresh ones."""
+    out: dict[str, Any] = {"num_envs": num_envs, "period": period, "goal": LOAD_GOAL, "one_process": [],
+                           "fresh_processes": []}
+    envs = {t: _load_env(t, num_envs, period) for t in ("auto", 1)}
+    for k in range(rounds):
+        rates = {t: _timed_rounds(env, actions) for t, (env, actions) in envs.items()}
+        ratio = rates["auto"] / rates[1]
+        choice = envs["auto"][0].kernel_choice
+        out["one_process"].append({"auto": rates["auto"], "threads_1": rates[1], "ratio": ratio, "choice": choice})
+        say(f"one process, round {k + 1}: auto {rates['auto']:,.0f}, threads=1 {rates[1]:,.0f} env-steps/s, "
+            f"ratio {ratio:.2f}; auto ran {_choice_text(choice)}")
+    for env, _ in envs.values():
+        env.close()
+    for k in range(rounds):
+        got = {}
+        for t in ("auto", "1"):
+            done = subprocess.run([sys.executable, "-m", "ssap_env.bench", "--load-child", t, str(num_envs),
+                                   str(period)], capture_output=True, text=True, check=True)
+            got[t] = json.loads(done.stdout.strip().splitlines()[-1])
+        ratio = got["auto"]["rate"] / got["1"]["rate"]
+        out["fresh_processes"].append({"auto": got["auto"]["rate"], "threads_1": got["1"]["rate"], "ratio": ratio,
+                                       "choice": got["auto"]["choice"]})
+        say(f"fresh processes, round {k + 1}: auto {got['auto']['rate']:,.0f}, threads=1 {got['1']['rate']:,.0f} "
+            f"env-steps/s, ratio {ratio:.2f}; auto ran {_choice_text(got['auto']['choice'])}")
+    ratios = [r["ratio"] for part in ("one_process", "fresh_processes") for r in out[part]]
+    out["worst_ratio"] = min(ratios)
+    say(f"worst round: {min(ratios):.2f} of one thread's speed (goal >= {LOAD_GOAL:g} in every round: "
+        f"{'met' if min(ratios) >= LOAD_GOAL else 'NOT met'})")
+    return out
+
+
 def _busy(stop: Any) -> None:
     x = 0.0
     while not stop.is_set():
@@ -204,7 +277,36 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--scaling-rounds", type=int, default=0, metavar="K",
                         help="instead of the figures: K alternating rounds of 100 steps at 1 and at all cores, "
                              "for each size, period 0.1 s, and each round's speed-up")
+    parser.add_argument("--load-rounds", type=int, default=0, metavar="K",
+                        help="instead of the figures: K rounds of threads='auto' against threads=1 with one core "
+                             "busy, in one process and in fresh processes (4096 envs at 0.1 s, or --sizes)")
+    parser.add_argument("--load-child", nargs=3, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.load_child:
+        _load_child(args.load_child[0], int(args.load_child[1]), float(args.load_child[2]))
+        return
+    if args.load_rounds < 0:
+        parser.error(f"--load-rounds must be a non-negative integer, got {args.load_rounds}")
+    if args.load_rounds:
+        found: list[str] = [f"ssap_env {ssap_env.__version__}, numba {numba.__version__}, "
+                            f"{numba.config.NUMBA_NUM_THREADS} numba threads; another process keeps one core busy"]  # type: ignore[attr-defined]
+        print(found[0], flush=True)
+
+        def note(line: str) -> None:
+            print(line, flush=True)
+            found.append(line)
+
+        halt = mp.Event()
+        loader = mp.Process(target=_busy, args=(halt,), daemon=True)
+        loader.start()
+        try:
+            result = _load_rounds(args.load_rounds, args.sizes[-1], 0.1, note)  # the largest size (4096 default)
+        finally:
+            halt.set()
+            loader.join()
+        if args.out is not None:
+            _write(args.out, "load_rounds", argv, found, result)
+        return
     if args.scaling_rounds < 0:
         parser.error(f"--scaling-rounds must be a non-negative integer, got {args.scaling_rounds}")
     cores = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]

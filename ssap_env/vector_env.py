@@ -269,6 +269,12 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         self._needs_reset[done] = True
         return self._obs, rewards, terminated, truncated, info
 
+    @property
+    def kernel_choice(self) -> dict[str, Any]:
+        """Which step kernel runs (serial or parallel) and why: the ``threads`` setting, the measured seconds per
+        call of each way, and the recent switches (:meth:`ssap_env.threads.KernelChooser.explain`)."""
+        return self._kernel.explain()
+
     def _info(self) -> dict[str, Any]:
         info = step_info(self._terms, self._clip, self._steps, self.scenario.control_period)
         self._add_masks(info)

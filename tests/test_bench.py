@@ -45,3 +45,18 @@ def test_scaling_rounds_must_not_be_negative(capsys):
     with pytest.raises(SystemExit):
         main(["--scaling-rounds", "-1"])
     assert "--scaling-rounds must be a non-negative integer, got -1" in capsys.readouterr().err
+
+
+def test_load_checks_reject_bad_counts(capsys):
+    from ssap_env import bench
+    from training import fps_load
+
+    with pytest.raises(SystemExit):
+        bench.main(["--load-rounds", "-1"])
+    assert "--load-rounds must be a non-negative integer" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        fps_load.main(["--rounds", "0"])
+    assert "--rounds must be a positive integer" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        fps_load.main(["--timesteps", "100"])
+    assert "at least one PPO update" in capsys.readouterr().err

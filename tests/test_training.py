@@ -66,6 +66,9 @@ def test_smoke_train_resume_and_load(tmp_path, algo, first, total):
         assert len(list(out.glob("checkpoints/ckpt_replay_buffer_*"))) == 1  # older buffers are pruned
     on_disk = json.loads((out / "card.json").read_text())
     assert on_disk["num_timesteps"] == card["num_timesteps"] == first
+    # which env kernel the training ran, and why (the threads="auto" decision is recorded)
+    kernel = card["env_kernel"]
+    assert kernel["setting"] in ("auto", 1) and kernel["mode"] in ("serial", "parallel") and kernel["why"]
     assert on_disk["seed"] == 3 and on_disk["algo"] == algo and on_disk["env_kwargs"] == {"time_limit": 10}
     assert on_disk["command"].startswith("python -m training.train --algo " + algo)
     assert on_disk["git_commit"] and on_disk["hyperparams"]["policy_kwargs"] == "dict(net_arch=[16])"

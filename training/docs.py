@@ -98,6 +98,35 @@ def _table1(s: dict[str, Any]) -> str:
             "with the relative difference.\n\n" + _md_table(header, table1_rows(loop["per_campaign"])))
 
 
+def _switches(choice: dict[str, Any]) -> str:
+    return ", ".join(f"{s['to']} at call {s['call']}" for s in choice.get("switches", [])) or "none"
+
+
+def _load_rounds(s: dict[str, Any]) -> str:
+    rows = []
+    for where, label in (("one_process", "one process"), ("fresh_processes", "fresh processes")):
+        for k, r in enumerate(s[where], 1):
+            rows.append([label, str(k), f"{r['auto']:,.0f}", f"{r['threads_1']:,.0f}", f"{r['ratio']:.2f}",
+                         r["choice"]["mode"], _switches(r["choice"])])
+    met = "met" if s["worst_ratio"] >= s["goal"] else "NOT met"
+    return (f"{s['num_envs']:,} envs at {s['period']:g} s, another process busy on one core; each setting warmed up "
+            f"20 steps, then the best of 3 x 100 steps. Worst round {s['worst_ratio']:.2f} (goal >= {s['goal']:g} in "
+            f"every round: {met}).\n\n" + _md_table(["where", "round", "auto (env-steps/s)", "threads=1 (env-steps/s)",
+                                                 "ratio", "auto ran", "its switches"], rows))
+
+
+def _fps_load(s: dict[str, Any]) -> str:
+    rows = [[str(k), f"{r['fps_default']:,.0f}", f"{r['fps_threads_1']:,.0f}", f"{r['ratio']:.2f}",
+             (r["env_kernel"] or {}).get("mode", "?"), _switches(r["env_kernel"] or {})]
+            for k, r in enumerate(s["rounds"], 1)]
+    met = "met" if s["worst_ratio"] >= s["goal"] else "NOT met"
+    return (f"PPO, committed hyperparameters (64 envs), {s['timesteps']:,} steps per run, each in a fresh process, "
+            f"another process busy on one core. Worst round {s['worst_ratio']:.2f} (goal >= {s['goal']:g}: "
+            f"{met}).\n\n"
+            + _md_table(["round", "default (FPS)", "SSAP_THREADS=1 (FPS)", "ratio", "env kernel at the end",
+                         "its switches"], rows))
+
+
 def _pct(v: list[float]) -> str:
     m, lo, hi = v
     return f"{100 * m:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]"
@@ -134,6 +163,10 @@ BLOCKS: dict[str, Block] = {
     "bench-load": Block("bench_load/bench.json",
                         "python -m ssap_env.bench --sizes 4096 --load --steps 2000 --out docs/results/bench_load",
                         _bench),
+    "load-rounds": Block("load_rounds/load_rounds.json",
+                         "python -m ssap_env.bench --load-rounds 5 --out docs/results/load_rounds", _load_rounds),
+    "fps-load": Block("fps_load/fps_load.json", "python -m training.fps_load --rounds 3 --out docs/results/fps_load",
+                      _fps_load),
     "bench-mc": Block("bench_mc/bench.json", _MC_BENCH, _bench_mc),
     "table1": Block("bench_mc/bench.json", _MC_BENCH, _table1),
     "compare": Block("compare/summary.json",

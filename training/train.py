@@ -471,8 +471,10 @@ def write_card(plan: Plan, built: Built, figures: dict[str, Any], args: argparse
         "hyperparams": plan.entry,
         "normalize": plan.prep.normalize is not None,
         "torch_threads": args.torch_threads,
-        # the env kernel's cores: "auto" measures serial against parallel as it runs (ssap_env.threads)
+        # the env kernel's cores: "auto" measures serial against parallel as it runs (ssap_env.threads), and
+        # which kernel the training env ran at the end and why (its measured costs, its switches)
         "env_threads": os.environ.get("SSAP_THREADS", "auto"),
+        "env_kernel": _kernel_choice(built.base),
         "evaluation": {"seed": args.eval_seed, **figures["evaluation"]},
         "best_evaluation": figures["best_evaluation"],
         # the first evaluation at >= 99 % success (the env's own criterion, --eval-episodes fixed starts); None: never
@@ -620,6 +622,13 @@ def _throughput(trained: int, learn_time: float, step_time: float, eval_time: fl
         "eval_time_s": round(eval_time, 3),
         "analytic_time_s": round(analytic_time, 3) if residual else None,
     }
+
+
+def _kernel_choice(base: Any) -> dict[str, Any] | None:
+    """The training env's serial/parallel decision (``UnderactuatedPointingVectorEnv.kernel_choice``)."""
+    venv = getattr(base, "venv", None)
+    choice = getattr(venv, "kernel_choice", None)
+    return dict(choice) if isinstance(choice, dict) else None
 
 
 def _print_report(out: Path, card: dict[str, Any]) -> None:
