@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 
 from ssap_env.compile_notice import FirstCall
 from ssap_env.dynamics import MODES
+from ssap_env.hold import advance_hold, check_hold_time, start_hold
 from ssap_env.info import single_step_info
 from ssap_env.keywords import check_keywords, keyword_names
 from ssap_env.layout import OBS, OBS_SIZE, OBSERVATIONS, T_ATT, T_POINT, T_REWARD, T_SUCCESS, TERM_SIZE
@@ -134,6 +135,12 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     ``time_limit`` (N steps; ``-1`` to ``gym.make``: never truncated). The class
     constructed directly (``UnderactuatedPointingEnv(...)``) never truncates.
 
+    ``hold_time=T`` (s, opt-in; default 0, the first step end inside the criterion): success
+    is declared, and the episode terminates, only at a step end where the criterion has held
+    continuously for T s (``ssap_env.hold``); ``info`` then also has ``in_criterion`` (the
+    criterion holds at this step end) and ``held_s`` (for how long, s). Dynamics, observation
+    and reward terms are unchanged (the success bonus is paid at every step end inside).
+
     ## Realism
     ``realism`` (:class:`ssap_env.realism.Realism`, a mapping of its knobs, the preset name
     ``"realistic"``, or None) switches on imperfections, each in physical units and off by
@@ -160,7 +167,8 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     azimuth 0), ``target``, ``initial_state``, ``randomize``, ``attitude_weight``,
     ``rate_weight``, ``effort_weight``, ``success_bonus``, ``time_penalty``, ``success_angle_deg``,
     ``success_rate_deg_s``, ``observation`` (``"standard"`` or ``"precision"``), ``shaping_weight``
-    (>= 0), ``shaping_gamma`` (in [0, 1]), ``realism`` (see Realism), ``render_mode`` (None or ``"rgb_array"``).
+    (>= 0), ``shaping_gamma`` (in [0, 1]), ``realism`` (see Realism), ``hold_time`` (s, in [0, time_limit); see
+    Episode End), ``render_mode`` (None or ``"rgb_array"``).
 
     ## Info
     Always: ``time`` (s), ``attitude``, ``rates``, ``wheel_momentum`` (true state),
@@ -171,6 +179,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     ``feasibility_margin_deg``, ``rest_attitudes``.
 
     ## Version History
+    * the keyword ``hold_time`` (ssap_env > 0.1.0, opt-in): success that lasts; v0 (``hold_time=0``) unchanged.
     * ``UnderactuatedPointingPrecision-v0`` and the keywords ``action_mode="increment"``,
       ``observation="precision"``, ``shaping_weight``, ``shaping_gamma`` (ssap_env > 0.1.0): v0's
       spacecraft, starting states, dynamics, time limit and success criterion with an
@@ -210,6 +219,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         shaping_weight: float = 0.0,
         shaping_gamma: float = 0.995,
         realism: Realism | Mapping[str, Any] | str | None = None,
+        hold_time: float = 0.0,
         render_mode: str | None = None,
     ) -> None:
         self.scenario = Scenario(
@@ -232,6 +242,9 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         self.render_mode = render_mode
         self.time_limit = float(time_limit)
         self.max_episode_steps = int(np.ceil(self.time_limit / self.scenario.control_period - 1e-9))
+        #: success must hold this long, s (ssap_env.hold; 0: the first step end inside the criterion, v0's)
+        self.hold_time = check_hold_time(hold_time, self.time_limit)
+        self._held = np.full(1, np.nan)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         layout = self.scenario.observation_layout
         low, high = layout.bounds(np.float32)
@@ -280,6 +293,8 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
             self._real.reset_one(0, self.np_random, d, self._mode)
             self._real.observe(np.arange(1), self._x, self._p, self._task, self.scenario.reward_config, self._obs,
                                self._terms)
+        if self.hold_time > 0:
+            start_hold(self._held, self._terms[:, T_SUCCESS] > 0)
         info = self._info(False)
         info.update(d["info"])
         return self._obs[0].copy(), info
@@ -307,7 +322,15 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         info = self._info(self._clip[0] > 0)
         # a target that H's drift has left inadmissible ends the episode (truncated: no rest attitude exists)
         lost = not info.get("target_admissible", True)
-        return self._obs[0].copy(), float(terms[T_REWARD]), bool(terms[T_SUCCESS] > 0), lost, info
+        success = bool(terms[T_SUCCESS] > 0)
+        if self.hold_time > 0:  # success only once the criterion has held for hold_time (ssap_env.hold)
+            inside = success
+            success = bool(advance_hold(self._held, self._terms[:, T_SUCCESS] > 0, self.scenario.control_period,
+                                        self.hold_time)[0])
+            info["is_success"], info["in_criterion"] = success, inside
+            info["held_s"] = float(np.nan_to_num(self._held[0]))
+            lost = lost and not success
+        return self._obs[0].copy(), float(terms[T_REWARD]), success, lost, info
 
     def _info(self, clipped: bool) -> dict[str, Any]:
         info = single_step_info(self._terms[0], clipped, self._time, self._x[0])  # type: ignore[index]

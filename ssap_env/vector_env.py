@@ -20,9 +20,10 @@ from numpy.typing import NDArray
 from ssap_env.compile_notice import FirstCall
 from ssap_env.dynamics import MODES, PARALLEL_MIN_ROWS
 from ssap_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT
+from ssap_env.hold import advance_hold, check_hold_time, start_hold
 from ssap_env.info import derived_buffers, info_from_columns, step_info
 from ssap_env.keywords import check_keywords, keyword_names
-from ssap_env.layout import N_PARAMS, STATE_SIZE, T_REWARD, TASK_SIZE, TERM_SIZE
+from ssap_env.layout import N_PARAMS, STATE_SIZE, T_REWARD, T_SUCCESS, TASK_SIZE, TERM_SIZE
 from ssap_env.params import SpacecraftParams
 from ssap_env.realism.runtime import RealisticPath
 from ssap_env.scenario import Scenario
@@ -72,6 +73,7 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         control_period: float = DEFAULT_CONTROL_PERIOD,
         time_limit: float = DEFAULT_TIME_LIMIT,
         threads: int | str | None = None,
+        hold_time: float = 0.0,
         **scenario_kwargs: Any,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
@@ -134,6 +136,9 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         knobs = self.scenario.realism_knobs
         # any realism knob on: the realistic path, shared with the single env (ssap_env.realism.runtime)
         self._real = None if knobs.is_ideal else RealisticPath(knobs, self.scenario, float(time_limit), n)
+        #: success must hold this long, s (ssap_env.hold; 0: the first step end inside the criterion, v0's)
+        self.hold_time = check_hold_time(hold_time, float(time_limit))
+        self._held = np.full(n, np.nan)
 
     # ------------------------------------------------------------------ resets
     def _reset_one(self, i: int, options: dict[str, Any] | None) -> None:
@@ -150,10 +155,18 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         terms = np.empty((len(idx), TERM_SIZE))
         if self._real is not None:
             self._real.observe(idx, self._x, self._p, self._task, self.scenario.reward_config, self._obs, self._terms)
+            self._start_hold(idx)
             return
         self._observe_kernel(self._x[idx], self._p[idx], self._task[idx], self.scenario.reward_config, obs, terms)
         self._obs[idx] = obs
         self._terms[idx] = terms
+        self._start_hold(idx)
+
+    def _start_hold(self, idx: NDArray[np.intp]) -> None:
+        if self.hold_time > 0:
+            held = self._held[idx]
+            start_hold(held, self._terms[idx, T_SUCCESS] > 0)
+            self._held[idx] = held
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None
               ) -> tuple[NDArray[np.float32], dict[str, Any]]:
@@ -234,6 +247,13 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
                 np.logical_or(terminated, truncated, out=ended)
         if bad >= 0:
             raise ValueError(f"actions must be finite (allowed range [-1, 1]); row {bad} is {a[bad].tolist()}")
+        if self.hold_time > 0:  # success only once the criterion has held for hold_time (ssap_env.hold)
+            success = advance_hold(self._held, self._terms[:, T_SUCCESS] > 0, period, self.hold_time)
+            lost = truncated & (self._steps < self.max_episode_steps)  # truncated before the time limit: target lost
+            truncated[:] = ((self._steps >= self.max_episode_steps) | lost) & ~success
+            terminated[:] = success
+            np.logical_or(terminated, truncated, out=ended)
+            flags[0] = success  # info["is_success"]
         rewards = self._terms[:, T_REWARD]
         if len(pending):
             self._x[pending] = saved
@@ -284,6 +304,9 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         """The realistic path's entries, and Gymnasium's ``_key`` masks (every copy has every key)."""
         if self._real is not None:
             info.update(self._real.info())
+        if self.hold_time > 0:
+            info["in_criterion"] = self._terms[:, T_SUCCESS] > 0
+            info["held_s"] = np.nan_to_num(self._held)
         info.update(dict.fromkeys(["_" + key for key in info], self._mask))
 
     def __getstate__(self) -> dict[str, Any]:

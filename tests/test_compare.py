@@ -63,9 +63,10 @@ def test_wilson_interval_stays_meaningful_at_0_and_100_percent():
 
 
 def test_paper_column_uses_the_papers_thresholds_not_the_envs(tmp_path, capsys):
-    # the env's success keywords end episodes at 5 deg: the paper's column must not count them
+    # the env's success keywords end episodes at 5 deg (at first entry: --hold-time 0): the paper's column must not
+    # count them
     assert main(["--episodes", "2", "--time-limit", "600", "--quiet", "--agents", "--out", str(tmp_path),
-                 "--env-kwargs", "success_angle_deg:5", "success_rate_deg_s:0.5"]) == 0
+                 "--hold-time", "0", "--env-kwargs", "success_angle_deg:5", "success_rate_deg_s:0.5"]) == 0
     row = next(line for line in _table(capsys).splitlines() if line.startswith("| analytic"))
     cells = [c.strip() for c in row.split("|")[1:-1]]
     assert cells[1].startswith("0.0 % [0.0, ") and cells[3].startswith("100.0 % [")  # paper 0 %, 5 deg 100 %

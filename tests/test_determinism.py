@@ -304,9 +304,9 @@ def test_comparison_does_not_depend_on_workers(tmp_path, worker_counts, monkeypa
     outs: list[dict[str, np.ndarray]] = []
     summarize = compare.summarize
 
-    def recording_summarize(out: dict[str, np.ndarray]) -> dict[str, Any]:
+    def recording_summarize(out: dict[str, np.ndarray], *args: Any) -> dict[str, Any]:
         outs.append(out)  # every policy's raw per-run results, which the table rounds
-        return summarize(out)
+        return summarize(out, *args)
 
     monkeypatch.setattr(compare, "summarize", recording_summarize)
     threads = torch.get_num_threads()

@@ -57,7 +57,9 @@ SHIPPED_SEED, SHIPPED_ENV = 12345, "UnderactuatedPointing-v0"
 #: success criteria: (name, attitude error deg, rate deg/s); the first is the paper's (docs/errata.md item 6)
 CRITERIA = (("paper (0.1 deg, 0.01 deg/s)", 0.1, 0.01), ("1 deg, 0.1 deg/s", 1.0, 0.1), ("5 deg, 0.5 deg/s", 5.0, 0.5))
 # env keywords that do not change the task an agent was trained on
-_NOT_SETTINGS = ("render_mode", "max_episode_steps", "autoreset_mode")
+_NOT_SETTINGS = ("render_mode", "max_episode_steps", "autoreset_mode", "hold_time")
+#: how long the comparison asks every policy to hold the paper's criterion after reaching it, s (--hold-time)
+DEFAULT_HOLD_S = 60.0
 #: keywords that change only how a policy acts, sees and is rewarded, not the spacecraft, the starts or when an
 #: episode ends: an agent trained with other values (e.g. on UnderactuatedPointingPrecision-v0) runs on this
 #: comparison's starts through its own interface
@@ -76,14 +78,36 @@ def initial_conditions(episodes: int, seed: int, env_kwargs: dict[str, Any]) -> 
     return states, targets
 
 
-def summarize(out: dict[str, FloatArray]) -> dict[str, Any]:
-    """Table figures of one policy: success rates with 95 % Wilson intervals, t_f, errors, effort.
+def summarize(out: dict[str, FloatArray], hold_s: float = 0.0, period: float = DEFAULT_CONTROL_PERIOD
+              ) -> dict[str, Any]:
+    """Table figures of one policy: success rates with 95 % Wilson intervals, t_f, errors, effort, and the hold.
 
     Success and t_f are ``out["t_reached"]`` (rollout with ``criteria`` = :data:`CRITERIA`),
-    so the paper's column uses its thresholds, not the env's success keywords.
+    so the paper's column uses its thresholds, not the env's success keywords. With
+    ``hold_s`` > 0 the rollout ran with ``hold_time=hold_s`` (the paper's criterion): ``held``
+    is the share of all starts where it held that long, ``t_held`` the first entry of the
+    stretch that held (median, p90), ``after_entry`` the worst attitude error (deg) and rate
+    (deg/s) at any step end after the first entry, over the runs that reached.
     """
     s: dict[str, Any] = {}
     n = len(out["t_reached"])
+    if hold_s > 0:
+        held = np.isfinite(out["t_f"])  # the env terminated: the criterion held for hold_s
+        hits = int(held.sum())
+        s["held"] = (hits / n, *wilson_interval(hits, n))
+        t_held = out["t_f"][held] - hold_s
+        s["t_held"] = tuple(float(v) for v in np.percentile(t_held, [50, 90])) if hits else (math.nan, math.nan)
+        first = out["t_reached"][:, 0]
+        worst_att, worst_rate = 0.0, 0.0
+        for i in np.flatnonzero(np.isfinite(first)):
+            k = int(round(first[i] / period))
+            att, rate = out["attitude_error"][i, k + 1:], out["rate"][i, k + 1:]  # the step ends after the entry
+            if np.isfinite(att).any():
+                worst_att = max(worst_att, float(np.degrees(np.nanmax(att))))
+                worst_rate = max(worst_rate, float(np.degrees(np.nanmax(rate))))
+        s["after_entry"] = (worst_att, worst_rate)
+        reached = int(np.isfinite(first).sum())
+        s["held_of_reached"] = int(held[np.isfinite(first)].sum()), reached
     for k, (name, _, _) in enumerate(CRITERIA):
         hits = int(np.isfinite(out["t_reached"][:, k]).sum())
         s[name] = (hits / n, *wilson_interval(hits, n))
@@ -109,12 +133,21 @@ def _table(summaries: dict[str, dict[str, Any]]) -> str:
     header = ["policy", *[f"success {c[0]}" for c in CRITERIA], "t_f mean", "t_f p10", "t_f p50", "t_f p90",
               "t_f worst", "final pointing err (deg, median / max)", "final attitude err (deg, median / max)",
               "int abs(g) dt (N m s)", "int g^2 dt (N^2 m^2 s)", "peak abs(h) (N m s)", "time at torque limit"]
+    held = any("held" in s for s in summaries.values())
+    if held:
+        header[2:2] = ["held (share of starts)", "held / reached", "t_held p50 (s)", "after entry: worst err (deg) / "
+                       "rate (deg/s)"]
     rows = []
     for name, s in summaries.items():
         row: list[Any] = [name]
         for c in CRITERIA:
             m, lo, hi = s[c[0]]
             row.append(f"{100 * m:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]")
+        if held:
+            m, lo, hi = s["held"]
+            h, r = s["held_of_reached"]
+            row[2:2] = [f"{100 * m:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]", f"{h} / {r}", f"{s['t_held'][0]:.1f}",
+                        f"{s['after_entry'][0]:.3g} / {s['after_entry'][1]:.3g}"]
         row += [f"{v:.1f}" for v in s["t_f"]]
         row += [f"{s['final_pointing_deg'][0]:.3g} / {s['final_pointing_deg'][1]:.3g}",
                 f"{s['final_attitude_deg'][0]:.3g} / {s['final_attitude_deg'][1]:.3g}",
@@ -146,9 +179,10 @@ def _ceiling_table(outs: dict[str, dict[str, FloatArray]], bound: Bound) -> tupl
         figures[name] = r
         bad = r["violations"]
         rows.append([name, r["starts"], f"{r['median']:.2f}", f"{r['p90']:.2f}", f"{r['worst']:.2f}",
-                     f"ERROR: t_f < t_opt on starts {bad[:10]}" if bad else "none"])
+                     f"ERROR: t_f < t_opt on starts {bad[:10]}: investigate" if bad else "none"])
     t = bound.t[np.isfinite(bound.t)]
-    header = ["policy", "starts with both", "t_f / t_opt median", "p90", "worst", "t_f < t_opt (a bug)"]
+    header = ["policy", "starts with both", "t_f / t_opt median", "p90", "worst",
+              "faster than the best-known bound"]
     text = (f"Minimum-time bound: {len(t)} of {len(bound.t)} starts solved ({bound.key}), median "
             f"{np.median(t) if len(t) else math.nan:.1f} s; from {bound.source}.\n\n" + markdown_table(header, rows))
     return text, figures
@@ -344,6 +378,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="registered env id whose keywords --env-kwargs extends (default %(default)s)")
     parser.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY:VALUE",
                         help="env keywords, e.g. target:'random' (must match the agents' cards)")
+    parser.add_argument("--hold-time", type=float, default=DEFAULT_HOLD_S, metavar="S",
+                        help="after reaching the env's success criterion (the paper's, unless --env-kwargs change "
+                             "it), each policy flies on until it has held for S seconds (reported: held, when, worst "
+                             "excursion); 0: episodes end at the first entry (default %(default)g)")
     parser.add_argument("--time-limit", type=float, default=DEFAULT_TIME_LIMIT,
                         help="simulated time per episode, s (default %(default)g)")
     parser.add_argument("--allow-env-mismatch", action="store_true",
@@ -361,6 +399,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--episodes must be a positive integer, got {args.episodes}")
     if not (args.time_limit > 0 and math.isfinite(args.time_limit)):
         parser.error(f"--time-limit must be a positive time in s, got {args.time_limit}")
+    if not (0 <= args.hold_time and math.isfinite(args.hold_time)):
+        parser.error(f"--hold-time must be a finite time in s >= 0, got {args.hold_time}")
     check_workers(parser, args)
     env_kwargs = {**ssap_env.ENV_IDS[args.env], **parse_env_kwargs(args.env_kwargs)}
     if "time_limit" in env_kwargs and env_kwargs["time_limit"] != args.time_limit:
@@ -385,8 +425,17 @@ def main(argv: list[str] | None = None) -> int:
     criteria = [(angle, rate) for _, angle, rate in CRITERIA]
     with tqdm(total=args.episodes * len(policies), desc="episodes", unit="ep", disable=args.quiet) as bar, \
             parallel_workers(args.workers, torch_threads=bool(agent_paths)):
-        outs = run_entries(policies, states, targets, env_kwargs, args.time_limit, args.seed, criteria, bar.update)
-    summaries = {name: summarize(out) for name, out in outs.items()}
+        # a run that reaches the criterion near the time limit still gets its hold: the limit is extended by the
+        # hold, and only entries before --time-limit count as reached
+        hold_kwargs = {**env_kwargs, "hold_time": args.hold_time} if args.hold_time > 0 else env_kwargs
+        outs = run_entries(policies, states, targets, hold_kwargs, args.time_limit + args.hold_time, args.seed,
+                           criteria, bar.update)
+    for out in outs.values():
+        late = out["t_reached"] > args.time_limit
+        out["t_reached"][late] = np.nan
+    periods = {name: float({**env_kwargs, **e.interface}.get("control_period", DEFAULT_CONTROL_PERIOD))
+               for name, e in policies.items()}
+    summaries = {name: summarize(out, args.hold_time, periods[name]) for name, out in outs.items()}
     interfaces = {name: e.interface for name, e in policies.items() if e.interface}
     table = _table(summaries)
     if interfaces:
@@ -397,8 +446,6 @@ def main(argv: list[str] | None = None) -> int:
         table += "\n\n" + ceiling_text
     print(table)
     args.out.mkdir(parents=True, exist_ok=True)
-    periods = {name: float({**env_kwargs, **e.interface}.get("control_period", DEFAULT_CONTROL_PERIOD))
-               for name, e in policies.items()}
     figs = _plots(outs, periods, args.out, bound)
     # Command and timing on lines of their own: the rest depends only on the arguments that
     # choose the runs, not on --workers or the machine (tests/test_determinism.py).
@@ -407,17 +454,23 @@ def main(argv: list[str] | None = None) -> int:
             f"{' '.join(argv if argv is not None else sys.argv[1:])}`\n\n{wall}\n\n"
             f"{args.episodes} episodes per policy, seed {args.seed}, env {args.env}, env kwargs "
             f"{env_kwargs or 'default'}, time limit {args.time_limit:g} s. Success rates with 95 % Wilson score "
-            "intervals; t_f: the first time the paper's criterion held, over the runs that met it (s).\n\n"
+            "intervals; t_f: the first step end inside the paper's criterion, over the runs that met it (s)"
+            + (f"; held: the criterion then held for {args.hold_time:g} s (each run flew on until it did, up to "
+               f"{args.hold_time:g} s past the time limit), t_held: the first entry of the stretch that held, "
+               "after entry: the worst attitude error (deg) and rate (deg/s) at any step end after the first entry; "
+               "final errors and effort: at the episode's end" if args.hold_time > 0 else "") + ".\n\n"
             + table + "\n\n"
             + "\n\n".join(f"![{c}]({f})\n\n*{c}*" for f, c in figs) + "\n")
     atomic_write_text(args.out / "report.md", text)
     summary = {"episodes": args.episodes, "seed": args.seed, "env": args.env, "env_kwargs": env_kwargs,
-               "time_limit_s": args.time_limit, "criteria": CRITERIA, "policies": summaries, "interfaces": interfaces,
+               "time_limit_s": args.time_limit, "hold_s": args.hold_time, "criteria": CRITERIA, "policies": summaries,
+               "interfaces": interfaces,
                "ceiling": None if bound is None else {"key": bound.key, "source": bound.source, "policies": ceiling}}
     atomic_write_text(args.out / "summary.json", json.dumps(summary, indent=2, default=float) + "\n")
     print(f"report: {args.out / 'report.md'} (and summary.json)")
     if ceiling and any(r["violations"] for r in ceiling.values()):
-        print("error: a policy beat the minimum-time bound (see the table): a bug in it or in the optimizer",
+        print("error: a policy was faster than the best-known minimum-time bound (see the table): investigate (a bug "
+              "in its evaluation, or a better optimum than the optimizer's multistart found)",
               file=sys.stderr)
         return 1
     return 0

@@ -135,19 +135,23 @@ def _pct(v: list[float]) -> str:
 def _compare(s: dict[str, Any]) -> str:
     paper = s["criteria"][0][0]
     ceiling = (s.get("ceiling") or {}).get("policies") or {}
-    header = ["policy", f"success {paper}", "t_f p50 (s)", "t_f p90 (s)"]
+    hold = s.get("hold_s", 0.0)
+    header = ["policy", f"success {paper}", *([f"held {hold:g} s after"] if hold else []), "t_f p50 (s)", "t_f p90 (s)"]
     if ceiling:
         header += ["starts with t_opt", "t_f / t_opt p50", "t_f / t_opt p90"]
     rows = []
     for name, p in s["policies"].items():
         _, _, p50, p90, _ = p["t_f"]
-        row = [name, _pct(p[paper]), "-" if math.isnan(p50) else f"{p50:.1f}", "-" if math.isnan(p90) else f"{p90:.1f}"]
+        row = [name, _pct(p[paper]), *([_pct(p["held"])] if hold else []), "-" if math.isnan(p50) else f"{p50:.1f}",
+               "-" if math.isnan(p90) else f"{p90:.1f}"]
         if ceiling:
             c = ceiling.get(name, {})
             row += [f"{c['starts']}", f"{c['median']:.2f}", f"{c['p90']:.2f}"] if c.get("starts") else ["0", "-", "-"]
         rows.append(row)
-    head = (f"{s['episodes']:,} starts (seed {s['seed']}, {s['env']}), every policy on the same starts; success with "
-            "95 % Wilson intervals, t_f over the successful runs")
+    head = (f"{s['episodes']:,} starts (seed {s['seed']}, {s['env']}), every policy on the same starts; success (the "
+            "first step end inside the criterion) with 95 % Wilson intervals, t_f over the successful runs")
+    if hold:
+        head += f"; held: the share of starts where the criterion then held for {hold:g} s"
     if ceiling:
         head += ("; t_opt: the best minimum-time solution IPOPT found for the start (`python -m baselines.optimal`, "
                  "a local optimum: an upper bound on the true minimum time, not a proof of it)")

@@ -2,9 +2,12 @@
 
 ``python -m baselines.optimal --starts N --seed S --out DIR`` writes ``DIR/results.json`` with,
 per start, the minimum time to rest (``t_opt_s``) and, where solved, the minimum time to meet
-the paper's criterion (``t_criterion_s``). A policy's t_f (the first time the criterion held)
-can never beat the second: :func:`ratios` reports any start where it does as a violation,
-which means a bug in the policy's evaluation or in the optimizer.
+the paper's criterion (``t_criterion_s``). These are the best local optima IPOPT found from its
+multistart (the analytic law's trajectory and three other guesses, both rest attitudes): an
+upper bound on the true minimum time, not a proof of it. A policy's t_f (the first step end
+inside the criterion) below it is reported by :func:`ratios` as a violation: faster than the
+best-known bound, to be investigated (a bug in the policy's evaluation, or an optimum the
+multistart missed).
 """
 
 from __future__ import annotations
@@ -105,8 +108,9 @@ def _num(v: Any) -> float:
 def ratios(t_f: FloatArray, bound: FloatArray) -> dict[str, Any]:
     """t_f / bound over the starts where both are finite: median, p90, worst, and the violations.
 
-    A violation is a start with t_f below the bound by more than the control period's
-    rounding can explain (the env reports t_f at step ends, so t_f >= bound always).
+    A violation is a start with t_f below the bound (strictly, up to 1e-9 relative): the env
+    reports t_f at step ends, which can only come after the continuous-time bound, so no
+    rounding allowance is needed.
     """
     ok = np.isfinite(t_f) & np.isfinite(bound)
     r = t_f[ok] / bound[ok]
