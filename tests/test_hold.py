@@ -99,7 +99,7 @@ def test_comparison_reports_the_hold(tmp_path):
                              "--hold-time", str(hold), "--out", str(out)]) == 0
         s = json.loads((out / "summary.json").read_text())["policies"]["analytic"]
         if hold:
-            assert s["held"][0] == 1.0 and s["held_of_reached"] == [3, 3]
+            assert s["held"][0] == 1.0 and s["held_of_reached"] == [3, 3, 3]
             worst_att, worst_rate = s["after_entry"]
             assert 0 < worst_att < 0.1 and 0 <= worst_rate < 0.01  # the law stays inside once there
             assert "| held (share of starts) |" in (out / "report.md").read_text()

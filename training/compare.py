@@ -87,7 +87,8 @@ def summarize(out: dict[str, FloatArray], hold_s: float = 0.0, period: float = D
     ``hold_s`` > 0 the rollout ran with ``hold_time=hold_s`` (the paper's criterion): ``held``
     is the share of all starts where it held that long, ``t_held`` the first entry of the
     stretch that held (median, p90), ``after_entry`` the worst attitude error (deg) and rate
-    (deg/s) at any step end after the first entry, over the runs that reached.
+    (deg/s) at any step end after the first entry, over the runs that reached, and
+    ``held_of_reached`` (held, reached, held from the first entry on without leaving).
     """
     s: dict[str, Any] = {}
     n = len(out["t_reached"])
@@ -107,7 +108,9 @@ def summarize(out: dict[str, FloatArray], hold_s: float = 0.0, period: float = D
                 worst_rate = max(worst_rate, float(np.degrees(np.nanmax(rate))))
         s["after_entry"] = (worst_att, worst_rate)
         reached = int(np.isfinite(first).sum())
-        s["held_of_reached"] = int(held[np.isfinite(first)].sum()), reached
+        # held from the first entry on: the stretch that held is the first one
+        from_first = int(np.sum(held & (np.abs(out["t_f"] - hold_s - first) < 0.5 * period)))
+        s["held_of_reached"] = int(held[np.isfinite(first)].sum()), reached, from_first
     for k, (name, _, _) in enumerate(CRITERIA):
         hits = int(np.isfinite(out["t_reached"][:, k]).sum())
         s[name] = (hits / n, *wilson_interval(hits, n))
@@ -135,8 +138,8 @@ def _table(summaries: dict[str, dict[str, Any]]) -> str:
               "int abs(g) dt (N m s)", "int g^2 dt (N^2 m^2 s)", "peak abs(h) (N m s)", "time at torque limit"]
     held = any("held" in s for s in summaries.values())
     if held:
-        header[2:2] = ["held (share of starts)", "held / reached", "t_held p50 (s)", "after entry: worst err (deg) / "
-                       "rate (deg/s)"]
+        header[2:2] = ["held (share of starts)", "held / reached (from the first entry on)", "t_held p50 (s)",
+                       "after entry: worst err (deg) / rate (deg/s)"]
     rows = []
     for name, s in summaries.items():
         row: list[Any] = [name]
@@ -145,8 +148,9 @@ def _table(summaries: dict[str, dict[str, Any]]) -> str:
             row.append(f"{100 * m:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]")
         if held:
             m, lo, hi = s["held"]
-            h, r = s["held_of_reached"]
-            row[2:2] = [f"{100 * m:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]", f"{h} / {r}", f"{s['t_held'][0]:.1f}",
+            h, r, f = s["held_of_reached"]
+            row[2:2] = [f"{100 * m:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]", f"{h} / {r} ({f})",
+                        f"{s['t_held'][0]:.1f}",
                         f"{s['after_entry'][0]:.3g} / {s['after_entry'][1]:.3g}"]
         row += [f"{v:.1f}" for v in s["t_f"]]
         row += [f"{s['final_pointing_deg'][0]:.3g} / {s['final_pointing_deg'][1]:.3g}",

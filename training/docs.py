@@ -136,7 +136,8 @@ def _compare(s: dict[str, Any]) -> str:
     paper = s["criteria"][0][0]
     ceiling = (s.get("ceiling") or {}).get("policies") or {}
     hold = s.get("hold_s", 0.0)
-    header = ["policy", f"success {paper}", *([f"held {hold:g} s after"] if hold else []), "t_f p50 (s)", "t_f p90 (s)"]
+    header = ["policy", f"success {paper}", *([f"held {hold:g} s after"] if hold else []), "t_f p50 (s)",
+              "t_f p90 (s)"]
     if ceiling:
         header += ["starts with t_opt", "t_f / t_opt p50", "t_f / t_opt p90"]
     rows = []
