@@ -1,5 +1,7 @@
 """The comparison command and the shipped agents."""
 
+import shutil
+import subprocess
 from pathlib import Path
 
 import gymnasium as gym
@@ -8,6 +10,8 @@ import pytest
 
 from training.compare import main
 from training.loading import AGENTS_DIR
+
+ROOT = Path(__file__).resolve().parent.parent
 
 SHIPPED = sorted(p.name for p in AGENTS_DIR.iterdir() if (p / "card.json").exists()) if AGENTS_DIR.exists() else []
 
@@ -120,6 +124,35 @@ def test_shipped_cards_name_the_commit_training_started_from_or_say_it_is_unknow
         assert re.fullmatch(r"[0-9a-f]{40}", card["git_commit"]), path
         assert card["git_dirty"] is False or "git_dirty_note" in card, path
         assert card["time_to_solve"] is None or card["time_to_solve"]["success_rate"] >= 0.99, path
+
+
+def _git(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, check=False)
+
+
+@pytest.mark.skipif(shutil.which("git") is None, reason="git is not installed")
+def test_shipped_cards_name_a_commit_that_precedes_the_agent():
+    """Provenance: each card's training commit exists and is an ancestor of the commit that shipped the agent; a
+    dirty tree is explained in the card and marked in the shipped-agents table of docs/results.md."""
+    import json
+
+    if _git("rev-parse", "--is-inside-work-tree").stdout.strip() != "true":
+        pytest.skip("not a git clone")
+    table = (ROOT / "docs" / "results.md").read_text()
+    for path in sorted(AGENTS_DIR.glob("*/card.json")) + sorted(AGENTS_DIR.glob("*/*/card.json")):
+        card = json.loads(path.read_text())
+        name = str(path.parent.relative_to(AGENTS_DIR))
+        commit = card["git_commit"]
+        assert _git("cat-file", "-e", f"{commit}^{{commit}}").returncode == 0, f"{name}: {commit} is not a commit"
+        added = _git("log", "--diff-filter=A", "--format=%H", "--", str(path.relative_to(ROOT))).stdout.split()
+        assert added, f"{name}: its card is not committed"
+        shipped = added[-1]
+        assert _git("merge-base", "--is-ancestor", commit, shipped).returncode == 0, \
+            f"{name}: training commit {commit[:7]} does not precede {shipped[:7]}, which shipped the agent"
+        if card["git_dirty"]:
+            assert card.get("git_dirty_note") or card.get("git_commit_note"), f"{name}: dirty tree, no note"
+            row = next((line for line in table.splitlines() if line.startswith(f"| `{name}`")), "")
+            assert "dirty" in row, f"{name}: trained from a dirty tree, not marked in docs/results.md"
 
 
 @pytest.mark.skipif("precision_ppo" not in SHIPPED, reason="no shipped precision_ppo agent")

@@ -7,6 +7,7 @@ import re
 import shutil
 import signal
 import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -255,3 +256,42 @@ def test_ctrl_c_then_resume_equals_uninterrupted(tmp_path):
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     direct = run_direct(parse_spec(raw))
     _assert_bitwise(_columns(out / "results.parquet"), {c: direct.column(c).to_numpy() for c in direct.column_names})
+
+
+def test_timing_reports_the_warm_cost_and_the_warm_up_apart():
+    """A worker's first chunk pays numba's warm-up: the per-run cost comes from the other chunks, the warm-up is
+    reported per worker, and the projection counts it once per worker, not once per run."""
+    from types import SimpleNamespace
+
+    from baselines.sweep.run import PROJECTED_RUNS, _timing
+
+    spec = SimpleNamespace(chunk_runs=100)
+    # 2 workers: first chunks of 100 runs took 5.1 s each (5 s warm-up + 100 x 1 ms), 8 more chunks 0.1 s each
+    t = _timing(spec, 1000, 6.0, 2 * 5.1 + 8 * 0.1, 10, 2, warm=[0.8, 800], first=[10.2, 200, 2])
+    assert t["busy_s_per_run"] == pytest.approx(1e-3) and not t["per_run_includes_warmup"]
+    assert t["warmup_s_per_worker"] == pytest.approx(5.0)
+    # 1e7 runs x 1 ms + 1e5 tasks x 0.1 s other time + one 5 s warm-up: 5.6 h on one worker, not the 31 h that
+    # the mean over every chunk (11 ms per run) would project
+    assert t["projected_wall_s"]["1"] == pytest.approx(PROJECTED_RUNS * 1e-3 + (PROJECTED_RUNS / 100) * 0.1 + 5.0)
+    mixed = _timing(spec, 200, 5.2, 10.2, 2, 2, warm=[0.0, 0], first=[10.2, 200, 2])
+    assert mixed["per_run_includes_warmup"] and mixed["busy_s_per_run"] == pytest.approx(0.051)
+
+
+def test_a_ray_start_failure_is_one_error_line_and_exit_2(tmp_path, monkeypatch, capsys):
+    import runpy
+
+    from baselines.sweep import run
+
+    def broken(num_cpus=None):
+        raise RuntimeError("Failed to start the GCS server\nlong Ray log ...")
+
+    monkeypatch.setattr(run, "start_local_ray", broken)
+    spec = tmp_path / "s.yml"
+    spec.write_text((Path(__file__).resolve().parent.parent / "baselines" / "sweeps" / "h0_gmax.yml").read_text())
+    monkeypatch.setattr(sys, "argv", ["baselines.sweep", str(spec), "--out", str(tmp_path / "out"), "--quiet"])
+    with pytest.raises(SystemExit) as done:
+        runpy.run_module("baselines.sweep", run_name="__main__")
+    assert done.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: cannot start a local Ray cluster (RuntimeError: Failed to")
+    assert "--address" in err[0]

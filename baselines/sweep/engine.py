@@ -56,18 +56,26 @@ def point_starts(seed: int, common_starts: bool, point: Point, start: int, stop:
     return np.concatenate(parts)
 
 
+#: whether this process has run a chunk: its first pays the engine's warm-up (numba loading or compiling)
+_warm = False
+
+
 def run_chunk(settings: tuple[int, float, bool], point: Point, start: int, stop: int) -> dict[str, Any]:
-    """Runs [start, stop) of a point on the compiled engine: METRICS arrays and the busy time.
+    """Runs [start, stop) of a point on the compiled engine: METRICS arrays, the busy time, and whether it
+    was this process's first chunk (``first_in_process``: its busy time includes the engine's warm-up).
 
     ``settings`` = (seed, t_max, common_starts) of the spec (:meth:`SweepSpec.settings`), so a
     task carries one point, not the whole design.
     """
+    global _warm
+    first, _warm = not _warm, True
     t0 = time.perf_counter()
     seed, t_max, common = settings
     x0 = point_starts(seed, common, point, start, stop)
     r = run_states(x0, point.spacecraft, point_geometry(point), point.controller, t_max=t_max)
     out: dict[str, Any] = {m: getattr(r, m) for m in METRICS}
     out["busy_s"] = time.perf_counter() - t0
+    out["first_in_process"] = first
     return out
 
 

@@ -113,7 +113,12 @@ def connect(address: str | None, workers: int | None) -> bool:
         if ray.is_initialized():
             return False
     if address is None:
-        start_local_ray(workers)
+        try:
+            start_local_ray(workers)
+        except Exception as e:  # Ray raises many kinds here (ports, shared memory, a stale session...)
+            first = str(e).strip().splitlines()[0] if str(e).strip() else ""
+            raise SweepError(f"cannot start a local Ray cluster ({type(e).__name__}: {first}); join a running one "
+                             "with --address HOST:PORT (ray start --head), or give fewer --workers") from e
         return True
     if address.split(":")[0] in ("127.0.0.1", "localhost"):
         loopback_environment()  # otherwise Ray would reach its own head through the interface address
@@ -183,6 +188,8 @@ def run_sweep(spec: SweepSpec, out: Path, *, address: str | None = None, workers
         settings = spec.settings()
         t0 = time.perf_counter()
         busy = 0.0
+        warm = [0.0, 0]  # busy time and runs of the chunks that were not a worker's first
+        first = [0.0, 0, 0]  # busy time, runs and count of the workers' first chunks
         pending: dict[Any, tuple[int, int, int, int]] = {}
         queue = iter(todo)
         bar = tqdm(total=total, initial=done_runs, unit="run", disable=not progress, desc=spec.name, smoothing=0.05)
@@ -200,6 +207,13 @@ def run_sweep(spec: SweepSpec, out: Path, *, address: str | None = None, workers
                     p, c, start, stop = pending.pop(ref)
                     result = ray.get(ref)
                     busy += result["busy_s"]
+                    if result.get("first_in_process"):
+                        first[0] += result["busy_s"]
+                        first[1] += stop - start
+                        first[2] += 1
+                    else:
+                        warm[0] += result["busy_s"]
+                        warm[1] += stop - start
                     write_table(chunk_path(out, p, c), chunk_table(spec, spec.points[p], start, stop, result), fp)
                     bar.update(stop - start)
         finally:
@@ -211,24 +225,38 @@ def run_sweep(spec: SweepSpec, out: Path, *, address: str | None = None, workers
         if started:
             ray.shutdown()
     ran = total - done_runs
-    timing = _timing(spec, ran, wall, busy, len(todo), workers or cpus)
+    timing = _timing(spec, ran, wall, busy, len(todo), workers or cpus, warm, first)
     _finish(spec, out)
     atomic_write(out / "timing.json", lambda tmp: Path(tmp).write_text(json.dumps(timing, indent=1) + "\n"))
     return timing
 
 
-def _timing(spec: SweepSpec, ran: int, wall: float, busy: float, tasks: int, workers: int) -> dict[str, Any]:
-    """Throughput and the projected wall time of PROJECTED_RUNS runs from the measured per-run and per-task cost."""
+def _timing(spec: SweepSpec, ran: int, wall: float, busy: float, tasks: int, workers: int,
+            warm: list[float] | None = None, first: list[float] | None = None) -> dict[str, Any]:
+    """Throughput and the projected wall time of PROJECTED_RUNS runs from the measured per-run and per-task cost.
+
+    A worker's first chunk includes the engine's one-time warm-up (numba loading or compiling its kernels):
+    the per-run cost is taken from the other chunks (``warm``: busy s, runs), and the warm-up, what the first
+    chunks (``first``: busy s, runs, count) took beyond that, is reported per worker and counted once per
+    worker in the projection. When every chunk was a worker's first, the per-run cost includes the warm-up
+    (``per_run_includes_warmup``).
+    """
     t: dict[str, Any] = {"runs": ran, "tasks": tasks, "workers": workers, "wall_s": round(wall, 3),
                          "busy_s": round(busy, 3), "runs_per_s": round(ran / wall, 2) if wall > 0 and ran else None}
     if ran and tasks:
-        per_run = busy / ran
+        warm_busy, warm_runs = (warm or [0.0, 0])[:2]
+        first_busy, first_runs, first_count = (first or [0.0, 0, 0])[:3]
+        includes = not warm_runs
+        per_run = busy / ran if includes else warm_busy / warm_runs
+        warmup = 0.0 if includes or not first_count else max(0.0, first_busy - first_runs * per_run) / first_count
         # whatever a worker spent outside the engine: scheduling, transfer, start-up, idle tail
         per_task = max(0.0, workers * wall - busy) / tasks
         n_tasks = math.ceil(PROJECTED_RUNS / spec.chunk_runs)
         t["busy_s_per_run"] = per_run
+        t["per_run_includes_warmup"] = includes
+        t["warmup_s_per_worker"] = round(warmup, 3)
         t["overhead_s_per_task"] = per_task
-        t["projected_wall_s"] = {str(w): round((PROJECTED_RUNS * per_run + n_tasks * per_task) / w, 1)
+        t["projected_wall_s"] = {str(w): round((PROJECTED_RUNS * per_run + n_tasks * per_task) / w + warmup, 1)
                                  for w in PROJECTED_WORKERS}
     return t
 
@@ -278,8 +306,14 @@ def print_timing(t: dict[str, Any]) -> None:
     print(f"{t['runs']} runs in {t['tasks']} tasks on {t['workers']} workers: {t['wall_s']:.1f} s wall, "
           f"{t['runs_per_s'] or 0:.0f} runs/s")
     if "projected_wall_s" in t:
-        print(f"measured: {1e3 * t['busy_s_per_run']:.2f} ms engine time per run, "
-              f"{1e3 * t['overhead_s_per_task']:.1f} ms other time per task")
+        if t.get("per_run_includes_warmup"):
+            print(f"measured: {1e3 * t['busy_s_per_run']:.2f} ms engine time per run, including each worker's "
+                  f"one-time warm-up (every chunk was a worker's first: a larger map measures the warm cost), "
+                  f"{1e3 * t['overhead_s_per_task']:.1f} ms other time per task")
+        else:
+            print(f"measured: {1e3 * t['busy_s_per_run']:.2f} ms engine time per run (warm), "
+                  f"{t['warmup_s_per_worker']:.1f} s one-time warm-up per worker (numba loading or compiling), "
+                  f"{1e3 * t['overhead_s_per_task']:.1f} ms other time per task")
         print(f"projected wall time of {PROJECTED_RUNS:.0e} runs (linear scaling, these CPUs): "
               + ", ".join(f"{w} workers {float(s) / 3600:.2f} h" for w, s in t["projected_wall_s"].items()))
 
