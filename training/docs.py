@@ -160,6 +160,31 @@ def _compare(s: dict[str, Any]) -> str:
 
 
 _MC_BENCH = "python -m baselines.montecarlo.bench --compare --out docs/results/bench_mc"
+def _headline(s: dict[str, Any]) -> str:
+    """The README's sentences about the table, their figures from the same summary."""
+    paper = s["criteria"][0][0]
+    pol, ceil = s["policies"], ((s.get("ceiling") or {}).get("policies") or {})
+    precision = [n for n in pol if n.startswith("precision_")]
+    rates = [100 * pol[n][paper][0] for n in precision]
+    ratios = sorted(ceil[n]["median"] for n in precision if n in ceil)
+    law, res = pol["analytic"]["t_f"][2], pol["residual_ppo"]["t_f"][2]
+    text = (f"The pure agents on `UnderactuatedPointingPrecision-v0` meet the paper's criterion (0.1 deg, 0.01 deg/s) "
+            f"on {min(rates):.1f}-{max(rates):.1f} % of the starts, {ratios[0]:.2f}-{ratios[-1]:.2f}x the minimum time "
+            f"at the median; the residual agent (PPO on top of the analytic law) keeps "
+            f"{100 * pol['residual_ppo'][paper][0]:.1f} % and is {law / res:.2f}x faster than the law at the median "
+            f"({res:.1f} s against {law:.1f} s), which is slowed by its own saturation management; the pure agents on "
+            "v0's own interface learn the slew but not the final precision. Success is the first step end inside "
+            "the criterion")
+    if s.get("hold_s"):
+        held = {n: 100 * p["held"][0] for n, p in pol.items() if p[paper][0] > 0.5}
+        worst = min(held, key=held.__getitem__)
+        text += (f"; \"held\" is the share of starts where the criterion then held for {s['hold_s']:g} s (every "
+                 f"policy flies on after reaching it): {', '.join(f'`{n}` {v:.1f} %' for n, v in held.items())}")
+        if held[worst] < 99:
+            text += f" — `{worst}` leaves it again on {100 - held[worst]:.1f} % of the starts"
+    return text + "."
+
+
 #: block name -> how it is made
 BLOCKS: dict[str, Block] = {
     "cold-start": Block("cold_start/cold_start.json", "python -m training.cold_start --out docs/results/cold_start",
@@ -174,6 +199,8 @@ BLOCKS: dict[str, Block] = {
                       _fps_load),
     "bench-mc": Block("bench_mc/bench.json", _MC_BENCH, _bench_mc),
     "table1": Block("bench_mc/bench.json", _MC_BENCH, _table1),
+    "headline": Block("compare/summary.json",
+                      "python -m training.compare --episodes 1000 --seed 12345 --out docs/results/compare", _headline),
     "compare": Block("compare/summary.json",
                      "python -m training.compare --episodes 1000 --seed 12345 --out docs/results/compare", _compare),
 }
