@@ -286,6 +286,10 @@ def test_a_ray_start_failure_is_one_error_line_and_exit_2(tmp_path, monkeypatch,
         raise RuntimeError("Failed to start the GCS server\nlong Ray log ...")
 
     monkeypatch.setattr(run, "start_local_ray", broken)
+    if "ray" in sys.modules:  # an earlier test's cluster would be used instead of starting one
+        import ray
+
+        ray.shutdown()
     spec = tmp_path / "s.yml"
     spec.write_text((Path(__file__).resolve().parent.parent / "baselines" / "sweeps" / "h0_gmax.yml").read_text())
     monkeypatch.setattr(sys, "argv", ["baselines.sweep", str(spec), "--out", str(tmp_path / "out"), "--quiet"])
