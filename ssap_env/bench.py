@@ -52,6 +52,7 @@ from numba import prange
 import ssap_env
 from ssap_env.env import DEFAULT_CONTROL_PERIOD
 from ssap_env.jit import kernel
+from ssap_env.threads import format_switches
 
 ENV_ID = "UnderactuatedPointing-v0"
 FLOPS_PER_SUBSTEP = {"momentum": 539, "torque": 439}
@@ -223,8 +224,7 @@ def _load_child(threads: str, num_envs: int, period: float) -> None:
 
 
 def _choice_text(choice: dict[str, Any]) -> str:
-    switches = ", ".join(f"{s['to']} at call {s['call']}" for s in choice["switches"]) or "none"
-    return f"{choice['mode']} ({choice['why']}; switches: {switches})"
+    return f"{choice['mode']} ({choice['why']}; switches: {format_switches(choice)})"
 
 
 def _load_rounds(rounds: int, num_envs: int, period: float, say: Any) -> dict[str, Any]:
@@ -259,7 +259,8 @@ def _load_rounds(rounds: int, num_envs: int, period: float, say: Any) -> dict[st
     return out
 
 
-def _busy(stop: Any) -> None:
+def busy_loop(stop: Any) -> None:
+    """Keep one core busy until ``stop`` (a multiprocessing Event) is set: the "threads under load" checks."""
     x = 0.0
     while not stop.is_set():
         for _ in range(100_000):
@@ -297,7 +298,7 @@ def main(argv: list[str] | None = None) -> None:
             found.append(line)
 
         halt = mp.Event()
-        loader = mp.Process(target=_busy, args=(halt,), daemon=True)
+        loader = mp.Process(target=busy_loop, args=(halt,), daemon=True)
         loader.start()
         try:
             result = _load_rounds(args.load_rounds, args.sizes[-1], 0.1, note)  # the largest size (4096 default)
@@ -348,7 +349,7 @@ def main(argv: list[str] | None = None) -> None:
         say(f"{ENV_ID + f' (control period {period:g} s)':<52s} {rate:>12,.0f} steps/s "
             f"({rate / pendulum:.2f}x Pendulum-v1)")
     stop = mp.Event()
-    busy = mp.Process(target=_busy, args=(stop,), daemon=True) if args.load else None
+    busy = mp.Process(target=busy_loop, args=(stop,), daemon=True) if args.load else None
     if busy is not None:
         busy.start()
         say("(another process keeps one core busy from here on)")

@@ -27,8 +27,8 @@ import numba
 
 from ssap_env.compile_notice import FirstCall
 
-__all__ = ["KernelChooser", "parse_threads", "PARALLEL_MARGIN", "TRIAL_CALLS", "PARALLEL_MEMORY", "FIRST_TRIAL",
-           "PROBE_EVERY"]
+__all__ = ["KernelChooser", "parse_threads", "format_switches", "PARALLEL_MARGIN", "TRIAL_CALLS", "PARALLEL_MEMORY",
+           "FIRST_TRIAL", "PROBE_EVERY"]
 
 _WAYS = ("serial", "parallel")
 
@@ -55,6 +55,11 @@ CHUNKS_PER_THREAD = 8
 #: the switches an explanation keeps (the newest last)
 _HISTORY = 20
 _log = logging.getLogger(__name__)
+
+
+def format_switches(choice: dict[str, Any]) -> str:
+    """The switches of a :meth:`KernelChooser.explain` result in words ("parallel at call 40, ..." or "none")."""
+    return ", ".join(f"{s['to']} at call {s['call']}" for s in choice.get("switches", [])) or "none"
 
 
 def parse_threads(value: Any, name: str = "threads") -> int | None:

@@ -98,16 +98,14 @@ def _table1(s: dict[str, Any]) -> str:
             "with the relative difference.\n\n" + _md_table(header, table1_rows(loop["per_campaign"])))
 
 
-def _switches(choice: dict[str, Any]) -> str:
-    return ", ".join(f"{s['to']} at call {s['call']}" for s in choice.get("switches", [])) or "none"
-
-
 def _load_rounds(s: dict[str, Any]) -> str:
+    from ssap_env.threads import format_switches
+
     rows = []
     for where, label in (("one_process", "one process"), ("fresh_processes", "fresh processes")):
         for k, r in enumerate(s[where], 1):
             rows.append([label, str(k), f"{r['auto']:,.0f}", f"{r['threads_1']:,.0f}", f"{r['ratio']:.2f}",
-                         r["choice"]["mode"], _switches(r["choice"])])
+                         r["choice"]["mode"], format_switches(r["choice"])])
     met = "met" if s["worst_ratio"] >= s["goal"] else "NOT met"
     return (f"{s['num_envs']:,} envs at {s['period']:g} s, another process busy on one core; each setting warmed up "
             f"20 steps, then the best of 3 x 100 steps. Worst round {s['worst_ratio']:.2f} (goal >= {s['goal']:g} in "
@@ -116,8 +114,10 @@ def _load_rounds(s: dict[str, Any]) -> str:
 
 
 def _fps_load(s: dict[str, Any]) -> str:
+    from ssap_env.threads import format_switches
+
     rows = [[str(k), f"{r['fps_default']:,.0f}", f"{r['fps_threads_1']:,.0f}", f"{r['ratio']:.2f}",
-             (r["env_kernel"] or {}).get("mode", "?"), _switches(r["env_kernel"] or {})]
+             (r["env_kernel"] or {}).get("mode", "?"), format_switches(r["env_kernel"] or {})]
             for k, r in enumerate(s["rounds"], 1)]
     met = "met" if s["worst_ratio"] >= s["goal"] else "NOT met"
     return (f"PPO, committed hyperparameters (64 envs), {s['timesteps']:,} steps per run, each in a fresh process, "

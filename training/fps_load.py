@@ -22,18 +22,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-__all__ = ["main", "GOAL"]
+from ssap_env.bench import LOAD_GOAL, busy_loop
+from ssap_env.threads import format_switches
 
-#: the default keeps this share of the one-thread FPS in every round
-GOAL = 0.9
-
-
-def _busy(stop: Any) -> None:
-    x = 0.0
-    while not stop.is_set():
-        for _ in range(100_000):
-            x = x * 0.999 + 1.0
-
+__all__ = ["main"]
 
 def _run(setting: str, timesteps: int, folder: Path) -> dict[str, Any]:
     env = {**os.environ, "SSAP_THREADS": setting}
@@ -62,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     print(lines[0], flush=True)
     rounds: list[dict[str, Any]] = []
     stop = mp.Event()
-    busy = mp.Process(target=_busy, args=(stop,), daemon=True)
+    busy = mp.Process(target=busy_loop, args=(stop,), daemon=True)
     busy.start()
     t0 = time.perf_counter()
     try:
@@ -74,18 +66,17 @@ def main(argv: list[str] | None = None) -> int:
                 ratio = fps["auto"] / fps["1"]
                 rounds.append({"fps_default": fps["auto"], "fps_threads_1": fps["1"], "ratio": ratio,
                                "env_kernel": choice})
-                switches = ", ".join(f"{s['to']} at call {s['call']}" for s in choice.get("switches", [])) or "none"
                 line = (f"round {k + 1}: default {fps['auto']:,.0f} FPS, SSAP_THREADS=1 {fps['1']:,.0f} FPS, ratio "
                         f"{ratio:.2f}; the training env ended on {choice.get('mode', '?')} "
-                        f"({choice.get('why', '?')}; switches: {switches})")
+                        f"({choice.get('why', '?')}; switches: {format_switches(choice)})")
                 print(line, flush=True)
                 lines.append(line)
     finally:
         stop.set()
         busy.join()
     worst = min(r["ratio"] for r in rounds)
-    lines.append(f"worst round: {worst:.2f} of the one-thread FPS (goal >= {GOAL:g} in every round: "
-                 f"{'met' if worst >= GOAL else 'NOT met'}); {time.perf_counter() - t0:.0f} s")
+    lines.append(f"worst round: {worst:.2f} of the one-thread FPS (goal >= {LOAD_GOAL:g} in every round: "
+                 f"{'met' if worst >= LOAD_GOAL else 'NOT met'}); {time.perf_counter() - t0:.0f} s")
     print(lines[-1])
     if args.out is not None:
         from ssap_env.files import atomic_write_text
@@ -94,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         cmd = " ".join(["python -m training.fps_load", *(sys.argv[1:] if argv is None else argv)])
         atomic_write_text(args.out / "fps_load.md", f"`{cmd}`\n\n```\n" + "\n".join(lines) + "\n```\n")
         atomic_write_text(args.out / "fps_load.json", json.dumps(
-            {"timesteps": args.timesteps, "goal": GOAL, "rounds": rounds, "worst_ratio": worst}, indent=2) + "\n")
+            {"timesteps": args.timesteps, "goal": LOAD_GOAL, "rounds": rounds, "worst_ratio": worst}, indent=2) + "\n")
         print(f"wrote {args.out / 'fps_load.md'} and fps_load.json")
     return 0
 

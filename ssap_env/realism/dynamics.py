@@ -80,6 +80,16 @@ def _realistic_stage(x: State9, t: float, u1: float, u2: float, n1: float, n2: f
 
 
 @kernel(inline=True)
+def _add_stage(acc: FloatArray, w: float, g1: float, g2: float, f1: float, f2: float) -> None:
+    """One stage's share of the step accumulators: the RK4 quadrature (weight ``w``) of |g1|, |g2|, |g|^2, and
+    the max of the torque and momentum flags."""
+    acc[0] += w * abs(g1)
+    acc[1] += w * abs(g2)
+    acc[2] += w * (g1 * g1 + g2 * g2)
+    acc[3], acc[4] = max(acc[3], f1), max(acc[4], f2)
+
+
+@kernel(inline=True)
 def realistic_substep(x: State9, t: float, u1: float, u2: float, n1: float, n2: float, mode: int, dt: float,
                       p: FloatArray, r: FloatArray, acc: FloatArray) -> State9:
     """One RK4 step from time ``t`` with held command (u1, u2) and torque noise (n1, n2); adds to ``acc``.
@@ -92,31 +102,19 @@ def realistic_substep(x: State9, t: float, u1: float, u2: float, n1: float, n2: 
     wq2 = 2.0 * dt / 6.0
     k, g1, g2, f1, f2 = _realistic_stage(x, t, u1, u2, n1, n2, mode, fault, p, r)
     s = rk4_sum(RK4_ZERO, k, 1.0)
-    acc[0] += wq1 * abs(g1)
-    acc[1] += wq1 * abs(g2)
-    acc[2] += wq1 * (g1 * g1 + g2 * g2)
-    acc[3], acc[4] = max(acc[3], f1), max(acc[4], f2)
+    _add_stage(acc, wq1, g1, g2, f1, f2)
     xs = rk4_point(x, k, c)
     k, g1, g2, f1, f2 = _realistic_stage(xs, t + c, u1, u2, n1, n2, mode, fault, p, r)
     s = rk4_sum(s, k, 2.0)
-    acc[0] += wq2 * abs(g1)
-    acc[1] += wq2 * abs(g2)
-    acc[2] += wq2 * (g1 * g1 + g2 * g2)
-    acc[3], acc[4] = max(acc[3], f1), max(acc[4], f2)
+    _add_stage(acc, wq2, g1, g2, f1, f2)
     xs = rk4_point(x, k, c)
     k, g1, g2, f1, f2 = _realistic_stage(xs, t + c, u1, u2, n1, n2, mode, fault, p, r)
     s = rk4_sum(s, k, 2.0)
-    acc[0] += wq2 * abs(g1)
-    acc[1] += wq2 * abs(g2)
-    acc[2] += wq2 * (g1 * g1 + g2 * g2)
-    acc[3], acc[4] = max(acc[3], f1), max(acc[4], f2)
+    _add_stage(acc, wq2, g1, g2, f1, f2)
     xs = rk4_point(x, k, dt)
     k, g1, g2, f1, f2 = _realistic_stage(xs, t + dt, u1, u2, n1, n2, mode, fault, p, r)
     s = rk4_sum(s, k, 1.0)
-    acc[0] += wq1 * abs(g1)
-    acc[1] += wq1 * abs(g2)
-    acc[2] += wq1 * (g1 * g1 + g2 * g2)
-    acc[3], acc[4] = max(acc[3], f1), max(acc[4], f2)
+    _add_stage(acc, wq1, g1, g2, f1, f2)
     return rk4_finish(x, s, dt)
 
 
