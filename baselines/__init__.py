@@ -13,13 +13,7 @@ path; ``python -m baselines.paper`` and the other old commands still run.
 
 from __future__ import annotations
 
-import importlib
-import importlib.abc
-import importlib.machinery
-import importlib.util
-import sys
-import warnings
-from types import CodeType, ModuleType
+from ssap_env.moved import alias_modules
 
 #: old module -> its module now
 MOVED = {
@@ -46,35 +40,4 @@ MOVED = {
 }
 
 
-class _Alias(importlib.abc.MetaPathFinder, importlib.abc.Loader):
-    """Finds an old module name and loads it as the new module itself (no second copy of its
-    classes or compiled kernels); ``python -m OLD`` runs the new module's code."""
-
-    def __init__(self) -> None:
-        self._own_spec: dict[str, importlib.machinery.ModuleSpec | None] = {}
-
-    def find_spec(self, name: str, path: object = None,
-                  target: object = None) -> importlib.machinery.ModuleSpec | None:
-        if name not in MOVED:
-            return None
-        return importlib.machinery.ModuleSpec(name, self)
-
-    def create_module(self, spec: importlib.machinery.ModuleSpec) -> ModuleType:
-        new = MOVED[spec.name]
-        warnings.warn(f"{spec.name} moved to {new}; import it from there", DeprecationWarning, stacklevel=2)
-        module = importlib.import_module(new)
-        self._own_spec[new] = module.__spec__
-        return module
-
-    def exec_module(self, module: ModuleType) -> None:
-        # the new module has run already; importlib has just set its __spec__ to the alias's: give it back
-        module.__spec__ = self._own_spec[module.__name__]
-
-    def get_code(self, name: str) -> CodeType | None:  # runpy: python -m OLD
-        spec = importlib.util.find_spec(MOVED[name])
-        assert spec is not None and isinstance(spec.loader, importlib.abc.InspectLoader)
-        return spec.loader.get_code(MOVED[name])
-
-
-if not any(isinstance(f, _Alias) for f in sys.meta_path):
-    sys.meta_path.append(_Alias())
+alias_modules(MOVED)

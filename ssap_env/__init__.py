@@ -10,12 +10,17 @@ from __future__ import annotations
 from gymnasium.envs.registration import register, registry
 
 from ssap_env.env import UnderactuatedPointingEnv
+from ssap_env.moved import alias_modules
 from ssap_env.params import SpacecraftParams
 from ssap_env.vector_env import UnderactuatedPointingVectorEnv
 
 __all__ = ["ENV_IDS", "PRECISION_INTERFACE", "SpacecraftParams", "UnderactuatedPointingEnv",
            "UnderactuatedPointingVectorEnv"]
 __version__ = "0.1.0"
+
+#: old module -> its module now (the measuring commands moved to ssap_env.tools); old names still import
+MOVED = {"ssap_env.bench": "ssap_env.tools.bench", "ssap_env.reliability": "ssap_env.tools.reliability"}
+alias_modules(MOVED)
 
 #: what UnderactuatedPointingPrecision-v0 changes against UnderactuatedPointing-v0: only how a policy acts,
 #: sees and is rewarded

@@ -17,6 +17,7 @@ Anchors: MuJoCo's ``observation_structure``, gymnax's ``EnvState``/``EnvParams``
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -34,7 +35,12 @@ FloatArray = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class Field:
-    """One entry of a packed row: ``size`` consecutive floats."""
+    """One entry of a packed row: ``size`` consecutive floats.
+
+    For an observation entry, ``si`` names what turns it back into SI units: an attribute of
+    :class:`ObservationScales`, ``"pi"``, or ``""`` (already in its units); ``unit`` is that SI unit and
+    ``shape`` the per-observation shape of the decoded value. :func:`decode_observation` is driven by them.
+    """
 
     name: str
     size: int
@@ -42,6 +48,9 @@ class Field:
     scaling: str = "none"
     low: float = -math.inf
     high: float = math.inf
+    si: str = ""
+    unit: str = ""
+    shape: tuple[int, ...] = ()
 
 
 class Layout:
@@ -236,17 +245,20 @@ REWARD_TERMS = ("reward_attitude", "reward_rate", "reward_effort", "reward_succe
 # ----------------------------------------------------------------------------- observation
 OBS = Layout("observation", [
     Field("c_ib", 9, "C_IB, body -> target frame F_I rotation matrix (row-major); F_I has o3 along H and tau "
-                     "in the o1-o3 plane (paper Eq. 5)", "none", -1.0, 1.0),
-    Field("rates", 3, "body rate w (body components)", "/ w_scale = 2.6 h_max / min J", -1.0, 1.0),
-    Field("wheel_momentum", 2, "wheel momenta h1, h2", "/ h_max", -1.1, 1.1),
+                     "in the o1-o3 plane (paper Eq. 5)", "none", -1.0, 1.0, shape=(3, 3)),
+    Field("rates", 3, "body rate w (body components)", "/ w_scale = 2.6 h_max / min J", -1.0, 1.0,
+          si="w_scale", unit="rad/s"),
+    Field("wheel_momentum", 2, "wheel momenta h1, h2", "/ h_max", -1.1, 1.1, si="max_wheel_momentum", unit="N m s"),
     Field("sensor_axis", 3, "sensor axis sigma (body)", "unit", -1.0, 1.0),
     Field("target", 3, "target tau (body)", "unit", -1.0, 1.0),
     Field("momentum_direction", 3, "direction of H (body)", "unit", -1.0, 1.0),
-    Field("attitude_error", 1, "attitude error Delta-theta to the nearest rest attitude", "/ pi", 0.0, 1.0),
-    Field("pointing_error", 1, "pointing error, angle between sigma and tau", "/ pi", 0.0, 1.0),
-    Field("inertia", 3, "J1, J2, J3", "/ nominal", 0.0, 2.0),
-    Field("residual_momentum", 1, "residual momentum H0", "/ h_max", 0.0, 1.0),
-    Field("max_torque", 1, "torque limit g_max", "/ nominal", 0.0, 2.0),
+    Field("attitude_error", 1, "attitude error Delta-theta to the nearest rest attitude", "/ pi", 0.0, 1.0,
+          si="pi", unit="rad"),
+    Field("pointing_error", 1, "pointing error, angle between sigma and tau", "/ pi", 0.0, 1.0, si="pi", unit="rad"),
+    Field("inertia", 3, "J1, J2, J3", "/ nominal", 0.0, 2.0, si="inertia", unit="kg m^2"),
+    Field("residual_momentum", 1, "residual momentum H0", "/ h_max", 0.0, 1.0, si="max_wheel_momentum",
+          unit="N m s"),
+    Field("max_torque", 1, "torque limit g_max", "/ nominal", 0.0, 2.0, si="max_torque", unit="N m"),
 ])
 OBS_SIZE = OBS.size
 OBS_LOW, OBS_HIGH = OBS.bounds(np.float32)
@@ -312,7 +324,7 @@ class ObservationScales:
 
 @dataclass(frozen=True)
 class Observation:
-    """A batch of observations in SI units (leading batch axis)."""
+    """A batch of observations in SI units (leading batch axis): :data:`OBS`'s entries, in its order."""
 
     c_ib: FloatArray  # (N, 3, 3) body -> F_I
     rates: FloatArray  # (N, 3) rad/s
@@ -338,6 +350,11 @@ class Observation:
         return tau
 
 
+# the decoder is driven by the table: one attribute per entry, and every entry's ``si`` factor exists
+assert tuple(f.name for f in dataclasses.fields(Observation)) == OBS.names
+assert all(f.si in ("", "pi") or f.si in ObservationScales.__dataclass_fields__ for f in OBS.fields)
+
+
 def decode_observation(observations: Any, scales: ObservationScales, observation: str = "standard") -> Observation:
     """SI quantities of the standard entries from observations (N, size) of the named layout
     (:data:`OBSERVATIONS`; float32 or float64): every layout starts with :data:`OBS`'s entries."""
@@ -348,17 +365,9 @@ def decode_observation(observations: Any, scales: ObservationScales, observation
     if o.ndim != 2 or o.shape[1] != layout.size:
         raise ValueError(f"observations must have shape (N, {layout.size}) ({observation!r} observation), "
                          f"got {o.shape}")
-    v = OBS.unpack(o[:, :OBS_SIZE])
-    return Observation(
-        c_ib=v["c_ib"].reshape(-1, 3, 3),
-        rates=v["rates"] * scales.w_scale,
-        wheel_momentum=v["wheel_momentum"] * scales.max_wheel_momentum,
-        sensor_axis=v["sensor_axis"],
-        target=v["target"],
-        momentum_direction=v["momentum_direction"],
-        attitude_error=v["attitude_error"] * math.pi,
-        pointing_error=v["pointing_error"] * math.pi,
-        inertia=v["inertia"] * np.asarray(scales.inertia),
-        residual_momentum=v["residual_momentum"] * scales.max_wheel_momentum,
-        max_torque=v["max_torque"] * scales.max_torque,
-    )
+    values: dict[str, FloatArray] = {}
+    for f, raw in zip(OBS.fields, OBS.unpack(o[:, :OBS_SIZE]).values(), strict=True):
+        if f.si:
+            raw = raw * (math.pi if f.si == "pi" else np.asarray(getattr(scales, f.si)))
+        values[f.name] = raw.reshape(-1, *f.shape) if f.shape else raw
+    return Observation(**values)

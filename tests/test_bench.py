@@ -5,7 +5,7 @@ import json
 import numba
 import pytest
 
-from ssap_env.bench import fp64_peak, main
+from ssap_env.tools.bench import fp64_peak, main
 
 
 def _ratios(line: str, rounds: int) -> list[float]:
@@ -48,7 +48,7 @@ def test_scaling_rounds_must_not_be_negative(capsys):
 
 
 def test_load_checks_reject_bad_counts(capsys):
-    from ssap_env import bench
+    from ssap_env.tools import bench
     from training import fps_load
 
     with pytest.raises(SystemExit):

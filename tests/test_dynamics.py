@@ -154,7 +154,7 @@ def test_propagate_rejects_bad_input():
 
 def test_long_horizon_free_motion_drift():
     """100,000 s of free motion: |H| relative drift <= 1e-10, quaternion norm error <= 1e-12."""
-    from ssap_env.reliability import long_horizon_drift
+    from ssap_env.tools.reliability import long_horizon_drift
 
     d = long_horizon_drift(100_000.0)
     assert d["momentum_drift"] <= 1e-10

@@ -1,7 +1,7 @@
 """Property-based fuzz of the env: random parameters, states and action sequences.
 
 Short version in the default suite (10^4 env steps); ``-m slow`` runs the long one (10^6).
-``python -m ssap_env.reliability`` reports the same checks as figures.
+``python -m ssap_env.tools.reliability`` reports the same checks as figures.
 """
 
 import numpy as np
@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from ssap_env.dynamics import total_momentum_inertial
 from ssap_env.env import UnderactuatedPointingEnv
 from ssap_env.params import SpacecraftParams
-from ssap_env.reliability import Episode, run_episode
+from ssap_env.tools.reliability import Episode, run_episode
 
 params_strategy = st.builds(
     lambda j1, j2, j3, g, h0, hmax: SpacecraftParams(inertia=(j1, j2, j3), max_torque=g, residual_momentum=h0 * hmax,
@@ -30,7 +30,7 @@ def _run(params, seed, mode, steps):
     nonfinite, outside, drift = run_episode(ep)
     assert nonfinite == 0 and outside == 0
     # RK4 keeps |H| only to its truncation error, which grows with the tumble rate (8e-8 worst over the
-    # 10^6 steps of `python -m ssap_env.reliability`, more at the corners of the ranges). Above 1e-8,
+    # 10^6 steps of `python -m ssap_env.tools.reliability`, more at the corners of the ranges). Above 1e-8,
     # check that it is truncation error: it must shrink at least 8x (4th order: 16x) at half the step.
     assert drift <= 1e-6
     if drift > 1e-8:
@@ -69,7 +69,7 @@ def test_fuzz_long(params, seed, mode):
 
 def test_reliability_command_counts_no_failures(capsys):
     """The figures' command on a small budget: every count zero, drift within RK4 accuracy."""
-    from ssap_env.reliability import fuzz, long_horizon_drift, main
+    from ssap_env.tools.reliability import fuzz, long_horizon_drift, main
 
     report = fuzz(3000, seed=1, episode_steps=1000)
     assert (report.steps, report.episodes, report.nonfinite, report.outside_space) == (3000, 3, 0, 0)

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import baselines
+import ssap_env
 from baselines import policies
 from ssap_env.env import UnderactuatedPointingEnv
 
@@ -82,7 +83,10 @@ def test_comparison_names_an_unknown_policy(tmp_path: Path) -> None:
         compare.main(["--episodes", "1", "--policies", "nope", "--agents", "--out", str(tmp_path)])
 
 
-@pytest.mark.parametrize("old", sorted(baselines.MOVED))
+MOVED = {**baselines.MOVED, **ssap_env.MOVED}
+
+
+@pytest.mark.parametrize("old", sorted(MOVED))
 def test_old_module_paths_are_the_new_modules(old: str) -> None:
     if old.startswith(("baselines.optimal_nlp", "baselines.optimal_cli")):
         pytest.importorskip("casadi")
@@ -92,15 +96,16 @@ def test_old_module_paths_are_the_new_modules(old: str) -> None:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         module = importlib.import_module(old)
-    new = importlib.import_module(baselines.MOVED[old])
-    assert module is new and new.__name__ == baselines.MOVED[old] and new.__spec__.name == baselines.MOVED[old]
-    assert any(issubclass(w.category, DeprecationWarning) and baselines.MOVED[old] in str(w.message) for w in caught)
+    new = importlib.import_module(MOVED[old])
+    assert module is new and new.__name__ == MOVED[old] and new.__spec__.name == MOVED[old]
+    assert any(issubclass(w.category, DeprecationWarning) and MOVED[old] in str(w.message) for w in caught)
 
 
-def test_old_command_path_still_runs() -> None:
-    done = subprocess.run([sys.executable, "-m", "baselines.paper", "--help"], capture_output=True, text=True,
-                          check=False)
-    assert done.returncode == 0 and "--table1" in done.stdout
+@pytest.mark.parametrize(("old", "flag"), [("baselines.paper", "--table1"), ("ssap_env.bench", "--load-rounds"),
+                                           ("ssap_env.reliability", "--fuzz-steps")])
+def test_old_command_path_still_runs(old: str, flag: str) -> None:
+    done = subprocess.run([sys.executable, "-m", old, "--help"], capture_output=True, text=True, check=False)
+    assert done.returncode == 0 and flag in done.stdout
 
 
 def test_optimal_package_imports_without_casadi_until_used() -> None:

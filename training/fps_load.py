@@ -22,8 +22,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ssap_env.bench import LOAD_GOAL, busy_loop
 from ssap_env.threads import format_switches
+from ssap_env.tools.bench import LOAD_GOAL, busy_loop
 
 __all__ = ["main"]
 

@@ -86,7 +86,7 @@ def history_figure(hist: Mapping[str, FloatArray], c_in: FloatArray, path: Path,
     fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex=True)
     ax = axes[0, 0]
     for j, name in enumerate(["w1", "w2", "w3"]):
-        ax.plot(t, np.degrees(x[:, 4 + j]), label=name)
+        ax.plot(t, np.degrees(x[:, STATE["rates"]][:, j]), label=name)
     ax.set_ylabel("rate (deg/s)")
     ax = axes[0, 1]
     for j, name in enumerate(["Psi", "Theta", "Phi"]):
@@ -97,8 +97,8 @@ def history_figure(hist: Mapping[str, FloatArray], c_in: FloatArray, path: Path,
     ax.plot(t, 1e3 * hist["torque"][:, 1], label="g2")
     ax.set_ylabel("motor torque (mN m)")
     ax = axes[1, 1]
-    ax.plot(t, x[:, 7], label="h1")
-    ax.plot(t, x[:, 8], label="h2")
+    for j, name in enumerate(["h1", "h2"]):
+        ax.plot(t, x[:, STATE["wheel_momentum"]][:, j], label=name)
     ax.set_ylabel("wheel momentum (N m s)")
     for ax in axes.ravel():
         ax.grid(alpha=0.3)

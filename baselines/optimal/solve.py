@@ -228,11 +228,12 @@ def _path_guess(x0: FloatArray, waypoints: list[FloatArray], h_f: FloatArray, in
     x = np.zeros((intervals + 1, STATE_SIZE))
     x[:, _Q] = q
     dq: FloatArray = np.asarray(np.gradient(q, dt, axis=0))
-    # w = 2 vec(q* (x) dq/dt)
-    x[:, 4] = 2 * (q[:, 0] * dq[:, 1] - q[:, 1] * dq[:, 0] - q[:, 2] * dq[:, 3] + q[:, 3] * dq[:, 2])
-    x[:, 5] = 2 * (q[:, 0] * dq[:, 2] - q[:, 2] * dq[:, 0] - q[:, 3] * dq[:, 1] + q[:, 1] * dq[:, 3])
-    x[:, 6] = 2 * (q[:, 0] * dq[:, 3] - q[:, 3] * dq[:, 0] - q[:, 1] * dq[:, 2] + q[:, 2] * dq[:, 1])
-    x[-1, 4:7] = 0.0
+    # w = 2 vec(q* (x) dq/dt), the rates of the slerped path; zero at its end (rest)
+    x[:, _W] = 2 * np.stack([q[:, 0] * dq[:, 1] - q[:, 1] * dq[:, 0] - q[:, 2] * dq[:, 3] + q[:, 3] * dq[:, 2],
+                             q[:, 0] * dq[:, 2] - q[:, 2] * dq[:, 0] - q[:, 3] * dq[:, 1] + q[:, 1] * dq[:, 3],
+                             q[:, 0] * dq[:, 3] - q[:, 3] * dq[:, 0] - q[:, 1] * dq[:, 2] + q[:, 2] * dq[:, 1]],
+                            axis=-1)
+    x[-1, _W] = 0.0
     lin = np.linspace(0.0, 1.0, intervals + 1)[:, None]
     x[:, _H] = (1 - lin) * x0[_H] + lin * h_f
     x[0] = x0

@@ -1,4 +1,4 @@
-"""Reliability figures: ``python -m ssap_env.reliability``.
+"""Reliability figures: ``python -m ssap_env.tools.reliability``.
 
 Two measurements, printed as a table (the README's reliability section quotes it):
 
@@ -148,7 +148,8 @@ def fuzz(steps: int, *, seed: int = 0, episode_steps: int = 2500) -> FuzzReport:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m ssap_env.tools.reliability",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--horizon", type=float, default=100_000.0, help="free-motion horizon, s")
     parser.add_argument("--fuzz-steps", type=int, default=1_000_000, help="env steps of the fuzz")
     parser.add_argument("--episode-steps", type=int, default=2500, help="steps per fuzz episode")

@@ -1,4 +1,4 @@
-"""Speed benchmark: ``python -m ssap_env.bench [--out DIR] [--load]``.
+"""Speed benchmark: ``python -m ssap_env.tools.bench [--out DIR] [--load]``.
 
 Prints, and with ``--out`` writes as ``bench.md`` and ``bench.json``:
 
@@ -244,7 +244,7 @@ def _load_rounds(rounds: int, num_envs: int, period: float, say: Any) -> dict[st
     for k in range(rounds):
         got = {}
         for t in ("auto", "1"):
-            done = subprocess.run([sys.executable, "-m", "ssap_env.bench", "--load-child", t, str(num_envs),
+            done = subprocess.run([sys.executable, "-m", "ssap_env.tools.bench", "--load-child", t, str(num_envs),
                                    str(period)], capture_output=True, text=True, check=True)
             got[t] = json.loads(done.stdout.strip().splitlines()[-1])
         ratio = got["auto"]["rate"] / got["1"]["rate"]
@@ -268,7 +268,7 @@ def busy_loop(stop: Any) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m ssap_env.bench", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m ssap_env.tools.bench", description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=20_000, help="single-env steps per timed run")
     parser.add_argument("--env-steps", type=int, default=2_000_000, help="vector env-steps per timed run")
     parser.add_argument("--repeats", type=int, default=3, help="timed runs per figure (best is kept)")
@@ -384,7 +384,7 @@ def _write(out: Path, name: str, argv: list[str] | None, lines: list[str], summa
 
     out.mkdir(parents=True, exist_ok=True)
     env = "OMP_WAIT_POLICY=active " if os.environ.get("OMP_WAIT_POLICY") == "active" else ""
-    cmd = " ".join([f"{env}python -m ssap_env.bench", *(sys.argv[1:] if argv is None else argv)])
+    cmd = " ".join([f"{env}python -m ssap_env.tools.bench", *(sys.argv[1:] if argv is None else argv)])
     atomic_write_text(out / f"{name}.md", f"`{cmd}`\n\n```\n" + "\n".join(lines) + "\n```\n")
     atomic_write_text(out / f"{name}.json", json.dumps(summary, indent=2) + "\n")
     print(f"wrote {out / (name + '.md')} and {name}.json")
