@@ -21,13 +21,13 @@ def rng() -> np.random.Generator:
 def cluster():
     """A 2-CPU local Ray cluster on the loopback address (baselines.sweep.start_local_ray), per test module."""
     ray = pytest.importorskip("ray")
-    from baselines.sweep.run import start_local_ray
+    from baselines.sweep.run import disconnect, start_local_ray
 
     if ray.is_initialized():
-        ray.shutdown()
+        disconnect()
     start_local_ray(2)
     yield ray
-    ray.shutdown()
+    disconnect()
 
 
 def pytest_report_header(config: pytest.Config) -> str:

@@ -299,3 +299,72 @@ def test_a_ray_start_failure_is_one_error_line_and_exit_2(tmp_path, monkeypatch,
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: cannot start a local Ray cluster (RuntimeError: Failed to")
     assert "--address" in err[0]
+
+
+_DRIVER = """
+import time
+from baselines.sweep.run import start_local_ray
+start_local_ray(1)
+print("ready", flush=True)
+time.sleep(600)
+"""
+
+
+def _names(pids):
+    from baselines.sweep.reaper import _cmdline
+
+    return [_cmdline(pid) for pid in pids]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the reaper reads /proc")
+def test_a_killed_driver_leaves_no_process_of_its_cluster():
+    """SIGKILL the driver of a local cluster: within a few seconds none of the cluster's processes is left."""
+    import signal
+    import subprocess
+    import time
+
+    ray = pytest.importorskip("ray")
+    from baselines.sweep.reaper import cluster_processes, still_running
+
+    ray_dir = str(Path(ray.__file__).parent)
+    driver = subprocess.Popen([sys.executable, "-c", _DRIVER], stdout=subprocess.PIPE, text=True,
+                              cwd=Path(__file__).resolve().parent.parent)
+    try:
+        assert driver.stdout.readline().strip() == "ready"
+        deadline = time.monotonic() + 30.0  # the raylet starts its agents after ray.init returns
+        while time.monotonic() < deadline:
+            cluster = cluster_processes(driver.pid, ray_dir)
+            if any("DashboardAgent" in n for n in _names(cluster)):
+                break
+            time.sleep(0.2)
+        names = _names(cluster)
+        # the processes that outlived a killed driver before the reaper, among the cluster's
+        assert any("DashboardAgent" in n for n in names) and any("raylet" in n for n in names), names
+        time.sleep(0.5)  # the reaper has noted them (it scans every 0.2 s)
+    finally:
+        driver.send_signal(signal.SIGKILL)
+        driver.wait()
+    deadline = time.monotonic() + 5.0
+    while still_running(cluster) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert still_running(cluster) == [], _names(still_running(cluster))
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the reaper reads /proc")
+def test_disconnect_leaves_no_process_of_the_cluster(cluster):
+    """After a clean shutdown of a local cluster nothing of it runs, the reaper included."""
+    import os
+
+    from baselines.sweep import run
+    from baselines.sweep.reaper import cluster_processes, still_running
+
+    ray_dir = str(Path(cluster.__file__).parent)
+    processes = cluster_processes(os.getpid(), ray_dir)
+    reaper = run._reaper
+    assert processes and reaper is not None
+    run.disconnect()
+    try:
+        assert still_running(processes) == [] and reaper.poll() is not None
+    finally:
+        run.start_local_ray(2)  # the module's cluster back for the tests after this one

@@ -288,16 +288,14 @@ def _trial_task(spec: StudySpec, out: str, storage: str, task: int) -> int:
 def run_study(spec: StudySpec, out: Path, *, storage: str | None = None, address: str | None = None,
               workers: int | None = None) -> dict[str, Any]:
     """Create or continue the study and run trials on Ray until ``n_trials`` have finished."""
-    from baselines.sweep.run import connect
+    from baselines.sweep.run import connect, disconnect
 
     started = connect(address, workers)  # an unreachable --address fails here, before anything is written
     try:
         return _run_study(spec, out, storage)
     finally:
         if started:
-            import ray
-
-            ray.shutdown()
+            disconnect()
 
 
 def _run_study(spec: StudySpec, out: Path, storage: str | None) -> dict[str, Any]:

@@ -29,6 +29,7 @@ import json
 import math
 import os
 import socket
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -37,12 +38,14 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from baselines.sweep import reaper
 from baselines.sweep.engine import chunk_path, chunk_plan, chunk_table, read_chunk, run_chunk, sort_table, write_table
 from baselines.sweep.report import heat_maps, point_statistics, write_summary
 from baselines.sweep.spec import SpecError, SweepSpec, load_spec
 from ssap_env.files import atomic_write
 
-__all__ = ["main", "run_sweep", "start_local_ray", "connect", "loopback_environment", "SweepError", "print_timing"]
+__all__ = ["main", "run_sweep", "start_local_ray", "connect", "disconnect", "loopback_environment", "SweepError",
+           "print_timing"]
 
 #: retries of a task whose worker process died (Ray's own retry of system failures)
 MAX_RETRIES = 5
@@ -77,14 +80,50 @@ def _worker_env() -> dict[str, Any]:
     return {"env_vars": {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}}
 
 
+#: the pipe to the running reaper of the local cluster this process started (baselines.sweep.reaper)
+_reaper: subprocess.Popen[bytes] | None = None
+
+
+def _close_reaper() -> None:
+    """End of file to the reaper: it kills what is left of the cluster (nothing after a clean shutdown)."""
+    global _reaper
+    if _reaper is not None:
+        assert _reaper.stdin is not None
+        _reaper.stdin.close()
+        _reaper.wait()
+        _reaper = None
+
+
 def start_local_ray(num_cpus: int | None = None) -> None:
-    """An in-process local Ray cluster on the loopback address (no dashboard)."""
+    """An in-process local Ray cluster on the loopback address (no dashboard) that leaves no process behind.
+
+    A reaper (:mod:`baselines.sweep.reaper`), started before the cluster, kills what is left of it when this
+    process ends in any way (SIGKILL included) or calls :func:`disconnect`.
+    """
+    global _reaper
     loopback_environment()
     import ray
 
-    # address="local": always a new cluster (a bare ray.init() would join one that `ray start` left on this machine)
-    ray.init(address="local", num_cpus=num_cpus, include_dashboard=False, _node_ip_address="127.0.0.1",
-             log_to_driver=False, configure_logging=False, runtime_env=_worker_env())
+    _close_reaper()
+    # its own session: a Ctrl-C in the terminal reaches the driver only, and the reaper stays to clean up after it
+    _reaper = subprocess.Popen([sys.executable, reaper.__file__, str(os.getpid()), os.path.dirname(ray.__file__)],
+                               stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               start_new_session=True)
+    try:
+        # address="local": always a new cluster (a bare ray.init() would join one `ray start` left on this machine)
+        ray.init(address="local", num_cpus=num_cpus, include_dashboard=False, _node_ip_address="127.0.0.1",
+                 log_to_driver=False, configure_logging=False, runtime_env=_worker_env())
+    except BaseException:
+        _close_reaper()  # what a failed start left running goes with it
+        raise
+
+
+def disconnect() -> None:
+    """Shut Ray down in this process; a local cluster it started is gone, processes included, on return."""
+    import ray
+
+    ray.shutdown()
+    _close_reaper()
 
 
 def _check_reachable(address: str) -> None:
@@ -223,7 +262,7 @@ def run_sweep(spec: SweepSpec, out: Path, *, address: str | None = None, workers
         wall = time.perf_counter() - t0
     finally:
         if started:
-            ray.shutdown()
+            disconnect()
     ran = total - done_runs
     timing = _timing(spec, ran, wall, busy, len(todo), workers or cpus, warm, first)
     _finish(spec, out)
