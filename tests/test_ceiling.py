@@ -38,6 +38,9 @@ def test_bound_matches_the_starts_and_flags_violations(tmp_path):
     r = ratios(np.array([100.0, 90.0, 39.5, math.nan]), b.t)
     assert r["starts"] == 2 and r["violations"] == [2]
     assert r["median"] == pytest.approx((2.0 + 39.5 / 40.0) / 2)
+    # the t_f and the bound over the same starts as the ratios: (median, p10, p90, max)
+    assert r["t_f_s"][0] == pytest.approx((100.0 + 39.5) / 2) and r["t_f_s"][3] == 100.0
+    assert r["bound_s"][0] == pytest.approx(45.0) and r["bound_s"][3] == 50.0
 
 
 def test_criterion_time_is_preferred_and_other_seeds_are_refused(tmp_path):

@@ -94,8 +94,10 @@ def _table1(s: dict[str, Any]) -> str:
 
     loop = s["loops"]["libm"]
     header = ["case", *[f"{k} (ours / paper)" for k in STAT_KEYS], "worst", "converged", "runs"]
-    return (f"t_f in s, {s['runs_per_campaign']:,} runs per case, seed 0, the exact (libm) build; ours / paper "
-            "with the relative difference.\n\n" + _md_table(header, table1_rows(loop["per_campaign"])))
+    return (f"t_f in s: the first 50 ms integration step end of the continuous-time engine (the law inside the "
+            f"integrator) inside the paper's criterion, as the paper's; {s['runs_per_campaign']:,} runs per case, seed "
+            "0, the exact (libm) build; ours / paper with the relative difference.\n\n"
+            + _md_table(header, table1_rows(loop["per_campaign"])))
 
 
 def _load_rounds(s: dict[str, Any]) -> str:
@@ -133,6 +135,8 @@ def _pct(v: list[float]) -> str:
 
 
 def _compare(s: dict[str, Any]) -> str:
+    from ssap_env.env import DEFAULT_CONTROL_PERIOD
+
     paper = s["criteria"][0][0]
     ceiling = (s.get("ceiling") or {}).get("policies") or {}
     hold = s.get("hold_s", 0.0)
@@ -149,14 +153,58 @@ def _compare(s: dict[str, Any]) -> str:
             c = ceiling.get(name, {})
             row += [f"{c['starts']}", f"{c['median']:.2f}", f"{c['p90']:.2f}"] if c.get("starts") else ["0", "-", "-"]
         rows.append(row)
+    period = s["env_kwargs"].get("control_period", DEFAULT_CONTROL_PERIOD)
     head = (f"{s['episodes']:,} starts (seed {s['seed']}, {s['env']}), every policy on the same starts; success (the "
-            "first step end inside the criterion) with 95 % Wilson intervals, t_f over the successful runs")
+            "first step end inside the criterion) with 95 % Wilson intervals; t_f: the time of that step end (the "
+            f"env's control period, {period:g} s), over the successful runs")
     if hold:
         head += f"; held: the share of starts where the criterion then held for {hold:g} s"
     if ceiling:
-        head += ("; t_opt: the best minimum-time solution IPOPT found for the start (`python -m baselines.optimal`, "
+        key = s["ceiling"].get("key", "t_opt_s")
+        head += ("; t_opt: the minimum time " + ("into the criterion set (`t_criterion_s`)" if key == "t_criterion_s"
+                                                 else "to rest") +
+                 " of the best solution IPOPT found for the start from its multistart (`python -m baselines.optimal`, "
                  "a local optimum: an upper bound on the true minimum time, not a proof of it)")
     return head + ".\n\n" + _md_table(header, rows)
+
+
+def _ceiling(s: dict[str, Any]) -> str:
+    """The minimum-time bound beside the analytic law, the law's t_f by both definitions on the same starts."""
+    ceil = s["ceiling"]
+    bound_file = ROOT / ceil["source"].split(" (", 1)[0]
+    starts = json.loads(bound_file.read_text())["starts"][:s["episodes"]]
+    law = ceil["policies"]["analytic"]
+
+    def stats(values: list[float]) -> list[float]:
+        x = [v for v in values if math.isfinite(v)]
+        x.sort()
+        return [_percentile(x, 50), _percentile(x, 10), _percentile(x, 90), x[-1]]
+
+    t_opt = [float(r["t_opt_s"]) for r in starts]
+    t_crit = [float(r["t_criterion_s"]) for r in starts]
+    engine = [float(r["analytic_t_f_s"]) for r in starts]
+    rows = [("t_opt (s): minimum time to rest", stats(t_opt), "{:.1f}"),
+            ("t_criterion (s): minimum time into the criterion set, the comparison's bound", stats(t_crit), "{:.1f}"),
+            ("1 - t_criterion / t_opt", stats([1 - c / o for c, o in zip(t_crit, t_opt, strict=True)]), "{:.2e}"),
+            ("analytic t_f (s), engine: the law inside the integrator, criterion checked every 50 ms",
+             stats(engine), "{:.1f}"),
+            ("analytic t_f / t_opt, engine", stats([e / o for e, o in zip(engine, t_opt, strict=True)]), "{:.2f}"),
+            ("analytic t_f (s), env: the law as a policy, criterion checked at the 0.5 s step ends", law["t_f_s"],
+             "{:.1f}"),
+            ("analytic t_f / t_criterion, env",
+             [law["median"], law["p10"], law["p90"], law["worst"]], "{:.2f}")]
+    head = (f"The comparison's first {law['starts']} starts (seed {s['seed']}), every row on the same starts; "
+            f"bound from `{bound_file.relative_to(ROOT)}`.")
+    return head + "\n\n" + _md_table(["quantity", "median", "p10", "p90", "max"],
+                                      [[name, *(fmt.format(v) for v in values)] for name, values, fmt in rows])
+
+
+def _percentile(sorted_x: list[float], q: float) -> float:
+    """numpy's default (linear) percentile of an ascending list."""
+    pos = (len(sorted_x) - 1) * q / 100
+    lo = math.floor(pos)
+    hi = min(lo + 1, len(sorted_x) - 1)
+    return sorted_x[lo] + (sorted_x[hi] - sorted_x[lo]) * (pos - lo)
 
 
 _MC_BENCH = "python -m baselines.montecarlo.bench --compare --out docs/results/bench_mc"
@@ -201,6 +249,8 @@ BLOCKS: dict[str, Block] = {
     "table1": Block("bench_mc/bench.json", _MC_BENCH, _table1),
     "headline": Block("compare/summary.json",
                       "python -m training.compare --episodes 1000 --seed 12345 --out docs/results/compare", _headline),
+    "ceiling": Block("compare/summary.json",
+                     "python -m training.compare --episodes 1000 --seed 12345 --out docs/results/compare", _ceiling),
     "compare": Block("compare/summary.json",
                      "python -m training.compare --episodes 1000 --seed 12345 --out docs/results/compare", _compare),
 }

@@ -106,7 +106,8 @@ def _num(v: Any) -> float:
 
 
 def ratios(t_f: FloatArray, bound: FloatArray) -> dict[str, Any]:
-    """t_f / bound over the starts where both are finite: median, p90, worst, and the violations.
+    """t_f / bound over the starts where both are finite: median, p10, p90, worst, and the violations;
+    ``t_f_s`` and ``bound_s``: (median, p10, p90, max) of each over the same starts.
 
     A violation is a start with t_f below the bound (strictly, up to 1e-9 relative): the env
     reports t_f at step ends, which can only come after the continuous-time bound, so no
@@ -117,7 +118,12 @@ def ratios(t_f: FloatArray, bound: FloatArray) -> dict[str, Any]:
     out: dict[str, Any] = {"starts": int(ok.sum()),
                            "violations": [int(i) for i in np.flatnonzero(ok & (t_f < bound * (1 - 1e-9)))]}
     if len(r):
-        out.update(median=float(np.median(r)), p90=float(np.percentile(r, 90)), worst=float(r.max()))
+        out.update(median=float(np.median(r)), p10=float(np.percentile(r, 10)), p90=float(np.percentile(r, 90)),
+                   worst=float(r.max()), t_f_s=_stats(t_f[ok]), bound_s=_stats(bound[ok]))
     else:
-        out.update(median=math.nan, p90=math.nan, worst=math.nan)
+        out.update(median=math.nan, p10=math.nan, p90=math.nan, worst=math.nan, t_f_s=None, bound_s=None)
     return out
+
+
+def _stats(x: FloatArray) -> list[float]:
+    return [float(np.median(x)), float(np.percentile(x, 10)), float(np.percentile(x, 90)), float(x.max())]
