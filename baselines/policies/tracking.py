@@ -222,7 +222,7 @@ class TrackingPolicy:
         psi = math.atan2(t_bi[2, 0], -t_bi[2, 1])
         e_psi = (psi - psi_f + math.pi) % (2 * math.pi) - math.pi
         wheel = model.wheel - 1
-        e = np.concatenate([[e_psi], d["x"][_W], [d["x"][7 + wheel] - h_f[wheel]]])
+        e = np.concatenate([[e_psi], d["x"][_W], [d["x"][_H][wheel] - h_f[wheel]]])
         out: FloatArray = gain @ e  # g = -u, u = -K e
         return out
 

@@ -1,0 +1,115 @@
+"""training.imitation: labelled episodes (expert and DAgger), resumable; behaviour cloning into a PPO agent."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from training.imitation.bc import FitOptions, fit, write_agent
+from training.imitation.collect import DEFAULT_ENV_KWARGS, CollectOptions, collect, load_episodes, main
+
+
+class FakeExpert:
+    """A cheap stand-in for the tracking expert: a fixed smooth function of the standard entries."""
+
+    def __init__(self, env):
+        self.calls = 0
+
+    def reset(self):
+        pass
+
+    def predict(self, obs):
+        assert obs.shape == (30,)  # the standard entries only
+        self.calls += 1
+        return np.tanh(3.0 * obs[9:11] - obs[0:2]).astype(np.float32), None
+
+
+def _expert(obs):
+    return np.tanh(3.0 * obs[..., 9:11] - obs[..., 0:2])
+
+
+OPTIONS = CollectOptions(episodes=3, seed=777, time_limit_s=5.0)
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    out = tmp_path_factory.mktemp("collect")
+    summary = collect(OPTIONS, out, make_expert=FakeExpert)
+    return out, summary
+
+
+def test_collection_labels_every_step_and_resumes(data):
+    out, summary = data
+    assert summary["episodes"] == 3 and summary["ran"] == 3 and summary["steps"] == 3 * 50
+    d = load_episodes([out])
+    assert d["obs"].shape == (150, 38) and d["obs"].dtype == np.float32  # the precision layout
+    np.testing.assert_allclose(d["label"], _expert(d["obs"]), atol=1e-6)
+    again = collect(OPTIONS, out, make_expert=FakeExpert)
+    assert again["ran"] == 0 and again["steps"] == 150
+    more = collect(CollectOptions(episodes=4, seed=777, time_limit_s=5.0), out, make_expert=FakeExpert)
+    assert more["ran"] == 1 and more["episodes"] == 4
+    with pytest.raises(ValueError, match="other settings"):
+        collect(CollectOptions(episodes=3, seed=778, time_limit_s=5.0), out, make_expert=FakeExpert)
+    assert json.loads((out / "collect.json").read_text())["env_kwargs"] == DEFAULT_ENV_KWARGS
+
+
+@pytest.fixture(scope="module")
+def agent(data, tmp_path_factory):
+    out, _ = data
+    d = load_episodes([out])
+    episode_of = np.concatenate([np.full(e["steps"], k) for k, e in enumerate(d["episodes"])])
+    options = FitOptions(net_arch=(32, 32), epochs=300, batch_size=32, learning_rate=3e-3, validation=0.0)
+    fitted = fit(d["obs"], d["label"], episode_of, options)
+    folder = write_agent(tmp_path_factory.mktemp("agent") / "bc", fitted, DEFAULT_ENV_KWARGS, options,
+                         {"command": "test"})
+    return folder, fitted, d
+
+
+def test_the_agent_is_the_fitted_network(agent):
+    """The PPO agent's deterministic action is the fitted actor on the normalized observation, clipped."""
+    import torch
+
+    from training.imitation.bc import CLIP_OBS, EPSILON, _actor
+    from training.loading import load_agent
+
+    folder, fitted, d = agent
+    loaded = load_agent(folder)
+    assert loaded.env_kwargs == DEFAULT_ENV_KWARGS and loaded.residual_scale is None
+    actor = _actor(d["obs"].shape[1], (32, 32))
+    actor.load_state_dict(fitted["state"])
+    x = np.clip((d["obs"] - fitted["obs_mean"]) / np.sqrt(fitted["obs_var"] + EPSILON), -CLIP_OBS, CLIP_OBS)
+    with torch.no_grad():
+        want = actor["action_net"](actor["policy_net"](torch.from_numpy(x.astype(np.float32)))).numpy()
+    got, _ = loaded.predict(d["obs"])
+    np.testing.assert_allclose(got, np.clip(want, -1, 1), atol=1e-5)
+    # it learned the expert (a smooth function), better than the zero action
+    assert np.mean((got - d["label"]) ** 2) < 0.1 * np.mean(d["label"] ** 2)
+    card = json.loads((folder / "card.json").read_text())
+    assert card["algo"] == "ppo" and card["normalize"] and card["imitation"]["best_epoch"] >= 1
+
+
+def test_dagger_flies_the_learner_and_labels_with_the_expert(agent, tmp_path):
+    folder, _, _ = agent
+    options = CollectOptions(episodes=2, seed=900, time_limit_s=5.0, learner=str(folder), beta=0.5)
+    collect(options, tmp_path, make_expert=FakeExpert)
+    with np.load(tmp_path / "episodes" / "episode_0000000.npz") as z:
+        np.testing.assert_allclose(z["label"], _expert(z["obs"]), atol=1e-6)
+        from_expert = np.all(z["flown"] == z["label"], axis=1)
+        assert 0 < from_expert.sum() < len(from_expert)  # both fly, by the per-step draws
+
+
+@pytest.mark.parametrize("args, match", [
+    (["--beta", "2"], "beta must be in"),
+    (["--seed", "13000"], "overlaps the comparison's held-out starts"),
+    (["--env-kwargs", "action_mode:momentum"], "action_mode='torque'"),
+    (["--workers", "0"], "--workers must be between"),
+])
+def test_bad_collections_name_the_parameter(tmp_path, capsys, args, match):
+    base = {"--episodes": "2", "--seed": "500", "--out": str(tmp_path)}
+    for k, v in zip(args[::2], args[1::2], strict=True):
+        base[k] = v
+    with pytest.raises(SystemExit) as done:
+        main([x for kv in base.items() for x in kv])
+    assert done.value.code == 2 and match in capsys.readouterr().err

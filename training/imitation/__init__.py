@@ -1,0 +1,16 @@
+"""Learning the minimum-time maneuver from an expert: data, behaviour cloning, aggregation (issue 23).
+
+The expert is :class:`baselines.policies.tracking.TrackingPolicy` (minimum-time plans by IPOPT, tracked
+with re-planning, LQR at the end; about 1.004x the bound). The learner is a plain MLP from observation
+to action, stored as a stable-baselines3 PPO agent (``model.zip``, ``vecnormalize.pkl``, ``card.json``)
+so that the comparison, the loading code, RL fine-tuning (``training.train --init-from``) and the export
+take it like any trained agent; it runs no solver and no analytic law (fixed cost per step).
+
+* :mod:`.collect`: episodes flown by the expert, or by a learner with the expert labelling every state it
+  visits (DAgger), one ``.npz`` shard per episode (resumable, spread over processes);
+  ``python -m training.imitation.collect``;
+* :mod:`.bc`: fit the network to the labelled states, write the agent; ``python -m training.imitation.bc``.
+
+Starts are ``env.reset(seed=seed + i)`` as in ``training.compare``; the collection refuses the
+comparison's held-out starts (seed 12345, 1,000 episodes) unless told otherwise.
+"""

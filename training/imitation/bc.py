@@ -1,0 +1,217 @@
+"""Behaviour cloning into a PPO agent: ``python -m training.imitation.bc DATA [DATA ...] --out AGENT``.
+
+Fits the actor of an SB3 PPO ``MlpPolicy`` (``net_arch`` hidden layers, tanh, a linear action head)
+to the expert's labels in the collections ``DATA`` (:mod:`training.imitation.collect`), by mean
+squared error on the action mean, with Adam and a held-out share of the episodes for validation
+(the epoch with the lowest validation loss is kept). The observation normalization is the data's
+mean and variance, stored as the ``VecNormalize`` statistics SB3 agents carry, so the agent folder
+(``model.zip``, ``vecnormalize.pkl``, ``card.json``) loads, compares, exports and fine-tunes
+(``training.train --algo ppo --init-from AGENT``) like any trained agent. Deterministic given
+``--seed`` (one torch thread).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ssap_env.files import atomic_write_text
+from training.imitation.collect import ENV_ID, load_episodes
+
+__all__ = ["FitOptions", "fit", "write_agent", "main"]
+
+#: VecNormalize's defaults (clip and epsilon), which the saved statistics are used with
+CLIP_OBS, EPSILON = 10.0, 1e-8
+
+
+@dataclass(frozen=True)
+class FitOptions:
+    """Settings of one fit.
+
+    Attributes:
+        net_arch: hidden layer widths of the actor (and of the critic PPO builds beside it).
+        epochs: passes over the training episodes (>= 1).
+        batch_size: samples per gradient step (>= 1).
+        learning_rate: Adam's step size (> 0).
+        validation: share of the episodes held out for validation, in [0, 1).
+        seed: torch and split seed.
+        log_std: PPO's state-independent log standard deviation written into the agent (its
+            deterministic action is the mean; this matters only to RL fine-tuning).
+    """
+
+    net_arch: tuple[int, ...] = (256, 256)
+    epochs: int = 30
+    batch_size: int = 512
+    learning_rate: float = 1e-3
+    validation: float = 0.1
+    seed: int = 0
+    log_std: float = -3.0
+
+    def __post_init__(self) -> None:
+        if not self.net_arch or any(not isinstance(w, int) or w < 1 for w in self.net_arch):
+            raise ValueError(f"net_arch must be positive layer widths, got {self.net_arch!r}")
+        for name in ("epochs", "batch_size"):
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
+        if not (math.isfinite(self.learning_rate) and self.learning_rate > 0):
+            raise ValueError(f"learning_rate must be > 0, got {self.learning_rate!r}")
+        if not 0.0 <= self.validation < 1.0:
+            raise ValueError(f"validation must be in [0, 1), got {self.validation!r}")
+
+
+def _actor(n_obs: int, net_arch: tuple[int, ...]) -> Any:
+    """The actor as SB3 builds it: ``policy_net`` (Linear, Tanh per layer), then ``action_net``."""
+    import torch.nn as nn
+
+    layers: list[nn.Module] = []
+    width = n_obs
+    for w in net_arch:
+        layers += [nn.Linear(width, w), nn.Tanh()]
+        width = w
+    return nn.ModuleDict({"policy_net": nn.Sequential(*layers), "action_net": nn.Linear(width, 2)})
+
+
+def fit(obs: NDArray[np.float32], label: NDArray[np.float32], episode_of: NDArray[np.int64],
+        options: FitOptions) -> dict[str, Any]:
+    """Fit the actor; its state, the normalization statistics and the loss history."""
+    import torch
+
+    torch.manual_seed(options.seed)
+    torch.set_num_threads(1)
+    mean = obs.astype(np.float64).mean(axis=0)
+    var = obs.astype(np.float64).var(axis=0)
+    x = np.clip((obs - mean) / np.sqrt(var + EPSILON), -CLIP_OBS, CLIP_OBS).astype(np.float32)
+    episodes = np.unique(episode_of)
+    rng = np.random.default_rng(options.seed)
+    held = rng.choice(episodes, size=int(round(options.validation * len(episodes))), replace=False)
+    is_val = np.isin(episode_of, held)
+    xt, yt = torch.from_numpy(x[~is_val]), torch.from_numpy(label[~is_val])
+    xv, yv = torch.from_numpy(x[is_val]), torch.from_numpy(label[is_val])
+    actor = _actor(obs.shape[1], options.net_arch)
+    opt = torch.optim.Adam(actor.parameters(), lr=options.learning_rate)
+
+    def forward(inputs: Any) -> Any:
+        return actor["action_net"](actor["policy_net"](inputs))
+
+    history: list[dict[str, float]] = []
+    best: tuple[float, dict[str, Any] | None, int] = (math.inf, None, -1)
+    gen = torch.Generator().manual_seed(options.seed)
+    for epoch in range(options.epochs):
+        order = torch.randperm(len(xt), generator=gen)
+        total = 0.0
+        for k in range(0, len(order), options.batch_size):
+            idx = order[k:k + options.batch_size]
+            loss = torch.mean((forward(xt[idx]) - yt[idx]) ** 2)
+            opt.zero_grad()
+            loss.backward()  # type: ignore[no-untyped-call]
+            opt.step()
+            total += float(loss) * len(idx)
+        with torch.no_grad():
+            val = float(torch.mean((forward(xv) - yv) ** 2)) if len(xv) else math.nan
+        history.append({"epoch": epoch + 1, "train_mse": total / max(len(xt), 1), "validation_mse": val})
+        score = val if len(xv) else history[-1]["train_mse"]
+        if score < best[0]:
+            best = (score, {k: v.detach().clone() for k, v in actor.state_dict().items()}, epoch + 1)
+    assert best[1] is not None
+    return {"state": best[1], "best_epoch": best[2], "obs_mean": mean, "obs_var": var, "history": history,
+            "train_samples": int((~is_val).sum()), "validation_samples": int(is_val.sum()),
+            "validation_episodes": len(held)}
+
+
+def write_agent(out: Path, fitted: dict[str, Any], env_kwargs: dict[str, Any], options: FitOptions,
+                card_extra: dict[str, Any]) -> Path:
+    """The agent folder: the fitted actor inside a PPO model, its statistics and its card."""
+    import gymnasium as gym
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.running_mean_std import RunningMeanStd
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    import ssap_env  # noqa: F401  (registers the ids)
+
+    out.mkdir(parents=True, exist_ok=True)
+    venv = DummyVecEnv([lambda: gym.make(ENV_ID, **env_kwargs)])
+    norm = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=CLIP_OBS, epsilon=EPSILON)
+    rms = norm.obs_rms
+    assert isinstance(rms, RunningMeanStd)  # a Box observation: one set of statistics
+    rms.mean, rms.var = fitted["obs_mean"].copy(), fitted["obs_var"].copy()
+    rms.count = float(fitted["train_samples"] + fitted["validation_samples"])
+    policy_kwargs = {"net_arch": {"pi": list(options.net_arch), "vf": list(options.net_arch)},
+                     "activation_fn": torch.nn.Tanh, "log_std_init": options.log_std}
+    model = PPO("MlpPolicy", norm, policy_kwargs=policy_kwargs, seed=options.seed, device="cpu", verbose=0)
+    state = fitted["state"]
+    with torch.no_grad():
+        model.policy.mlp_extractor.policy_net.load_state_dict(
+            {k.split(".", 1)[1]: v for k, v in state.items() if k.startswith("policy_net.")})
+        model.policy.action_net.load_state_dict(
+            {k.split(".", 1)[1]: v for k, v in state.items() if k.startswith("action_net.")})
+    model.save(str(out / "model.zip"))
+    norm.save(str(out / "vecnormalize.pkl"))
+    from training.train import _git_commit
+
+    commit, dirty = _git_commit()
+    card = {"algo": "ppo", "residual": False, "residual_kwargs": None, "env_id": ENV_ID, "env_kwargs": env_kwargs,
+            "normalize": True, "git_commit": commit, "git_dirty": dirty,
+            "git_commit_read": "when the fit started", "policy_kwargs": {**policy_kwargs, "activation_fn": "tanh"},
+            "imitation": {"fit": asdict(options), "best_epoch": fitted["best_epoch"],
+                          "train_samples": fitted["train_samples"],
+                          "validation_samples": fitted["validation_samples"],
+                          "validation_episodes": fitted["validation_episodes"], "history": fitted["history"]},
+            **card_extra}
+    atomic_write_text(out / "card.json", json.dumps(card, indent=1) + "\n")
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m training.imitation.bc", description=__doc__.splitlines()[0])
+    parser.add_argument("data", nargs="+", type=Path, help="collection folders (training.imitation.collect)")
+    parser.add_argument("--out", type=Path, required=True, help="agent folder to write")
+    parser.add_argument("--epochs", type=int, default=FitOptions.epochs)
+    parser.add_argument("--batch-size", type=int, default=FitOptions.batch_size)
+    parser.add_argument("--learning-rate", type=float, default=FitOptions.learning_rate)
+    parser.add_argument("--net-arch", type=int, nargs="+", default=list(FitOptions.net_arch))
+    parser.add_argument("--validation", type=float, default=FitOptions.validation)
+    parser.add_argument("--seed", type=int, default=FitOptions.seed)
+    args = parser.parse_args(argv)
+    try:
+        options = FitOptions(net_arch=tuple(args.net_arch), epochs=args.epochs, batch_size=args.batch_size,
+                             learning_rate=args.learning_rate, validation=args.validation, seed=args.seed)
+    except ValueError as e:
+        parser.error(str(e))
+    settings = []
+    for folder in args.data:
+        manifest = folder / "collect.json"
+        if not manifest.exists():
+            parser.error(f"{folder}: no collect.json (not a collection of python -m training.imitation.collect)")
+        settings.append(json.loads(manifest.read_text()))
+    kwargs = {json.dumps(s["env_kwargs"], sort_keys=True) for s in settings}
+    if len(kwargs) != 1:
+        parser.error(f"the collections were flown with different env keywords: {sorted(kwargs)}")
+    t0 = time.perf_counter()
+    data = load_episodes(list(args.data))
+    episode_of = np.concatenate([np.full(e["steps"], k) for k, e in enumerate(data["episodes"])])
+    fitted = fit(data["obs"], data["label"], episode_of, options)
+    command = " ".join(["python -m training.imitation.bc", *(sys.argv[1:] if argv is None else argv)])
+    extra = {"command": command, "wall_time_s": time.perf_counter() - t0,
+             "data": [{"folder": str(f), **{k: s[k] for k in ("seed", "episodes", "learner", "beta")}}
+                      for f, s in zip(args.data, settings, strict=True)],
+             "data_steps": int(len(data["obs"])), "data_episodes": len(data["episodes"])}
+    write_agent(args.out, fitted, settings[0]["env_kwargs"], options, extra)
+    last = fitted["history"][fitted["best_epoch"] - 1]
+    print(f"{args.out}: epoch {fitted['best_epoch']} of {options.epochs}, train MSE {last['train_mse']:.4g}, "
+          f"validation MSE {last['validation_mse']:.4g}, {len(data['obs']):,} samples, "
+          f"{extra['wall_time_s']:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,289 @@
+"""Labelled states for imitation: ``python -m training.imitation.collect --episodes N --seed S --out DIR``.
+
+Each episode starts from ``env.reset(seed=seed + i)`` of ``UnderactuatedPointing-v0`` with the
+collection's keywords (default: torque mode at 0.1 s, the precision observation, 30 s of hold so that
+the capture and the stay are in the data) and is flown to its end. At every step the expert
+(:class:`baselines.policies.tracking.TrackingPolicy`, reading the standard entries every observation
+layout starts with) gives its action, the label. Without ``--learner`` the expert's action is flown
+(behaviour-cloning data); with ``--learner AGENT`` the learner's is, except on the steps where a draw
+below ``--beta`` flies the expert's (DAgger: the expert labels the states the learner visits; its plan
+re-plans when they leave it).
+
+Output ``DIR``: ``collect.json`` (the settings; a rerun with other settings is refused),
+``episodes/episode_NNNNNNN.npz`` (per start index: ``obs`` float32 (T, n), ``label`` and ``flown``
+float32 (T, 2), ``success``, ``t_f_s``, ``expert_wall_s``, ``replans``), written atomically so that a
+rerun (``--resume`` is implied) skips the finished episodes, then ``summary.json`` and ``report.md``.
+Episodes run in ``--workers`` processes, one numba and one torch thread each.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ssap_env.files import atomic_write, atomic_write_text
+
+__all__ = ["CollectOptions", "DEFAULT_ENV_KWARGS", "HELD_OUT", "collect", "run_episode", "load_episodes", "main"]
+
+ENV_ID = "UnderactuatedPointing-v0"
+#: the learner's interface: torque at 0.1 s (the expert's), the precision entries, a 30 s hold
+DEFAULT_ENV_KWARGS: dict[str, Any] = {"action_mode": "torque", "control_period": 0.1, "observation": "precision",
+                                      "hold_time": 30.0}
+#: the comparison's held-out starts (``training.compare --episodes 1000 --seed 12345``): (first seed, count)
+HELD_OUT = (12345, 1000)
+
+
+@dataclass(frozen=True)
+class CollectOptions:
+    """What one collection flies (the part of ``collect.json`` a resumed run must match).
+
+    Attributes:
+        episodes: number of starts (>= 1).
+        seed: first start's seed; episode i starts from ``env.reset(seed=seed + i)``.
+        env_kwargs: keywords of ``UnderactuatedPointing-v0`` (action mode torque: the expert's).
+        time_limit_s: episode time limit, s (> 0).
+        learner: agent folder or shipped name that flies (DAgger), or None (the expert flies).
+        beta: with a learner, probability per step that the expert's action is flown, in [0, 1].
+    """
+
+    episodes: int
+    seed: int
+    env_kwargs: dict[str, Any] = field(default_factory=lambda: dict(DEFAULT_ENV_KWARGS))
+    time_limit_s: float = 300.0
+    learner: str | None = None
+    beta: float = 0.0
+
+    def __post_init__(self) -> None:
+        if isinstance(self.episodes, bool) or not isinstance(self.episodes, int) or self.episodes < 1:
+            raise ValueError(f"episodes must be an integer >= 1, got {self.episodes!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+        if not (isinstance(self.time_limit_s, (int, float)) and math.isfinite(self.time_limit_s)
+                and self.time_limit_s > 0):
+            raise ValueError(f"time_limit_s must be a finite time > 0 s, got {self.time_limit_s!r}")
+        if not (isinstance(self.beta, (int, float)) and 0.0 <= self.beta <= 1.0):
+            raise ValueError(f"beta must be in [0, 1], got {self.beta!r}")
+        if self.env_kwargs.get("action_mode", "momentum") != "torque":
+            raise ValueError("env_kwargs must have action_mode='torque' (the expert's interface), got "
+                             f"{self.env_kwargs.get('action_mode', 'momentum')!r}")
+
+    def overlaps_held_out(self) -> bool:
+        first, count = HELD_OUT
+        return self.seed < first + count and first < self.seed + self.episodes
+
+
+Expert = Callable[[Any], Any]
+
+
+def _tracking_expert(env: Any) -> Any:
+    from baselines.policies.tracking import TrackingPolicy
+
+    return TrackingPolicy(env)
+
+
+def run_episode(index: int, options: CollectOptions, make_expert: Expert = _tracking_expert) -> dict[str, Any]:
+    """Fly start ``index`` (seed ``options.seed + index``); the labelled steps and the outcome."""
+    import gymnasium as gym
+
+    import ssap_env  # noqa: F401  (registers the ids)
+    from ssap_env.layout import OBS_SIZE
+
+    period = float(options.env_kwargs.get("control_period", 0.5))
+    env = gym.make(ENV_ID, max_episode_steps=int(math.ceil(options.time_limit_s / period - 1e-9)),
+                   **options.env_kwargs)
+    expert = make_expert(env)
+    learner = None
+    if options.learner is not None:
+        from training.loading import load_agent
+
+        learner = load_agent(options.learner)
+    rng = np.random.default_rng([options.seed, index])  # the per-step draws of who flies
+    obs, info = env.reset(seed=options.seed + index)
+    if hasattr(expert, "reset"):
+        expert.reset()
+    rows: dict[str, list[NDArray[np.float32]]] = {"obs": [], "label": [], "flown": []}
+    done, start = False, time.perf_counter()
+    expert_wall = 0.0
+    while not done:
+        t0 = time.perf_counter()
+        label, _ = expert.predict(obs[:OBS_SIZE])  # every layout starts with the standard entries
+        expert_wall += time.perf_counter() - t0
+        label = np.asarray(label, dtype=np.float32).reshape(2)
+        if learner is None or rng.random() < options.beta:
+            flown = label
+        else:
+            flown = np.asarray(learner.predict(obs)[0], dtype=np.float32).reshape(2)
+        rows["obs"].append(np.asarray(obs, dtype=np.float32))
+        rows["label"].append(label)
+        rows["flown"].append(flown)
+        obs, _, terminated, truncated, info = env.step(flown)
+        done = bool(terminated or truncated)
+    env.close()
+    success = bool(info["is_success"])
+    stats = getattr(expert, "stats", {})
+    return {"index": index, "obs": np.stack(rows["obs"]), "label": np.stack(rows["label"]),
+            "flown": np.stack(rows["flown"]), "success": success,
+            "t_f_s": float(info["time"]) if success else math.nan, "expert_wall_s": expert_wall,
+            "wall_s": time.perf_counter() - start, "replans": int(stats.get("replans", 0))}
+
+
+def _shard(out: Path, index: int) -> Path:
+    return out / "episodes" / f"episode_{index:07d}.npz"
+
+
+def _write_shard(path: Path, episode: dict[str, Any]) -> None:
+    arrays = {k: np.asarray(v) for k, v in episode.items()}
+
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as f:  # a file object: np.savez would append .npz to a temporary name
+            np.savez_compressed(f, **arrays)  # type: ignore[arg-type]  # numpy's stub types **kwds as bool
+
+    atomic_write(path, write)
+
+
+def _worker_init() -> None:
+    import numba
+    import torch
+
+    numba.set_num_threads(1)
+    torch.set_num_threads(1)
+
+
+def _run_and_write(index: int, options: CollectOptions, out: str) -> dict[str, Any]:
+    episode = run_episode(index, options)
+    _write_shard(_shard(Path(out), index), episode)
+    return {k: v for k, v in episode.items() if not isinstance(v, np.ndarray)}
+
+
+def collect(options: CollectOptions, out: Path, *, workers: int = 1, make_expert: Expert | None = None,
+            progress: Callable[[int], Any] | None = None) -> dict[str, Any]:
+    """Run the missing episodes of ``options`` into ``out``; the summary (also ``summary.json``).
+
+    ``make_expert`` (in this process, ``workers`` ignored) replaces the tracking expert: tests use a cheap one.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    settings = {"env_id": ENV_ID, **asdict(options)}
+    manifest = out / "collect.json"
+    if manifest.exists():
+        old = json.loads(manifest.read_text())
+        mine = {k: v for k, v in old.items() if k in settings and k != "episodes"}
+        if mine != {k: v for k, v in settings.items() if k != "episodes"}:
+            raise ValueError(f"{out} holds a collection with other settings ({manifest}: {mine}); "
+                             "use another --out")
+    atomic_write_text(manifest, json.dumps(settings, indent=1) + "\n")
+    todo = [i for i in range(options.episodes) if not _shard(out, i).exists()]
+    t0 = time.perf_counter()
+    if make_expert is not None or workers == 1:
+        for i in todo:
+            episode = run_episode(i, options, make_expert or _tracking_expert)
+            _write_shard(_shard(out, i), episode)
+            if progress is not None:
+                progress(1)
+    else:
+        import multiprocessing as mp
+
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_worker_init) as pool:
+            futures = [pool.submit(_run_and_write, i, options, str(out)) for i in todo]
+            for f in as_completed(futures):
+                f.result()
+                if progress is not None:
+                    progress(1)
+    wall = time.perf_counter() - t0
+    summary = summarize(out, options)
+    summary.update(ran=len(todo), wall_time_s=wall, workers=workers)
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
+    atomic_write_text(out / "report.md", report(summary))
+    return summary
+
+
+def load_episodes(folders: list[Path]) -> dict[str, Any]:
+    """Every shard of the collections in ``folders``: stacked ``obs``, ``label`` and the per-episode outcomes."""
+    obs, label, episodes = [], [], []
+    for folder in folders:
+        paths = sorted((folder / "episodes").glob("episode_*.npz"))
+        if not paths:
+            raise FileNotFoundError(f"{folder}: no episodes/episode_*.npz (run python -m training.imitation.collect)")
+        for p in paths:
+            with np.load(p) as z:
+                obs.append(z["obs"])
+                label.append(z["label"])
+                episodes.append({"folder": str(folder), "index": int(z["index"]), "steps": len(z["obs"]),
+                                 "success": bool(z["success"]), "t_f_s": float(z["t_f_s"]),
+                                 "expert_wall_s": float(z["expert_wall_s"])})
+    return {"obs": np.concatenate(obs), "label": np.concatenate(label), "episodes": episodes}
+
+
+def summarize(out: Path, options: CollectOptions) -> dict[str, Any]:
+    data = load_episodes([out])
+    eps = data["episodes"]
+    t_f = np.array([e["t_f_s"] for e in eps])
+    ok = np.isfinite(t_f)
+    return {"settings": {"env_id": ENV_ID, **asdict(options)}, "episodes": len(eps), "steps": int(len(data["obs"])),
+            "success": float(ok.mean()), "t_f_s_median": float(np.median(t_f[ok])) if ok.any() else math.nan,
+            "expert_wall_s_per_episode": float(np.median([e["expert_wall_s"] for e in eps]))}
+
+
+def report(summary: dict[str, Any]) -> str:
+    s = summary["settings"]
+    who = f"learner `{s['learner']}` (beta {s['beta']:g})" if s["learner"] else "the tracking expert"
+    return (f"# Imitation data\n\n{summary['episodes']} episodes (seeds {s['seed']}-{s['seed'] + s['episodes'] - 1}, "
+            f"{s['env_id']}, {s['env_kwargs']}), flown by {who}, labelled by the tracking expert: "
+            f"{summary['steps']:,} labelled steps; success {100 * summary['success']:.1f} %, t_f median "
+            f"{summary['t_f_s_median']:.1f} s; expert wall time {summary['expert_wall_s_per_episode']:.2f} s per "
+            f"episode (median); this run: {summary['ran']} episodes in {summary['wall_time_s']:.0f} s on "
+            f"{summary['workers']} worker(s).\n")
+
+
+def main(argv: list[str] | None = None) -> int:
+    from training.config import ConfigError, parse_env_kwargs
+
+    parser = argparse.ArgumentParser(prog="python -m training.imitation.collect", description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, required=True, help="starts (>= 1)")
+    parser.add_argument("--seed", type=int, required=True, help="first start's seed (>= 0)")
+    parser.add_argument("--out", type=Path, required=True, help="output folder (rerun to resume)")
+    parser.add_argument("--workers", type=int, default=1, help=f"processes, 1 to {os.cpu_count()}")
+    parser.add_argument("--learner", default=None, help="agent that flies (DAgger); default: the expert flies")
+    parser.add_argument("--beta", type=float, default=0.0, help="with --learner: probability per step that the "
+                        "expert flies, in [0, 1]")
+    parser.add_argument("--time-limit", type=float, default=300.0, help="episode time limit, s (> 0)")
+    parser.add_argument("--env-kwargs", nargs="*", default=None, metavar="KEY:VALUE",
+                        help=f"keywords of {ENV_ID} over the defaults {DEFAULT_ENV_KWARGS}")
+    parser.add_argument("--allow-held-out", action="store_true",
+                        help=f"allow the comparison's held-out starts (seeds {HELD_OUT[0]} to "
+                             f"{HELD_OUT[0] + HELD_OUT[1] - 1})")
+    args = parser.parse_args(argv)
+    if not 1 <= args.workers <= (os.cpu_count() or 1):
+        parser.error(f"--workers must be between 1 and {os.cpu_count()}, got {args.workers}")
+    try:
+        env_kwargs = {**DEFAULT_ENV_KWARGS, **parse_env_kwargs(args.env_kwargs)}
+        options = CollectOptions(episodes=args.episodes, seed=args.seed, env_kwargs=env_kwargs,
+                                 time_limit_s=args.time_limit, learner=args.learner, beta=args.beta)
+    except (ConfigError, ValueError) as e:
+        parser.error(str(e))
+    if options.overlaps_held_out() and not args.allow_held_out:
+        parser.error(f"--seed {args.seed} --episodes {args.episodes} overlaps the comparison's held-out starts "
+                     f"(seeds {HELD_OUT[0]} to {HELD_OUT[0] + HELD_OUT[1] - 1}); pick seeds outside them "
+                     "or pass --allow-held-out")
+    from tqdm import tqdm
+
+    with tqdm(total=options.episodes, desc="episodes", file=sys.stderr) as bar:
+        bar.update(sum(1 for i in range(options.episodes) if _shard(args.out, i).exists()))
+        summary = collect(options, args.out, workers=args.workers, progress=bar.update)
+    print(report(summary), end="")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
