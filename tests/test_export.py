@@ -1,0 +1,207 @@
+"""ONNX export and the flight loop: the file acts as the SB3 agent, flies to the same t_f, and says what it is.
+
+Two agents are exported once per module (a SAC on the Precision interface and the residual PPO, whose
+analytic part stays outside the network); the slow tests export every shipped agent and check 10,000
+observations and 100 starts each.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+pytest.importorskip("onnxruntime")
+onnx = pytest.importorskip("onnx")
+
+from ssap_env.layout import OBSERVATIONS  # noqa: E402
+from training import export, flight  # noqa: E402
+from training.loading import load_agent  # noqa: E402
+
+FAST = ("precision_sac", "residual_ppo")
+# every shipped agent whose episodes end by success within a few hundred steps (ppo and sac never meet the paper's
+# criterion, so 100 of their episodes are 300,000 steps; realistic/dr_precision_ppo hovers at the criterion, where
+# 1e-7 in an action can move the first step inside it by one period)
+FINISHING = ("precision_ppo", "precision_sac", "residual_ppo", "hmax1/residual_ppo")
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    import torch
+
+    torch.set_num_threads(1)
+    root = tmp_path_factory.mktemp("exported")
+    for name in FAST:
+        export.export_agent(name, root / name, check_observations=1000)
+    return {name: root / name for name in FAST}
+
+
+def _tf_equal(a: Any, b: Any) -> bool:
+    return bool(np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True))
+
+
+@pytest.mark.parametrize("name", FAST)
+def test_actions_equal_sb3_on_1000_observations(exported: dict[str, Path], name: str) -> None:
+    interface = json.loads((exported[name] / "interface.json").read_text())
+    check = interface["network"]["check"]
+    assert check["observations"] == 1000 and check["max_abs_diff_vs_sb3"] <= 1e-5
+    # the whole action, the analytic part of a residual agent included, on fresh observations
+    agent = load_agent(name)
+    obs = flight.record_observations(agent, 1000, seed=77)
+    starts = np.ones(len(obs), dtype=bool)
+    ours = flight.OnnxController(exported[name]).act(obs, starts)
+    theirs, _ = agent.predict(obs, None, starts)
+    assert ours.dtype == np.float32 and ours.shape == (1000, 2)
+    assert np.max(np.abs(ours - theirs)) <= 1e-5
+
+
+@pytest.mark.parametrize("name", FAST)
+def test_flight_loop_gives_the_sb3_t_f(exported: dict[str, Path], name: str) -> None:
+    """The flight loop's path (one env, batch 1, one call per period) against the SB3 agent on 10 starts."""
+    controller = flight.OnnxController(exported[name])
+    i = controller.interface
+    seeds = list(range(12345, 12355))
+    ours = flight.run_episodes(controller.act, i["env_id"], i["env_kwargs"], seeds, parallel=1)
+    theirs = flight.run_episodes(flight.SB3Controller(load_agent(name)).act, i["env_id"], i["env_kwargs"], seeds,
+                                 parallel=10)
+    assert np.isfinite(ours["t_f"]).all() and _tf_equal(ours["t_f"], theirs["t_f"])
+    assert len(controller.onnx_ns) == len(controller.step_ns) == int(ours["steps"].sum())
+
+
+def test_interface_says_what_the_file_is(exported: dict[str, Path]) -> None:
+    for name, folder in exported.items():
+        i = json.loads((folder / "interface.json").read_text())
+        card = load_agent(name).card
+        assert i["schema"] == export.SCHEMA and i["card_commit"] == card["git_commit"]
+        assert i["env_id"] == card["env_id"] and i["env_kwargs"] == card["env_kwargs"]
+        assert i["control_period_s"] == 0.5 and i["max_episode_steps"] == 3000
+        layout = OBSERVATIONS[card["env_kwargs"].get("observation", "standard")]
+        fields = i["observation"]["fields"]
+        assert [f["name"] for f in fields] == list(layout.names)
+        assert [f["index"][0] for f in fields] == [layout.offsets[n] for n in layout.names]
+        assert fields[-1]["index"][1] == layout.size - 1 == i["observation"]["size"] - 1
+        assert all(f["unit"] and (f["si_per_unit"] is not None or f.get("symlog")) for f in fields)
+        assert i["action"]["mode"] == card["env_kwargs"].get("action_mode", "momentum")
+        assert (i["residual"] is not None) == bool(card["residual"])
+        assert i["network"]["sha256"] == export._sha256(folder / "policy.onnx")
+        model = onnx.load(str(folder / "policy.onnx"))
+        (inp,), (out,) = model.graph.input, model.graph.output
+        dims = [d.dim_param or d.dim_value for d in inp.type.tensor_type.shape.dim]
+        assert (inp.name, dims) == ("obs", ["batch", layout.size])
+        assert out.name == "action" and [d.dim_param or d.dim_value for d in out.type.tensor_type.shape.dim] == \
+            ["batch", 2]
+        assert sorted(p.name for p in folder.iterdir()) == ["interface.json", "interface.md", "policy.onnx"]
+        assert ("**Residual agent**" in (folder / "interface.md").read_text()) == (i["residual"] is not None)
+
+
+def test_the_graph_clips_to_the_env_bounds(exported: dict[str, Path]) -> None:
+    """Observations far outside the training range still give actions inside [-1, 1], batch of any size."""
+    session = export.session(exported["residual_ppo"] / "policy.onnx")
+    obs = np.random.default_rng(0).normal(0, 50, size=(257, 30)).astype(np.float32)
+    action = session.run(["action"], {"obs": obs})[0]
+    assert action.shape == (257, 2) and action.dtype == np.float32 and np.abs(action).max() <= 1.0
+
+
+def test_flight_command_reports_latency_and_the_budget(exported: dict[str, Path], tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    folder = exported["precision_sac"]
+    assert flight.main([str(folder), "--episodes", "2", "--out", str(tmp_path / "a")]) == 0
+    s = json.loads((tmp_path / "a" / "summary.json").read_text())
+    (r,) = s["runs"]
+    assert r["episodes"] == 2 and r["successes"] == 2 and len(r["t_f"]) == 2 and r["calls"] == sum(r["steps"])
+    for key in ("onnx_us", "controller_us"):
+        assert 0 < r[key]["p50"] <= r[key]["p99"] <= r[key]["max"]
+    assert r["fits"] == (r["controller_us"]["max"] <= 1000)
+    assert "fits 1000 µs" in (tmp_path / "a" / "report.md").read_text()
+    # a budget no call can meet, and a loop paced at 100x real time
+    assert flight.main([str(folder), "--episodes", "1", "--budget-us", "0.001", "--realtime", "100",
+                        "--out", str(tmp_path / "b")]) == 0
+    (r,) = json.loads((tmp_path / "b" / "summary.json").read_text())["runs"]
+    assert r["fits"] is False and r["missed_deadlines"] is not None and r["t_f"] == s["runs"][0]["t_f"][:1]
+    assert "**no**" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, names", [
+    (["export", "nope", "--out", "X"], ("AGENT", "'nope'", "allowed: all, hmax1/residual_ppo")),
+    (["flight", "missing-dir"], ("DIR", "missing-dir", "not a folder")),
+    (["flight", "EMPTY"], ("DIR", "policy.onnx or interface.json", "training.export")),
+    (["flight", "GOOD", "--episodes", "0"], ("--episodes", "0", ">= 1")),
+    (["flight", "GOOD", "--budget-us", "0"], ("--budget-us", "0", "> 0")),
+    (["flight", "GOOD", "--budget-us", "nan"], ("--budget-us", "nan", "> 0")),
+])
+def test_bad_input_is_one_error_line(exported: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                     argv: list[str], names: tuple[str, ...]) -> None:
+    (tmp_path / "EMPTY").mkdir()
+    where = {"EMPTY": str(tmp_path / "EMPTY"), "GOOD": str(exported["precision_sac"]), "X": str(tmp_path / "x")}
+    command, *args = [where.get(a, a) for a in argv]
+    main = export.main if command == "export" else flight.main
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1, err
+    for fragment in names:
+        assert fragment in err, (fragment, err)
+
+
+def test_a_changed_file_is_refused(exported: dict[str, Path], tmp_path: Path) -> None:
+    import shutil
+
+    folder = tmp_path / "copy"
+    shutil.copytree(exported["precision_sac"], folder)
+    with (folder / "policy.onnx").open("ab") as f:
+        f.write(b"\0")
+    with pytest.raises(export.UsageError, match="sha256"):
+        flight.load_interface(folder)
+
+
+def test_missing_extra_names_the_install(monkeypatch: pytest.MonkeyPatch, tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    import sys
+
+    monkeypatch.setitem(sys.modules, "onnxruntime", None)  # import of it raises ImportError
+    with pytest.raises(ImportError, match=r"pip install -e '\.\[export\]'"):
+        export.require("onnxruntime")
+    assert export.main(["precision_sac", "--out", str(tmp_path)]) == 2
+    assert "export extra" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------- every shipped agent (slow)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", export.shipped_agents())
+def test_every_agent_matches_on_10000_observations(tmp_path: Path, name: str) -> None:
+    import torch
+
+    torch.set_num_threads(1)
+    i = export.export_agent(name, tmp_path, check_observations=10_000)  # raises past 1e-5
+    assert i["network"]["check"]["max_abs_diff_vs_sb3"] <= 1e-5
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", FINISHING)
+def test_onnx_episodes_give_the_sb3_t_f_on_100_starts(tmp_path: Path, name: str) -> None:
+    import torch
+
+    torch.set_num_threads(1)
+    export.export_agent(name, tmp_path, check_observations=0)
+    controller = flight.OnnxController(tmp_path)
+    i = controller.interface
+    seeds = list(range(12345, 12445))
+    ours = flight.run_episodes(controller.act, i["env_id"], i["env_kwargs"], seeds, parallel=100)
+    theirs = flight.run_episodes(flight.SB3Controller(load_agent(name)).act, i["env_id"], i["env_kwargs"], seeds,
+                                 parallel=100)
+    assert np.isfinite(ours["t_f"]).sum() >= 95 and _tf_equal(ours["t_f"], theirs["t_f"])
+
+
+def test_shipped_agents_are_the_card_folders() -> None:
+    assert set(export.shipped_agents()) >= {"ppo", "sac", "precision_ppo", "precision_sac", "residual_ppo",
+                                             "realistic/dr_precision_ppo", "hmax1/residual_ppo"}
+    assert set(FINISHING) <= set(export.shipped_agents())
+
+
+def test_every_observation_field_has_a_unit() -> None:
+    for layout in OBSERVATIONS.values():
+        assert set(layout.names) <= set(export._UNITS), set(layout.names) - set(export._UNITS)

@@ -1,0 +1,250 @@
+"""Model cards of the shipped agents: ``python -m training.cards [--check]``.
+
+Writes ``README.md`` beside each shipped agent's ``card.json`` (training/agents/NAME/), generated
+from that card and from the comparison's summary (``docs/results/compare/summary.json``, written
+by ``python -m training.compare --episodes 1000 --seed 12345 --out docs/results/compare``): a
+Hugging Face Hub metadata header (library, tags, env id, metrics with their criterion and starts),
+what the agent is, its interface, how it was trained, how it scores against the analytic law and
+the minimum-time bound, its known limits and how to load it (SB3 and ONNX). So a card is never
+typed by hand: retrain or rerun the comparison, then this. ``--check`` changes nothing and exits 1
+when a card is not current (``tests/test_cards.py``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from training.docs import RESULTS, ROOT
+
+__all__ = ["COMPARE_COMMAND", "render_card", "main"]
+
+COMPARE = RESULTS / "compare" / "summary.json"
+COMPARE_COMMAND = "python -m training.compare --episodes 1000 --seed 12345 --out docs/results/compare"
+_LIBRARY = "stable-baselines3"
+
+
+def _pct(v: list[float]) -> str:
+    m, lo, hi = v
+    return f"{100 * m:.1f} % [{100 * lo:.1f}, {100 * hi:.1f}]"
+
+
+def _num(v: float, fmt: str = ".1f") -> str:
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else format(v, fmt)
+
+
+def _metrics(name: str, card: dict[str, Any], summary: dict[str, Any]) -> list[dict[str, Any]]:
+    """The model-index metrics: the comparison's figures when it ran the agent, else the card's evaluation."""
+    pol = summary["policies"].get(name)
+    if pol is not None:
+        paper = summary["criteria"][0][0]
+        starts = f"{summary['episodes']} starts of seed {summary['seed']} (training.compare)"
+        out = [{"type": "success_rate", "value": round(100 * pol[paper][0], 1),
+                "name": f"success % at the paper's criterion ({paper.split('(')[1].rstrip(')')}), {starts}"}]
+        p50 = pol["t_f"][2]
+        if not math.isnan(p50):
+            out.append({"type": "t_f_median", "value": round(p50, 1), "name": f"median t_f (s) of the successes, "
+                                                                             f"{starts}"})
+        c = ((summary.get("ceiling") or {}).get("policies") or {}).get(name) or {}
+        if c.get("starts"):
+            out.append({"type": "t_f_over_t_opt_median", "value": round(c["median"], 2),
+                        "name": f"median t_f / t_opt (best-known minimum time), {c['starts']} starts of seed "
+                                f"{summary['seed']}"})
+        return out
+    ev = card.get("evaluation") or {}
+    return [{"type": "success_rate", "value": round(100 * float(ev.get("success_rate", math.nan)), 1),
+             "name": f"success % at the env's criterion, {ev.get('n_episodes')} evaluation episodes of seed "
+                     f"{ev.get('seed')} (training.train's last evaluation; not in the comparison)"}]
+
+
+def _front_matter(name: str, card: dict[str, Any], summary: dict[str, Any]) -> str:
+    env_id = card.get("env_id", "UnderactuatedPointing-v0")
+    algo = str(card.get("algo", "")).lower()
+    tags = ["reinforcement-learning", "deep-reinforcement-learning", _LIBRARY, "gymnasium", "spacecraft",
+            "attitude-control", "underactuated", env_id, algo, *(["residual-rl"] if card.get("residual") else [])]
+    lines = ["---", f"library_name: {_LIBRARY}", "tags:", *[f"- {t}" for t in tags], "model-index:",
+             f"- name: {algo.upper()}-{env_id} ({name})", "  results:", "  - task:",
+             "      type: reinforcement-learning", "      name: reinforcement-learning", "    dataset:",
+             f"      name: {env_id}", f"      type: {env_id}",
+             "    metrics:"]
+    for m in _metrics(name, card, summary):
+        lines += [f"    - type: {m['type']}", f"      value: {m['value']}", f"      name: {json.dumps(m['name'])}",
+                  "      verified: false"]
+    return "\n".join([*lines, "---"])
+
+
+def _interface(card: dict[str, Any], name: str) -> list[str]:
+    from training.export import interface_for
+
+    i = interface_for(card, name)
+    o, a = i["observation"], i["action"]
+    lines = [f"- Env `{i['env_id']}`, keywords `{json.dumps(i['env_kwargs'])}`; one action per control period of "
+             f"{i['control_period_s']:g} s, episodes truncated after {i['time_limit_s']:g} s.",
+             f"- Observation: {o['size']} float32, the {o['layout']} layout ("
+             + ", ".join(f"`{f['name']}`" for f in o["fields"]) + "; units and scaling in `interface.json`).",
+             f"- Action: 2 float32 in [-1, 1], {a['mode']} mode: {a['meaning']}."]
+    r = i["residual"]
+    if r is not None:
+        lines.append(f"- Residual: the env takes `{r['env_action']}`, `a_analytic` the paper's law "
+                     f"(`baselines.policies.analytic.AnalyticPolicy`), s = {r['s']} (residual_scale "
+                     f"{r['residual_scale']:g}, gate {r['gate_deg']:g} deg). The law is not in the network.")
+    return lines
+
+
+def _training(card: dict[str, Any]) -> list[str]:
+    invocations = card.get("invocations") or [{"command": card.get("command"), "git_commit": card.get("git_commit"),
+                                               "git_dirty": card.get("git_dirty")}]
+    lines = ["```", *[str(v["command"]) for v in invocations], "```", ""]
+    commits = ", ".join(f"`{v.get('git_commit')}`" + (" (dirty)" if v.get("git_dirty") else "") for v in invocations)
+    steps = card.get("num_timesteps") or card.get("timesteps")
+    lines.append(f"- Commit {commits}" + (f" ({card['git_commit_note']})" if card.get("git_commit_note") else "")
+                 + ".")
+    wall = float(card.get("wall_time_s") or 0)
+    lines.append(f"- Seed {card.get('seed')}, {steps:,} environment steps, wall time {wall:,.0f} s "
+                 f"({wall / 60:.0f} min), hyperparameters `{card.get('hyperparams_file')}`"
+                 f" (`{card.get('hyperparams', {}).get('policy_kwargs')}`).")
+    tts = card.get("time_to_solve")
+    if tts:
+        lines.append(f"- First evaluation at >= {100 * tts['threshold']:.0f} % success: after "
+                     f"{tts['num_timesteps']:,} steps, {tts['wall_time_s']:,.0f} s ({tts['n_episodes']} episodes).")
+    if card.get("shipped_from"):
+        lines.append(f"- Shipped model: {card['shipped_from']}.")
+    return lines
+
+
+def _results(name: str, card: dict[str, Any], summary: dict[str, Any]) -> list[str]:
+    from baselines.reporting import markdown_table
+
+    pol = summary["policies"]
+    if name not in pol:
+        ev = card.get("evaluation") or {}
+        return [f"Not in the comparison ({COMPARE_COMMAND}): the agent was trained on other env settings "
+                f"(`{json.dumps(card.get('env_kwargs') or {})}`) than its v0 starts. The training run's last "
+                f"evaluation: {100 * float(ev.get('success_rate', math.nan)):.1f} % success at the env's criterion on "
+                f"{ev.get('n_episodes')} episodes of seed {ev.get('seed')}, mean episode length "
+                f"{float(ev.get('mean_episode_length', math.nan)):.1f} steps. docs/results.md has its section."]
+    paper = summary["criteria"][0][0]
+    ceiling = (summary.get("ceiling") or {}).get("policies") or {}
+    hold = summary.get("hold_s", 0.0)
+    rows = []
+    for n in ("analytic", name):
+        p, c = pol[n], ceiling.get(n) or {}
+        rows.append([f"`{n}`" + (" (this agent)" if n == name else " (the paper's law)"), _pct(p[paper]),
+                     _pct(p["held"]) if hold else "-", _num(p["t_f"][2]), _num(p["t_f"][3]),
+                     f"{c['starts']}" if c.get("starts") else "0",
+                     _num(c.get("median", math.nan), ".2f") if c.get("starts") else "-",
+                     _num(c.get("p90", math.nan), ".2f") if c.get("starts") else "-"])
+    bound = (summary.get("ceiling") or {}).get("source", "no bound")
+    return [f"{summary['episodes']:,} starts (seed {summary['seed']}, the paper's Monte Carlo distribution of "
+            f"`{summary['env']}`), the same starts for every policy; success is the first step end inside the "
+            f"paper's criterion {paper.split('(')[1].rstrip(')')} with a 95 % Wilson interval"
+            + (f", held: the criterion then held for {hold:g} s" if hold else "")
+            + f"; t_opt: the best minimum-time maneuver found for the start ({bound}; an upper bound on the true "
+              "minimum time).", "",
+            markdown_table(["policy", "success", f"held {hold:g} s", "t_f p50 (s)", "t_f p90 (s)", "starts with t_opt",
+                            "t_f / t_opt p50", "t_f / t_opt p90"], rows), "",
+            f"From `docs/results/compare/summary.json`, written by `{COMPARE_COMMAND}`."]
+
+
+def _limits(name: str, card: dict[str, Any], summary: dict[str, Any]) -> list[str]:
+    kw = card.get("env_kwargs") or {}
+    out = []
+    pol = summary["policies"].get(name)
+    if pol is not None:
+        paper = summary["criteria"][0][0]
+        rate = pol[paper][0]
+        if rate < 0.5:
+            loose = summary["criteria"][-1][0]
+            out.append(f"Meets the paper's criterion on {100 * rate:.1f} % of the starts (at {loose}: "
+                       f"{100 * pol[loose][0]:.1f} %): it learned the slew, not the final precision. A baseline, not "
+                       "a controller to fly.")
+        if summary.get("hold_s") and rate > 0 and pol["held"][0] < rate - 1e-9:
+            out.append(f"Leaves the criterion again after reaching it: it held for {summary['hold_s']:g} s on "
+                       f"{100 * pol['held'][0]:.1f} % of the starts against {100 * rate:.1f} % reached.")
+    if not kw.get("randomize") and not kw.get("realism"):
+        out.append("Trained and evaluated on one spacecraft with ideal sensors and actuators (no parameter "
+                   "randomization, no noise, delay or friction); docs/realism.md measures what imperfections cost.")
+    elif kw.get("realism"):
+        out.append(f"Trained with imperfections (`realism={json.dumps(kw['realism'])}`) and randomized parameters "
+                   f"(`{json.dumps(kw.get('randomize'))}`); outside those ranges it is untested.")
+    if "params" in kw:
+        out.append(f"Trained for the spacecraft `{json.dumps(kw['params'])}` only.")
+    if card.get("residual"):
+        out.append("Needs the analytic law at run time (the network only corrects it), and its state: the gate's "
+                   "latch per episode.")
+    out.append("The success criterion is the first step end inside it; the env then terminates, so the agent's "
+               "behaviour after success is only measured by the comparison's hold column.")
+    return [f"- {line}" for line in out]
+
+
+def _loading(name: str, residual: bool) -> list[str]:
+    return ["SB3 (unpickles `model.zip` and `vecnormalize.pkl`: only from a source you trust):", "", "```python",
+            "from training.loading import load_agent", "", f'agent = load_agent("{name}")',
+            "env = agent.make_env()", "obs, _ = env.reset(seed=0)", "action, state = agent.predict(obs)", "```", "",
+            "ONNX (no pickle; needs `pip install -e '.[export]'`):", "", "```bash",
+            f"python -m training.export {name} --out exported/{name}",
+            f"python -m training.flight exported/{name} --episodes 10   # fixed-rate loop, latency and t_f", "```",
+            "", "```python", "import numpy as np, onnxruntime as ort", "",
+            f'session = ort.InferenceSession("exported/{name}/policy.onnx")',
+            'action = session.run(["action"], {"obs": obs[None].astype(np.float32)})[0][0]',
+            *(["# a residual agent: this is the correction; add the analytic part as interface.json says "
+               "(training.flight.OnnxController does)"] if residual else []), "```", "",
+            "`exported/" + name + "/interface.json` says what the file expects (observation fields, units, scaling),"
+            " what it returns and, for a residual agent, how to add the analytic part; docs/export.md explains it."]
+
+
+def render_card(name: str, card: dict[str, Any], summary: dict[str, Any]) -> str:
+    """README.md of the shipped agent ``name``."""
+    env_id = card.get("env_id", "UnderactuatedPointing-v0")
+    algo = str(card.get("algo", "")).upper()
+    kind = ("a residual agent: a bounded correction added to the paper's analytic law" if card.get("residual")
+            else "a pure agent: the network alone commands the wheels")
+    what = (f"{algo} ({_LIBRARY}) trained on `{env_id}`, single-axis pointing of a spacecraft with two reaction "
+            f"wheels (ssap); {kind}. Files: `model.zip` (the SB3 model), "
+            + ("`vecnormalize.pkl` (observation normalization), " if card.get("normalize") else "")
+            + "`card.json` (the training run's record, from which this page is generated).")
+    parts = [_front_matter(name, card, summary), "",
+             "<!-- generated by `python -m training.cards` from card.json and docs/results/compare/summary.json; "
+             "do not edit -->", "", f"# `{name}`: {algo} on `{env_id}`", "", what, "",
+             "## Interface", "", *_interface(card, name), "",
+             "## Training", "", *_training(card), "",
+             "## Results against the analytic law and the bound", "", *_results(name, card, summary), "",
+             "## Known limits", "", *_limits(name, card, summary), "",
+             "## How to load it", "", *_loading(name, bool(card.get("residual"))), ""]
+    return "\n".join(parts)
+
+
+def cards() -> dict[Path, str]:
+    """README.md path -> its current text, for every shipped agent."""
+    from training.export import shipped_agents
+    from training.loading import AGENTS_DIR
+
+    summary = json.loads(COMPARE.read_text())
+    out = {}
+    for name in shipped_agents():
+        card = json.loads((AGENTS_DIR / name / "card.json").read_text())
+        out[AGENTS_DIR / name / "README.md"] = render_card(name, card, summary)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m training.cards", description=__doc__.splitlines()[0])
+    parser.add_argument("--check", action="store_true", help="change nothing; exit 1 if a card is not current")
+    args = parser.parse_args(argv)
+    stale = []
+    for path, text in cards().items():
+        if not path.exists() or path.read_text() != text:
+            stale.append(str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path))
+            if not args.check:
+                path.write_text(text)
+    verb = "not current" if args.check else "rewritten"
+    print(f"{verb}: {', '.join(stale)}" if stale else "every model card is current")
+    return 1 if stale and args.check else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
