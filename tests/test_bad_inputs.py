@@ -27,6 +27,7 @@ from ssap_env import SpacecraftParams, UnderactuatedPointingEnv, UnderactuatedPo
 from ssap_env.attitude import quat_normalize
 from ssap_env.geometry import check_feasible, sample_admissible_targets
 from training.config import ConfigError, load_hyperparams
+from training.export import UsageError
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "reliability.md"
@@ -80,6 +81,19 @@ def _compare(tmp: Path, *args: str) -> Any:
     from training import compare
 
     return compare.main(["--episodes", "2", "--quiet", "--out", str(tmp / "cmp"), *args])
+
+
+def _export(tmp: Path, *args: str) -> Any:
+    from training import export
+
+    return export.run([*args, "--out", str(tmp / "exported")])
+
+
+def _flight(tmp: Path, *args: str) -> Any:
+    from training import flight
+
+    (tmp / "empty").mkdir(exist_ok=True)
+    return flight.run([*[str(tmp / a) if a in ("empty", "missing") else a for a in args], "--out", str(tmp / "fl")])
 
 
 def _train(tmp: Path, *args: str) -> Any:
@@ -290,6 +304,17 @@ CASES: tuple[Case, ...] = (
     Case("python -m training.compare --agents <agent with a truncated vecnormalize.pkl>",
          lambda tmp: _compare(tmp, "--agents", str(_damaged_agent(tmp, "vecnormalize.pkl", 0.5))),
          ValueError, ("vecnormalize.pkl", "normalization statistics", "corrupt")),
+    # --- export and flight loop (the CLIs print these as one "error:" line and exit 2)
+    Case("python -m training.export nope --out DIR", lambda tmp: _export(tmp, "nope"),
+         UsageError, ("AGENT", "'nope'", "allowed: all, hmax1/residual_ppo")),
+    Case("python -m training.flight missing/", lambda tmp: _flight(tmp, "missing"),
+         UsageError, ("DIR", "missing", "not a folder")),
+    Case("python -m training.flight <folder without policy.onnx and interface.json>",
+         lambda tmp: _flight(tmp, "empty"), UsageError, ("DIR", "policy.onnx or interface.json", "training.export")),
+    Case("python -m training.flight DIR --episodes 0", lambda tmp: _flight(tmp, "empty", "--episodes", "0"),
+         UsageError, ("--episodes", "0", ">= 1")),
+    Case("python -m training.flight DIR --budget-us 0", lambda tmp: _flight(tmp, "empty", "--budget-us", "0"),
+         UsageError, ("--budget-us", "0", "> 0")),
     # --- Monte Carlo
     Case("run_campaign(CASES['nominal'], 4, math_lib='fast')",
          lambda _: run_campaign(CAMPAIGNS["nominal"], 4, math_lib="fast"),

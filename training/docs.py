@@ -28,7 +28,7 @@ __all__ = ["BLOCKS", "ROOT", "render_page", "main"]
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "docs" / "results"
-PAGES = ("README.md", "docs/speed.md", "docs/results.md", "docs/reliability.md")
+PAGES = ("README.md", "docs/speed.md", "docs/results.md", "docs/reliability.md", "docs/export.md")
 _BLOCK = re.compile(r"(<!-- generated: (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- end generated: (?P=name) -->)", re.S)
 
 
@@ -159,6 +159,16 @@ def _compare(s: dict[str, Any]) -> str:
     return head + ".\n\n" + _md_table(header, rows)
 
 
+def _flight(s: dict[str, Any]) -> str:
+    from training.flight import report
+
+    # report()'s table and its paragraph, without its title and command lines (the block's header names the command)
+    return "\n".join(report(s).splitlines()[4:]).strip()
+
+
+_FLIGHT = ("python -m training.export all --out exported && python -m training.flight exported/ppo exported/sac "
+           "exported/precision_ppo exported/precision_sac exported/residual_ppo exported/hmax1/residual_ppo "
+           "exported/realistic/dr_precision_ppo --episodes 20 --out docs/results/flight")
 _MC_BENCH = "python -m baselines.montecarlo.bench --compare --out docs/results/bench_mc"
 def _headline(s: dict[str, Any]) -> str:
     """The README's sentences about the table, their figures from the same summary."""
@@ -201,6 +211,7 @@ BLOCKS: dict[str, Block] = {
     "table1": Block("bench_mc/bench.json", _MC_BENCH, _table1),
     "headline": Block("compare/summary.json",
                       "python -m training.compare --episodes 1000 --seed 12345 --out docs/results/compare", _headline),
+    "flight": Block("flight/summary.json", _FLIGHT, _flight),
     "compare": Block("compare/summary.json",
                      "python -m training.compare --episodes 1000 --seed 12345 --out docs/results/compare", _compare),
 }
