@@ -201,7 +201,8 @@ def record_observations(agent: Any, n: int, seed: int = 0, parallel: int = 20) -
         return count >= n
 
     env_kwargs = {k: v for k, v in agent.env_kwargs.items() if k not in ("max_episode_steps", "autoreset_mode")}
-    run_episodes(SB3Controller(agent).act, agent.env_id, env_kwargs, list(range(seed, seed + 100 * n)), parallel,
+    # every episode gives at least one observation, so n seeds are enough
+    run_episodes(SB3Controller(agent).act, agent.env_id, env_kwargs, list(range(seed, seed + n)), parallel,
                  on_obs=keep)
     return np.concatenate(seen)[:n]
 
@@ -217,6 +218,7 @@ def fly(folder: Path, episodes: int, seed: int, budget_us: float, realtime: floa
     i = controller.interface
     env = make_env(i["env_id"], i["env_kwargs"])
     first = env.reset(seed=seed)[0][None]
+    env.close()
     controller.warm_up(first, WARMUP_CALLS)
     t0 = time.perf_counter()
     result = run_episodes(controller.act, i["env_id"], i["env_kwargs"], list(range(seed, seed + episodes)),
