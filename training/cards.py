@@ -122,11 +122,14 @@ def _results(name: str, card: dict[str, Any], summary: dict[str, Any]) -> list[s
     pol = summary["policies"]
     if name not in pol:
         ev = card.get("evaluation") or {}
-        return [f"Not in the comparison ({COMPARE_COMMAND}): the agent was trained on other env settings "
-                f"(`{json.dumps(card.get('env_kwargs') or {})}`) than its v0 starts. The training run's last "
+        kw = card.get("env_kwargs") or {}
+        page = "docs/realism.md" if kw.get("realism") else "docs/results.md"
+        return [f"Not in the comparison ({COMPARE_COMMAND}), which flies v0's nominal spacecraft and starts: the "
+                f"agent was trained on other env settings (`{json.dumps(kw)}`). {page} compares it with the "
+                "analytic law on its own settings. The training run's last "
                 f"evaluation: {100 * float(ev.get('success_rate', math.nan)):.1f} % success at the env's criterion on "
                 f"{ev.get('n_episodes')} episodes of seed {ev.get('seed')}, mean episode length "
-                f"{float(ev.get('mean_episode_length', math.nan)):.1f} steps. docs/results.md has its section."]
+                f"{float(ev.get('mean_episode_length', math.nan)):.1f} steps."]
     paper = summary["criteria"][0][0]
     ceiling = (summary.get("ceiling") or {}).get("policies") or {}
     hold = summary.get("hold_s", 0.0)
@@ -162,7 +165,7 @@ def _limits(name: str, card: dict[str, Any], summary: dict[str, Any]) -> list[st
             out.append(f"Meets the paper's criterion on {100 * rate:.1f} % of the starts (at {loose}: "
                        f"{100 * pol[loose][0]:.1f} %): it learned the slew, not the final precision. A baseline, not "
                        "a controller to fly.")
-        if summary.get("hold_s") and rate > 0 and pol["held"][0] < rate - 1e-9:
+        if summary.get("hold_s") and rate >= 0.5 and pol["held"][0] < rate - 1e-9:
             out.append(f"Leaves the criterion again after reaching it: it held for {summary['hold_s']:g} s on "
                        f"{100 * pol['held'][0]:.1f} % of the starts against {100 * rate:.1f} % reached.")
     if not kw.get("randomize") and not kw.get("realism"):
