@@ -441,8 +441,9 @@ def run(argv: list[str] | None = None) -> int:
     for a in agents:
         out = args.out / a if many else args.out
         i = export_agent(a, out, args.check_observations)
-        print(f"{i['agent']}: {out}/policy.onnx in {i['export_s']:.1f} s, max |action - SB3| "
-              f"{i['network']['check']['max_abs_diff_vs_sb3']:.2g} over {args.check_observations} observations")
+        checked = (f"max |action - SB3| {i['network']['check']['max_abs_diff_vs_sb3']:.2g} over "
+                   f"{args.check_observations} observations" if args.check_observations else "not checked")
+        print(f"{i['agent']}: {out}/policy.onnx in {i['export_s']:.1f} s, {checked}")
     return 0
 
 
