@@ -11,9 +11,9 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from ssap_env.compile_notice import FirstCall
 from ssap_env.dynamics import MODES
 from ssap_env.hold import advance_hold, check_hold_time, start_hold
+from ssap_env.ideal_path import IdealPath
 from ssap_env.info import single_step_info
 from ssap_env.keywords import check_keywords, keyword_names
 from ssap_env.layout import OBS, OBS_SIZE, OBSERVATIONS, T_ATT, T_POINT, T_REWARD, T_SUCCESS, TERM_SIZE
@@ -21,7 +21,6 @@ from ssap_env.params import SpacecraftParams
 from ssap_env.realism import Realism
 from ssap_env.realism.runtime import RealisticPath
 from ssap_env.scenario import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT, Scenario
-from ssap_env.transition import kernel_variant, observe_kernel, step_kernel
 
 __all__ = ["UnderactuatedPointingEnv", "DEFAULT_TIME_LIMIT", "DEFAULT_CONTROL_PERIOD", "make_env"]
 
@@ -250,7 +249,6 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         low, high = layout.bounds(np.float32)
         self.observation_space = spaces.Box(low, high, shape=(layout.size,), dtype=np.float32)
         self._mode = MODES[action_mode]
-        self._bind_kernels()
         self._x: NDArray[np.float64] | None = None
         self._act = np.zeros((1, 2))
         self._obs = np.zeros((1, layout.size), dtype=np.float32)
@@ -261,8 +259,10 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         # Nominal until the first reset draws the episode's (possibly randomized) parameters.
         self._episode_params: SpacecraftParams = self.scenario.params
         knobs = self.scenario.realism_knobs
-        # any knob on: the realistic path (ssap_env.realism.runtime); all off: the ideal v0 kernel, untouched
-        self._real = None if knobs.is_ideal else RealisticPath(knobs, self.scenario, self.time_limit, 1)
+        # all knobs off: the ideal v0 kernels, untouched (ssap_env.ideal_path); any on: the realistic path
+        # (ssap_env.realism.runtime); both are called the same way
+        self._path: IdealPath | RealisticPath = (IdealPath(self.scenario) if knobs.is_ideal else
+                                                 RealisticPath(knobs, self.scenario, self.time_limit, 1))
 
     @property
     def params(self) -> SpacecraftParams:
@@ -287,12 +287,9 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         self._episode_params = d["params"]
         self._geometry = d["geometry"]
         self._time = 0.0
-        if self._real is None:
-            self._observe_kernel(self._x, self._p, self._task, self.scenario.reward_config, self._obs, self._terms)
-        else:
-            self._real.reset_one(0, self.np_random, d, self._mode)
-            self._real.observe(np.arange(1), self._x, self._p, self._task, self.scenario.reward_config, self._obs,
-                               self._terms)
+        self._path.reset_one(0, self.np_random, d, self._mode)
+        self._path.observe(np.arange(1), self._x, self._p, self._task, self.scenario.reward_config, self._obs,
+                           self._terms)
         if self.hold_time > 0:
             start_hold(self._held, self._terms[:, T_SUCCESS] > 0)
         info = self._info(False)
@@ -309,12 +306,8 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         if a.shape != (2,):
             raise ValueError(f"action must have shape (2,) (one entry per wheel), got shape {a.shape}")
         self._act[0] = a
-        if self._real is None:
-            bad = self._step_kernel(self._x, self._act, self._mode, self._p, self._task, self.scenario.reward_config,
-                                    self.scenario.n_substeps, self._obs, self._terms, self._clip)
-        else:
-            bad = self._real.step(self._x, self._act, self._mode, self._p, self._task, self.scenario.reward_config,
-                                  self._obs, self._terms, self._clip, [self.np_random])
+        bad = self._path.step(self._x, self._act, self._mode, self._p, self._task, self.scenario.reward_config,
+                              self._obs, self._terms, self._clip, [self.np_random])
         if bad >= 0:
             raise ValueError(f"action must be finite (allowed range [-1, 1]), got {a.tolist()}")
         self._time += self.scenario.control_period
@@ -334,9 +327,8 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
 
     def _info(self, clipped: bool) -> dict[str, Any]:
         info = single_step_info(self._terms[0], clipped, self._time, self._x[0])  # type: ignore[index]
-        if self._real is not None:
-            for key, value in self._real.info().items():
-                info[key] = value[0].copy() if value.ndim > 1 else value[0].item()
+        for key, value in self._path.info().items():  # the realistic path's keys (none on the ideal one)
+            info[key] = value[0].copy() if value.ndim > 1 else value[0].item()
         return info
 
     def render(self) -> NDArray[np.uint8] | None:
@@ -354,22 +346,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_renderer"] = None
-        # the compiled kernels are found again by variant (numba's cache has them), not pickled
-        del state["_step_kernel"], state["_observe_kernel"]
         return state
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
-        self._bind_kernels()
-
-    def _bind_kernels(self) -> None:
-        """This variant's compiled kernels, each compiled (announced if it takes a while) on its first call."""
-        sc = self.scenario
-        self._step_kernel = FirstCall(self, "_step_kernel", step_kernel(*kernel_variant(sc.observation,
-                                                                                        sc.shaping_weight)),
-                                      f"the env step ({sc.observation} observation)")
-        self._observe_kernel = FirstCall(self, "_observe_kernel", observe_kernel(sc.observation),
-                                         f"the env reset ({sc.observation} observation)")
 
 
 def _render_manual(doc: str) -> str:

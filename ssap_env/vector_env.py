@@ -17,10 +17,10 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
-from ssap_env.compile_notice import FirstCall
 from ssap_env.dynamics import MODES, PARALLEL_MIN_ROWS
 from ssap_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT
 from ssap_env.hold import advance_hold, check_hold_time, start_hold
+from ssap_env.ideal_path import IdealPath
 from ssap_env.info import derived_buffers, info_from_columns, step_info
 from ssap_env.keywords import check_keywords, keyword_names
 from ssap_env.layout import N_PARAMS, STATE_SIZE, T_REWARD, T_SUCCESS, TASK_SIZE, TERM_SIZE
@@ -28,7 +28,7 @@ from ssap_env.params import SpacecraftParams
 from ssap_env.realism.runtime import RealisticPath
 from ssap_env.scenario import Scenario
 from ssap_env.threads import KernelChooser, parse_threads
-from ssap_env.transition import kernel_variant, observe_kernel
+from ssap_env.transition import kernel_variant
 from ssap_env.vector_step import finish_rows, step_finished_kernels
 
 __all__ = ["UnderactuatedPointingVectorEnv"]
@@ -121,7 +121,6 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         self._kernel = KernelChooser(*step_finished_kernels(*self._variant), self.threads,
                                      enabled=n >= PARALLEL_MIN_ROWS,
                                      what="the vector env step ({way}, " + f"{self.scenario.observation} observation)")
-        self._bind_observe()
         self._x = np.zeros((n, STATE_SIZE))
         self._p = np.zeros((n, N_PARAMS))
         self._task = np.zeros((n, TASK_SIZE))
@@ -134,8 +133,11 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         self._mask = np.ones(n, dtype=bool)
         self._started = False
         knobs = self.scenario.realism_knobs
-        # any realism knob on: the realistic path, shared with the single env (ssap_env.realism.runtime)
-        self._real = None if knobs.is_ideal else RealisticPath(knobs, self.scenario, float(time_limit), n)
+        # all knobs off: the ideal kernels, the step and its bookkeeping fused (ssap_env.ideal_path); any on: the
+        # realistic path (ssap_env.realism.runtime); both shared with the single env and called the same way
+        self._path: IdealPath | RealisticPath = (
+            IdealPath(self.scenario, self._kernel) if knobs.is_ideal
+            else RealisticPath(knobs, self.scenario, float(time_limit), n))
         #: success must hold this long, s (ssap_env.hold; 0: the first step end inside the criterion, v0's)
         self.hold_time = check_hold_time(hold_time, float(time_limit))
         self._held = np.full(n, np.nan)
@@ -147,19 +149,10 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         self._p[i] = d["p"]
         self._task[i] = d["task"]
         self._steps[i] = 0
-        if self._real is not None:
-            self._real.reset_one(i, self._rngs[i], d, self._mode)
+        self._path.reset_one(i, self._rngs[i], d, self._mode)
 
     def _observe(self, idx: NDArray[np.intp]) -> None:
-        obs = np.empty((len(idx), self._obs.shape[1]), dtype=np.float32)
-        terms = np.empty((len(idx), TERM_SIZE))
-        if self._real is not None:
-            self._real.observe(idx, self._x, self._p, self._task, self.scenario.reward_config, self._obs, self._terms)
-            self._start_hold(idx)
-            return
-        self._observe_kernel(self._x[idx], self._p[idx], self._task[idx], self.scenario.reward_config, obs, terms)
-        self._obs[idx] = obs
-        self._terms[idx] = terms
+        self._path.observe(idx, self._x, self._p, self._task, self.scenario.reward_config, self._obs, self._terms)
         self._start_hold(idx)
 
     def _start_hold(self, idx: NDArray[np.intp]) -> None:
@@ -232,19 +225,10 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         ends = np.empty((3, self.num_envs), dtype=np.bool_)
         terminated, truncated, ended = ends
         period = self.scenario.control_period
-        if self._real is None:  # the step and its bookkeeping in one kernel (ssap_env.vector_step)
-            bad = self._kernel(self._x, a, self._mode, self._p, self._task, self.scenario.reward_config,
-                               self.scenario.n_substeps, self._obs, self._terms, self._clip, self._steps,
-                               self.max_episode_steps, period, degrees, flags, effort, time, ends)
-        else:
-            bad = self._real.step(self._x, a, self._mode, self._p, self._task, self.scenario.reward_config,
-                                  self._obs, self._terms, self._clip, self._rngs, active=~self._needs_reset)
-            if bad < 0:
-                finish_rows(np.arange(self.num_envs), self._terms, self._clip, self._steps, self.max_episode_steps,
-                            period, True, degrees, flags, effort, time, ends)
-                # a target that H's drift has left inadmissible ends the episode
-                truncated |= ~self._real.admissible & ~terminated
-                np.logical_or(terminated, truncated, out=ended)
+        # the step and its bookkeeping: one kernel on the ideal path, the step then finish_rows on the realistic one
+        bad = self._path.step_finished(self._x, a, self._mode, self._p, self._task, self.scenario.reward_config,
+                                       self._obs, self._terms, self._clip, self._rngs, ~self._needs_reset,
+                                       self._steps, self.max_episode_steps, period, degrees, flags, effort, time, ends)
         if bad >= 0:
             raise ValueError(f"actions must be finite (allowed range [-1, 1]); row {bad} is {a[bad].tolist()}")
         if self.hold_time > 0:  # success only once the criterion has held for hold_time (ssap_env.hold)
@@ -302,26 +286,16 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
 
     def _add_masks(self, info: dict[str, Any]) -> None:
         """The realistic path's entries, and Gymnasium's ``_key`` masks (every copy has every key)."""
-        if self._real is not None:
-            info.update(self._real.info())
+        info.update(self._path.info())  # the realistic path's keys (none on the ideal one)
         if self.hold_time > 0:
             info["in_criterion"] = self._terms[:, T_SUCCESS] > 0
             info["held_s"] = np.nan_to_num(self._held)
         info.update(dict.fromkeys(["_" + key for key in info], self._mask))
 
-    def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        del state["_observe_kernel"]  # compiled kernels are found again by variant, not pickled
-        return state
-
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
+        # compiled kernels are found again by variant, not pickled (the ideal path rebinds its own)
         self._kernel.rebind(*step_finished_kernels(*self._variant))
-        self._bind_observe()
-
-    def _bind_observe(self) -> None:
-        self._observe_kernel = FirstCall(self, "_observe_kernel", observe_kernel(self.scenario.observation),
-                                         f"the env reset ({self.scenario.observation} observation)")
 
     @property
     def states(self) -> NDArray[np.float64]:

@@ -12,6 +12,7 @@ import ssap_env
 from baselines.policies.analytic import AnalyticPolicy
 from baselines.policies.evaluation import rollout_from_states
 from ssap_env.attitude import dcm_from_quat, quat_conjugate, quat_multiply
+from ssap_env.ideal_path import IdealPath
 from ssap_env.layout import (
     OBS_PRECISION,
     OBS_SIZE,
@@ -19,6 +20,7 @@ from ssap_env.layout import (
     PRECISION_MOMENTUM_FLOOR,
     PRECISION_RATE_FLOOR,
 )
+from ssap_env.realism.runtime import RealisticPath
 from training.compare import initial_conditions
 
 ENV_ID = "UnderactuatedPointingPrecision-v0"
@@ -158,7 +160,7 @@ def test_realistic_path_with_no_effect_runs_the_increment_as_the_ideal_kernel():
     # parameter_knowledge="nominal" without randomization changes nothing, but takes the realistic path
     env = gym.make(ENV_ID, realism={"parameter_knowledge": "nominal"})
     ref = gym.make(ENV_ID)
-    assert env.unwrapped._real is not None and ref.unwrapped._real is None
+    assert isinstance(env.unwrapped._path, RealisticPath) and isinstance(ref.unwrapped._path, IdealPath)
     o1, _ = env.reset(seed=9)
     o2, _ = ref.reset(seed=9)
     rng = np.random.default_rng(4)

@@ -19,6 +19,7 @@ from ssap_env.dynamics import (
     propagate,
     total_momentum_inertial,
 )
+from ssap_env.ideal_path import IdealPath
 from ssap_env.layout import OBS
 from ssap_env.params import SpacecraftParams
 from ssap_env.realism import ARCSEC, Realism
@@ -69,7 +70,7 @@ def test_every_knob_at_zero_is_v0_bit_for_bit(realism, mode):
     ref = _rollout(gym.make("UnderactuatedPointing-v0", action_mode=mode))
     got = _rollout(gym.make("UnderactuatedPointing-v0", action_mode=mode, realism=realism))
     assert got == ref
-    assert gym.make("UnderactuatedPointing-v0", realism=realism).unwrapped._real is None
+    assert isinstance(gym.make("UnderactuatedPointing-v0", realism=realism).unwrapped._path, IdealPath)
 
 
 @pytest.mark.parametrize("mode", sorted(INTEGRATOR_MODES))
@@ -242,7 +243,7 @@ def test_initial_gyro_bias_statistics():
     for seed in range(1500):
         env = UnderactuatedPointingEnv(realism=Realism(gyro_bias_rad_s=sd))
         _, info = env.reset(seed=seed)
-        biases.append(env._real.bias[0].copy())
+        biases.append(env._path.bias[0].copy())
     np.testing.assert_allclose(np.array(biases).std(axis=0), sd, rtol=0.05)
 
 

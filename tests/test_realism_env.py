@@ -112,7 +112,7 @@ def test_fault_time_and_wheel_are_drawn_from_the_seed():
     for seed in (0, 0, 1):
         env = UnderactuatedPointingEnv(realism=real)
         env.reset(seed=seed)
-        rows.append(env._real.rows[0].copy())
+        rows.append(env._path.rows[0].copy())
     assert rows[0].tobytes() == rows[1].tobytes() and rows[0].tobytes() != rows[2].tobytes()
 
 

@@ -34,6 +34,7 @@ from ssap_env.realism.knobs import N_REALISM, REALISM, Realism
 from ssap_env.realism.sensors import gyro_rates, star_tracker_attitude
 from ssap_env.scenario import Scenario
 from ssap_env.transition import evaluate_rows, increment_commands, observation_code, observe_kernel, state_potentials
+from ssap_env.vector_step import finish_rows
 
 __all__ = ["RealisticPath", "REALISM_INFO_KEYS"]
 
@@ -141,6 +142,22 @@ class RealisticPath:
         evaluate_rows(x, p, task, rw, acc, a_sq, self._obs_scratch, terms, phi_before, self._observation)
         evaluate_rows(self.measured, p, task, rw, acc, a_sq, obs, self._terms_scratch, phi_before, self._observation)
         return -1
+
+    def step_finished(self, x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray,
+                      rw: FloatArray, obs: NDArray[np.float32], terms: FloatArray, clipped: FloatArray,
+                      rngs: Sequence[np.random.Generator], active: NDArray[np.bool_] | None, steps: NDArray[np.int64],
+                      max_steps: int, period: float, degrees: FloatArray, flags: NDArray[np.bool_], effort: FloatArray,
+                      time: FloatArray, ends: NDArray[np.bool_]) -> int:
+        """The vector env's step, then its bookkeeping (:func:`ssap_env.vector_step.finish_rows`); a target that
+        H's drift has left inadmissible ends the episode (truncated: no rest attitude exists)."""
+        bad = self.step(x, actions, mode, p, task, rw, obs, terms, clipped, rngs, active=active)
+        if bad < 0:
+            finish_rows(np.arange(x.shape[0]), terms, clipped, steps, max_steps, period, True, degrees, flags,
+                        effort, time, ends)
+            terminated, truncated, ended = ends
+            truncated |= ~self.admissible & ~terminated
+            np.logical_or(terminated, truncated, out=ended)
+        return bad
 
     def _follow_momentum(self, x: FloatArray, p: FloatArray, task: FloatArray) -> None:
         """H changed: rest attitudes and feasibility from the current H (a target left behind is flagged)."""
