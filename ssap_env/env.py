@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 
 from ssap_env.compile_notice import FirstCall
 from ssap_env.dynamics import MODES
-from ssap_env.hold import advance_hold, check_hold_time, start_hold
+from ssap_env.hold import advance_hold, check_hold_bonus, check_hold_time, pay_bonus_when_declared, start_hold
 from ssap_env.info import single_step_info
 from ssap_env.keywords import check_keywords, keyword_names
 from ssap_env.layout import OBS, OBS_SIZE, OBSERVATIONS, T_ATT, T_POINT, T_REWARD, T_SUCCESS, TERM_SIZE
@@ -139,7 +139,10 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     is declared, and the episode terminates, only at a step end where the criterion has held
     continuously for T s (``ssap_env.hold``); ``info`` then also has ``in_criterion`` (the
     criterion holds at this step end) and ``held_s`` (for how long, s). Dynamics, observation
-    and reward terms are unchanged (the success bonus is paid at every step end inside).
+    and reward terms are unchanged (the success bonus is paid at every step end inside), unless
+    ``hold_bonus="declared"`` (opt-in; default ``"every"``): the success bonus is then paid once, at
+    the step end that declares the success, and not at the other step ends inside the criterion
+    (``ssap_env.hold``; the same as ``"every"`` with ``hold_time=0``).
 
     ## Realism
     ``realism`` (:class:`ssap_env.realism.Realism`, a mapping of its knobs, the preset name
@@ -168,7 +171,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     ``rate_weight``, ``effort_weight``, ``success_bonus``, ``time_penalty``, ``success_angle_deg``,
     ``success_rate_deg_s``, ``observation`` (``"standard"`` or ``"precision"``), ``shaping_weight``
     (>= 0), ``shaping_gamma`` (in [0, 1]), ``realism`` (see Realism), ``hold_time`` (s, in [0, time_limit); see
-    Episode End), ``render_mode`` (None or ``"rgb_array"``).
+    Episode End), ``hold_bonus`` (``"every"`` or ``"declared"``; see Episode End), ``render_mode`` (None or ``"rgb_array"``).
 
     ## Info
     Always: ``time`` (s), ``attitude``, ``rates``, ``wheel_momentum`` (true state),
@@ -179,6 +182,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     ``feasibility_margin_deg``, ``rest_attitudes``.
 
     ## Version History
+    * the keyword ``hold_bonus`` (ssap_env > 0.1.0, opt-in): the success bonus once, at the held success.
     * the keyword ``hold_time`` (ssap_env > 0.1.0, opt-in): success that lasts; v0 (``hold_time=0``) unchanged.
     * ``UnderactuatedPointingPrecision-v0`` and the keywords ``action_mode="increment"``,
       ``observation="precision"``, ``shaping_weight``, ``shaping_gamma`` (ssap_env > 0.1.0): v0's
@@ -220,6 +224,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         shaping_gamma: float = 0.995,
         realism: Realism | Mapping[str, Any] | str | None = None,
         hold_time: float = 0.0,
+        hold_bonus: str = "every",
         render_mode: str | None = None,
     ) -> None:
         self.scenario = Scenario(
@@ -244,6 +249,8 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         self.max_episode_steps = int(np.ceil(self.time_limit / self.scenario.control_period - 1e-9))
         #: success must hold this long, s (ssap_env.hold; 0: the first step end inside the criterion, v0's)
         self.hold_time = check_hold_time(hold_time, self.time_limit)
+        #: where the success bonus is paid under hold_time > 0: "every" step end inside, or once, "declared"
+        self.hold_bonus = check_hold_bonus(hold_bonus)
         self._held = np.full(1, np.nan)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         layout = self.scenario.observation_layout
@@ -319,14 +326,17 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
             raise ValueError(f"action must be finite (allowed range [-1, 1]), got {a.tolist()}")
         self._time += self.scenario.control_period
         terms = self._terms[0]
+        success = inside = bool(terms[T_SUCCESS] > 0)
+        if self.hold_time > 0:  # success only once the criterion has held for hold_time (ssap_env.hold)
+            declared = advance_hold(self._held, self._terms[:, T_SUCCESS] > 0, self.scenario.control_period,
+                                    self.hold_time)
+            success = bool(declared[0])
+            if self.hold_bonus == "declared":
+                pay_bonus_when_declared(self._terms, declared, self.scenario.success_bonus)
         info = self._info(self._clip[0] > 0)
         # a target that H's drift has left inadmissible ends the episode (truncated: no rest attitude exists)
         lost = not info.get("target_admissible", True)
-        success = bool(terms[T_SUCCESS] > 0)
-        if self.hold_time > 0:  # success only once the criterion has held for hold_time (ssap_env.hold)
-            inside = success
-            success = bool(advance_hold(self._held, self._terms[:, T_SUCCESS] > 0, self.scenario.control_period,
-                                        self.hold_time)[0])
+        if self.hold_time > 0:
             info["is_success"], info["in_criterion"] = success, inside
             info["held_s"] = float(np.nan_to_num(self._held[0]))
             lost = lost and not success

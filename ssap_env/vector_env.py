@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from ssap_env.compile_notice import FirstCall
 from ssap_env.dynamics import MODES, PARALLEL_MIN_ROWS
 from ssap_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT
-from ssap_env.hold import advance_hold, check_hold_time, start_hold
+from ssap_env.hold import advance_hold, check_hold_bonus, check_hold_time, pay_bonus_when_declared, start_hold
 from ssap_env.info import derived_buffers, info_from_columns, step_info
 from ssap_env.keywords import check_keywords, keyword_names
 from ssap_env.layout import N_PARAMS, STATE_SIZE, T_REWARD, T_SUCCESS, TASK_SIZE, TERM_SIZE
@@ -74,6 +74,7 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         time_limit: float = DEFAULT_TIME_LIMIT,
         threads: int | str | None = None,
         hold_time: float = 0.0,
+        hold_bonus: str = "every",
         **scenario_kwargs: Any,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
@@ -138,6 +139,8 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         self._real = None if knobs.is_ideal else RealisticPath(knobs, self.scenario, float(time_limit), n)
         #: success must hold this long, s (ssap_env.hold; 0: the first step end inside the criterion, v0's)
         self.hold_time = check_hold_time(hold_time, float(time_limit))
+        #: where the success bonus is paid under hold_time > 0: "every" step end inside, or once, "declared"
+        self.hold_bonus = check_hold_bonus(hold_bonus)
         self._held = np.full(n, np.nan)
 
     # ------------------------------------------------------------------ resets
@@ -249,6 +252,8 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
             raise ValueError(f"actions must be finite (allowed range [-1, 1]); row {bad} is {a[bad].tolist()}")
         if self.hold_time > 0:  # success only once the criterion has held for hold_time (ssap_env.hold)
             success = advance_hold(self._held, self._terms[:, T_SUCCESS] > 0, period, self.hold_time)
+            if self.hold_bonus == "declared":  # before the rewards and info columns are read from the terms
+                pay_bonus_when_declared(self._terms, success, self.scenario.success_bonus)
             lost = truncated & (self._steps < self.max_episode_steps)  # truncated before the time limit: target lost
             truncated[:] = ((self._steps >= self.max_episode_steps) | lost) & ~success
             terminated[:] = success

@@ -206,7 +206,7 @@ def test_safe_literal_and_env_kwargs():
         "sensor_axis": [0, 0.5, 1]}
 
 
-@pytest.mark.parametrize("name", ["ppo", "sac", "residual_ppo", "residual_sac", "ppo_finetune"])
+@pytest.mark.parametrize("name", ["ppo", "sac", "residual_ppo", "residual_sac", "ppo_finetune", "sac_hold"])
 def test_shipped_hyperparameter_files_parse(name):
     prep = prepare(load_hyperparams(HYPERPARAMS_DIR / f"{name}.yml", ENV_ID))
     assert prep.policy == "MlpPolicy" and prep.n_timesteps >= 100_000
