@@ -132,8 +132,9 @@ def _git(*args: str) -> subprocess.CompletedProcess[str]:
 
 @pytest.mark.skipif(shutil.which("git") is None, reason="git is not installed")
 def test_shipped_cards_name_a_commit_that_precedes_the_agent():
-    """Provenance: each card's training commit exists and is an ancestor of the commit that shipped the agent; a
-    dirty tree is explained in the card and marked in the shipped-agents table of docs/results.md."""
+    """Provenance: each card's training commit exists and is an ancestor of the commit that shipped the agent (the
+    newest commit that changed its card: a retrained agent replaces the card); a dirty tree is explained in the card
+    and marked in the shipped-agents table of docs/results.md."""
     import json
 
     if _git("rev-parse", "--is-inside-work-tree").stdout.strip() != "true":
@@ -144,9 +145,9 @@ def test_shipped_cards_name_a_commit_that_precedes_the_agent():
         name = str(path.parent.relative_to(AGENTS_DIR))
         commit = card["git_commit"]
         assert _git("cat-file", "-e", f"{commit}^{{commit}}").returncode == 0, f"{name}: {commit} is not a commit"
-        added = _git("log", "--diff-filter=A", "--format=%H", "--", str(path.relative_to(ROOT))).stdout.split()
-        assert added, f"{name}: its card is not committed"
-        shipped = added[-1]
+        changed = _git("log", "--format=%H", "--", str(path.relative_to(ROOT))).stdout.split()
+        assert changed, f"{name}: its card is not committed"
+        shipped = changed[0]
         assert _git("merge-base", "--is-ancestor", commit, shipped).returncode == 0, \
             f"{name}: training commit {commit[:7]} does not precede {shipped[:7]}, which shipped the agent"
         if card["git_dirty"]:

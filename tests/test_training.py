@@ -303,6 +303,31 @@ def test_init_from_copies_weights_and_statistics(tmp_path):
               "--init-from", str(src), *FAST])
 
 
+def test_critic_warmup_keeps_the_actor_frozen_while_the_critics_learn(tmp_path):
+    src = tmp_path / "src"
+    hp = _hp(tmp_path, "sac")
+    main(["--algo", "sac", "--out", str(src), "--hyperparams", hp, "--timesteps", "100", "--eval-freq", "0", *FAST])
+    source = load_agent(src).model
+    cards = {}
+    for warmup in (1000, 60):  # frozen for the whole run; thawed after 60 of its 200 steps
+        out = tmp_path / f"w{warmup}"
+        cards[warmup] = main(["--algo", "sac", "--out", str(out), "--hyperparams", hp, "--timesteps", "200",
+                              "--eval-freq", "0", "--init-from", str(src), "--critic-warmup", str(warmup), *FAST])
+        new = load_agent(out).model
+        actor_same = all(torch.equal(a, b) for a, b in zip(source.actor.state_dict().values(),
+                                                           new.actor.state_dict().values(), strict=True))
+        critic_same = all(torch.equal(a, b) for a, b in zip(source.critic.state_dict().values(),
+                                                            new.critic.state_dict().values(), strict=True))
+        assert actor_same is (warmup == 1000) and not critic_same, warmup
+        assert all(p.requires_grad for p in new.actor.parameters())
+        assert cards[warmup]["init_from"]["critic_warmup"] == warmup
+        assert f"--critic-warmup {warmup}" in cards[warmup]["command"]
+    for extra in (["--critic-warmup", "10"], ["--critic-warmup", "-1", "--init-from", str(src)]):
+        with pytest.raises(ConfigError, match="--critic-warmup"):
+            main(["--algo", "sac", "--out", str(tmp_path / "bad"), "--hyperparams", hp, "--timesteps", "64",
+                  *extra, *FAST])
+
+
 @pytest.mark.parametrize("extra, match", [
     (["--init-from", "no/such/run"], r"--init-from 'no/such/run': no agent at"),
     (["--init-from", "sac"], r"--init-from 'sac': a SAC model, not PPO"),
@@ -323,8 +348,9 @@ def test_train_options_are_the_command_line() -> None:
 
     opts = TrainOptions(algo="sac", out=Path("runs/x"), env="UnderactuatedPointingPrecision-v0", seed=3,
                         timesteps=1000, env_kwargs=("rate_weight:2.0",), hyperparams=Path("h.yml"), resume=True,
-                        residual=True, init_from="ppo", init_log_std=-1.0, eval_episodes=5, eval_freq=0, eval_seed=7,
-                        checkpoint_freq=100, torch_threads=2, device="cpu", progress_bar=False, verbose=1)
+                        residual=True, init_from="ppo", init_log_std=-1.0, critic_warmup=500, eval_episodes=5,
+                        eval_freq=0, eval_seed=7, checkpoint_freq=100, torch_threads=2, device="cpu",
+                        progress_bar=False, verbose=1)
     ns = vars(parse_args(opts.argv()))
     for f in dataclasses.fields(TrainOptions):
         want = getattr(opts, f.name)

@@ -19,7 +19,8 @@ from stable_baselines3.common.vec_env import VecEnv, sync_envs_normalization
 from ssap_env.files import atomic_write, atomic_write_text
 from training.checkpoints import CHECKPOINT_PREFIX, save_checkpoint
 
-__all__ = ["ResumableCheckpoint", "ResumableEval", "TorchThreads", "TqdmProgress", "evaluate", "progress_callback"]
+__all__ = ["FrozenActor", "ResumableCheckpoint", "ResumableEval", "TorchThreads", "TqdmProgress", "evaluate",
+           "progress_callback"]
 
 
 def evaluate(model: Any, eval_env: VecEnv, n_episodes: int) -> dict[str, Any]:
@@ -161,6 +162,39 @@ class ResumableCheckpoint(CheckpointCallback):
     def save_now(self) -> None:
         """Save a checkpoint of the model now (see :mod:`training.checkpoints`)."""
         save_checkpoint(self.model, Path(self.save_path), self.wall_time(), self.save_replay_buffer)
+
+
+class FrozenActor(BaseCallback):
+    """SAC: the actor's weights stay as they are until the model has taken ``steps`` env steps; the critics learn.
+
+    ``requires_grad`` is off for the actor's parameters, so its optimizer has nothing to move (the actor
+    loss still runs; the critics' gradients from it are zeroed before each critic update, as in SB3). The
+    entropy coefficient keeps adapting. Checked at every env step, so the actor thaws within one vector
+    step of ``steps``; a run resumed past ``steps`` is not frozen.
+    """
+
+    def __init__(self, steps: int) -> None:
+        super().__init__()
+        self.steps = int(steps)
+        self.frozen = False
+
+    def _set(self, frozen: bool) -> None:
+        for param in self.model.actor.parameters():  # type: ignore[attr-defined]  # SAC
+            param.requires_grad_(not frozen)
+        self.frozen = frozen
+
+    def _on_training_start(self) -> None:
+        if self.model.num_timesteps < self.steps:
+            self._set(True)
+
+    def _on_step(self) -> bool:
+        if self.frozen and self.model.num_timesteps >= self.steps:
+            self._set(False)
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.frozen:
+            self._set(False)
 
 
 class TorchThreads(BaseCallback):

@@ -48,7 +48,10 @@ the hyperparameter entry, and the env keywords may differ (e.g. a tighter succes
 criterion). The source must have the same algorithm, pure/residual kind, network,
 normalization and observation/action spaces. ``--init-log-std X`` then overwrites the
 copied ``log_std`` (less exploration noise for fine-tuning). The card records both under
-``init_from``.
+``init_from``. ``--critic-warmup N`` (SAC, with ``--init-from``) keeps the copied actor frozen
+for the first N steps while the critics (and the entropy coefficient) learn: a fine-tune on a
+changed reward or episode end (e.g. ``hold_time``) then starts the actor's updates from critics
+that value the new task, not the old one (:class:`training.callbacks.FrozenActor`).
 
 New residual models start with a zeroed actor output (``training.residual.zero_init_actor``),
 i.e. exactly at the analytic policy. The closing throughput line reports training FPS
@@ -100,6 +103,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                    help="new run starting from this run folder's (or shipped agent's) weights and statistics")
     p.add_argument("--init-log-std", type=float, default=None, metavar="X",
                    help="with --init-from: set the policy's log_std to X after copying the weights (PPO)")
+    p.add_argument("--critic-warmup", type=int, default=None, metavar="N",
+                   help="SAC with --init-from: keep the actor frozen for the first N steps (the critics learn)")
     p.add_argument("--eval-episodes", type=int, default=None,
                    help="episodes per evaluation, fixed starts (default 100, fewer for short runs)")
     p.add_argument("--eval-freq", type=int, default=None,
@@ -135,6 +140,7 @@ class TrainOptions:
     residual: bool = False
     init_from: str | None = None
     init_log_std: float | None = None
+    critic_warmup: int | None = None
     eval_episodes: int | None = None
     eval_freq: int | None = None
     eval_seed: int = DEFAULT_EVAL_SEED
@@ -149,6 +155,7 @@ class TrainOptions:
         out = ["--algo", self.algo, "--env", self.env, "--seed", str(self.seed), "--out", str(self.out)]
         for flag, value in (("--timesteps", self.timesteps), ("--hyperparams", self.hyperparams),
                             ("--init-from", self.init_from), ("--init-log-std", self.init_log_std),
+                            ("--critic-warmup", self.critic_warmup),
                             ("--eval-episodes", self.eval_episodes), ("--eval-freq", self.eval_freq),
                             ("--checkpoint-freq", self.checkpoint_freq)):
             if value is not None:
@@ -298,6 +305,8 @@ def plan_run(args: argparse.Namespace) -> Plan:
              "hyperparams": entry, "seed": args.seed, "eval_seed": args.eval_seed, "eval_episodes": eval_episodes}
     if args.init_from is not None:  # absent otherwise: older runs' setup.json stays comparable
         setup["init_from"] = {"source": str(args.init_from), "log_std": args.init_log_std}
+        if args.critic_warmup is not None:  # absent otherwise, as above
+            setup["init_from"]["critic_warmup"] = args.critic_warmup
     setup = json.loads(json.dumps(setup, default=str))  # as it reads back from disk
     resume_from = None
     if args.resume:
@@ -318,6 +327,11 @@ def plan_run(args: argparse.Namespace) -> Plan:
         init = _init_source(args.init_from, algo, prep)
     elif args.init_log_std is not None and args.init_from is None:
         raise ConfigError("--init-log-std needs --init-from")
+    if args.critic_warmup is not None:
+        if args.init_from is None or algo != "sac":
+            raise ConfigError("--critic-warmup needs --algo sac and --init-from (a trained actor to keep frozen)")
+        if args.critic_warmup < 0:
+            raise ConfigError(f"--critic-warmup must be an integer >= 0, got {args.critic_warmup}")
     return Plan(algo=algo, hp_path=hp_path, entry=entry, prep=prep, env_kwargs=env_kwargs, total=total,
                 eval_episodes=eval_episodes, eval_freq=eval_freq, checkpoint_freq=checkpoint_freq, setup=setup,
                 resume_from=resume_from, init=init,
@@ -383,7 +397,7 @@ def build(plan: Plan, args: argparse.Namespace) -> Built:
 
             zero_init_actor(model)  # start exactly at the analytic policy
         if init is not None:
-            init_from = _copy_weights(init, model, args.init_from, args.init_log_std)
+            init_from = _copy_weights(init, model, args.init_from, args.init_log_std, args.critic_warmup)
     else:
         ckpt, meta = resume_from
         model = algo_cls.load(str(ckpt), env=env, device=args.device, verbose=args.verbose)
@@ -402,7 +416,14 @@ def learn(plan: Plan, built: Built, args: argparse.Namespace, t_start: float) ->
 
     Returns the figures the card needs (final and best evaluation, throughput).
     """
-    from training.callbacks import ResumableCheckpoint, ResumableEval, TorchThreads, evaluate, progress_callback
+    from training.callbacks import (
+        FrozenActor,
+        ResumableCheckpoint,
+        ResumableEval,
+        TorchThreads,
+        evaluate,
+        progress_callback,
+    )
 
     model, out, start = built.model, Path(args.out), plan.start
     n_envs = plan.prep.n_envs
@@ -416,6 +437,8 @@ def learn(plan: Plan, built: Built, args: argparse.Namespace, t_start: float) ->
     ckpt_cb = ResumableCheckpoint(max(plan.checkpoint_freq // n_envs, 1), out / "checkpoints", built.wall_before,
                                   t_start, save_replay_buffer=plan.algo == "sac", verbose=args.verbose)
     callbacks = [TorchThreads(args.torch_threads), eval_cb, ckpt_cb]
+    if args.critic_warmup:
+        callbacks.insert(0, FrozenActor(args.critic_warmup))
     callbacks += [] if args.no_progress_bar else [progress_callback()]
 
     t_learn = time.perf_counter()
@@ -563,7 +586,8 @@ def _init_source(source: str, algo: str, prep: Any) -> dict[str, Any]:
     return {"agent": agent, "stats": agent.folder / "vecnormalize.pkl" if agent.vec_normalize is not None else None}
 
 
-def _copy_weights(init: dict[str, Any], model: Any, source: str, log_std: float | None) -> dict[str, Any]:
+def _copy_weights(init: dict[str, Any], model: Any, source: str, log_std: float | None,
+                  critic_warmup: int | None = None) -> dict[str, Any]:
     """Copy the source policy into ``model`` (checking spaces and network); the card's ``init_from``."""
     import torch
 
@@ -585,7 +609,7 @@ def _copy_weights(init: dict[str, Any], model: Any, source: str, log_std: float 
     folder = init["agent"].folder
     return {"source": source, "folder": _relative(folder), "source_command": init["agent"].card.get("command"),
             "source_num_timesteps": int(src.num_timesteps), "source_env_kwargs": init["agent"].card.get("env_kwargs"),
-            "log_std": log_std}
+            "log_std": log_std, "critic_warmup": critic_warmup}
 
 
 def _relative(path: Path) -> str:
