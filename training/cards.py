@@ -45,6 +45,11 @@ def _metrics(name: str, card: dict[str, Any], summary: dict[str, Any]) -> list[d
         starts = f"{summary['episodes']} starts of seed {summary['seed']} (training.compare)"
         out = [{"type": "success_rate", "value": round(100 * pol[paper][0], 1),
                 "name": f"success % at the paper's criterion ({paper.split('(')[1].rstrip(')')}), {starts}"}]
+        hold = summary.get("hold_s") or 0.0
+        if hold and "held" in pol:
+            out.append({"type": "held_rate", "value": round(100 * pol["held"][0], 1),
+                        "name": f"% of the starts where the criterion, once reached, then held for {hold:g} s, "
+                                f"{starts}"})
         p50 = pol["t_f"][2]
         if not math.isnan(p50):
             out.append({"type": "t_f_median", "value": round(p50, 1), "name": f"median t_f (s) of the successes, "
