@@ -113,3 +113,26 @@ def test_bad_collections_name_the_parameter(tmp_path, capsys, args, match):
     with pytest.raises(SystemExit) as done:
         main([x for kv in base.items() for x in kv])
     assert done.value.code == 2 and match in capsys.readouterr().err
+
+
+def test_pipeline_runs_every_stage_once_and_resumes(tmp_path):
+    from training.imitation.pipeline import PipelineOptions, run_pipeline
+
+    options = PipelineOptions(seed=200, expert_episodes=2, dagger_rounds=1, dagger_episodes=1,
+                              validation_episodes=1, validation_seed=300, time_limit_s=5.0,
+                              fit=FitOptions(net_arch=(16,), epochs=3, batch_size=32, validation=0.0))
+    said: list[str] = []
+    record = run_pipeline(tmp_path, options, make_expert=FakeExpert, log=said.append)
+    assert list(record["stages"]) == ["expert", "bc0", "dagger1", "bc1"]
+    assert record["stages"]["dagger1"]["seed"] == 202 and record["stages"]["dagger1"]["beta"] == 0.5
+    assert record["stages"]["bc1"]["samples"] == 150  # aggregated: both collections
+    assert (tmp_path / "agents" / "best" / "card.json").exists() and record["best"] in ("bc0", "bc1")
+    assert json.loads((tmp_path / "data" / "dagger1" / "collect.json").read_text())["learner"].endswith("bc0")
+    said.clear()
+    again = run_pipeline(tmp_path, options, make_expert=FakeExpert, log=said.append)
+    assert said == [] and json.dumps(again["stages"]) == json.dumps(record["stages"])  # nothing ran again
+    with pytest.raises(ValueError, match="other options"):
+        run_pipeline(tmp_path, PipelineOptions(seed=201, expert_episodes=2, dagger_rounds=1, dagger_episodes=1,
+                                               validation_episodes=1, validation_seed=300), make_expert=FakeExpert)
+    with pytest.raises(ValueError, match="held-out"):
+        PipelineOptions(seed=12000)

@@ -9,7 +9,9 @@ take it like any trained agent; it runs no solver and no analytic law (fixed cos
 * :mod:`.collect`: episodes flown by the expert, or by a learner with the expert labelling every state it
   visits (DAgger), one ``.npz`` shard per episode (resumable, spread over processes);
   ``python -m training.imitation.collect``;
-* :mod:`.bc`: fit the network to the labelled states, write the agent; ``python -m training.imitation.bc``.
+* :mod:`.bc`: fit the network to the labelled states, write the agent; ``python -m training.imitation.bc``;
+* :mod:`.pipeline`: expert data, cloning, DAgger rounds and a validation of every agent, each stage resumable,
+  with its wall time in ``pipeline.json``; ``python -m training.imitation.pipeline --out DIR``.
 
 Starts are ``env.reset(seed=seed + i)`` as in ``training.compare``; the collection refuses the
 comparison's held-out starts (seed 12345, 1,000 episodes) unless told otherwise.
