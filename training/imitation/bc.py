@@ -114,7 +114,7 @@ def fit(obs: NDArray[np.float32], label: NDArray[np.float32], episode_of: NDArra
             opt.zero_grad()
             loss.backward()  # type: ignore[no-untyped-call]
             opt.step()
-            total += float(loss) * len(idx)
+            total += loss.item() * len(idx)
         with torch.no_grad():
             val = float(torch.mean((forward(xv) - yv) ** 2)) if len(xv) else math.nan
         history.append({"epoch": epoch + 1, "train_mse": total / max(len(xt), 1), "validation_mse": val})
