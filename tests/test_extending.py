@@ -113,6 +113,7 @@ def test_every_observation_layout_is_complete(observation: str, realism: Any) ->
 #: a value for every knob that writes the realism row (the test names the row entries no knob writes)
 ROW_SAMPLES: dict[str, Any] = {
     "friction_coulomb_nm": 1e-4, "friction_viscous_nms_rad": 1e-7, "max_wheel_speed_rpm": 30_000.0,
+    "friction_static_nm": 2e-4, "friction_stribeck_speed_rad_s": 0.5,
     "external_torque_body_nm": (1e-5, 0.0, 0.0), "external_torque_inertial_nm": (0.0, 1e-5, 0.0),
     "gravity_gradient_altitude_km": 500.0, "fault": "torque_drop", "fault_torque_fraction": 0.5,
 }

@@ -205,6 +205,76 @@ def test_basilisk_cases_are_sensitive_to_the_model(case, off):
     assert att > 1e-5 or dw > 1e-8 or dh > 1e-8
 
 
+# ----------------------------------------------------------------------------- Basilisk, per-wheel friction
+WHEEL_CASES = json.loads((BSK / "wheels.json").read_text())["cases"]
+ROW_KEYS = {"fCoulomb": "friction_coulomb", "cViscous": "friction_viscous", "omegaLimitCycle": "friction_linear_speed",
+            "fStatic": "friction_static", "betaStatic": "friction_stribeck_speed"}
+
+
+def _wheel_row(meta, *, mean=False, stribeck=True):
+    """The case's realism row: each wheel's Basilisk friction (``mean``: both wheels get the mean of the two)."""
+    row = _row()
+    for key, field in ROW_KEYS.items():
+        v = np.array([w[key] for w in meta["wheels"]])
+        if key == "betaStatic":
+            v = np.maximum(v, 0.0) if stribeck else np.zeros(2)
+        row[0, REALISM[field]] = v.mean() if mean and key != "omegaLimitCycle" else v
+    if meta["torque_body"]:
+        row[0, REALISM["torque_body"]] = meta["torque_body"]
+    return row
+
+
+def _wheel_replay(meta, row):
+    """Basilisk's recorded ZOH torques through the realistic kernel at Basilisk's own 1 ms RK4 step, the wheels'
+    Stribeck latches carried across calls; returns (max attitude error deg, max |dw|, max |dh|, data, latched)."""
+    d = np.loadtxt(BSK / meta["file"], delimiter=",", skiprows=1)
+    t, ref, g = d[:, 0], d[:, 1:10], d[:, 10:12]
+    p = SpacecraftParams(inertia=tuple(meta["J"]), wheel_inertia=meta["Jw"], integration_step=meta["step"])
+    n_sub = round(meta["dt_ctrl"] / meta["step"])
+    x = ref[:1].copy()
+    latch = np.zeros((1, 2))
+    out, latched = [x[0].copy()], [latch[0].copy()]
+    for k in range(len(t) - 1):
+        propagate_realistic(x, np.repeat(g[k][None, None], n_sub, axis=1), np.zeros((1, n_sub, 2)),
+                            p.as_row()[None], row, np.array([t[k]]), meta["step"], TORQUE, latch)
+        out.append(x[0].copy())
+        latched.append(latch[0].copy())
+    got = np.array(out)
+    att = np.degrees(eigenaxis_angle(quat_multiply(quat_conjugate(ref[:, 0:4]), got[:, 0:4])))
+    return (att.max(), np.abs(got[:, 4:7] - ref[:, 4:7]).max(), np.abs(got[:, 7:9] - ref[:, 7:9]).max(), d,
+            np.array(latched))
+
+
+@pytest.mark.parametrize("case", sorted(WHEEL_CASES))
+def test_matches_basilisk_with_per_wheel_friction(case):
+    """Per-wheel Coulomb, viscous and Stribeck friction, different J and Jw, 300 s (README.md there)."""
+    meta = WHEEL_CASES[case]
+    att, dw, dh, d, _ = _wheel_replay(meta, _wheel_row(meta))
+    assert d[-1, 0] >= 300.0
+    assert att < 1e-9 and dw < 1e-12 and dh < 1e-12, (att, dw, dh)
+
+
+@pytest.mark.parametrize("case", sorted(WHEEL_CASES))
+def test_mean_friction_on_both_wheels_misses_basilisk_by_degrees(case):
+    """Negative control: the two wheels' mean friction on both ends degrees away."""
+    meta = WHEEL_CASES[case]
+    att, _, _, _, _ = _wheel_replay(meta, _wheel_row(meta, mean=True))
+    assert att > 1.0
+
+
+def test_stribeck_case_enters_the_stribeck_branch():
+    """w3 exercises the latch: Basilisk's own latch and friction above the Coulomb law in the data, the replay's
+    latch on at the same rows, and leaving the Stribeck branch out misses by degrees."""
+    meta = WHEEL_CASES["w3"]
+    _, _, _, d, latched = _wheel_replay(meta, _wheel_row(meta))
+    basilisk_latch = d[:, 14:16]
+    assert np.all(basilisk_latch.sum(axis=0) > 10)  # both wheels, at many row instants
+    np.testing.assert_array_equal(latched, basilisk_latch)
+    assert all(e["steps_above_coulomb_law"] > 1000 for e in meta["evidence"])  # 1 ms task steps
+    att, _, _, _, _ = _wheel_replay(meta, _wheel_row(meta, stribeck=False))
+    assert att > 1.0
+
+
 # ----------------------------------------------------------------------------- noise statistics
 def _long_run(realism, steps, **kw):
     env = UnderactuatedPointingEnv(realism=realism, time_limit=1e7, **kw)

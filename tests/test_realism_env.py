@@ -10,6 +10,7 @@ import ssap_env
 from ssap_env import SpacecraftParams, UnderactuatedPointingEnv, UnderactuatedPointingVectorEnv
 from ssap_env.layout import OBS
 from ssap_env.realism import PRESETS, Realism
+from ssap_env.realism.knobs import REALISM
 
 REALISTIC_ID = "UnderactuatedPointingRealistic-v0"
 
@@ -183,6 +184,95 @@ def test_analytic_policy_still_succeeds_on_the_realistic_variant_hardware():
     assert best < 1.0
 
 
+# ----------------------------------------------------------------------------- per-wheel knobs
+PER_WHEEL = {"friction_coulomb_nm": 1e-4, "friction_viscous_nms_rad": 2e-7, "friction_linear_speed_rad_s": 2e-4,
+             "friction_static_nm": 3e-4, "friction_stribeck_speed_rad_s": 0.4, "max_wheel_speed_rpm": 30_000.0,
+             "torque_noise_nm": 1e-4, "fault_torque_fraction": 0.3, "fault_duration_s": 5.0}
+
+
+@pytest.mark.parametrize("knob", sorted(PER_WHEEL))
+def test_a_pair_of_equal_values_is_the_one_value(knob):
+    v = PER_WHEEL[knob]
+    one, pair = Realism(**{knob: v}), Realism(**{knob: (v, v)})
+    assert one == pair and getattr(pair, knob) == v
+    assert Realism(**{knob: [v, 2 * v]}) == Realism(**{knob: (v, 2 * v)})  # a list, a tuple or an array
+    assert getattr(Realism(**{knob: np.array([v, 2 * v])}), knob) == (v, 2 * v)
+
+
+@pytest.mark.parametrize("knob, rows", [
+    ("friction_coulomb_nm", ["friction_coulomb"]), ("friction_viscous_nms_rad", ["friction_viscous"]),
+    ("friction_static_nm", ["friction_static"]), ("max_wheel_speed_rpm", ["inv_max_wheel_speed"]),
+])
+def test_each_wheel_gets_its_own_value_in_the_row(knob, rows):
+    base = {"friction_stribeck_speed_rad_s": 0.4} if knob == "friction_static_nm" else {}
+    v = PER_WHEEL[knob]
+    row = Realism(**base, **{knob: (v, 2 * v)}).draw_row(np.random.default_rng(0), SpacecraftParams(), 100.0)
+    for name in rows:
+        a, b = row[REALISM[name]]
+        assert a != b and a != 0 and b != 0
+
+
+def test_per_wheel_friction_slows_each_wheel_by_its_own_friction():
+    """Coasting wheels at the same speed: each loses its own f_c T of momentum (viscous off, far from rest)."""
+    env = UnderactuatedPointingEnv(realism={"friction_coulomb_nm": (1e-4, 4e-4)}, action_mode="torque")
+    env.reset(seed=0)
+    h0 = env._x[0, 7:9] + env.params.wheel_inertia * env._x[0, 4:6]
+    for _ in range(10):
+        env.step(np.zeros(2, dtype=np.float32))
+    lost = np.abs(h0 - (env._x[0, 7:9] + env.params.wheel_inertia * env._x[0, 4:6]))
+    np.testing.assert_allclose(lost, [1e-4 * 5.0, 4e-4 * 5.0], rtol=1e-9)
+
+
+def test_a_pair_of_faults_faults_each_wheel():
+    real = {"fault": ("torque_drop", "stuck"), "fault_window_s": (1.0, 1.0), "fault_torque_fraction": (0.2, 0.0),
+            "fault_duration_s": (math.inf, 1.0)}
+    env = UnderactuatedPointingEnv(realism=real, action_mode="torque", control_period=0.05)
+    out = _steps(env, [[1.0, 1.0]] * 60)
+    p = env.params
+    effort = np.array([i["effort_abs"] for _, i in out[1:]])
+    np.testing.assert_allclose(effort[:20, 0], p.max_torque * 0.05, rtol=1e-12)
+    np.testing.assert_allclose(effort[21:, 0], 0.2 * p.max_torque * 0.05, rtol=1e-12)  # e1: dropped for good
+    h2 = np.array([i["wheel_momentum"][1] for _, i in out])
+    np.testing.assert_allclose(h2[21:41], h2[20], atol=1e-12)  # e2 stuck for 1 s from t = 1 s
+    assert abs(h2[45] - h2[41]) > 1e-4
+    assert not out[20][1]["fault_active"] and out[21][1]["fault_active"] and out[50][1]["fault_active"]
+
+
+def _stribeck_slope(fc, fs, beta, band):
+    """Steepest slope of Basilisk's Stribeck friction (viscous off) outside |Omega| < band, N m s/rad, x = Omega/beta:
+    hump sqrt(e) (f_s - f_c) (1 - x^2) exp(-x^2/2) / beta, smoothed Coulomb 10 f_c (1 - tanh^2(10 x)) / beta."""
+    x = np.linspace(band / beta, band / beta + 10.0, 2001)
+    hump = math.sqrt(math.e) * abs(fs - fc) * np.max(np.abs((1.0 - x * x) * np.exp(-x * x / 2.0))) / beta
+    return hump + 10.0 * fc * (1.0 - math.tanh(10.0 * band / beta) ** 2) / beta
+
+
+def test_the_widened_band_keeps_any_stribeck_law_resolved_by_the_step():
+    """The band 2 max(f_c, f_s) dt / Jw leaves outside it a slope under 0.67 Jw / dt for every f_c, f_s >= f_c and
+    beta (RK4 is stable below 2.78 Jw / dt), so the env needs no limit on the Stribeck speed."""
+    p = SpacecraftParams()
+    worst = 0.0
+    for fc in np.geomspace(1e-6, 1e-2, 9):
+        for ratio in (1.0, 1.5, 3.0, 10.0, 100.0):
+            for beta in np.geomspace(1e-5, 1e3, 80):
+                r = Realism(friction_coulomb_nm=fc, friction_static_nm=fc * ratio, friction_stribeck_speed_rad_s=beta)
+                band = r.draw_row(np.random.default_rng(0), p, 100.0)[REALISM.at("friction_linear_speed")]
+                worst = max(worst, _stribeck_slope(fc, fc * ratio, beta, band) * p.integration_step / p.wheel_inertia)
+    assert 0.5 < worst < 0.7
+
+
+def test_stribeck_latch_is_carried_across_steps_and_reset():
+    """A wheel starting at rest latches the Stribeck branch while a torque between f_c and f_s speeds it up; the
+    env keeps the latch from step to step, and a reset clears it."""
+    kw = {"friction_coulomb_nm": 2e-4, "friction_static_nm": 1e-3, "friction_stribeck_speed_rad_s": 1.0}
+    real = UnderactuatedPointingEnv(realism=kw, action_mode="torque")
+    real.reset(seed=0)
+    real._x[0, 7:9] = 0.0  # both wheels at rest relative to the body
+    real.step(np.full(2, 0.01, dtype=np.float32))
+    assert real._real.latch[0].tolist() == [1.0, 1.0]
+    real.reset(seed=0)
+    assert real._real.latch[0].tolist() == [0.0, 0.0]
+
+
 # ----------------------------------------------------------------------------- bad input
 BAD = [
     ({"star_tracker_noise_arcsec": -1.0}, ValueError, ["star_tracker_noise_arcsec", "-1.0", "[0, inf]"]),
@@ -202,6 +292,20 @@ BAD = [
     ({"star_tracker_noise": 5.0}, TypeError, ["star_tracker_noise", "did you mean 'star_tracker_noise_arcsec'"]),
     ({"external_torque_body_nm": (1.0, 2.0)}, ValueError, ["external_torque_body_nm", "three finite numbers"]),
     ("realistc", ValueError, ["realistc", "ideal", "realistic"]),
+    # per-wheel forms: one number or a pair (e1, e2)
+    ({"friction_coulomb_nm": (1e-4, 2e-4, 3e-4)}, ValueError, ["friction_coulomb_nm", "pair (e1, e2)", "3 values"]),
+    ({"friction_viscous_nms_rad": (1e-7, -1e-7)}, ValueError, ["friction_viscous_nms_rad", "[0, inf]", "-1e-07"]),
+    ({"torque_noise_nm": (1e-4, math.nan)}, ValueError, ["torque_noise_nm", "nan", "pair (e1, e2)"]),
+    ({"friction_coulomb_nm": "1e-4"}, TypeError, ["friction_coulomb_nm", "'1e-4'", "a number in [0, inf] N m"]),
+    ({"friction_linear_speed_rad_s": (1e-4, 0.0)}, ValueError, ["friction_linear_speed_rad_s", "(0, inf]"]),
+    ({"max_wheel_speed_rpm": (30_000.0, 5000.0)}, ValueError, ["max_wheel_speed_rpm", "5000", "(wheel e2)",
+                                                               "allowed range"]),
+    ({"friction_coulomb_nm": (1e-4, 0.06)}, ValueError, ["friction_coulomb_nm = 0.06", "(wheel e2)", "allowed range"]),
+    ({"fault_torque_fraction": (0.5, 1.0)}, ValueError, ["fault_torque_fraction", "[0, 1)", "pair (e1, e2)"]),
+    ({"fault": ("stuck", "broken")}, ValueError, ["fault", "'broken'", "pair (e1, e2)"]),
+    ({"fault": ("stuck", "none"), "fault_wheel": 1}, ValueError, ["fault_wheel", "None", "pair"]),
+    ({"friction_stribeck_speed_rad_s": 0.5, "friction_coulomb_nm": 2e-4, "friction_static_nm": 1e-4}, ValueError,
+     ["friction_static_nm", ">= friction_coulomb_nm", "Stribeck"]),
 ]
 
 

@@ -56,9 +56,14 @@ def state_derivative_ext(x: State9, g1: float, g2: float, t1: float, t2: float, 
 
 
 @kernel(inline=True)
-def _realistic_stage(x: State9, t: float, u1: float, u2: float, n1: float, n2: float, mode: int, fault: bool,
-                     p: FloatArray, r: FloatArray) -> tuple[State9, float, float, float, float]:
-    """Derivative at one RK4 stage; returns (dx/dt, motor g1, motor g2, torque flag, momentum flag)."""
+def _realistic_stage(x: State9, t: float, u1: float, u2: float, n1: float, n2: float, mode: int, fault1: bool,
+                     fault2: bool, h1_start: float, h2_start: float, p: FloatArray, r: FloatArray, latch: FloatArray
+                     ) -> tuple[State9, float, float, float, float]:
+    """Derivative at one RK4 stage; returns (dx/dt, motor g1, motor g2, torque flag, momentum flag).
+
+    Updates the wheels' Stribeck latches ``latch`` (stage by stage, as Basilisk does); (h1_start,
+    h2_start) are the wheel momenta at the step's start.
+    """
     j1, j2, j3, jw = p[P_J], p[P_J + 1], p[P_J + 2], p[P_JW]
     gmax, hmax = p[P_GMAX], p[P_HMAX]
     h1, h2 = x[X_H], x[X_H + 1]
@@ -67,14 +72,14 @@ def _realistic_stage(x: State9, t: float, u1: float, u2: float, n1: float, n2: f
                               j1, j2, j3, jw, p[P_JINV], p[P_JINV + 1])
     else:
         g1, g2 = u1, u2
-    gm1, gm2 = torque_drop(gmax, gmax, gmax, r, fault)
+    gm1, gm2 = torque_drop(gmax, gmax, gmax, r, fault1, fault2)
     gm1, gm2 = back_emf_limits(gm1, gm2, g1, g2, h1, h2, jw, r)
     g1, g2, ft, fh = limit_torque_each(h1, h2, g1, g2, gm1, gm2, hmax)
     g1 = g1 + n1
     g2 = g2 + n2
-    f1, f2 = wheel_friction(h1, h2, jw, r)
+    f1, f2 = wheel_friction(h1, h2, h1_start, h2_start, jw, r, latch)
     t1, t2, t3 = external_torque(x, t, r, j1, j2, j3)
-    e1, e2, g1, g2 = stuck_wheel(x, g1 + f1, g2 + f2, g1, g2, t1, t2, j1, j2, j3, jw, p, r, fault)
+    e1, e2, g1, g2 = stuck_wheel(x, g1 + f1, g2 + f2, g1, g2, t1, t2, j1, j2, j3, jw, p, r, fault1, fault2)
     k = state_derivative_ext(x, e1, e2, t1, t2, t3, j1, j2, j3, jw, p[P_MINV], p[P_MINV + 1], p[P_MINV + 2])
     return k, g1, g2, ft, fh
 
@@ -91,28 +96,31 @@ def _add_stage(acc: FloatArray, w: float, g1: float, g2: float, f1: float, f2: f
 
 @kernel(inline=True)
 def realistic_substep(x: State9, t: float, u1: float, u2: float, n1: float, n2: float, mode: int, dt: float,
-                      p: FloatArray, r: FloatArray, acc: FloatArray) -> State9:
-    """One RK4 step from time ``t`` with held command (u1, u2) and torque noise (n1, n2); adds to ``acc``.
+                      p: FloatArray, r: FloatArray, acc: FloatArray, latch: FloatArray) -> State9:
+    """One RK4 step from time ``t`` with held command (u1, u2) and torque noise (n1, n2); adds to ``acc`` and
+    updates the wheels' Stribeck latches ``latch`` (2,).
 
     The fault state is taken at the step's start (a fault begins on the integration grid).
     """
-    fault = fault_active(r, t)
+    fault1 = fault_active(r, t, 0)
+    fault2 = fault_active(r, t, 1)
+    h1, h2 = x[X_H], x[X_H + 1]
     c = 0.5 * dt
     wq1 = 1.0 * dt / 6.0
     wq2 = 2.0 * dt / 6.0
-    k, g1, g2, f1, f2 = _realistic_stage(x, t, u1, u2, n1, n2, mode, fault, p, r)
+    k, g1, g2, f1, f2 = _realistic_stage(x, t, u1, u2, n1, n2, mode, fault1, fault2, h1, h2, p, r, latch)
     s = rk4_sum(RK4_ZERO, k, 1.0)
     _add_stage(acc, wq1, g1, g2, f1, f2)
     xs = rk4_point(x, k, c)
-    k, g1, g2, f1, f2 = _realistic_stage(xs, t + c, u1, u2, n1, n2, mode, fault, p, r)
+    k, g1, g2, f1, f2 = _realistic_stage(xs, t + c, u1, u2, n1, n2, mode, fault1, fault2, h1, h2, p, r, latch)
     s = rk4_sum(s, k, 2.0)
     _add_stage(acc, wq2, g1, g2, f1, f2)
     xs = rk4_point(x, k, c)
-    k, g1, g2, f1, f2 = _realistic_stage(xs, t + c, u1, u2, n1, n2, mode, fault, p, r)
+    k, g1, g2, f1, f2 = _realistic_stage(xs, t + c, u1, u2, n1, n2, mode, fault1, fault2, h1, h2, p, r, latch)
     s = rk4_sum(s, k, 2.0)
     _add_stage(acc, wq2, g1, g2, f1, f2)
     xs = rk4_point(x, k, dt)
-    k, g1, g2, f1, f2 = _realistic_stage(xs, t + dt, u1, u2, n1, n2, mode, fault, p, r)
+    k, g1, g2, f1, f2 = _realistic_stage(xs, t + dt, u1, u2, n1, n2, mode, fault1, fault2, h1, h2, p, r, latch)
     s = rk4_sum(s, k, 1.0)
     _add_stage(acc, wq1, g1, g2, f1, f2)
     return rk4_finish(x, s, dt)
@@ -120,14 +128,14 @@ def realistic_substep(x: State9, t: float, u1: float, u2: float, n1: float, n2: 
 
 @kernel(inline=True)
 def _realistic_row(i: int, x: FloatArray, u: FloatArray, noise: FloatArray, p: FloatArray, r: FloatArray,
-                   t0: FloatArray, mode: int, dt: float, acc: FloatArray, trace: FloatArray) -> None:
+                   t0: FloatArray, mode: int, dt: float, acc: FloatArray, trace: FloatArray, latch: FloatArray) -> None:
     xi = x[i]
     s9 = (xi[0], xi[1], xi[2], xi[3], xi[4], xi[5], xi[6], xi[7], xi[8])
     for j in range(N_ACC):
         acc[i, j] = 0.0
     for k in range(u.shape[1]):
         s9 = realistic_substep(s9, t0[i] + k * dt, u[i, k, 0], u[i, k, 1], noise[i, k, 0], noise[i, k, 1], mode,
-                               dt, p[i], r[i], acc[i])
+                               dt, p[i], r[i], acc[i], latch[i])
         for j in range(STATE_SIZE):
             trace[i, k, j] = s9[j]
     for j in range(STATE_SIZE):
@@ -136,19 +144,24 @@ def _realistic_row(i: int, x: FloatArray, u: FloatArray, noise: FloatArray, p: F
 
 @kernel
 def _realistic_rows(lo: int, hi: int, x: FloatArray, u: FloatArray, noise: FloatArray, p: FloatArray,
-                    r: FloatArray, t0: FloatArray, mode: int, dt: float, acc: FloatArray, trace: FloatArray) -> None:
+                    r: FloatArray, t0: FloatArray, mode: int, dt: float, acc: FloatArray, trace: FloatArray,
+                    latch: FloatArray) -> None:
     for i in range(lo, hi):
-        _realistic_row(i, x, u, noise, p, r, t0, mode, dt, acc, trace)
+        _realistic_row(i, x, u, noise, p, r, t0, mode, dt, acc, trace, latch)
 
 
 def propagate_realistic(x: FloatArray, commands: FloatArray, noise: FloatArray, params: FloatArray,
-                        realism: FloatArray, t0: FloatArray, dt: float, mode: int) -> tuple[FloatArray, FloatArray]:
+                        realism: FloatArray, t0: FloatArray, dt: float, mode: int, latch: FloatArray | None = None
+                        ) -> tuple[FloatArray, FloatArray]:
     """Advance states ``x`` (N, 9) in place by ``commands.shape[1]`` RK4 steps of ``dt`` on the realistic path.
 
     ``commands`` (N, K, 2): the held physical command of each step (torque N m or wheel
     momentum N m s by ``mode``, a kernel code of :data:`MODES`); ``noise`` (N, K, 2) the motor
     torque noise of each step, N m; ``params`` (N, N_PARAMS); ``realism`` (N, N_REALISM)
-    rows of :data:`ssap_env.layout.REALISM`; ``t0`` (N,) the time of the first step, s. Serial.
+    rows of :data:`ssap_env.layout.REALISM`; ``t0`` (N,) the time of the first step, s; ``latch``
+    (N, 2) the wheels' Stribeck latches (1: on), updated in place, which a caller keeps from one
+    call to the next (None: all off at the start, forgotten after; the same unless a Stribeck
+    branch is on). Serial.
     Returns (accumulators (N, 5) as :func:`propagate`'s, states after each step (N, K, 9)).
     """
     n, k = commands.shape[0], commands.shape[1]
@@ -156,5 +169,7 @@ def propagate_realistic(x: FloatArray, commands: FloatArray, noise: FloatArray, 
     trace = np.empty((n, k, STATE_SIZE))
     # serial: measured on 2 cores, numba's parallel version of this loop took 11 ms a call at any batch size
     # (serial: 0.8 ms at 64 copies, 4.4 ms at 1024), and the Python around the kernel costs more anyway
-    _realistic_rows(0, n, x, commands, noise, params, realism, t0, mode, dt, acc, trace)
+    if latch is None:
+        latch = np.zeros((n, 2))
+    _realistic_rows(0, n, x, commands, noise, params, realism, t0, mode, dt, acc, trace, latch)
     return acc, trace

@@ -24,7 +24,7 @@ from ssap_env.layout import Field, Layout
 from ssap_env.params import SpacecraftParams
 
 __all__ = ["Realism", "PRESETS", "FAULTS", "KNOWLEDGE", "as_realism", "EARTH_MU", "EARTH_RADIUS",
-           "ARCSEC", "RPM", "REALISM", "N_REALISM", "REALISTIC", "KNOBS"]
+           "ARCSEC", "RPM", "REALISM", "N_REALISM", "REALISTIC", "KNOBS", "WHEEL_KNOBS", "Wheels", "wheels"]
 
 FloatArray = NDArray[np.float64]
 ARCSEC = math.pi / (180.0 * 3600.0)  # rad
@@ -41,27 +41,32 @@ BASILISK_OMEGA_LIMIT_CYCLE = 1e-4  # rad/s
 #: per-episode row of the realistic kernel (:mod:`ssap_env.realism.dynamics`); only that kernel reads it. A knob
 #: that the kernel needs is one Field here, packed by :meth:`Realism.draw_row`
 REALISM = Layout("realism row", [
-    Field("friction_coulomb", 1, "Coulomb wheel friction f_c, N m"),
-    Field("friction_viscous", 1, "viscous wheel friction c_v, N m s/rad"),
-    Field("friction_linear_speed", 1, "friction is linear in the wheel speed below this (Basilisk omegaLimitCycle), "
-                                      "rad/s"),
-    Field("inv_max_wheel_speed", 1, "1 / wheel speed where the motor torque reaches 0, s/rad (0: no limit)"),
+    Field("friction_coulomb", 2, "Coulomb wheel friction f_c of each wheel (e1, e2), N m"),
+    Field("friction_viscous", 2, "viscous wheel friction c_v of each wheel, N m s/rad"),
+    Field("friction_linear_speed", 2, "friction is linear in the wheel speed below this (Basilisk omegaLimitCycle), "
+                                      "each wheel, rad/s"),
+    Field("friction_static", 2, "static (breakaway) friction f_s of each wheel, Stribeck branch only, N m"),
+    Field("friction_stribeck_speed", 2, "Stribeck speed beta of each wheel (Basilisk betaStatic; <= 0: no Stribeck "
+                                        "branch), rad/s"),
+    Field("inv_max_wheel_speed", 2, "1 / wheel speed where the motor torque reaches 0, each wheel, s/rad "
+                                    "(0: no limit)"),
     Field("torque_body", 3, "constant external torque, body components, N m"),
     Field("torque_inertial", 3, "constant external torque, inertial components, N m"),
     Field("gravity_gradient", 1, "3 n^2 of the circular orbit (0: no gravity gradient), 1/s^2"),
     Field("orbit_rate", 1, "mean motion n, rad/s"),
     Field("orbit_axes", 6, "orbit plane axes a, b (N components): r/|r| = cos(u) a + sin(u) b"),
     Field("orbit_phase", 1, "argument of latitude u at t = 0, rad"),
-    Field("fault_kind", 1, "0 none, 1 torque limit drop, 2 stuck wheel"),
-    Field("fault_wheel", 1, "faulty wheel, 0 (e1) or 1 (e2)"),
-    Field("fault_start", 1, "fault start time, s"),
-    Field("fault_end", 1, "fault end time, s (inf: permanent)"),
-    Field("fault_fraction", 1, "torque limit fraction left to the faulty wheel"),
+    Field("fault_kind", 2, "each wheel's fault: 0 none, 1 torque limit drop, 2 stuck wheel"),
+    Field("fault_start", 2, "each wheel's fault start time, s (inf: no fault)"),
+    Field("fault_end", 2, "each wheel's fault end time, s (inf: permanent)"),
+    Field("fault_fraction", 2, "torque limit fraction left to each wheel in its torque-drop fault"),
 ])
 N_REALISM = REALISM.size
 R_FC = REALISM.at("friction_coulomb")
 R_CV = REALISM.at("friction_viscous")
 R_WLC = REALISM.at("friction_linear_speed")
+R_FS = REALISM.at("friction_static")
+R_BETA = REALISM.at("friction_stribeck_speed")
 R_IWMAX = REALISM.at("inv_max_wheel_speed")
 R_TB = REALISM.at("torque_body")
 R_TN = REALISM.at("torque_inertial")
@@ -70,10 +75,11 @@ R_ORATE = REALISM.at("orbit_rate")
 R_OAXES = REALISM.at("orbit_axes")
 R_OPHASE = REALISM.at("orbit_phase")
 R_FKIND = REALISM.at("fault_kind")
-R_FWHEEL = REALISM.at("fault_wheel")
 R_FSTART = REALISM.at("fault_start")
 R_FEND = REALISM.at("fault_end")
 R_FFRAC = REALISM.at("fault_fraction")
+#: a value for both wheels, or one for each (e1, e2)
+Wheels = float | tuple[float, float]
 
 
 def _nonneg(name: str, value: Any, unit: str, high: float = math.inf) -> float:
@@ -95,6 +101,37 @@ def _vec3(name: str, value: Any, unit: str) -> tuple[float, float, float]:
     return float(v[0]), float(v[1]), float(v[2])
 
 
+def _interval(lo: float, hi: float, lo_open: bool, hi_open: bool) -> str:
+    return f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+
+
+def _per_wheel(name: str, value: Any, unit: str, lo: float = 0.0, hi: float = math.inf, *, lo_open: bool = False,
+               hi_open: bool = False, allow_inf: bool = False) -> Wheels:
+    """A wheel-level knob: one number for both wheels or a pair (e1, e2), each finite (or inf if ``allow_inf``)
+    in the interval; an equal pair is stored as the one number (it is the same knob value)."""
+    span = _interval(lo, hi, lo_open, hi_open)
+    form = f"a number in {span} {unit} (both wheels) or a pair (e1, e2) of them"
+    items = list(value) if isinstance(value, (tuple, list)) or (isinstance(value, np.ndarray) and value.ndim == 1) \
+        else [value]
+    if isinstance(value, (tuple, list, np.ndarray)) and len(items) != 2:
+        raise ValueError(f"realism.{name} must be {form}, got {value!r} ({len(items)} values)")
+    out = []
+    for v in items:
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+            raise TypeError(f"realism.{name} must be {form}, got {value!r}")
+        f = float(v)
+        inside = (lo < f if lo_open else lo <= f) and (f < hi if hi_open else f <= hi)
+        if not inside or math.isnan(f) or (math.isinf(f) and not allow_inf):
+            raise ValueError(f"realism.{name} must be {form}, got {value!r}")
+        out.append(f)
+    return out[0] if len(out) == 1 or out[0] == out[1] else (out[0], out[1])
+
+
+def wheels(value: Wheels) -> tuple[float, float]:
+    """A wheel-level knob's (e1, e2) values."""
+    return (value, value) if isinstance(value, float) else value
+
+
 @dataclass(frozen=True)
 class Realism:
     """Sensor, actuator, environment and fault models; every knob off (0 / None / "none") by default.
@@ -108,25 +145,32 @@ class Realism:
             K sqrt(dt) (1 sigma per axis) each control period.
         sensor_delay_s: the measurement is of the state this long ago, s (a multiple of the
             integration step; before t = 0 the initial state).
-    Actuators:
+    Actuators (each wheel-level knob takes one value for both wheels or a pair (e1, e2), one per wheel):
         command_delay_s: an action starts to act this long after it is given, s (a multiple
             of the integration step); before the first action the wheels hold (torque 0, or
             the initial wheel momentum in momentum mode).
         friction_coulomb_nm, friction_viscous_nms_rad: wheel friction -(f_c sgn(Omega) + c_v Omega),
-            N m and N m s/rad, linear through zero below ``friction_linear_speed_rad_s``
-            (Basilisk ``reactionWheelStateEffector`` without Stribeck, its omegaLimitCycle default),
-            widened to 2 f_c dt / Jw (dt the integration step) so that the fixed step does not chatter.
+            N m and N m s/rad, linear through zero below ``friction_linear_speed_rad_s`` (Basilisk
+            ``reactionWheelStateEffector``'s law and its omegaLimitCycle default), the band widened to
+            2 max(f_c, f_s) dt / Jw (dt the integration step) so that the fixed step does not chatter.
+        friction_static_nm, friction_stribeck_speed_rad_s: Basilisk's Stribeck branch (fStatic,
+            betaStatic; 0: off): a wheel that comes within a tenth of the linear band of rest feels
+            the static friction hump f_s at the Stribeck speed while it speeds up again
+            (:func:`~ssap_env.realism.actuators.friction_torque`), N m and rad/s.
         max_wheel_speed_rpm: the torque that speeds a wheel up falls linearly from g_max at rest
             to 0 at this speed (back-EMF), rpm; None: no limit.
-        torque_noise_nm: motor torque error, 1 sigma per wheel, N m, drawn each integration step.
+        torque_noise_nm: motor torque error, 1 sigma, N m, drawn each integration step.
     Environment:
         external_torque_body_nm, external_torque_inertial_nm: constant external torque, N m.
         gravity_gradient_altitude_km: circular orbit of this altitude, km (None: no gravity
             gradient); orbit plane normal to ``orbit_normal`` (inertial), phase drawn at reset.
-    Faults (one per episode, at a time drawn uniformly in ``fault_window_s``, default the episode):
+    Faults (at a time drawn uniformly in ``fault_window_s``, default the episode):
         fault: "none", "torque_drop" (the wheel's torque limit drops to ``fault_torque_fraction``
             g_max for good) or "stuck" (the wheel's speed relative to the body freezes for
-            ``fault_duration_s``); fault_wheel: 0 (e1), 1 (e2) or None (drawn).
+            ``fault_duration_s``), for one wheel, ``fault_wheel``: 0 (e1), 1 (e2) or None (drawn);
+            or a pair of them (e1, e2), one per wheel, each wheel's start drawn on its own
+            (``fault_wheel`` None then). ``fault_torque_fraction`` and ``fault_duration_s`` are
+            wheel-level knobs.
     Knowledge:
         parameter_knowledge: "drawn" (the observation's parameter entries show the episode's
             drawn J, |H|, g_max) or "nominal" (what a flight controller knows: the nominal ones).
@@ -138,36 +182,44 @@ class Realism:
     gyro_bias_walk_rad_s_sqrt_s: float = 0.0
     sensor_delay_s: float = 0.0
     command_delay_s: float = 0.0
-    friction_coulomb_nm: float = 0.0
-    friction_viscous_nms_rad: float = 0.0
-    friction_linear_speed_rad_s: float = BASILISK_OMEGA_LIMIT_CYCLE
-    max_wheel_speed_rpm: float | None = None
-    torque_noise_nm: float = 0.0
+    friction_coulomb_nm: Wheels = 0.0
+    friction_viscous_nms_rad: Wheels = 0.0
+    friction_linear_speed_rad_s: Wheels = BASILISK_OMEGA_LIMIT_CYCLE
+    friction_static_nm: Wheels = 0.0
+    friction_stribeck_speed_rad_s: Wheels = 0.0
+    max_wheel_speed_rpm: Wheels | None = None
+    torque_noise_nm: Wheels = 0.0
     external_torque_body_nm: tuple[float, float, float] = (0.0, 0.0, 0.0)
     external_torque_inertial_nm: tuple[float, float, float] = (0.0, 0.0, 0.0)
     gravity_gradient_altitude_km: float | None = None
     orbit_normal: tuple[float, float, float] = (0.0, 0.0, 1.0)
-    fault: str = "none"
+    fault: str | tuple[str, str] = "none"
     fault_wheel: int | None = None
     fault_window_s: tuple[float, float] | None = None
-    fault_torque_fraction: float = 0.0
-    fault_duration_s: float = math.inf
+    fault_torque_fraction: Wheels = 0.0
+    fault_duration_s: Wheels = math.inf
     parameter_knowledge: str = "drawn"
 
     def __post_init__(self) -> None:
         for name, unit in (("star_tracker_noise_arcsec", "arcsec"), ("gyro_noise_rad_s_sqrt_hz", "rad/s/sqrt(Hz)"),
                            ("gyro_bias_rad_s", "rad/s"), ("gyro_bias_walk_rad_s_sqrt_s", "rad/s/sqrt(s)"),
-                           ("sensor_delay_s", "s"), ("command_delay_s", "s"), ("friction_coulomb_nm", "N m"),
-                           ("friction_viscous_nms_rad", "N m s/rad"), ("torque_noise_nm", "N m")):
+                           ("sensor_delay_s", "s"), ("command_delay_s", "s")):
             object.__setattr__(self, name, _nonneg(name, getattr(self, name), unit))
-        if not _nonneg("friction_linear_speed_rad_s", self.friction_linear_speed_rad_s, "rad/s") > 0:
-            raise ValueError(f"realism.friction_linear_speed_rad_s must be in (0, inf) rad/s, "
-                             f"got {self.friction_linear_speed_rad_s!r}")
+        for name, unit in (("friction_coulomb_nm", "N m"), ("friction_viscous_nms_rad", "N m s/rad"),
+                           ("friction_static_nm", "N m"), ("friction_stribeck_speed_rad_s", "rad/s"),
+                           ("torque_noise_nm", "N m")):
+            object.__setattr__(self, name, _per_wheel(name, getattr(self, name), unit))
+        object.__setattr__(self, "friction_linear_speed_rad_s", _per_wheel(
+            "friction_linear_speed_rad_s", self.friction_linear_speed_rad_s, "rad/s", lo_open=True))
+        for fs, fc, beta in zip(wheels(self.friction_static_nm), wheels(self.friction_coulomb_nm),
+                                wheels(self.friction_stribeck_speed_rad_s), strict=True):
+            if beta > 0 and fs < fc:
+                raise ValueError(f"realism.friction_static_nm must be >= friction_coulomb_nm on a wheel with a "
+                                 f"Stribeck branch (friction_stribeck_speed_rad_s > 0), got f_s = {fs:g} < f_c = "
+                                 f"{fc:g} N m")
         if self.max_wheel_speed_rpm is not None:
-            v = _nonneg("max_wheel_speed_rpm", self.max_wheel_speed_rpm, "rpm")
-            if v <= 0:
-                raise ValueError(f"realism.max_wheel_speed_rpm must be None (no limit) or in (0, inf) rpm, got {v!r}")
-            object.__setattr__(self, "max_wheel_speed_rpm", v)
+            object.__setattr__(self, "max_wheel_speed_rpm", _per_wheel(
+                "max_wheel_speed_rpm", self.max_wheel_speed_rpm, "rpm (or None: no limit)", lo_open=True))
         object.__setattr__(self, "external_torque_body_nm", _vec3("external_torque_body_nm",
                                                                   self.external_torque_body_nm, "N m"))
         object.__setattr__(self, "external_torque_inertial_nm", _vec3("external_torque_inertial_nm",
@@ -179,8 +231,17 @@ class Realism:
         if math.hypot(*normal) < 1e-12:
             raise ValueError(f"realism.orbit_normal must be a nonzero 3-vector, got {self.orbit_normal!r}")
         object.__setattr__(self, "orbit_normal", normal)
-        if self.fault not in FAULTS:
-            raise ValueError(f"realism.fault must be one of {sorted(FAULTS)}, got {self.fault!r}")
+        kinds = FAULTS if isinstance(self.fault, str) else None
+        if isinstance(self.fault, (tuple, list)) and len(self.fault) == 2 and all(
+                isinstance(k, str) and k in FAULTS for k in self.fault):
+            pair = (self.fault[0], self.fault[1])
+            object.__setattr__(self, "fault", "none" if pair == ("none", "none") else pair)
+            if self.fault_wheel is not None:
+                raise ValueError(f"realism.fault_wheel must be None when fault is a pair (one kind per wheel), "
+                                 f"got fault_wheel = {self.fault_wheel!r}")
+        elif kinds is None or self.fault not in FAULTS:
+            raise ValueError(f"realism.fault must be one of {sorted(FAULTS)} or a pair (e1, e2) of them, "
+                             f"got {self.fault!r}")
         if self.fault_wheel is not None and (isinstance(self.fault_wheel, bool) or self.fault_wheel not in (0, 1)):
             raise ValueError(f"realism.fault_wheel must be 0 (e1), 1 (e2) or None (drawn), got {self.fault_wheel!r}")
         if self.fault_window_s is not None:
@@ -190,13 +251,10 @@ class Realism:
                     or not 0.0 <= w[0] <= w[1]):
                 raise ValueError(f"realism.fault_window_s must be (start, end) in s with 0 <= start <= end, got {w!r}")
             object.__setattr__(self, "fault_window_s", (float(w[0]), float(w[1])))
-        frac = _nonneg("fault_torque_fraction", self.fault_torque_fraction, "(fraction of g_max)")
-        if frac >= 1.0:
-            raise ValueError(f"realism.fault_torque_fraction must be in [0, 1) (fraction of g_max left), "
-                             f"got {self.fault_torque_fraction!r}")
-        dur = self.fault_duration_s
-        if isinstance(dur, bool) or not isinstance(dur, (int, float)) or math.isnan(dur) or dur <= 0:
-            raise ValueError(f"realism.fault_duration_s must be in (0, inf] s, got {dur!r}")
+        object.__setattr__(self, "fault_torque_fraction", _per_wheel(
+            "fault_torque_fraction", self.fault_torque_fraction, "(fraction of g_max left)", hi=1.0, hi_open=True))
+        object.__setattr__(self, "fault_duration_s", _per_wheel(
+            "fault_duration_s", self.fault_duration_s, "s", lo_open=True, allow_inf=True))
         if self.parameter_knowledge not in KNOWLEDGE:
             raise ValueError(f"realism.parameter_knowledge must be one of {KNOWLEDGE}, "
                              f"got {self.parameter_knowledge!r}")
@@ -208,6 +266,8 @@ class Realism:
         return self == Realism(friction_linear_speed_rad_s=self.friction_linear_speed_rad_s,
                                orbit_normal=self.orbit_normal, fault_wheel=self.fault_wheel,
                                fault_window_s=self.fault_window_s, fault_torque_fraction=self.fault_torque_fraction,
+                               friction_static_nm=self.friction_static_nm
+                               if not any(wheels(self.friction_stribeck_speed_rad_s)) else 0.0,
                                fault_duration_s=self.fault_duration_s)
 
     @property
@@ -239,22 +299,27 @@ class Realism:
                                  f"(0, {dt:g}, {2 * dt:g}, ...), got {v!r}")
         h_rest = params.residual_momentum * (1.0 + spread.get("residual_momentum", 0.0))
         g_min = params.max_torque * (1.0 - spread.get("max_torque", 0.0))
-        speed = h_rest / params.wheel_inertia  # the fastest a wheel spins at rest, rad/s
-        g_avail = g_min
-        if self.max_wheel_speed_rpm is not None:
-            g_avail = g_min * max(0.0, 1.0 - speed / (self.max_wheel_speed_rpm * RPM))
+        jw = params.wheel_inertia
+        speed = h_rest / jw  # the fastest a wheel spins at rest, rad/s
+        top = wheels(self.max_wheel_speed_rpm) if self.max_wheel_speed_rpm is not None else (math.inf, math.inf)
+        for i in (0, 1):
+            per_wheel = any(isinstance(v, tuple) for v in (self.friction_coulomb_nm, self.friction_viscous_nms_rad,
+                                                           self.max_wheel_speed_rpm))
+            on = f" (wheel e{i + 1})" if per_wheel else ""
+            g_avail = g_min * max(0.0, 1.0 - speed / (top[i] * RPM))
             if g_avail <= 0:
                 raise ValueError(
-                    f"realism.max_wheel_speed_rpm = {self.max_wheel_speed_rpm:g} rpm is below the "
+                    f"realism.max_wheel_speed_rpm = {top[i]:g} rpm{on} is below the "
                     f"{speed / RPM:.6g} rpm a wheel needs to hold |H| = {h_rest:g} N m s at rest; "
                     f"allowed range (> {speed / RPM:.6g}) rpm")
-        friction = self.friction_coulomb_nm + self.friction_viscous_nms_rad * speed
-        if friction >= g_avail:
-            raise ValueError(
-                f"realism friction (friction_coulomb_nm = {self.friction_coulomb_nm:g}, friction_viscous_nms_rad = "
-                f"{self.friction_viscous_nms_rad:g}) needs {friction:.6g} N m to hold a wheel at {speed / RPM:.6g} rpm "
-                f"(|H| = {h_rest:g} N m s at rest), but the motor has {g_avail:.6g} N m there; allowed range: "
-                f"f_c + c_v Omega < {g_avail:.6g} N m")
+            fc, cv = wheels(self.friction_coulomb_nm)[i], wheels(self.friction_viscous_nms_rad)[i]
+            friction = fc + cv * speed
+            if friction >= g_avail:
+                raise ValueError(
+                    f"realism friction{on} (friction_coulomb_nm = {fc:g}, friction_viscous_nms_rad = "
+                    f"{cv:g}) needs {friction:.6g} N m to hold a wheel at {speed / RPM:.6g} rpm "
+                    f"(|H| = {h_rest:g} N m s at rest), but the motor has {g_avail:.6g} N m there; allowed range: "
+                    f"f_c + c_v Omega < {g_avail:.6g} N m")
         if self.fault != "none":
             lo, hi = self.fault_window_s if self.fault_window_s is not None else (0.0, time_limit)
             if hi > time_limit:
@@ -263,17 +328,29 @@ class Realism:
         del control_period
 
     # ------------------------------------------------------------------ per-episode row
+    def _band(self, i: int, params: SpacecraftParams) -> float:
+        """Wheel ``i``'s linear friction band, rad/s: the knob, widened so that the fixed step resolves its slope."""
+        # A Coulomb switch inside one fixed RK4 step would chatter by f dt / Jw about zero speed; a band at least
+        # 2 f dt / Jw wide (f the larger of f_c and, with a Stribeck branch, f_s) keeps the band's slope resolved
+        # by the step (slope dt / Jw <= 1/2), and with it the Stribeck branch's steepest slope outside the band
+        # (at most 0.67 Jw / dt plus the viscous c_v, tests/test_realism_env.py; RK4 is stable below 2.78 Jw / dt).
+        f = wheels(self.friction_coulomb_nm)[i]
+        if wheels(self.friction_stribeck_speed_rad_s)[i] > 0:
+            f = max(f, wheels(self.friction_static_nm)[i])
+        band = 2.0 * f * params.integration_step / params.wheel_inertia
+        return max(wheels(self.friction_linear_speed_rad_s)[i], band)
+
     def draw_row(self, rng: np.random.Generator, params: SpacecraftParams, time_limit: float) -> FloatArray:
         """The episode's :data:`~ssap_env.layout.REALISM` row; draws the orbit phase, then the fault (if on)."""
         r = np.zeros(N_REALISM)
-        r[REALISM["friction_coulomb"]] = self.friction_coulomb_nm
-        r[REALISM["friction_viscous"]] = self.friction_viscous_nms_rad
-        # A Coulomb switch inside one fixed RK4 step would chatter by f_c dt / Jw about zero speed; the
-        # linear band is at least 2 f_c dt / Jw wide, which keeps its slope resolved by the step (|z| <= 1/2).
-        band = 2.0 * self.friction_coulomb_nm * params.integration_step / params.wheel_inertia
-        r[REALISM["friction_linear_speed"]] = max(self.friction_linear_speed_rad_s, band)
+        r[REALISM["friction_coulomb"]] = wheels(self.friction_coulomb_nm)
+        r[REALISM["friction_viscous"]] = wheels(self.friction_viscous_nms_rad)
+        r[REALISM["friction_linear_speed"]] = self._band(0, params), self._band(1, params)
+        if any(wheels(self.friction_stribeck_speed_rad_s)):
+            r[REALISM["friction_static"]] = wheels(self.friction_static_nm)
+            r[REALISM["friction_stribeck_speed"]] = wheels(self.friction_stribeck_speed_rad_s)
         if self.max_wheel_speed_rpm is not None:
-            r[REALISM["inv_max_wheel_speed"]] = 1.0 / (self.max_wheel_speed_rpm * RPM)
+            r[REALISM["inv_max_wheel_speed"]] = [1.0 / (v * RPM) for v in wheels(self.max_wheel_speed_rpm)]
         r[REALISM["torque_body"]] = self.external_torque_body_nm
         r[REALISM["torque_inertial"]] = self.external_torque_inertial_nm
         if self.gravity_gradient_altitude_km is not None:
@@ -293,19 +370,27 @@ class Realism:
         if self.fault != "none":
             lo, hi = self.fault_window_s if self.fault_window_s is not None else (0.0, time_limit)
             d = rng.random(2)
-            wheel = self.fault_wheel if self.fault_wheel is not None else int(d[0] < 0.5)
-            start = lo + (hi - lo) * d[1]
-            r[REALISM["fault_kind"]] = FAULTS[self.fault]
-            r[REALISM["fault_wheel"]] = wheel
-            r[REALISM["fault_start"]] = start
-            r[REALISM["fault_end"]] = start + self.fault_duration_s if self.fault == "stuck" else math.inf
-            r[REALISM["fault_fraction"]] = self.fault_torque_fraction
+            if isinstance(self.fault, str):  # one wheel: d[0] picks it (unless given), d[1] its start
+                wheel = self.fault_wheel if self.fault_wheel is not None else int(d[0] < 0.5)
+                faulty = [(wheel, self.fault, lo + (hi - lo) * d[1])]
+            else:  # one kind per wheel, each start drawn: d[i] for wheel i
+                faulty = [(i, k, lo + (hi - lo) * d[i]) for i, k in enumerate(self.fault) if k != "none"]
+            for wheel, kind, start in faulty:
+                duration = wheels(self.fault_duration_s)[wheel]
+                r[R_FKIND + wheel] = FAULTS[kind]
+                r[R_FSTART + wheel] = start
+                r[R_FEND + wheel] = start + duration if kind == "stuck" else math.inf
+                r[R_FFRAC + wheel] = wheels(self.fault_torque_fraction)[wheel]
         r.setflags(write=False)
         return r
 
 
 #: every knob's name (for did-you-mean on unknown ones)
 KNOBS = tuple(f.name for f in dataclasses.fields(Realism))
+#: the wheel-level knobs: one value for both wheels or a pair (e1, e2) (``fault`` also takes a pair of kinds)
+WHEEL_KNOBS = ("friction_coulomb_nm", "friction_viscous_nms_rad", "friction_linear_speed_rad_s", "friction_static_nm",
+               "friction_stribeck_speed_rad_s", "max_wheel_speed_rpm", "torque_noise_nm", "fault_torque_fraction",
+               "fault_duration_s")
 
 #: A 10 kg m^2 class spacecraft with small-satellite hardware (docs/realism.md gives each value's source).
 REALISTIC = Realism(

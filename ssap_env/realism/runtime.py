@@ -2,8 +2,8 @@
 
 :class:`RealisticPath` keeps what the imperfections remember between steps, batched over
 the env copies: the episode's :data:`~ssap_env.layout.REALISM` rows (friction, torque-speed
-limit, external torque, fault), the commands still in the delay line, the recent true states
-(sensor delay), the gyro biases and the measured states. A step clips and scales the
+limit, external torque, fault), the wheels' Stribeck latches, the commands still in the delay line,
+the recent true states (sensor delay), the gyro biases and the measured states. A step clips and scales the
 actions, feeds the delayed commands and the motor torque noise to the compiled kernel
 (:func:`ssap_env.realism.dynamics.propagate_realistic`), recomputes the pointing geometry from the
 current H when an external torque is on, and writes the reward terms from the true state
@@ -30,7 +30,7 @@ from ssap_env.geometry import sensor_angles
 from ssap_env.layout import P_GMAX, P_HMAX, STATE, STATE_SIZE, TERM_SIZE
 from ssap_env.realism.dynamics import propagate_realistic
 from ssap_env.realism.geometry import follow_momentum
-from ssap_env.realism.knobs import N_REALISM, REALISM, Realism
+from ssap_env.realism.knobs import N_REALISM, REALISM, Realism, wheels
 from ssap_env.realism.sensors import gyro_rates, star_tracker_attitude
 from ssap_env.scenario import Scenario
 from ssap_env.transition import evaluate_rows, increment_commands, observation_code, observe_kernel, state_potentials
@@ -60,6 +60,8 @@ class RealisticPath:
         sub = np.arange(self.n_sub)
         self._pick = self.k_cmd - 1 + np.floor_divide(sub - self.m_cmd, self.n_sub)
         self.rows = np.zeros((n, N_REALISM))
+        self.latch = np.zeros((n, 2))  # the wheels' Stribeck latches, carried from step to step
+        self._noise_sd = np.array(wheels(realism.torque_noise_nm))
         self.commands = np.zeros((n, self.k_cmd, 2))
         self.history = np.zeros((n, self.m_sen + 1, STATE_SIZE))
         self.bias = np.zeros((n, 3))
@@ -82,6 +84,7 @@ class RealisticPath:
         r = self.realism
         x = draw["x"]
         self.rows[i] = r.draw_row(rng, draw["params"], self.time_limit)
+        self.latch[i] = 0.0
         self.commands[i] = x[STATE["wheel_momentum"]] if mode in (MOMENTUM, INCREMENT) else 0.0
         self.history[i] = x
         self.bias[i] = 0.0
@@ -129,9 +132,9 @@ class RealisticPath:
         z = self._draws(idx, [rngs[int(i)] for i in idx], torque=True)
         noise = np.zeros((n, self.n_sub, 2))
         if self.realism.torque_noise_nm:
-            noise[idx] = self.realism.torque_noise_nm * z.pop("torque").reshape(-1, self.n_sub, 2)
+            noise[idx] = self._noise_sd * z.pop("torque").reshape(-1, self.n_sub, 2)
         acc, trace = propagate_realistic(x, u, noise, p, self.rows, self.time.copy(), self.dt,
-                                         MOMENTUM if mode == INCREMENT else mode)
+                                         MOMENTUM if mode == INCREMENT else mode, self.latch)
         self.history = np.concatenate([self.history, trace], axis=1)[:, -(self.m_sen + 1):].copy()
         self.time += self.scenario.control_period
         if self.realism.changes_momentum:
@@ -193,8 +196,8 @@ class RealisticPath:
     # ------------------------------------------------------------------ info
     def info(self) -> dict[str, Any]:
         """Arrays over the copies for :data:`REALISM_INFO_KEYS`."""
-        start = self.rows[:, REALISM.at("fault_start")]
-        end = self.rows[:, REALISM.at("fault_end")]
+        start = self.rows[:, REALISM["fault_start"]]
+        end = self.rows[:, REALISM["fault_end"]]
         # the kernel tests the fault at each integration step's start; the step just taken ended at self.time
         last = self.time - self.dt
         return {
@@ -204,5 +207,5 @@ class RealisticPath:
             "gyro_bias": self.bias.copy(),
             "momentum_inertial": self.h_n.copy(),
             "target_admissible": self.admissible.copy(),
-            "fault_active": (start <= last) & (last < end),
+            "fault_active": np.any((start <= last[:, None]) & (last[:, None] < end), axis=1),
         }
