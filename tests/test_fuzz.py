@@ -1,6 +1,7 @@
 """Property-based fuzz of the env: random parameters, states and action sequences.
 
-Short version in the default suite (10^4 env steps); ``-m slow`` runs the long one (10^6).
+Short version in the default suite (10^4 env steps); ``-m slow`` runs the long one (10^6), and 10^6 more
+steps on the realistic path with random realism knobs (``realism_fuzz``).
 ``python -m ssap_env.tools.reliability`` reports the same checks as figures.
 """
 
@@ -12,7 +13,7 @@ from hypothesis import strategies as st
 from ssap_env.dynamics import total_momentum_inertial
 from ssap_env.env import UnderactuatedPointingEnv
 from ssap_env.params import SpacecraftParams
-from ssap_env.tools.reliability import Episode, run_episode
+from ssap_env.tools.reliability import Episode, realism_fuzz, run_episode
 
 params_strategy = st.builds(
     lambda j1, j2, j3, g, h0, hmax: SpacecraftParams(inertia=(j1, j2, j3), max_torque=g, residual_momentum=h0 * hmax,
@@ -67,6 +68,21 @@ def test_fuzz_long(params, seed, mode):
     _run(params, seed, mode, 2500)
 
 
+def test_fuzz_short_with_realism():
+    """2 x 10^4 realistic-path steps, random knobs (per-wheel friction, Stribeck, faults, delays, noise)."""
+    report = realism_fuzz(20_000, seed=1)
+    assert report.steps == 20_000 and report.nonfinite == 0 and report.outside_space == 0
+
+
+@pytest.mark.slow
+def test_fuzz_long_with_realism():
+    """10^6 realistic-path steps of the vector env in 40 batches, each with its own random parameters and realism
+    knobs: no non-finite value, every observation inside the observation space."""
+    report = realism_fuzz(10**6, seed=0)
+    assert report.steps == 10**6 and report.episodes > 0
+    assert report.nonfinite == 0 and report.outside_space == 0
+
+
 def test_reliability_command_counts_no_failures(capsys):
     """The figures' command on a small budget: every count zero, drift within RK4 accuracy."""
     from ssap_env.tools.reliability import fuzz, long_horizon_drift, main
@@ -76,6 +92,7 @@ def test_reliability_command_counts_no_failures(capsys):
     assert report.worst_momentum_drift < 1e-7
     drift = long_horizon_drift(2000.0)
     assert drift["momentum_drift"] <= 1e-10 and drift["quaternion_norm_error"] <= 1e-12  # the 100,000 s targets
-    main(["--fuzz-steps", "500", "--horizon", "1000"])
+    main(["--fuzz-steps", "500", "--horizon", "1000", "--realism-fuzz-steps", "2000"])
     out = capsys.readouterr().out
     assert "fuzz: 500 env steps" in out and "non-finite 0, outside the observation space 0" in out
+    assert "realism fuzz: 2,000 env steps" in out and out.count("non-finite 0, outside the observation space 0") == 2
