@@ -141,7 +141,7 @@ CASES: tuple[Case, ...] = (
          ValueError, ("friction_coulomb_nm", "pair (e1, e2)", "(0.0001, 0.0002, 0.0003) (3 values)")),
     Case("UnderactuatedPointingEnv(realism={'torque_noise_nm': (1e-4, -1e-4)})",
          lambda _: UnderactuatedPointingEnv(realism={"torque_noise_nm": (1e-4, -1e-4)}),
-         ValueError, ("torque_noise_nm", "(0.0001, -0.0001)", "[0, inf] N m")),
+         ValueError, ("torque_noise_nm", "(0.0001, -0.0001)", "[0, inf) N m")),
     Case("UnderactuatedPointingEnv(realism={'fault': ('stuck', 'none'), 'fault_wheel': 0})",
          lambda _: UnderactuatedPointingEnv(realism={"fault": ("stuck", "none"), "fault_wheel": 0}),
          ValueError, ("fault_wheel", "None", "pair (one kind per wheel)")),

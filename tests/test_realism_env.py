@@ -294,10 +294,10 @@ BAD = [
     ("realistc", ValueError, ["realistc", "ideal", "realistic"]),
     # per-wheel forms: one number or a pair (e1, e2)
     ({"friction_coulomb_nm": (1e-4, 2e-4, 3e-4)}, ValueError, ["friction_coulomb_nm", "pair (e1, e2)", "3 values"]),
-    ({"friction_viscous_nms_rad": (1e-7, -1e-7)}, ValueError, ["friction_viscous_nms_rad", "[0, inf]", "-1e-07"]),
+    ({"friction_viscous_nms_rad": (1e-7, -1e-7)}, ValueError, ["friction_viscous_nms_rad", "[0, inf)", "-1e-07"]),
     ({"torque_noise_nm": (1e-4, math.nan)}, ValueError, ["torque_noise_nm", "nan", "pair (e1, e2)"]),
-    ({"friction_coulomb_nm": "1e-4"}, TypeError, ["friction_coulomb_nm", "'1e-4'", "a number in [0, inf] N m"]),
-    ({"friction_linear_speed_rad_s": (1e-4, 0.0)}, ValueError, ["friction_linear_speed_rad_s", "(0, inf]"]),
+    ({"friction_coulomb_nm": "1e-4"}, TypeError, ["friction_coulomb_nm", "'1e-4'", "a number in [0, inf) N m"]),
+    ({"friction_linear_speed_rad_s": (1e-4, 0.0)}, ValueError, ["friction_linear_speed_rad_s", "(0, inf)"]),
     ({"max_wheel_speed_rpm": (30_000.0, 5000.0)}, ValueError, ["max_wheel_speed_rpm", "5000", "(wheel e2)",
                                                                "allowed range"]),
     ({"friction_coulomb_nm": (1e-4, 0.06)}, ValueError, ["friction_coulomb_nm = 0.06", "(wheel e2)", "allowed range"]),

@@ -109,7 +109,7 @@ def _per_wheel(name: str, value: Any, unit: str, lo: float = 0.0, hi: float = ma
                hi_open: bool = False, allow_inf: bool = False) -> Wheels:
     """A wheel-level knob: one number for both wheels or a pair (e1, e2), each finite (or inf if ``allow_inf``)
     in the interval; an equal pair is stored as the one number (it is the same knob value)."""
-    span = _interval(lo, hi, lo_open, hi_open)
+    span = _interval(lo, hi, lo_open, hi_open or (math.isinf(hi) and not allow_inf))
     form = f"a number in {span} {unit} (both wheels) or a pair (e1, e2) of them"
     items = list(value) if isinstance(value, (tuple, list)) or (isinstance(value, np.ndarray) and value.ndim == 1) \
         else [value]
@@ -231,17 +231,17 @@ class Realism:
         if math.hypot(*normal) < 1e-12:
             raise ValueError(f"realism.orbit_normal must be a nonzero 3-vector, got {self.orbit_normal!r}")
         object.__setattr__(self, "orbit_normal", normal)
-        kinds = FAULTS if isinstance(self.fault, str) else None
-        if isinstance(self.fault, (tuple, list)) and len(self.fault) == 2 and all(
-                isinstance(k, str) and k in FAULTS for k in self.fault):
+        form = f"one of {sorted(FAULTS)} (one wheel) or a pair (e1, e2) of them (one per wheel)"
+        if isinstance(self.fault, (tuple, list)):
+            if len(self.fault) != 2 or not all(isinstance(k, str) and k in FAULTS for k in self.fault):
+                raise ValueError(f"realism.fault must be {form}, got {self.fault!r}")
             pair = (self.fault[0], self.fault[1])
             object.__setattr__(self, "fault", "none" if pair == ("none", "none") else pair)
             if self.fault_wheel is not None:
                 raise ValueError(f"realism.fault_wheel must be None when fault is a pair (one kind per wheel), "
                                  f"got fault_wheel = {self.fault_wheel!r}")
-        elif kinds is None or self.fault not in FAULTS:
-            raise ValueError(f"realism.fault must be one of {sorted(FAULTS)} or a pair (e1, e2) of them, "
-                             f"got {self.fault!r}")
+        elif not isinstance(self.fault, str) or self.fault not in FAULTS:
+            raise ValueError(f"realism.fault must be {form}, got {self.fault!r}")
         if self.fault_wheel is not None and (isinstance(self.fault_wheel, bool) or self.fault_wheel not in (0, 1)):
             raise ValueError(f"realism.fault_wheel must be 0 (e1), 1 (e2) or None (drawn), got {self.fault_wheel!r}")
         if self.fault_window_s is not None:
