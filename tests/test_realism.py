@@ -156,6 +156,18 @@ def test_torque_speed_limit_stops_acceleration_at_top_speed():
     np.testing.assert_allclose(np.abs(habs - [1.0, -1.0]), 0.05 * 0.05, rtol=1e-9)
 
 
+def test_torque_speed_limit_is_per_wheel():
+    """A top speed on e1 only: e1's outward torque falls to g_max (1 - |Omega|/Omega_max), e2 keeps g_max."""
+    p = SpacecraftParams()
+    row = _row(inv_max_wheel_speed=[1.0 / 1200.0, 0.0])
+    x = np.array([[1.0, 0, 0, 0, 0, 0, 0, 1.0, -1.0]])
+    propagate_realistic(x, np.full((1, 1, 2), [0.05, -0.05]), np.zeros((1, 1, 2)), p.as_row()[None], row,
+                        np.zeros(1), 0.05, TORQUE)
+    habs = np.abs(x[0, 7:9] + p.wheel_inertia * x[0, 4:6] - [1.0, -1.0])
+    np.testing.assert_allclose(habs[0], 0.05 * 0.05 * (1 - 1000.0 / 1200.0), rtol=0.02)
+    np.testing.assert_allclose(habs[1], 0.05 * 0.05, rtol=1e-9)
+
+
 # ----------------------------------------------------------------------------- Basilisk
 def _basilisk_row(meta, *, friction=True, torque=True, gravity=True):
     row = _row()
@@ -316,9 +328,9 @@ def test_initial_gyro_bias_statistics():
     np.testing.assert_allclose(np.array(biases).std(axis=0), sd, rtol=0.05)
 
 
-def test_torque_noise_statistics():
+@pytest.mark.parametrize("sd", [1e-3, (1e-3, 3e-3)], ids=["both", "per_wheel"])
+def test_torque_noise_statistics(sd):
     """The absolute wheel momentum h + Jw w integrates motor torque: its per-step increments show the noise."""
-    sd = 1e-3
     env, infos = _long_run(Realism(torque_noise_nm=sd), 3000, action_mode="torque")
     p = env.params
     habs = np.array([i["wheel_momentum"] + p.wheel_inertia * i["rates"][:2] for i in infos])
