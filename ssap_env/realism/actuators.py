@@ -34,13 +34,14 @@ def stribeck_force(om: float, fc: float, cv: float, fs: float, beta: float) -> f
 
 @kernel(inline=True)
 def friction_torque(h: float, h_start: float, jw: float, fc: float, cv: float, w_lin: float, fs: float, beta: float,
-                    latch: FloatArray, i: int) -> float:
-    """Friction torque on a wheel of momentum h (relative to the body) at one RK4 stage, N m; never adds energy.
+                    latch: float) -> tuple[float, float]:
+    """Friction torque on a wheel of momentum h (relative to the body) at one RK4 stage, N m, and the wheel's
+    Stribeck latch after the stage (1.0: on); never adds energy.
 
     Basilisk ``reactionWheelStateEffector::updateContributions`` (lines 200-230 at AVSLab/basilisk babdff7a6;
     ``omegaBefore`` from ``ConfigureRWRequests``, line 545), per wheel, at every stage:
 
-    * Stribeck latch (``frictionStribeck``, kept in ``latch[i]`` across stages and steps): set when
+    * Stribeck latch (``frictionStribeck``; ``latch`` is its value before the stage): set when
       |Omega| < 0.1 ``w_lin`` and beta > 0; kept only while sgn(Omega) - sgn(Omega - Omega_start)
       is not +-2, i.e. cleared once the wheel slows towards rest (Omega_start: its speed at the
       step's start, Basilisk's ``omegaBefore``); always clear for beta <= 0.
@@ -48,35 +49,35 @@ def friction_torque(h: float, h_start: float, jw: float, fc: float, cv: float, w
     * below |Omega| = ``w_lin`` (``omegaLimitCycle``): f = f(w_lin) Omega / w_lin, the branch's
       value at the band's edge, linear through zero, so that a wheel near rest does not chatter.
 
-    Returns -f with Omega = h / jw.
+    Returns (-f, latch) with Omega = h / jw.
     """
     om = h / jw
     if beta > 0.0:
         if abs(om) < 0.1 * w_lin:
-            latch[i] = 1.0
+            latch = 1.0
         s_om = 1 if om > 0.0 else (-1 if om < 0.0 else 0)
         s_dot = 1 if h > h_start else (-1 if h < h_start else 0)  # the sign of Omega - Omega_start (jw > 0)
-        if not (latch[i] == 1.0 and abs(s_om - s_dot) < 2):
-            latch[i] = 0.0
-        if latch[i] == 1.0:
+        if not (latch == 1.0 and abs(s_om - s_dot) < 2):
+            latch = 0.0
+        if latch == 1.0:
             if abs(om) < w_lin:
-                return -(stribeck_force(w_lin, fc, cv, fs, beta) / w_lin * om)
-            return -stribeck_force(om, fc, cv, fs, beta)
+                return -(stribeck_force(w_lin, fc, cv, fs, beta) / w_lin * om), latch
+            return -stribeck_force(om, fc, cv, fs, beta), latch
     if abs(om) < w_lin:
-        return -(fc + cv * w_lin) / w_lin * om
+        return -(fc + cv * w_lin) / w_lin * om, 0.0
     s = 1.0 if om > 0.0 else -1.0
-    return -(s * fc + cv * om)
+    return -(s * fc + cv * om), 0.0
 
 
 @kernel(inline=True)
-def wheel_friction(h1: float, h2: float, h1_start: float, h2_start: float, jw: float, r: FloatArray,
-                   latch: FloatArray) -> tuple[float, float]:
-    """Friction torques (f1, f2) on the two wheels from their knobs in the realism row ``r``, N m; updates the
-    wheels' Stribeck latches ``latch`` (2,). (h1_start, h2_start): the wheel momenta at the step's start."""
-    f1 = friction_torque(h1, h1_start, jw, r[R_FC], r[R_CV], r[R_WLC], r[R_FS], r[R_BETA], latch, 0)
-    f2 = friction_torque(h2, h2_start, jw, r[R_FC + 1], r[R_CV + 1], r[R_WLC + 1], r[R_FS + 1], r[R_BETA + 1],
-                         latch, 1)
-    return f1, f2
+def wheel_friction(h1: float, h2: float, h1_start: float, h2_start: float, jw: float, r: FloatArray, latch1: float,
+                   latch2: float) -> tuple[float, float, float, float]:
+    """Friction torques (f1, f2) on the two wheels from their knobs in the realism row ``r``, N m, and their
+    Stribeck latches after the stage. (h1_start, h2_start): the wheel momenta at the step's start."""
+    f1, latch1 = friction_torque(h1, h1_start, jw, r[R_FC], r[R_CV], r[R_WLC], r[R_FS], r[R_BETA], latch1)
+    f2, latch2 = friction_torque(h2, h2_start, jw, r[R_FC + 1], r[R_CV + 1], r[R_WLC + 1], r[R_FS + 1], r[R_BETA + 1],
+                                 latch2)
+    return f1, f2, latch1, latch2
 
 
 @kernel(inline=True)

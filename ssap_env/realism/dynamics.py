@@ -57,12 +57,12 @@ def state_derivative_ext(x: State9, g1: float, g2: float, t1: float, t2: float, 
 
 @kernel(inline=True)
 def _realistic_stage(x: State9, t: float, u1: float, u2: float, n1: float, n2: float, mode: int, fault1: bool,
-                     fault2: bool, h1_start: float, h2_start: float, p: FloatArray, r: FloatArray, latch: FloatArray
-                     ) -> tuple[State9, float, float, float, float]:
-    """Derivative at one RK4 stage; returns (dx/dt, motor g1, motor g2, torque flag, momentum flag).
+                     fault2: bool, h1_start: float, h2_start: float, p: FloatArray, r: FloatArray, l1: float,
+                     l2: float) -> tuple[State9, float, float, float, float, float, float]:
+    """Derivative at one RK4 stage; returns (dx/dt, motor g1, motor g2, torque flag, momentum flag, the wheels'
+    Stribeck latches after the stage (l1, l2) given before it: they change stage by stage, as in Basilisk).
 
-    Updates the wheels' Stribeck latches ``latch`` (stage by stage, as Basilisk does); (h1_start,
-    h2_start) are the wheel momenta at the step's start.
+    (h1_start, h2_start) are the wheel momenta at the step's start.
     """
     j1, j2, j3, jw = p[P_J], p[P_J + 1], p[P_J + 2], p[P_JW]
     gmax, hmax = p[P_GMAX], p[P_HMAX]
@@ -77,11 +77,11 @@ def _realistic_stage(x: State9, t: float, u1: float, u2: float, n1: float, n2: f
     g1, g2, ft, fh = limit_torque_each(h1, h2, g1, g2, gm1, gm2, hmax)
     g1 = g1 + n1
     g2 = g2 + n2
-    f1, f2 = wheel_friction(h1, h2, h1_start, h2_start, jw, r, latch)
+    f1, f2, l1, l2 = wheel_friction(h1, h2, h1_start, h2_start, jw, r, l1, l2)
     t1, t2, t3 = external_torque(x, t, r, j1, j2, j3)
     e1, e2, g1, g2 = stuck_wheel(x, g1 + f1, g2 + f2, g1, g2, t1, t2, j1, j2, j3, jw, p, r, fault1, fault2)
     k = state_derivative_ext(x, e1, e2, t1, t2, t3, j1, j2, j3, jw, p[P_MINV], p[P_MINV + 1], p[P_MINV + 2])
-    return k, g1, g2, ft, fh
+    return k, g1, g2, ft, fh, l1, l2
 
 
 @kernel(inline=True)
@@ -96,9 +96,11 @@ def _add_stage(acc: FloatArray, w: float, g1: float, g2: float, f1: float, f2: f
 
 @kernel(inline=True)
 def realistic_substep(x: State9, t: float, u1: float, u2: float, n1: float, n2: float, mode: int, dt: float,
-                      p: FloatArray, r: FloatArray, acc: FloatArray, latch: FloatArray) -> State9:
-    """One RK4 step from time ``t`` with held command (u1, u2) and torque noise (n1, n2); adds to ``acc`` and
-    updates the wheels' Stribeck latches ``latch`` (2,).
+                      p: FloatArray, r: FloatArray, acc: FloatArray, l1: float, l2: float
+                      ) -> tuple[State9, float, float]:
+    """One RK4 step from time ``t`` with held command (u1, u2) and torque noise (n1, n2); adds to ``acc``.
+
+    Returns the state and the wheels' Stribeck latches (l1, l2) after the step, given before it.
 
     The fault state is taken at the step's start (a fault begins on the integration grid).
     """
@@ -108,22 +110,22 @@ def realistic_substep(x: State9, t: float, u1: float, u2: float, n1: float, n2: 
     c = 0.5 * dt
     wq1 = 1.0 * dt / 6.0
     wq2 = 2.0 * dt / 6.0
-    k, g1, g2, f1, f2 = _realistic_stage(x, t, u1, u2, n1, n2, mode, fault1, fault2, h1, h2, p, r, latch)
+    k, g1, g2, f1, f2, l1, l2 = _realistic_stage(x, t, u1, u2, n1, n2, mode, fault1, fault2, h1, h2, p, r, l1, l2)
     s = rk4_sum(RK4_ZERO, k, 1.0)
     _add_stage(acc, wq1, g1, g2, f1, f2)
     xs = rk4_point(x, k, c)
-    k, g1, g2, f1, f2 = _realistic_stage(xs, t + c, u1, u2, n1, n2, mode, fault1, fault2, h1, h2, p, r, latch)
+    k, g1, g2, f1, f2, l1, l2 = _realistic_stage(xs, t + c, u1, u2, n1, n2, mode, fault1, fault2, h1, h2, p, r, l1, l2)
     s = rk4_sum(s, k, 2.0)
     _add_stage(acc, wq2, g1, g2, f1, f2)
     xs = rk4_point(x, k, c)
-    k, g1, g2, f1, f2 = _realistic_stage(xs, t + c, u1, u2, n1, n2, mode, fault1, fault2, h1, h2, p, r, latch)
+    k, g1, g2, f1, f2, l1, l2 = _realistic_stage(xs, t + c, u1, u2, n1, n2, mode, fault1, fault2, h1, h2, p, r, l1, l2)
     s = rk4_sum(s, k, 2.0)
     _add_stage(acc, wq2, g1, g2, f1, f2)
     xs = rk4_point(x, k, dt)
-    k, g1, g2, f1, f2 = _realistic_stage(xs, t + dt, u1, u2, n1, n2, mode, fault1, fault2, h1, h2, p, r, latch)
+    k, g1, g2, f1, f2, l1, l2 = _realistic_stage(xs, t + dt, u1, u2, n1, n2, mode, fault1, fault2, h1, h2, p, r, l1, l2)
     s = rk4_sum(s, k, 1.0)
     _add_stage(acc, wq1, g1, g2, f1, f2)
-    return rk4_finish(x, s, dt)
+    return rk4_finish(x, s, dt), l1, l2
 
 
 @kernel(inline=True)
@@ -133,13 +135,15 @@ def _realistic_row(i: int, x: FloatArray, u: FloatArray, noise: FloatArray, p: F
     s9 = (xi[0], xi[1], xi[2], xi[3], xi[4], xi[5], xi[6], xi[7], xi[8])
     for j in range(N_ACC):
         acc[i, j] = 0.0
+    l1, l2 = latch[i, 0], latch[i, 1]  # scalars over the steps: a store to the array would make every stage reload r
     for k in range(u.shape[1]):
-        s9 = realistic_substep(s9, t0[i] + k * dt, u[i, k, 0], u[i, k, 1], noise[i, k, 0], noise[i, k, 1], mode,
-                               dt, p[i], r[i], acc[i], latch[i])
+        s9, l1, l2 = realistic_substep(s9, t0[i] + k * dt, u[i, k, 0], u[i, k, 1], noise[i, k, 0], noise[i, k, 1],
+                                       mode, dt, p[i], r[i], acc[i], l1, l2)
         for j in range(STATE_SIZE):
             trace[i, k, j] = s9[j]
     for j in range(STATE_SIZE):
         xi[j] = s9[j]
+    latch[i, 0], latch[i, 1] = l1, l2
 
 
 @kernel
