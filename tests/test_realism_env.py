@@ -268,9 +268,9 @@ def test_stribeck_latch_is_carried_across_steps_and_reset():
     real.reset(seed=0)
     real._x[0, 7:9] = 0.0  # both wheels at rest relative to the body
     real.step(np.full(2, 0.01, dtype=np.float32))
-    assert real._real.latch[0].tolist() == [1.0, 1.0]
+    assert real._path.latch[0].tolist() == [1.0, 1.0]
     real.reset(seed=0)
-    assert real._real.latch[0].tolist() == [0.0, 0.0]
+    assert real._path.latch[0].tolist() == [0.0, 0.0]
 
 
 # ----------------------------------------------------------------------------- bad input
