@@ -40,12 +40,40 @@ _Q, _W, _H = STATE["attitude"], STATE["rates"], STATE["wheel_momentum"]  # slice
 
 __all__ = ["OptimalOptions", "Solve", "Maneuver", "solve_to_attitude", "solve_min_time", "replay",
            "criterion_errors", "close_with_lqr", "analytic_guess", "interpolated_guess", "PAPER_ANGLE_DEG",
-           "PAPER_RATE_DEG_S"]
+           "PAPER_RATE_DEG_S", "WIDE_KINDS", "min_wide", "wide_plan", "guess_kind", "long_way_guess",
+           "time_scaled_guess", "waypoint_guess", "compressed_guess", "wheel_sign_guess", "perturbed_guess"]
 
 FloatArray = NDArray[np.float64]
 PAPER_ANGLE_DEG = 0.1
 PAPER_RATE_DEG_S = 0.01
 SUCCEEDED = "Solve_Succeeded"
+#: the guess kinds the wide multistart adds to the default pipeline's (analytic, interpolated, random);
+#: ``other_rest`` and ``perturbed`` start from solutions found before them (a second pass)
+WIDE_KINDS = ("wheel_sign", "long_way", "time_scaled", "waypoint", "compressed", "other_rest", "perturbed")
+#: kinds that are tried once (their guess has no parameter to vary)
+_SINGLE = ("other_rest",)
+
+
+def min_wide(multistart: int) -> int:
+    """Fewest guesses per rest attitude of a wide multistart: the default pipeline's plus one of each wide kind."""
+    return 2 + multistart + len(WIDE_KINDS)
+
+
+def wide_plan(wide: int, multistart: int) -> dict[str, int]:
+    """How many guesses of each :data:`WIDE_KINDS` kind a wide multistart of ``wide`` guesses per rest attitude
+    tries: one each, the rest spread round-robin over the kinds that vary (all but ``other_rest``)."""
+    if wide < min_wide(multistart):
+        raise ValueError(f"wide must be >= {min_wide(multistart)} with multistart = {multistart}, got {wide}")
+    plan = dict.fromkeys(WIDE_KINDS, 1)
+    vary = [k for k in WIDE_KINDS if k not in _SINGLE]
+    for j in range(wide - min_wide(multistart)):
+        plan[vary[j % len(vary)]] += 1
+    return plan
+
+
+def guess_kind(name: str) -> str:
+    """The kind of a recorded guess name: ``random1`` -> ``random``, ``time_scaled0`` -> ``time_scaled``."""
+    return name.rstrip("0123456789")
 
 
 @dataclass(frozen=True)
@@ -63,6 +91,9 @@ class OptimalOptions:
         max_cpu_time: IPOPT time limit per solve, s.
         multistart: random guesses (:func:`random_guess`) tried after the analytic warm start
             and the interpolated guess; the fastest converged solve wins (>= 0).
+        wide: 0 (the default pipeline), or the number of guesses per rest attitude of the wide
+            multistart (:func:`wide_plan`): the default pipeline's guesses plus the :data:`WIDE_KINDS`,
+            at least one of each (so >= :func:`min_wide` (options)).
         print_level: IPOPT print level (0 silent).
         criterion: also solve for the minimum time to the paper's criterion set (within
             ``criterion_margin`` x (0.1 deg, 0.01 deg/s) of rest), warm started from the exact solve.
@@ -78,6 +109,7 @@ class OptimalOptions:
     max_iter: int = 1500
     max_cpu_time: float = 300.0
     multistart: int = 2
+    wide: int = 0
     print_level: int = 0
     criterion: bool = True
     criterion_margin: float = 0.95
@@ -87,6 +119,11 @@ class OptimalOptions:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < low:
                 raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
+        if isinstance(self.wide, bool) or not isinstance(self.wide, int) or not (
+                self.wide == 0 or self.wide >= min_wide(self.multistart)):
+            raise ValueError(f"wide must be 0 or an integer >= {min_wide(self.multistart)} (the default pipeline's "
+                             f"{2 + self.multistart} guesses plus one of each of the {len(WIDE_KINDS)} wide kinds), "
+                             f"got {self.wide!r}")
         if not (isinstance(self.tol, float) and 0 < self.tol < 1e-2):
             raise ValueError(f"tol must be a float in (0, 1e-2), got {self.tol!r}")
         if not (isinstance(self.criterion_margin, float) and 0 < self.criterion_margin <= 1):
@@ -275,6 +312,135 @@ def random_guess(rng: np.random.Generator, x0: FloatArray, q_f: FloatArray, h_f:
     return _path_guess(x0, [x0[_Q], q_way, q_f], h_f, intervals, t_guess)
 
 
+Guess = tuple[float, FloatArray, FloatArray]  # (T s, node states (N + 1, 9), torques (N, 2))
+
+
+def _qmul(a: FloatArray, b: FloatArray) -> FloatArray:
+    a0, a1, a2, a3 = a
+    b0, b1, b2, b3 = b
+    return np.array([a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3, a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
+                     a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1, a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0])
+
+
+def _rotation(axis: FloatArray, angle: float) -> FloatArray:
+    return np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * np.asarray(axis, dtype=np.float64)])
+
+
+def _reference_time(theta: float, inertia: tuple[float, ...], g_max: float) -> float:
+    """The interpolated guess's T for a rotation by ``theta``: twice the eigenaxis bang-bang time."""
+    return 2.0 * bang_bang_time(max(theta, 0.05), inertia, g_max)
+
+
+def time_scaled_guess(x0: FloatArray, q_f: FloatArray, h_f: FloatArray, intervals: int, inertia: tuple[float, ...],
+                      g_max: float, scale: float) -> Guess:
+    """The interpolated guess's eigenaxis path flown in ``scale`` times its T (rates scale with 1 / T)."""
+    theta = float(quat_error_angle(x0[_Q], q_f))
+    return _path_guess(x0, [x0[_Q], q_f], h_f, intervals, scale * _reference_time(theta, inertia, g_max))
+
+
+def long_way_guess(x0: FloatArray, q_f: FloatArray, h_f: FloatArray, intervals: int, inertia: tuple[float, ...],
+                   g_max: float, scale: float = 1.0) -> Guess:
+    """The slerp the long way round: by 2 pi - theta about the opposite eigenaxis, ending at -q_f (the same
+    attitude); T = ``scale`` x twice the eigenaxis bang-bang time of 2 pi - theta."""
+    q0 = x0[_Q]
+    qf = q_f if float(np.dot(q0, q_f)) >= 0 else -q_f
+    d = _qmul(q0 * np.array([1.0, -1.0, -1.0, -1.0]), qf)  # q0* (x) q_f: the rotation in body axes
+    sin_half = float(np.linalg.norm(d[1:]))
+    axis = d[1:] / sin_half if sin_half > 1e-12 else np.array([1.0, 0.0, 0.0])
+    angle = 2 * math.pi - 2 * math.atan2(sin_half, float(d[0]))
+    way = [q0, _qmul(q0, _rotation(-axis, angle / 2)), _qmul(q0, _rotation(-axis, angle))]
+    return _path_guess(x0, way, h_f, intervals, scale * _reference_time(angle, inertia, g_max))
+
+
+def waypoint_guess(rng: np.random.Generator, x0: FloatArray, q_f: FloatArray, h_f: FloatArray, intervals: int,
+                   inertia: tuple[float, ...], g_max: float, spread: float) -> Guess:
+    """Like :func:`random_guess` with the waypoint up to ``spread`` rad (uniform angle, random axis) off the
+    midpoint, T uniform in 0.5-4 eigenaxis bang-bang times."""
+    q_way = _qmul(_slerp(x0[_Q], q_f, np.array([0.5]))[0], _rotation(_unit(rng.normal(size=3)),
+                                                                      rng.uniform(0.0, spread)))
+    theta = float(quat_error_angle(x0[_Q], q_f))
+    t_guess = rng.uniform(0.5, 4.0) * bang_bang_time(max(theta, 0.05), inertia, g_max)
+    return _path_guess(x0, [x0[_Q], q_way, q_f], h_f, intervals, t_guess)
+
+
+def _unit(v: FloatArray) -> FloatArray:
+    out: FloatArray = v / np.linalg.norm(v)
+    return out
+
+
+def compressed_guess(history: dict[str, FloatArray], intervals: int, g_max: float, t_new: float) -> Guess:
+    """The analytic law's trajectory (:func:`analytic_guess`) flown in ``t_new`` s instead of its t_f: the same
+    attitudes and wheel momenta, rates x (t_f / t_new), torques x (t_f / t_new)^2 clipped to g_max."""
+    t_f, x, g = analytic_guess(history, intervals, g_max)
+    c = t_f / t_new
+    x = x.copy()
+    x[1:, _W] *= c
+    x[-1, _W] = 0.0
+    return t_new, x, np.clip(g * c * c, -g_max, g_max)
+
+
+def wheel_sign_guess(x0: FloatArray, q_f: FloatArray, h_f: FloatArray, intervals: int, inertia: tuple[float, ...],
+                     g_max: float, h_max: float, signs: tuple[float, float]) -> Guess:
+    """The interpolated guess with the wheels driven toward saturation: h_i swings by ``signs[i]`` x 0.8 h_max
+    (a half sine over the maneuver, clipped to 0.95 h_max) on top of the linear profile, torques from dh/dt
+    (a bang-bang sign pattern: toward ``signs`` first, back after)."""
+    t_g, x, _ = interpolated_guess(x0, q_f, h_f, intervals, inertia, g_max)
+    tau = np.linspace(0.0, 1.0, intervals + 1)[:, None]
+    h = x[:, _H] + np.asarray(signs, dtype=np.float64) * 0.8 * h_max * np.sin(math.pi * tau)
+    x[:, _H] = np.clip(h, -0.95 * h_max, 0.95 * h_max)
+    x[0] = x0
+    g = np.clip(np.diff(x[:, _H], axis=0) / (t_g / intervals), -g_max, g_max)
+    return t_g, x, g
+
+
+def perturbed_guess(rng: np.random.Generator, base: Guess, g_max: float, sigma: float) -> Guess:
+    """A basin-hopping step from a solution: T x exp(0.1 sigma n), torques + sigma g_max n (clipped), the interior
+    nodes' attitudes rotated about one random axis by up to sigma x 30 deg (a half sine over the maneuver)."""
+    t, x, g = base
+    n = len(g)
+    x = np.array(x, dtype=np.float64, copy=True)
+    axis = _unit(rng.normal(size=3))
+    for k in range(1, n):
+        x[k, _Q] = _qmul(x[k, _Q], _rotation(axis, sigma * math.radians(30.0) * math.sin(math.pi * k / n)))
+    g = np.clip(g + sigma * g_max * rng.normal(size=g.shape), -g_max, g_max)
+    return t * math.exp(0.1 * sigma * rng.normal()), x, g
+
+
+#: parameters the wide kinds cycle through, variant j using entry j % len
+TIME_SCALES = (0.6, 1.6, 0.8, 1.2, 0.45, 2.0)
+LONG_WAY_SCALES = (1.0, 0.7, 1.4)
+WAYPOINT_SPREADS = (math.pi / 6, 3 * math.pi / 4, math.pi)
+COMPRESSED_SCALES = (1.0, 0.6, 1.6)
+WHEEL_SIGNS = ((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0))
+PERTURB_SIGMAS = (0.3, 0.6, 1.0)
+
+
+def _first_pass_guesses(plan: dict[str, int], rng: np.random.Generator, x0: FloatArray, q_f: FloatArray,
+                        h_f: FloatArray, hist: dict[str, FloatArray] | None, params: SpacecraftParams,
+                        intervals: int) -> list[tuple[str, Guess]]:
+    """The wide kinds that need no earlier solution, named ``kindJ``."""
+    j_, g_max = params.inertia, params.max_torque
+    theta = float(quat_error_angle(x0[_Q], q_f))
+    out: list[tuple[str, Guess]] = []
+    for j in range(plan["long_way"]):
+        out.append((f"long_way{j}", long_way_guess(x0, q_f, h_f, intervals, j_, g_max,
+                                                   LONG_WAY_SCALES[j % len(LONG_WAY_SCALES)])))
+    for j in range(plan["time_scaled"]):
+        out.append((f"time_scaled{j}", time_scaled_guess(x0, q_f, h_f, intervals, j_, g_max,
+                                                         TIME_SCALES[j % len(TIME_SCALES)])))
+    for j in range(plan["waypoint"]):
+        out.append((f"waypoint{j}", waypoint_guess(rng, x0, q_f, h_f, intervals, j_, g_max,
+                                                   WAYPOINT_SPREADS[j % len(WAYPOINT_SPREADS)])))
+    if hist is not None:  # no analytic trajectory (the law did not converge): no compressed guesses
+        for j in range(plan["compressed"]):
+            t_new = COMPRESSED_SCALES[j % len(COMPRESSED_SCALES)] * _reference_time(theta, j_, g_max)
+            out.append((f"compressed{j}", compressed_guess(hist, intervals, g_max, t_new)))
+    for j in range(plan["wheel_sign"]):
+        out.append((f"wheel_sign{j}", wheel_sign_guess(x0, q_f, h_f, intervals, j_, g_max,
+                                                       params.max_wheel_momentum, WHEEL_SIGNS[j % len(WHEEL_SIGNS)])))
+    return out
+
+
 def _solve(x0: FloatArray, q_f: FloatArray, params: SpacecraftParams, options: OptimalOptions, key: NLPKey,
            guess: tuple[float, FloatArray, FloatArray], name: str) -> Solve:
     solver, bounds = build_nlp(key)
@@ -310,7 +476,7 @@ def _refined_guess(s: Solve, params: SpacecraftParams) -> tuple[float, FloatArra
 
 def solve_to_attitude(x0: Any, q_target: Any, params: SpacecraftParams | None = None,
                       options: OptimalOptions | None = None, *,
-                      guesses: list[tuple[str, tuple[float, FloatArray, FloatArray]]] | None = None) -> Maneuver:
+                      guesses: list[tuple[str, Guess]] | None = None) -> Maneuver:
     """Minimum time from ``x0`` to rest at ``q_target`` (either sign); every solve is recorded.
 
     ``guesses`` are tried in order, (name, (T s, nodes (N + 1, 9), torques (N, 2)));
@@ -327,13 +493,24 @@ def solve_to_attitude(x0: Any, q_target: Any, params: SpacecraftParams | None = 
         h_f = (dcm_from_quat(q_f).T @ h_n)[0:2]
         guesses = [("interpolated", interpolated_guess(x0, q_f, h_f, options.intervals, params.inertia,
                                                        params.max_torque))]
-    man = Maneuver(rest=-1)
+    return _finish(x0, q_f, params, options, _coarse(x0, q_f, params, options, guesses, Maneuver(rest=-1)))
+
+
+def _coarse(x0: FloatArray, q_f: FloatArray, params: SpacecraftParams, options: OptimalOptions,
+            guesses: list[tuple[str, Guess]], man: Maneuver) -> Maneuver:
+    """``man`` with the guesses solved on N intervals (appended to its solves) and the fastest converged kept."""
     key = options.key(params)
     for name, guess in guesses:
         s = _solve(x0, q_f, params, options, key, guess, name)
         man.solves.append(s)
         if s.ok and (man.coarse is None or s.t < man.coarse.t):
             man = replace(man, coarse=s)
+    return man
+
+
+def _finish(x0: FloatArray, q_f: FloatArray, params: SpacecraftParams, options: OptimalOptions,
+            man: Maneuver) -> Maneuver:
+    """The refinement of the fastest N solve on 2 N intervals, then the criterion solve from the best."""
     if options.refine and man.coarse is not None:
         sub = options.substeps // 2 if options.substeps % 2 == 0 else options.substeps
         fine_key = options.key(params, intervals=2 * options.intervals, substeps=sub)
@@ -364,20 +541,31 @@ def solve_min_time(x0: Any, target: Any, sigma_b: Any, params: SpacecraftParams 
     the analytic law flown to that rest attitude (its t_f is recorded as
     ``analytic_t_f``), then the interpolated guess and ``options.multistart`` random ones
     (generator seeded by ``seed``).
+
+    With ``options.wide`` (the wide multistart), the same guesses drawn the same way, then
+    the :data:`WIDE_KINDS` of :func:`wide_plan` (their random draws from a second generator,
+    seeded by ``(seed, 1)``): first the kinds that need no solution, for every rest attitude;
+    then ``other_rest`` (the other rest attitude's fastest N solve as the guess) and the
+    ``perturbed`` steps, each from the fastest N solve so far of that rest attitude. The
+    fastest converged N solve of each rest attitude is then refined and the criterion solved
+    exactly as without ``wide``.
     """
     params = params or SpacecraftParams()
     options = options or OptimalOptions()
     x0 = _check_state(x0)
     geo = _geometry(x0, target, sigma_b, params)
     rng = np.random.default_rng(seed)
-    out = []
+    plan = wide_plan(options.wide, options.multistart) if options.wide else None
+    wide_rng = np.random.default_rng([seed, 1])
+    mans: dict[int, Maneuver] = {}
     for k in rests:
         if k not in (0, 1):
             raise ValueError(f"rests must contain 0 and/or 1 (the two Eq. 13 solutions), got {rests!r}")
         ctrl = ControllerParams(target_solution="first" if k == 0 else "second")
         r = run_states(x0[None], params, geo, ctrl, t_max=analytic_t_max)
         t_f = float(r.t_f[0])
-        guesses: list[tuple[str, tuple[float, FloatArray, FloatArray]]] = []
+        guesses: list[tuple[str, Guess]] = []
+        hist = None
         if math.isfinite(t_f):
             hist = simulate_history(x0, params.as_row(), geo.c_in[0], geo.euler[0, k, [0, 2]], ctrl, duration=t_f)
             guesses.append(("analytic", analytic_guess(hist, options.intervals, params.max_torque)))
@@ -387,9 +575,28 @@ def solve_min_time(x0: Any, target: Any, sigma_b: Any, params: SpacecraftParams 
         for j in range(options.multistart):
             guesses.append((f"random{j}", random_guess(rng, x0, q_f, h_f, options.intervals, params.inertia,
                                                        params.max_torque)))
-        man = solve_to_attitude(x0, geo.quat[0, k], params, options, guesses=guesses)
-        out.append(replace(man, rest=k, analytic_t_f=t_f))
-    return out
+        if plan is None:
+            man = solve_to_attitude(x0, q_f, params, options, guesses=guesses)
+        else:
+            guesses += _first_pass_guesses(plan, wide_rng, x0, q_f, h_f, hist, params, options.intervals)
+            man = _coarse(x0, _check_quat(q_f), params, options, guesses, Maneuver(rest=k))
+        mans[k] = replace(man, rest=k, analytic_t_f=t_f)
+    if plan is not None:
+        first = {k: m.coarse for k, m in mans.items()}  # the other rest attitude's solution before its second pass
+        for k in rests:
+            q_f = _check_quat(geo.quat[0, k])
+            other = first.get(1 - k)
+            if other is not None:
+                mans[k] = _coarse(x0, q_f, params, options, [("other_rest", (other.t, other.x, other.g))], mans[k])
+            for j in range(plan["perturbed"]):
+                best = mans[k].coarse
+                if best is None:  # nothing converged to hop from
+                    break
+                guess = perturbed_guess(wide_rng, (best.t, best.x, best.g), params.max_torque,
+                                        PERTURB_SIGMAS[j % len(PERTURB_SIGMAS)])
+                mans[k] = _coarse(x0, q_f, params, options, [(f"perturbed{j}", guess)], mans[k])
+            mans[k] = _finish(x0, q_f, params, options, mans[k])
+    return [mans[k] for k in rests]
 
 
 def replay(x0: Any, solve: Solve, params: SpacecraftParams | None = None, *,
