@@ -239,6 +239,8 @@ def main(argv: list[str] | None = None) -> int:
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--bound", default="s12345_n200",
                         help="the bound to test: a shipped name (%(default)s) or a results.json (default %(default)s)")
+    parser.add_argument("--seed", type=int, default=None, help="the starts' seed; must be the bound file's "
+                                                                   "(default: the bound file's)")
     parser.add_argument("--starts", type=int, default=50, help="the first N starts of the bound file (default 50)")
     parser.add_argument("--guesses", type=int, default=24, help="guesses per rest attitude (default %(default)s)")
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
@@ -279,6 +281,9 @@ def main(argv: list[str] | None = None) -> int:
     if SpacecraftParams.coerce(bmeta.get("params")) != SpacecraftParams():
         parser.error(f"--bound: {path} was solved for other spacecraft parameters than the defaults the study uses")
     seed = int(bmeta.get("seed", 12345))
+    if args.seed is not None and args.seed != seed:
+        parser.error(f"--seed must be the bound file's seed {seed} (its starts are env.reset(seed={seed} + i)), "
+                     f"got {args.seed}")
     x0, tau, sigma = starts(args.starts, seed, "compare")
     for i in range(args.starts):
         if not np.array_equal(np.asarray(brecs[i]["x0"], dtype=np.float64), x0[i]):
