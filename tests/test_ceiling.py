@@ -67,4 +67,5 @@ def test_compare_reports_the_ratio_and_fails_on_a_violation(tmp_path):
     argv[-1] = str(tmp_path / "bad.json")
     argv[argv.index("--out") + 1] = str(tmp_path / "b")
     assert compare.main(argv) == 1
-    assert "ERROR: t_f < t_opt" in (tmp_path / "b" / "report.md").read_text()
+    report = (tmp_path / "b" / "report.md").read_text()
+    assert "ERROR: faster than the best-known bound on starts [" in report and "]: investigate" in report

@@ -183,7 +183,7 @@ def _ceiling_table(outs: dict[str, dict[str, FloatArray]], bound: Bound) -> tupl
         figures[name] = r
         bad = r["violations"]
         rows.append([name, r["starts"], f"{r['median']:.2f}", f"{r['p90']:.2f}", f"{r['worst']:.2f}",
-                     f"ERROR: t_f < t_opt on starts {bad[:10]}: investigate" if bad else "none"])
+                     f"ERROR: faster than the best-known bound on starts {bad[:10]}: investigate" if bad else "none"])
     t = bound.t[np.isfinite(bound.t)]
     header = ["policy", "starts with both", "t_f / t_opt median", "p90", "worst",
               "faster than the best-known bound"]
@@ -473,8 +473,8 @@ def main(argv: list[str] | None = None) -> int:
     atomic_write_text(args.out / "summary.json", json.dumps(summary, indent=2, default=float) + "\n")
     print(f"report: {args.out / 'report.md'} (and summary.json)")
     if ceiling and any(r["violations"] for r in ceiling.values()):
-        print("error: a policy was faster than the best-known minimum-time bound (see the table): investigate (a bug "
-              "in its evaluation, or a better optimum than the optimizer's multistart found)",
+        print("error: a policy was faster than the best-known bound (see the table): investigate (a bug in its "
+              "evaluation, or a better optimum than the bound's multistart found)",
               file=sys.stderr)
         return 1
     return 0

@@ -4,7 +4,8 @@
 per start, the minimum time to rest (``t_opt_s``) and, where solved, the minimum time to meet
 the paper's criterion (``t_criterion_s``). These are the best local optima IPOPT found from its
 multistart (the analytic law's trajectory and three other guesses, both rest attitudes): an
-upper bound on the true minimum time, not a proof of it. A policy's t_f (the first step end
+upper bound on the true minimum time, not a proof of it (``python -m baselines.optimal.multistart``
+measures how far from global it may be). A policy's t_f (the first step end
 inside the criterion) below it is reported by :func:`ratios` as a violation: faster than the
 best-known bound, to be investigated (a bug in the policy's evaluation, or an optimum the
 multistart missed).

@@ -164,7 +164,8 @@ def table(s: dict[str, Any]) -> str:
 
     m, n = s["meta"], s["starts"]
     head = (f"{n} starts (the first {n} of `{m['bound']}`, each checked bit for bit), {m['guesses']} guesses per rest "
-            f"attitude ({', '.join(f'{k} {v}' for k, v in m['plan'].items())}), both rest attitudes, the bound file's "
+            f"attitude ({', '.join(f'{k} {v}' for k, v in m['plan'].items())}), both rest attitudes, "
+            f"{'the bound file' if m.get('comparable') else 'NOT the bound file (times not comparable)'}'s "
             f"settings (N = {m['options']['intervals']} -> {2 * m['options']['intervals']}, "
             f"{m['options']['substeps']} RK4 substeps, tol {m['options']['tol']:g}); "
             f"{s['solves_per_rest']['median']:.0f} solves per rest attitude (median), wall time per start median "
@@ -178,7 +179,8 @@ def table(s: dict[str, Any]) -> str:
                      _pct(i["all"]["median"]), _pct(i["all"]["p90"]), _pct(i["all"]["max"]),
                      f"{i['ratio_factor']['max']:.4f}"])
     imp = markdown_table(["time", "starts improved > 0.1 %", "improved > 1e-6", "slower > 1e-6",
-                          "improvement median", "p90", "max", "largest t_f / bound factor"], rows)
+                          "improvement median", "p90", "max",
+                          "t_f / bound would grow by, max factor"], rows)
     per = s["improvement"]["t_opt_s"]["per_start"]
     detail = ("Starts where the wide multistart found a faster t_opt (relative improvement): "
               + (", ".join(f"{k}: {_pct(v)}" for k, v in sorted(per.items(), key=lambda kv: -kv[1])) or "none") + ".")
@@ -293,7 +295,8 @@ def main(argv: list[str] | None = None) -> int:
     meta = {"command": command, "bound": shown, "bound_command": bmeta.get("command", "?"), "seed": seed,
             "guesses": args.guesses, "plan": {"analytic": 1, "interpolated": 1, "random": base.multistart,
                                               **wide_plan(args.guesses, base.multistart)},
-            "options": asdict(options), "workers": args.workers}
+            "options": asdict(options), "workers": args.workers,
+            "comparable": all(bmeta.get("options", {}).get(k) == v for k, v in opts.items())}
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     meta_path, jsonl = out / "meta.json", out / "starts.jsonl"

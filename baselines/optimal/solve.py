@@ -7,7 +7,8 @@ CasADi + IPOPT, direct multiple shooting). :func:`solve_min_time` does it for bo
 rest attitudes of an admissible target (paper Eq. 13), warm started from the analytic
 law's trajectory (a second, interpolated guess if that fails), refines the control grid
 (N -> 2 N) and keeps the faster rest attitude. Only IPOPT's ``Solve_Succeeded`` counts as
-a bound. :func:`replay` flies the controls in the env's own physics
+a bound; ``OptimalOptions(wide=G)`` adds the wide multistart's guess kinds (:data:`WIDE_KINDS`,
+G guesses per rest attitude in all). :func:`replay` flies the controls in the env's own physics
 (:func:`ssap_env.dynamics.propagate`) and :func:`close_with_lqr` finishes the last
 fraction of a degree with an LQR when the replay alone misses the paper's criterion.
 
