@@ -143,7 +143,8 @@ def test_study_resumes_from_its_records_and_summarizes(tmp_path, capsys) -> None
     assert summary["default_guesses_reproduced"] == {"compared": 8, "bit_identical": 8, "within_1e-9": 8}
     assert summary["margin"]["bound_all"]["n"] == 200 and summary["margin"]["bound_all"]["above_0.1%"] == 99
     assert summary["margin"]["wide"]["median"] == pytest.approx(1 - rec["t_criterion_s"] / rec["t_opt_s"])
-    assert sum(summary["wins"].values()) == 1 and sum(summary["statuses"]["random"].values()) == 4
+    assert summary["wins"] == {} and summary["rest_pairs_won"] == 0 and summary["rest_pairs"] == 2
+    assert sum(summary["statuses"]["random"].values()) == 4 and summary["criterion_slower_than_rest"]["wide"] == []
     assert "criterion-set margin" in (out / "report.md").read_text()
     with pytest.raises(SystemExit):  # another setting in the same folder is refused
         _run(out, "--bound", "s12345_n200_hmax1")
@@ -169,3 +170,23 @@ def test_bad_inputs_exit_2_naming_the_parameter(tmp_path, capsys, args: list[str
     assert e.value.code == 2
     err = capsys.readouterr().err
     assert "error:" in err and all(n in err for n in names), err
+
+
+def test_summary_credits_the_kind_that_found_a_faster_optimum() -> None:
+    """A wide kind beating every default guess is a win for it; a perturbation that only re-finds it is not."""
+    from baselines.optimal.ceiling import shipped_bound
+    from baselines.optimal.multistart import summarize
+
+    bound = json.loads(shipped_bound().read_text())["starts"]
+    rec = json.loads(json.dumps(bound[0]))
+    rest = rec["rests"][rec["best_rest"]]
+    t = min(s["t_s"] for s in rest["solves"] if s["guess"] == "analytic") * 0.9
+    ok = {"status": "Solve_Succeeded", "iterations": 9, "wall_time_s": 1.0, "intervals": 40, "substeps": 4}
+    rest["solves"][4:4] = [{**ok, "guess": "long_way0", "t_s": t}, {**ok, "guess": "perturbed0", "t_s": t}]
+    rec.update(t_opt_s=0.9 * rec["t_opt_s"], bound_t_opt_s=rec["t_opt_s"], bound_t_criterion_s=rec["t_criterion_s"])
+    s = summarize([rec], bound, {})
+    assert s["wins"] == {"long_way": 1} and s["rest_pairs_won"] == 1
+    assert s["reached_best"]["long_way"] == s["reached_best"]["perturbed"] == 1 and "analytic" not in s["reached_best"]
+    imp = s["improvement"]["t_opt_s"]
+    assert imp["improved_by_more_than_0.1%"] == 1 and imp["all"]["max"] == pytest.approx(0.1)
+    assert imp["ratio_factor"]["max"] == pytest.approx(1 / 0.9) and list(imp["per_start"]) == ["0"]

@@ -26,7 +26,6 @@ import json
 import math
 import os
 import sys
-import time
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict
@@ -42,6 +41,8 @@ MEANINGFUL = 1e-3
 NOISE = 1e-6
 #: solves that are not guesses
 _NOT_GUESSES = ("refined", "criterion")
+#: the default pipeline's guess kinds
+_DEFAULT_KINDS = ("analytic", "interpolated", "random")
 #: the bound file's options the study reuses (so its times are comparable)
 _SOLVER_FIELDS = ("intervals", "substeps", "refine", "wheel2", "tol", "max_iter", "max_cpu_time", "multistart",
                   "criterion", "criterion_margin")
@@ -68,6 +69,13 @@ def _f(v: Any) -> float:
         return float(v)
     except (TypeError, ValueError):
         return math.nan
+
+
+def _criterion_slower(records: list[dict[str, Any]]) -> list[list[int]]:
+    """(start, rest attitude) pairs whose criterion solve ended slower than the same rest attitude's t_opt (it is
+    warm started from that maneuver, so it left for another local optimum)."""
+    return [[r["index"], rest["rest"]] for r in records for rest in r["rests"]
+            if _f(rest.get("t_criterion_s")) > _f(rest.get("t_opt_s"))]
 
 
 def _coarse_winner(rest: dict[str, Any]) -> dict[str, Any] | None:
@@ -104,7 +112,7 @@ def summarize(records: list[dict[str, Any]], bound_records: list[dict[str, Any]]
     wins: dict[str, int] = {}
     reached: dict[str, int] = {}
     statuses: dict[str, dict[str, int]] = {}
-    pairs = 0
+    pairs = pairs_won = 0
     for r in records:
         for rest in r["rests"]:
             for s in rest["solves"]:
@@ -120,11 +128,16 @@ def summarize(records: list[dict[str, Any]], bound_records: list[dict[str, Any]]
                 if s["guess"] not in _NOT_GUESSES and s["status"] == "Solve_Succeeded":
                     k = guess_kind(s["guess"])
                     best_by_kind[k] = min(best_by_kind.get(k, math.inf), s["t_s"])
-            for k, t in best_by_kind.items():
-                if t <= w["t_s"] * (1 + NOISE):
-                    reached[k] = reached.get(k, 0) + 1
-            if rest["rest"] == r.get("best_rest"):
-                wins[guess_kind(w["guess"])] = wins.get(guess_kind(w["guess"]), 0) + 1
+            top = [k for k, t in best_by_kind.items() if t <= w["t_s"] * (1 + NOISE)]
+            for k in top:
+                reached[k] = reached.get(k, 0) + 1
+            default = min((best_by_kind.get(k, math.inf) for k in _DEFAULT_KINDS), default=math.inf)
+            if w["t_s"] < default * (1 - NOISE):  # the default guesses missed this optimum: a win for who found it
+                pairs_won += 1
+                others = min((t for k, t in best_by_kind.items() if k != "perturbed"), default=math.inf)
+                for k in top:  # a perturbation found it only if it beat every other guess (it starts from the best)
+                    if k != "perturbed" or w["t_s"] < others * (1 - NOISE):
+                        wins[k] = wins.get(k, 0) + 1
     # the default guesses (solved first, drawn as in the bound's run) against the bound file's same solves
     same = close = compared = 0
     for r, b in zip(records, (bound_records[r["index"]] for r in records), strict=True):
@@ -141,6 +154,7 @@ def summarize(records: list[dict[str, Any]], bound_records: list[dict[str, Any]]
         "meta": meta, "starts": len(records), "indices": [r["index"] for r in records],
         "improvement": improvement, "wins": dict(sorted(wins.items(), key=lambda kv: -kv[1])),
         "reached_best": dict(sorted(reached.items(), key=lambda kv: -kv[1])), "rest_pairs": pairs,
+        "rest_pairs_won": pairs_won,
         "statuses": statuses,
         "best_rest_changed": int(sum(r.get("best_rest") != bound_records[r["index"]].get("best_rest")
                                      for r in records)),
@@ -149,6 +163,8 @@ def summarize(records: list[dict[str, Any]], bound_records: list[dict[str, Any]]
         "solves_per_rest": _stats([float(n) for n in solves]),
         "replays_meet_criterion": int(sum(bool(r.get("fine_meets_criterion")) for r in records)),
         "criterion_replays_meet": int(sum(bool(r.get("criterion_fine_meets")) for r in records)),
+        "criterion_slower_than_rest": {"bound_all": _criterion_slower(bound_records),
+                                       "wide": _criterion_slower(records)},
         "margin": {"bound_all": margins(bound_records), "bound_same_starts": margins(
             [bound_records[r["index"]] for r in records]), "wide": margins(records)},
     }
@@ -156,6 +172,15 @@ def summarize(records: list[dict[str, Any]], bound_records: list[dict[str, Any]]
 
 def _pct(x: float) -> str:
     return "-" if not math.isfinite(x) else f"{100 * x:.2f} %"
+
+
+def _pairs(p: list[list[int]]) -> str:
+    return f"{len(p)} ({', '.join(f'{i}/{k}' for i, k in p[:8])}{', ...' if len(p) > 8 else ''})" if p else "none"
+
+
+def _rel(x: float) -> str:
+    """A relative change: in % when it shows there, else in scientific notation (solver-noise sizes)."""
+    return _pct(x) if not math.isfinite(x) or abs(x) >= 1e-4 or x == 0 else f"{x:.1e}"
 
 
 def table(s: dict[str, Any]) -> str:
@@ -175,10 +200,12 @@ def table(s: dict[str, Any]) -> str:
     for key, label in (("t_opt_s", "t_opt (to rest)"), ("t_criterion_s", "t_criterion (the comparison's bound)")):
         i = s["improvement"][key]
         rows.append([label, f"{i['improved_by_more_than_0.1%']} / {i['starts']}",
-                     f"{i['improved_beyond_noise']} / {i['starts']}", f"{i['slower_beyond_noise']}",
-                     _pct(i["all"]["median"]), _pct(i["all"]["p90"]), _pct(i["all"]["max"]),
+                     f"{i['improved_beyond_noise']} / {i['starts']}", f"{i['improved_at_all']} / {i['starts']}",
+                     f"{i['slower_beyond_noise']}",
+                     _rel(i["all"]["median"]), _rel(i["all"]["p90"]), _rel(i["all"]["max"]),
                      f"{i['ratio_factor']['max']:.4f}"])
-    imp = markdown_table(["time", "starts improved > 0.1 %", "improved > 1e-6", "slower > 1e-6",
+    imp = markdown_table(["time", "starts improved > 0.1 %", "improved > 1e-6", "improved at all (> 0)",
+                          "slower > 1e-6",
                           "improvement median", "p90", "max",
                           "t_f / bound would grow by, max factor"], rows)
     per = s["improvement"]["t_opt_s"]["per_start"]
@@ -189,8 +216,9 @@ def table(s: dict[str, Any]) -> str:
               str(s["reached_best"].get(k, "-") if k not in _NOT_GUESSES else "-"),
               ", ".join(f"{st} {c}" for st, c in sorted(s["statuses"][k].items(), key=lambda kv: -kv[1]))]
              for k in kinds]
-    kt = markdown_table(["guess kind", "wins (refined, faster rest attitude)",
-                         f"reached the best N solve (of {s['rest_pairs']} start x rest pairs)", "statuses"], krows)
+    kt = markdown_table(["guess kind", f"found it where the default guesses missed it (of {s['rest_pairs_won']} "
+                                       "pairs)", f"reached the best N solve (of {s['rest_pairs']} start x rest pairs)",
+                         "statuses"], krows)
     mrows = [[label, str(g["n"]), _pct(g["median"]), _pct(g["p90"]), _pct(g["max"]), str(g["above_0.1%"])]
              for label, g in ((f"bound file, all {s['margin']['bound_all']['n']} starts", s["margin"]["bound_all"]),
                               (f"bound file, these {n} starts", s["margin"]["bound_same_starts"]),
@@ -200,9 +228,12 @@ def table(s: dict[str, Any]) -> str:
     rep = s["default_guesses_reproduced"]
     tail = (f"The default guesses, solved first, reproduce the bound file's N = {m['options']['intervals']} solves: "
             f"{rep['bit_identical']} of {rep['compared']} bit for bit, {rep['within_1e-9']} within 1e-9. "
-            f"Faster rest attitude changed on {s['best_rest_changed']} starts. Replays at <= 0.05 s meeting the "
-            f"criterion: {s['replays_meet_criterion']} / {n} (to rest), {s['criterion_replays_meet']} / {n} "
-            "(criterion solves).")
+            f"Faster rest attitude changed on {s['best_rest_changed']} starts. (start, rest attitude) pairs whose "
+            f"criterion solve ended slower than its own t_opt (it left the warm start for another local optimum): "
+            f"{_pairs(s['criterion_slower_than_rest']['wide'])} here, "
+            f"{_pairs(s['criterion_slower_than_rest']['bound_all'])} in the bound file. Replays at <= 0.05 s "
+            f"meeting the criterion: {s['replays_meet_criterion']} / {n} (to rest), "
+            f"{s['criterion_replays_meet']} / {n} (criterion solves).")
     return "\n\n".join([head, imp, detail, kt, mt, tail])
 
 
@@ -313,7 +344,6 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"{jsonl}: start {i} is not start {i} of seed {seed}; remove the file")
     todo = [] if args.report_only else [i for i in range(args.starts) if i not in done]
     jobs = [(i, x0[i].tolist(), tau[i].tolist(), sigma.tolist(), asdict(options), seed) for i in todo]
-    wall = time.perf_counter()
 
     def keep(rec: dict[str, Any]) -> None:
         b = brecs[rec["index"]]
@@ -334,7 +364,7 @@ def main(argv: list[str] | None = None) -> int:
             for fut in as_completed([pool.submit(_worker, j) for j in jobs]):
                 keep(fut.result())
     records = [done[i] for i in sorted(done)]
-    summary = summarize(records, brecs, {**meta, "this_run_wall_time_s": time.perf_counter() - wall})
+    summary = summarize(records, brecs, meta)
     _atomic_json(out / "summary.json", summary)
     text = f"# The bound's wide multistart\n\nCommand: `{meta['command']}`\n\n{table(summary)}\n"
     (out / "report.md").write_text(text)
