@@ -28,7 +28,7 @@ __all__ = ["BLOCKS", "ROOT", "render_page", "main"]
 
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "docs" / "results"
-PAGES = ("README.md", "docs/speed.md", "docs/results.md", "docs/reliability.md")
+PAGES = ("README.md", "docs/speed.md", "docs/results.md", "docs/reliability.md", "docs/optimal.md")
 _BLOCK = re.compile(r"(<!-- generated: (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- end generated: (?P=name) -->)", re.S)
 
 
@@ -154,8 +154,11 @@ def _compare(s: dict[str, Any]) -> str:
     if hold:
         head += f"; held: the share of starts where the criterion then held for {hold:g} s"
     if ceiling:
-        head += ("; t_opt: the best minimum-time solution IPOPT found for the start (`python -m baselines.optimal`, "
-                 "a local optimum: an upper bound on the true minimum time, not a proof of it)")
+        into = "into the criterion set " if s["ceiling"].get("key") == "t_criterion_s" else ""
+        head += (f"; t_opt: the minimum time {into}of the best local optimum IPOPT found for the start from the "
+                 "default multistart (`python -m baselines.optimal`: the analytic law's trajectory and three other "
+                 "guesses per rest attitude, both rest attitudes), an upper bound on the true minimum time, not a "
+                 "proof of it (how far from global it may be: docs/optimal.md, Multistart)")
     return head + ".\n\n" + _md_table(header, rows)
 
 
@@ -169,8 +172,8 @@ def _headline(s: dict[str, Any]) -> str:
     ratios = sorted(ceil[n]["median"] for n in precision if n in ceil)
     law, res = pol["analytic"]["t_f"][2], pol["residual_ppo"]["t_f"][2]
     text = (f"The pure agents on `UnderactuatedPointingPrecision-v0` meet the paper's criterion (0.1 deg, 0.01 deg/s) "
-            f"on {min(rates):.1f}-{max(rates):.1f} % of the starts, {ratios[0]:.2f}-{ratios[-1]:.2f}x the minimum time "
-            f"at the median; the residual agent (PPO on top of the analytic law) keeps "
+            f"on {min(rates):.1f}-{max(rates):.1f} % of the starts, {ratios[0]:.2f}-{ratios[-1]:.2f}x the best-known "
+            f"minimum time at the median; the residual agent (PPO on top of the analytic law) keeps "
             f"{100 * pol['residual_ppo'][paper][0]:.1f} % and is {law / res:.2f}x faster than the law at the median "
             f"({res:.1f} s against {law:.1f} s), which is slowed by its own saturation management; the pure agents on "
             "v0's own interface learn the slew but not the final precision. Success is the first step end inside "
@@ -183,6 +186,12 @@ def _headline(s: dict[str, Any]) -> str:
         if held[worst] < 99:
             text += f" — `{worst}` leaves it again on {100 - held[worst]:.1f} % of the starts"
     return text + "."
+
+
+def _bound_multistart(s: dict[str, Any]) -> str:
+    from baselines.optimal.multistart import table
+
+    return table(s)
 
 
 #: block name -> how it is made
@@ -201,6 +210,9 @@ BLOCKS: dict[str, Block] = {
     "table1": Block("bench_mc/bench.json", _MC_BENCH, _table1),
     "headline": Block("compare/summary.json",
                       "python -m training.compare --episodes 1000 --seed 12345 --out docs/results/compare", _headline),
+    "bound-multistart": Block("bound_multistart/summary.json",
+                              "python -m baselines.optimal.multistart --starts 50 --seed 12345 --workers 1 "
+                              "--out docs/results/bound_multistart", _bound_multistart),
     "compare": Block("compare/summary.json",
                      "python -m training.compare --episodes 1000 --seed 12345 --out docs/results/compare", _compare),
 }
