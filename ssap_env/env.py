@@ -11,9 +11,9 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from ssap_env.compile_notice import FirstCall
 from ssap_env.dynamics import MODES
-from ssap_env.hold import advance_hold, check_hold_time, start_hold
+from ssap_env.hold import advance_hold, check_hold_bonus, check_hold_time, pay_bonus_when_declared, start_hold
+from ssap_env.ideal_path import IdealPath
 from ssap_env.info import single_step_info
 from ssap_env.keywords import check_keywords, keyword_names
 from ssap_env.layout import OBS, OBS_SIZE, OBSERVATIONS, T_ATT, T_POINT, T_REWARD, T_SUCCESS, TERM_SIZE
@@ -21,7 +21,6 @@ from ssap_env.params import SpacecraftParams
 from ssap_env.realism import Realism
 from ssap_env.realism.runtime import RealisticPath
 from ssap_env.scenario import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT, Scenario
-from ssap_env.transition import kernel_variant, observe_kernel, step_kernel
 
 __all__ = ["UnderactuatedPointingEnv", "DEFAULT_TIME_LIMIT", "DEFAULT_CONTROL_PERIOD", "make_env"]
 
@@ -139,7 +138,10 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     is declared, and the episode terminates, only at a step end where the criterion has held
     continuously for T s (``ssap_env.hold``); ``info`` then also has ``in_criterion`` (the
     criterion holds at this step end) and ``held_s`` (for how long, s). Dynamics, observation
-    and reward terms are unchanged (the success bonus is paid at every step end inside).
+    and reward terms are unchanged (the success bonus is paid at every step end inside), unless
+    ``hold_bonus="declared"`` (opt-in; default ``"every"``): the success bonus is then paid once, at
+    the step end that declares the success, and not at the other step ends inside the criterion
+    (``ssap_env.hold``; the same as ``"every"`` with ``hold_time=0``).
 
     ## Realism
     ``realism`` (:class:`ssap_env.realism.Realism`, a mapping of its knobs, the preset name
@@ -168,7 +170,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     ``rate_weight``, ``effort_weight``, ``success_bonus``, ``time_penalty``, ``success_angle_deg``,
     ``success_rate_deg_s``, ``observation`` (``"standard"`` or ``"precision"``), ``shaping_weight``
     (>= 0), ``shaping_gamma`` (in [0, 1]), ``realism`` (see Realism), ``hold_time`` (s, in [0, time_limit); see
-    Episode End), ``render_mode`` (None or ``"rgb_array"``).
+    Episode End), ``hold_bonus`` (``"every"`` or ``"declared"``; see Episode End), ``render_mode`` (None or ``"rgb_array"``).
 
     ## Info
     Always: ``time`` (s), ``attitude``, ``rates``, ``wheel_momentum`` (true state),
@@ -179,6 +181,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     ``feasibility_margin_deg``, ``rest_attitudes``.
 
     ## Version History
+    * the keyword ``hold_bonus`` (ssap_env > 0.1.0, opt-in): the success bonus once, at the held success.
     * the keyword ``hold_time`` (ssap_env > 0.1.0, opt-in): success that lasts; v0 (``hold_time=0``) unchanged.
     * ``UnderactuatedPointingPrecision-v0`` and the keywords ``action_mode="increment"``,
       ``observation="precision"``, ``shaping_weight``, ``shaping_gamma`` (ssap_env > 0.1.0): v0's
@@ -220,6 +223,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         shaping_gamma: float = 0.995,
         realism: Realism | Mapping[str, Any] | str | None = None,
         hold_time: float = 0.0,
+        hold_bonus: str = "every",
         render_mode: str | None = None,
     ) -> None:
         self.scenario = Scenario(
@@ -244,13 +248,14 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         self.max_episode_steps = int(np.ceil(self.time_limit / self.scenario.control_period - 1e-9))
         #: success must hold this long, s (ssap_env.hold; 0: the first step end inside the criterion, v0's)
         self.hold_time = check_hold_time(hold_time, self.time_limit)
+        #: where the success bonus is paid under hold_time > 0: "every" step end inside, or once, "declared"
+        self.hold_bonus = check_hold_bonus(hold_bonus)
         self._held = np.full(1, np.nan)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         layout = self.scenario.observation_layout
         low, high = layout.bounds(np.float32)
         self.observation_space = spaces.Box(low, high, shape=(layout.size,), dtype=np.float32)
         self._mode = MODES[action_mode]
-        self._bind_kernels()
         self._x: NDArray[np.float64] | None = None
         self._act = np.zeros((1, 2))
         self._obs = np.zeros((1, layout.size), dtype=np.float32)
@@ -261,8 +266,10 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         # Nominal until the first reset draws the episode's (possibly randomized) parameters.
         self._episode_params: SpacecraftParams = self.scenario.params
         knobs = self.scenario.realism_knobs
-        # any knob on: the realistic path (ssap_env.realism.runtime); all off: the ideal v0 kernel, untouched
-        self._real = None if knobs.is_ideal else RealisticPath(knobs, self.scenario, self.time_limit, 1)
+        # all knobs off: the ideal v0 kernels, untouched (ssap_env.ideal_path); any on: the realistic path
+        # (ssap_env.realism.runtime); both are called the same way
+        self._path: IdealPath | RealisticPath = (IdealPath(self.scenario) if knobs.is_ideal else
+                                                 RealisticPath(knobs, self.scenario, self.time_limit, 1))
 
     @property
     def params(self) -> SpacecraftParams:
@@ -287,12 +294,9 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         self._episode_params = d["params"]
         self._geometry = d["geometry"]
         self._time = 0.0
-        if self._real is None:
-            self._observe_kernel(self._x, self._p, self._task, self.scenario.reward_config, self._obs, self._terms)
-        else:
-            self._real.reset_one(0, self.np_random, d, self._mode)
-            self._real.observe(np.arange(1), self._x, self._p, self._task, self.scenario.reward_config, self._obs,
-                               self._terms)
+        self._path.reset_one(0, self.np_random, d, self._mode)
+        self._path.observe(np.arange(1), self._x, self._p, self._task, self.scenario.reward_config, self._obs,
+                           self._terms)
         if self.hold_time > 0:
             start_hold(self._held, self._terms[:, T_SUCCESS] > 0)
         info = self._info(False)
@@ -309,24 +313,23 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         if a.shape != (2,):
             raise ValueError(f"action must have shape (2,) (one entry per wheel), got shape {a.shape}")
         self._act[0] = a
-        if self._real is None:
-            bad = self._step_kernel(self._x, self._act, self._mode, self._p, self._task, self.scenario.reward_config,
-                                    self.scenario.n_substeps, self._obs, self._terms, self._clip)
-        else:
-            bad = self._real.step(self._x, self._act, self._mode, self._p, self._task, self.scenario.reward_config,
-                                  self._obs, self._terms, self._clip, [self.np_random])
+        bad = self._path.step(self._x, self._act, self._mode, self._p, self._task, self.scenario.reward_config,
+                              self._obs, self._terms, self._clip, [self.np_random])
         if bad >= 0:
             raise ValueError(f"action must be finite (allowed range [-1, 1]), got {a.tolist()}")
         self._time += self.scenario.control_period
         terms = self._terms[0]
+        success = inside = bool(terms[T_SUCCESS] > 0)
+        if self.hold_time > 0:  # success only once the criterion has held for hold_time (ssap_env.hold)
+            declared = advance_hold(self._held, self._terms[:, T_SUCCESS] > 0, self.scenario.control_period,
+                                    self.hold_time)
+            success = bool(declared[0])
+            if self.hold_bonus == "declared":
+                pay_bonus_when_declared(self._terms, declared, self.scenario.success_bonus)
         info = self._info(self._clip[0] > 0)
         # a target that H's drift has left inadmissible ends the episode (truncated: no rest attitude exists)
         lost = not info.get("target_admissible", True)
-        success = bool(terms[T_SUCCESS] > 0)
-        if self.hold_time > 0:  # success only once the criterion has held for hold_time (ssap_env.hold)
-            inside = success
-            success = bool(advance_hold(self._held, self._terms[:, T_SUCCESS] > 0, self.scenario.control_period,
-                                        self.hold_time)[0])
+        if self.hold_time > 0:
             info["is_success"], info["in_criterion"] = success, inside
             info["held_s"] = float(np.nan_to_num(self._held[0]))
             lost = lost and not success
@@ -334,9 +337,8 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
 
     def _info(self, clipped: bool) -> dict[str, Any]:
         info = single_step_info(self._terms[0], clipped, self._time, self._x[0])  # type: ignore[index]
-        if self._real is not None:
-            for key, value in self._real.info().items():
-                info[key] = value[0].copy() if value.ndim > 1 else value[0].item()
+        for key, value in self._path.info().items():  # the realistic path's keys (none on the ideal one)
+            info[key] = value[0].copy() if value.ndim > 1 else value[0].item()
         return info
 
     def render(self) -> NDArray[np.uint8] | None:
@@ -354,22 +356,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_renderer"] = None
-        # the compiled kernels are found again by variant (numba's cache has them), not pickled
-        del state["_step_kernel"], state["_observe_kernel"]
         return state
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
-        self._bind_kernels()
-
-    def _bind_kernels(self) -> None:
-        """This variant's compiled kernels, each compiled (announced if it takes a while) on its first call."""
-        sc = self.scenario
-        self._step_kernel = FirstCall(self, "_step_kernel", step_kernel(*kernel_variant(sc.observation,
-                                                                                        sc.shaping_weight)),
-                                      f"the env step ({sc.observation} observation)")
-        self._observe_kernel = FirstCall(self, "_observe_kernel", observe_kernel(sc.observation),
-                                         f"the env reset ({sc.observation} observation)")
 
 
 def _render_manual(doc: str) -> str:
