@@ -76,7 +76,10 @@ def test_interface_says_what_the_file_is(exported: dict[str, Path]) -> None:
         i = json.loads((folder / "interface.json").read_text())
         card = load_agent(name).card
         assert i["schema"] == export.SCHEMA and i["card_commit"] == card["git_commit"]
-        assert i["env_id"] == card["env_id"] and i["env_kwargs"] == card["env_kwargs"]
+        # the task's keywords; how training episodes ended (hold_time, hold_bonus) listed apart
+        assert i["env_id"] == card["env_id"]
+        assert {**i["env_kwargs"], **i["training_only_env_kwargs"]} == card["env_kwargs"]
+        assert not set(i["env_kwargs"]) & set(export.TRAINING_ONLY)
         assert i["control_period_s"] == 0.5 and i["max_episode_steps"] == 3000
         layout = OBSERVATIONS[card["env_kwargs"].get("observation", "standard")]
         fields = i["observation"]["fields"]

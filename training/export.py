@@ -81,8 +81,14 @@ def shipped_agents() -> list[str]:
 # ----------------------------------------------------------------------------- the interface
 
 
+#: how training episodes ended, not what the policy sees or does: the interface's env is the task's (success at
+#: the first step end inside the criterion, as in the comparison); interface.json lists them apart
+TRAINING_ONLY = ("hold_time", "hold_bonus")
+
+
 def _scenario_kwargs(card: dict[str, Any]) -> dict[str, Any]:
-    return {k: v for k, v in (card.get("env_kwargs") or {}).items() if k not in ("max_episode_steps", "autoreset_mode")}
+    return {k: v for k, v in (card.get("env_kwargs") or {}).items()
+            if k not in ("max_episode_steps", "autoreset_mode", *TRAINING_ONLY)}
 
 
 def make_env(env_id: str, env_kwargs: dict[str, Any]) -> Any:
@@ -179,6 +185,7 @@ def interface_for(card: dict[str, Any], name: str) -> dict[str, Any]:
         "card_command": card.get("command"),
         "env_id": env_id,
         "env_kwargs": env_kwargs,
+        "training_only_env_kwargs": {k: v for k, v in (card.get("env_kwargs") or {}).items() if k in TRAINING_ONLY},
         "control_period_s": scenario.control_period,
         "time_limit_s": env.unwrapped.time_limit,
         "max_episode_steps": env.unwrapped.max_episode_steps,
