@@ -114,7 +114,7 @@ def test_the_graph_clips_to_the_env_bounds(exported: dict[str, Path]) -> None:
 
 def test_flight_command_reports_latency_and_the_budget(exported: dict[str, Path], tmp_path: Path,
                                                        capsys: pytest.CaptureFixture[str]) -> None:
-    folder = exported["precision_sac"]
+    folder = exported["precision_ppo"]
     assert flight.main([str(folder), "--episodes", "2", "--out", str(tmp_path / "a")]) == 0
     s = json.loads((tmp_path / "a" / "summary.json").read_text())
     (r,) = s["runs"]
@@ -142,7 +142,7 @@ def test_flight_command_reports_latency_and_the_budget(exported: dict[str, Path]
 def test_bad_input_is_one_error_line(exported: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                      argv: list[str], names: tuple[str, ...]) -> None:
     (tmp_path / "EMPTY").mkdir()
-    where = {"EMPTY": str(tmp_path / "EMPTY"), "GOOD": str(exported["precision_sac"]), "X": str(tmp_path / "x")}
+    where = {"EMPTY": str(tmp_path / "EMPTY"), "GOOD": str(exported["precision_ppo"]), "X": str(tmp_path / "x")}
     command, *args = [where.get(a, a) for a in argv]
     main = export.main if command == "export" else flight.main
     assert main(args) == 2
@@ -156,7 +156,7 @@ def test_a_changed_file_is_refused(exported: dict[str, Path], tmp_path: Path) ->
     import shutil
 
     folder = tmp_path / "copy"
-    shutil.copytree(exported["precision_sac"], folder)
+    shutil.copytree(exported["precision_ppo"], folder)
     with (folder / "policy.onnx").open("ab") as f:
         f.write(b"\0")
     with pytest.raises(export.UsageError, match="sha256"):
