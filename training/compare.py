@@ -44,7 +44,7 @@ from baselines.workers import add_workers_argument, check_workers, parallel_work
 from ssap_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT, UnderactuatedPointingEnv
 from ssap_env.files import atomic_write_text
 from ssap_env.params import SpacecraftParams
-from training.loading import AGENTS_DIR
+from training.loading import AGENTS_DIR, HOLD_KEYWORDS, WRAPPER_KEYWORDS
 
 __all__ = ["main", "initial_conditions", "summarize", "env_settings", "policy_entries", "run_entries", "Entry",
            "CRITERIA"]
@@ -57,7 +57,7 @@ SHIPPED_SEED, SHIPPED_ENV = 12345, "UnderactuatedPointing-v0"
 #: success criteria: (name, attitude error deg, rate deg/s); the first is the paper's (docs/errata.md item 6)
 CRITERIA = (("paper (0.1 deg, 0.01 deg/s)", 0.1, 0.01), ("1 deg, 0.1 deg/s", 1.0, 0.1), ("5 deg, 0.5 deg/s", 5.0, 0.5))
 # env keywords that do not change the task an agent was trained on
-_NOT_SETTINGS = ("render_mode", "max_episode_steps", "autoreset_mode", "hold_time", "hold_bonus")
+_NOT_SETTINGS = ("render_mode", *WRAPPER_KEYWORDS, *HOLD_KEYWORDS)
 #: how long the comparison asks every policy to hold the paper's criterion after reaching it, s (--hold-time)
 DEFAULT_HOLD_S = 60.0
 #: keywords that change only how a policy acts, sees and is rewarded, not the spacecraft, the starts or when an

@@ -24,6 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 __all__ = ["BLOCKS", "ROOT", "render_page", "main"]
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -179,9 +181,9 @@ def _ceiling(s: dict[str, Any]) -> str:
     law = ceil["policies"]["analytic"]
 
     def stats(values: list[float]) -> list[float]:
-        x = [v for v in values if math.isfinite(v)]
-        x.sort()
-        return [_percentile(x, 50), _percentile(x, 10), _percentile(x, 90), x[-1]]
+        x = np.asarray(values)
+        x = x[np.isfinite(x)]
+        return [float(np.percentile(x, 50)), float(np.percentile(x, 10)), float(np.percentile(x, 90)), float(x.max())]
 
     t_opt = [float(r["t_opt_s"]) for r in starts]
     t_crit = [float(r["t_criterion_s"]) for r in starts]
@@ -200,14 +202,6 @@ def _ceiling(s: dict[str, Any]) -> str:
             f"bound from `{bound_file.relative_to(ROOT)}`.")
     return head + "\n\n" + _md_table(["quantity", "median", "p10", "p90", "max"],
                                       [[name, *(fmt.format(v) for v in values)] for name, values, fmt in rows])
-
-
-def _percentile(sorted_x: list[float], q: float) -> float:
-    """numpy's default (linear) percentile of an ascending list."""
-    pos = (len(sorted_x) - 1) * q / 100
-    lo = math.floor(pos)
-    hi = min(lo + 1, len(sorted_x) - 1)
-    return sorted_x[lo] + (sorted_x[hi] - sorted_x[lo]) * (pos - lo)
 
 
 def _flight(s: dict[str, Any]) -> str:

@@ -38,6 +38,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from training.loading import HOLD_KEYWORDS, WRAPPER_KEYWORDS
+
 __all__ = ["SCHEMA", "OPSET", "UsageError", "require", "shipped_agents", "interface_for", "build_graph",
            "export_agent", "main"]
 
@@ -83,12 +85,12 @@ def shipped_agents() -> list[str]:
 
 #: how training episodes ended, not what the policy sees or does: the interface's env is the task's (success at
 #: the first step end inside the criterion, as in the comparison); interface.json lists them apart
-TRAINING_ONLY = ("hold_time", "hold_bonus")
+TRAINING_ONLY = HOLD_KEYWORDS
 
 
 def _scenario_kwargs(card: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in (card.get("env_kwargs") or {}).items()
-            if k not in ("max_episode_steps", "autoreset_mode", *TRAINING_ONLY)}
+            if k not in (*WRAPPER_KEYWORDS, *TRAINING_ONLY)}
 
 
 def make_env(env_id: str, env_kwargs: dict[str, Any]) -> Any:

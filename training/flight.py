@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from training.export import INPUT, OUTPUT, SCHEMA, UsageError, make_env, require, session
+from training.loading import WRAPPER_KEYWORDS
 
 __all__ = ["OnnxController", "SB3Controller", "run_episodes", "record_observations", "fly", "main"]
 
@@ -200,7 +201,7 @@ def record_observations(agent: Any, n: int, seed: int = 0, parallel: int = 20) -
         count += len(obs)
         return count >= n
 
-    env_kwargs = {k: v for k, v in agent.env_kwargs.items() if k not in ("max_episode_steps", "autoreset_mode")}
+    env_kwargs = {k: v for k, v in agent.env_kwargs.items() if k not in WRAPPER_KEYWORDS}
     # every episode gives at least one observation, so n seeds are enough
     run_episodes(SB3Controller(agent).act, agent.env_id, env_kwargs, list(range(seed, seed + n)), parallel,
                  on_obs=keep)

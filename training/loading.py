@@ -25,11 +25,15 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["AGENTS_DIR", "Agent", "load_agent"]
+__all__ = ["AGENTS_DIR", "Agent", "load_agent", "WRAPPER_KEYWORDS", "HOLD_KEYWORDS"]
 
 #: Where shipped agents live, one folder per name (package data: in a clone, an editable or a regular install).
 AGENTS_DIR = Path(str(files("training") / "agents"))
 _MODEL_NAMES = ("model.zip", "best_model.zip")
+#: keywords of gym.make's wrappers, not of the env's scenario
+WRAPPER_KEYWORDS = ("max_episode_steps", "autoreset_mode")
+#: how a training episode ended (ssap_env.hold), not the task a policy solves or its interface
+HOLD_KEYWORDS = ("hold_time", "hold_bonus")
 # Inference needs no schedules: replacing them avoids unpickling closures saved by another Python.
 _CUSTOM_OBJECTS = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
 
@@ -67,7 +71,7 @@ class Agent:
             self.analytic = AnalyticPolicy(UnderactuatedPointingEnv(**self._scenario_kwargs()))
 
     def _scenario_kwargs(self) -> dict[str, Any]:
-        return {k: v for k, v in self.env_kwargs.items() if k not in ("max_episode_steps", "autoreset_mode")}
+        return {k: v for k, v in self.env_kwargs.items() if k not in WRAPPER_KEYWORDS}
 
     def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
                 deterministic: bool = True) -> tuple[NDArray[np.float32], Any]:
