@@ -17,6 +17,7 @@ from ssap_env.ideal_path import IdealPath
 from ssap_env.info import single_step_info
 from ssap_env.keywords import check_keywords, keyword_names
 from ssap_env.layout import OBS, OBS_SIZE, OBSERVATIONS, T_ATT, T_POINT, T_REWARD, T_SUCCESS, TERM_SIZE
+from ssap_env.observation_extras import EXTRAS
 from ssap_env.params import SpacecraftParams
 from ssap_env.realism import Realism
 from ssap_env.realism.runtime import RealisticPath
@@ -81,6 +82,8 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     parameters.
 
     {variant_tables}
+
+    {extras_table}
 
     ## Rewards
     Per step of length dt = control_period::
@@ -168,7 +171,8 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     ``sensor_axis`` (body 3-vector, default elevation pi/9 over the wheel plane at
     azimuth 0), ``target``, ``initial_state``, ``randomize``, ``attitude_weight``,
     ``rate_weight``, ``effort_weight``, ``success_bonus``, ``time_penalty``, ``success_angle_deg``,
-    ``success_rate_deg_s``, ``observation`` (``"standard"`` or ``"precision"``), ``shaping_weight``
+    ``success_rate_deg_s``, ``observation`` (``"standard"`` or ``"precision"``), ``observation_extras`` (opt-in entries
+    appended to the observation, see Observation Space), ``shaping_weight``
     (>= 0), ``shaping_gamma`` (in [0, 1]), ``realism`` (see Realism), ``hold_time`` (s, in [0, time_limit); see
     Episode End), ``hold_bonus`` (``"every"`` or ``"declared"``; see Episode End), ``render_mode`` (None or ``"rgb_array"``).
 
@@ -181,6 +185,8 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     ``feasibility_margin_deg``, ``rest_attitudes``.
 
     ## Version History
+    * the keyword ``observation_extras`` (ssap_env > 0.1.0, opt-in): a rate estimate from the wheel momenta and
+      the known |H|, and the last command, appended to the observation; without it the observation is unchanged.
     * the keyword ``hold_bonus`` (ssap_env > 0.1.0, opt-in): the success bonus once, at the held success.
     * the keyword ``hold_time`` (ssap_env > 0.1.0, opt-in): success that lasts; v0 (``hold_time=0``) unchanged.
     * ``UnderactuatedPointingPrecision-v0`` and the keywords ``action_mode="increment"``,
@@ -219,6 +225,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         success_angle_deg: float = 0.1,
         success_rate_deg_s: float = 0.01,
         observation: str = "standard",
+        observation_extras: Sequence[str] | str | None = (),
         shaping_weight: float = 0.0,
         shaping_gamma: float = 0.995,
         realism: Realism | Mapping[str, Any] | str | None = None,
@@ -232,7 +239,8 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
             randomize=randomize, attitude_weight=attitude_weight, rate_weight=rate_weight,
             effort_weight=effort_weight, success_bonus=success_bonus, time_penalty=time_penalty,
             success_angle_deg=success_angle_deg,
-            success_rate_deg_s=success_rate_deg_s, observation=observation, shaping_weight=shaping_weight,
+            success_rate_deg_s=success_rate_deg_s, observation=observation, observation_extras=observation_extras,
+            shaping_weight=shaping_weight,
             shaping_gamma=shaping_gamma, realism=realism,
         )
         if isinstance(time_limit, bool) or not isinstance(time_limit, (int, float)) or not (
@@ -371,7 +379,14 @@ def _render_manual(doc: str) -> str:
         text = textwrap.fill(f'``observation="{name}"`` ({layout.title}): ``Box(low, high, ({layout.size},))``, the '
                              f"entries above, then: {layout.doc}", width=100, subsequent_indent="    ")
         variants.append(f"{text} Entries::\n\n    {rows}\n")
+    extras = textwrap.fill(
+        "``observation_extras`` (opt-in; a name or names among " + ", ".join(f'``"{n}"``' for n in EXTRAS.names)
+        + "): entries appended, in this order, after those of the ``observation`` layout, computed from the state the "
+        "observation is built from (the measured one under realism) and the J and |H| it shows "
+        "(``ssap_env.observation_extras``). Entries::", width=100, subsequent_indent="    ")
+    extras += "\n\n    " + EXTRAS.markdown().replace("| index |", "| offset |").replace("\n", "\n    ") + "\n"
     return (doc.replace("{observation_table}", table).replace("{obs_size}", str(OBS_SIZE))
+            .replace("{extras_table}", extras)
             .replace("{variant_tables}", "\n    ".join(variants)))
 
 

@@ -38,6 +38,8 @@ class IdealPath:
     def __init__(self, scenario: Scenario, finished: Any = None) -> None:
         self.scenario = scenario
         self.finished = finished
+        #: the opt-in observation entries, written after the kernels' (ssap_env.observation_extras)
+        self.extras = scenario.extras
         self._bind()
 
     def _bind(self) -> None:
@@ -69,12 +71,16 @@ class IdealPath:
         self.observe_kernel(x[idx], p[idx], task[idx], rw, o, t)
         obs[idx] = o
         terms[idx] = t
+        if self.extras:
+            self.extras.fill(obs, idx, x, p, task, None)
 
     def step(self, x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray, rw: FloatArray,
              obs: NDArray[np.float32], terms: FloatArray, clipped: FloatArray, rngs: Any = None,
              active: Any = None) -> int:
         """One control period of every copy, in place; the first row with a non-finite action, or -1."""
         bad: int = self.step_kernel(x, actions, mode, p, task, rw, self.scenario.n_substeps, obs, terms, clipped)
+        if self.extras and bad < 0:
+            self.extras.fill(obs, None, x, p, task, actions)
         return bad
 
     def step_finished(self, x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray,
@@ -84,6 +90,8 @@ class IdealPath:
         """The vector env's step and its bookkeeping (steps, info columns, terminated / truncated) in one kernel."""
         bad: int = self.finished(x, actions, mode, p, task, rw, self.scenario.n_substeps, obs, terms, clipped, steps,
                                  max_steps, period, degrees, flags, effort, time, ends)
+        if self.extras and bad < 0:
+            self.extras.fill(obs, None, x, p, task, actions)
         return bad
 
     def info(self) -> dict[str, Any]:

@@ -43,6 +43,7 @@ from ssap_env.layout import (
     Layout,
     ObservationScales,
 )
+from ssap_env.observation_extras import ObservationExtras, check_observation_extras, observation_layout
 from ssap_env.params import SpacecraftParams
 from ssap_env.realism import Realism, as_realism
 from ssap_env.transition import task_rows
@@ -104,6 +105,8 @@ class Scenario:
     success_rate_deg_s: float = 0.01
     #: observation layout: "standard" (v0's) or "precision" (v0's entries plus fine-scale ones; ssap_env.layout)
     observation: str = "standard"
+    #: opt-in entries appended to the observation (ssap_env.observation_extras): none, a name or names
+    observation_extras: Sequence[str] | str | None = ()
     #: weight and gamma of the potential-based shaping term (0: none; the env docstring's Rewards)
     shaping_weight: float = 0.0
     shaping_gamma: float = 0.995
@@ -159,6 +162,7 @@ class Scenario:
         _real("shaping_gamma", self.shaping_gamma, 0.0, 1.0)
         if self.observation not in OBSERVATIONS:
             raise ValueError(f"observation must be one of {sorted(OBSERVATIONS)}, got {self.observation!r}")
+        object.__setattr__(self, "observation_extras", check_observation_extras(self.observation_extras))
         _real("success_angle_deg", self.success_angle_deg, 0.0, 180.0, low_open=True)
         _real("success_rate_deg_s", self.success_rate_deg_s, 0.0, 1e3, low_open=True)
         rw = np.zeros(N_REWARD_CONFIG)
@@ -178,8 +182,13 @@ class Scenario:
 
     @property
     def observation_layout(self) -> Layout:
-        """The observation's layout (``observation`` keyword)."""
-        return OBSERVATIONS[self.observation]
+        """The observation's layout (``observation`` keyword, then the ``observation_extras``)."""
+        return observation_layout(self.observation, tuple(self.observation_extras or ()))
+
+    @property
+    def extras(self) -> ObservationExtras:
+        """What writes the ``observation_extras`` entries, after the ``observation`` layout's own."""
+        return ObservationExtras(tuple(self.observation_extras or ()), OBSERVATIONS[self.observation].size)
 
     @property
     def realism_knobs(self) -> Realism:

@@ -76,6 +76,7 @@ def test_paper_start_faster_than_analytic_and_replays() -> None:
         assert np.all(np.abs(xr[:, 7:9]) <= params.max_wheel_momentum)
 
 
+@pytest.mark.slow  # end to end, > 10 s cold: the default suite keeps its budget
 def test_replay_through_gym_env_meets_the_paper_criterion() -> None:
     x0, tau, sigma, rests, params = _paper_start(1)
     opts = OptimalOptions(intervals=30, substeps=16, refine=False, multistart=0)
@@ -131,6 +132,7 @@ def test_wheel_limit_is_respected() -> None:
         assert np.max(np.abs(xr[:, 7:9])) <= 1.0
 
 
+@pytest.mark.slow  # end to end, > 10 s cold: the default suite keeps its budget
 def test_cli_solves_at_another_wheel_limit_and_records_it(tmp_path, capsys) -> None:
     import json
 

@@ -1,6 +1,7 @@
 """The paper-report command: runs, writes its report and per-run results, resumes."""
 
 import numpy as np
+import pytest
 
 from baselines.montecarlo.paper import main
 
@@ -24,6 +25,7 @@ def test_paper_command_small(tmp_path, capsys):
     assert (out / "report.md").read_text().split("## Table 1")[1].split("\n\n")[2] == table
 
 
+@pytest.mark.slow  # end to end, > 10 s cold: the default suite keeps its budget
 def test_paper_command_other_sections(tmp_path):
     out = tmp_path / "res"
     assert main(["--rest-to-rest", "--boundary", "--lqr", "--env-periods", "--map-points", "8", "--boundary-runs",

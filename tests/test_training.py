@@ -303,6 +303,48 @@ def test_init_from_copies_weights_and_statistics(tmp_path):
               "--init-from", str(src), *FAST])
 
 
+def test_init_from_an_agent_without_the_observation_extras_starts_as_it(tmp_path):
+    """The new inputs (observation_extras appended) get zero first-layer weights and fresh statistics."""
+    src = tmp_path / "src"
+    main(["--algo", "ppo", "--out", str(src), "--hyperparams", _hp(tmp_path, "ppo"), "--timesteps", "128",
+          "--eval-freq", "0", *FAST])
+    source = load_agent(src)
+    frozen = _hp(tmp_path, "ppo", TINY["ppo"] + "  learning_rate: 0.0\n")
+    out = tmp_path / "wide"
+    card = main(["--algo", "ppo", "--out", str(out), "--hyperparams", frozen, "--eval-freq", "0", *FAST[:2],
+                 "observation_extras:('rate_estimate','last_command')", *FAST[2:], "--timesteps", "1",
+                 "--init-from", str(src)])
+    assert card["init_from"]["appended_inputs"] == 5
+    new = load_agent(out)
+    assert new.model.observation_space.shape == (35,)
+    old_w, new_w = source.model.policy.state_dict(), new.model.policy.state_dict()
+    for key in old_w:
+        if old_w[key].shape == new_w[key].shape:
+            torch.testing.assert_close(new_w[key], old_w[key], msg=key)
+        else:  # the first layers of the actor and the critic
+            torch.testing.assert_close(new_w[key][:, :30], old_w[key], msg=key)
+            assert torch.all(new_w[key][:, 30:] == 0), key
+    assert new.vec_normalize.obs_rms.mean.shape == (35,)
+    # the same actions as the source on the same states while the new weights are zero (statistics as trained)
+    env = new.make_env()
+    obs, _ = env.reset(seed=4)
+    a_new, _ = new.predict(obs)
+    new_stats = new.vec_normalize.normalize_obs(obs[None].astype(np.float32))[0, :30]
+    with torch.no_grad():
+        ref = source.model.policy._predict(torch.as_tensor(new_stats[None]), deterministic=True).numpy()[0]
+    np.testing.assert_allclose(a_new, np.clip(ref, -1, 1), atol=1e-6)
+
+    from training.train import _widened_inputs
+
+    critic = {"q.0.weight": torch.arange(12.0).reshape(2, 6)}  # SAC's critic reads (obs 4, action 2)
+    got = _widened_inputs(critic, {"q.0.weight": torch.empty(2, 9)}, 4)["q.0.weight"]
+    torch.testing.assert_close(got, torch.tensor([[0.0, 1, 2, 3, 0, 0, 0, 4, 5], [6, 7, 8, 9, 0, 0, 0, 10, 11]]))
+    bad = tmp_path / "bad"
+    with pytest.raises(ConfigError, match=r"observation_space .* other than by entries appended"):
+        main(["--algo", "ppo", "--out", str(bad), "--hyperparams", frozen, "--eval-freq", "0", *FAST,
+              "--timesteps", "1", "--init-from", str(out)])  # fewer entries than the source's
+
+
 def test_critic_warmup_keeps_the_actor_frozen_while_the_critics_learn(tmp_path):
     src = tmp_path / "src"
     hp = _hp(tmp_path, "sac")

@@ -137,6 +137,7 @@ def test_all_checkpoints_corrupt_is_a_clear_error(run):
         main([*_args(out, hp), "--timesteps", str(4 * ROLLOUT), "--resume"])
 
 
+@pytest.mark.slow  # end to end, > 10 s cold: the default suite keeps its budget
 def test_sigkill_mid_run_then_resume(tmp_path):
     out, hp, log = tmp_path / "run", tmp_path / "ppo.yml", tmp_path / "first.log"
     hp.write_text(PPO_YML)

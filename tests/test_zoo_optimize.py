@@ -33,6 +33,7 @@ def test_zoo_optimize_runs_two_trials_and_writes_its_report(tmp_path):
     assert len(rows) == 2 and all(r["state"] in ("COMPLETE", "PRUNED") for r in rows)
 
 
+@pytest.mark.slow  # end to end, > 10 s cold: the default suite keeps its budget
 def test_zoo_enjoy_runs_headless(tmp_path):
     train = [*ZOO, "-n", "128", "--eval-freq", "-1", "-f", str(tmp_path), "--n-eval-envs", "1",
              "-params", "n_envs:2", "n_steps:32", "batch_size:32", "n_epochs:1", "policy_kwargs:dict(net_arch=[16])"]

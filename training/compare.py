@@ -63,8 +63,8 @@ DEFAULT_HOLD_S = 60.0
 #: keywords that change only how a policy acts, sees and is rewarded, not the spacecraft, the starts or when an
 #: episode ends: an agent trained with other values (e.g. on UnderactuatedPointingPrecision-v0) runs on this
 #: comparison's starts through its own interface
-INTERFACE_KEYS = ("action_mode", "observation", "shaping_weight", "shaping_gamma", "attitude_weight", "rate_weight",
-                  "effort_weight", "success_bonus", "time_penalty")
+INTERFACE_KEYS = ("action_mode", "observation", "observation_extras", "shaping_weight", "shaping_gamma",
+                  "attitude_weight", "rate_weight", "effort_weight", "success_bonus", "time_penalty")
 
 
 def initial_conditions(episodes: int, seed: int, env_kwargs: dict[str, Any]) -> tuple[FloatArray, FloatArray]:

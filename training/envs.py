@@ -9,17 +9,19 @@ observations.
 
 from __future__ import annotations
 
+import pickle
 import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
 from ssap_env.sb3 import SB3VecEnv
 from training.residual import ResidualVecEnvWrapper
 
-__all__ = ["FixedStartsVecEnv", "TimedVecEnv", "make_vec_env"]
+__all__ = ["FixedStartsVecEnv", "TimedVecEnv", "make_vec_env", "load_statistics", "appended_entries"]
 
 
 class TimedVecEnv(SB3VecEnv):
@@ -52,6 +54,37 @@ class FixedStartsVecEnv(TimedVecEnv):
         return super().reset()
 
 
+def appended_entries(old: Any, new: Any) -> int:
+    """How many observation entries the Box ``new`` appends to the Box ``old`` (0: the same space); -1 when
+    ``new`` does not start with ``old`` (same bounds)."""
+    if old == new:
+        return 0
+    n = old.shape[0] if len(old.shape) == 1 else -1
+    if n < 0 or len(new.shape) != 1 or new.shape[0] <= n or old.dtype != new.dtype \
+            or not (np.array_equal(old.low, new.low[:n]) and np.array_equal(old.high, new.high[:n])):
+        return -1
+    return int(new.shape[0] - n)
+
+
+def load_statistics(path: str | Path, env: VecEnv) -> VecNormalize:
+    """A saved ``VecNormalize`` around ``env``; when ``env``'s observation appends entries to the saved one's
+    (``--init-from`` an agent without the ``observation_extras``), they start at mean 0 and variance 1."""
+    with open(path, "rb") as f:
+        vn = pickle.load(f)  # noqa: S301  (the project's own run folders and shipped agents)
+    k = appended_entries(vn.observation_space, env.observation_space)
+    if k < 0:
+        raise ValueError(f"the saved statistics' observation_space (shape {vn.observation_space.shape}) differs "
+                         f"from the env's (shape {env.observation_space.shape}) other than by entries appended at "
+                         "its end")
+    if k > 0:
+        vn.obs_rms.mean = np.concatenate([vn.obs_rms.mean, np.zeros(k)])
+        vn.obs_rms.var = np.concatenate([vn.obs_rms.var, np.ones(k)])
+        vn.observation_space = env.observation_space
+    vn.set_venv(env)
+    assert isinstance(vn, VecNormalize)
+    return vn
+
+
 def make_vec_env(n_envs: int, seed: int, env_kwargs: dict[str, Any], residual: dict[str, Any] | None,
                  normalize: dict[str, Any] | None, evaluation: bool = False,
                  stats: str | Path | None = None) -> tuple[VecEnv, TimedVecEnv]:
@@ -66,7 +99,7 @@ def make_vec_env(n_envs: int, seed: int, env_kwargs: dict[str, Any], residual: d
         env = ResidualVecEnvWrapper(env, **residual)
     env = VecMonitor(env)
     if stats is not None:
-        return VecNormalize.load(str(stats), env), base
+        return load_statistics(stats, env), base
     if normalize is not None:
         kwargs = dict(normalize)
         if evaluation:  # statistics are synced from the training env; report raw rewards

@@ -57,6 +57,7 @@ _UNITS = {
     "target": "1 (unit vector)", "momentum_direction": "1 (unit vector)", "attitude_error": "rad",
     "pointing_error": "rad", "inertia": "kg m^2", "residual_momentum": "N m s", "max_torque": "N m",
     "error_vector": "rad", "rates_fine": "rad/s", "wheel_momentum_offset": "N m s",
+    "rate_estimate": "rad/s", "last_command": "1 (the action)",
 }
 
 
@@ -112,7 +113,8 @@ def _observation_fields(scenario: Any) -> list[dict[str, Any]]:
                              "pointing_error": math.pi, "inertia": list(sc.inertia), "residual_momentum": h,
                              "max_torque": sc.max_torque}
     symlog = {"error_vector": (PRECISION_ANGLE_FLOOR, math.pi), "rates_fine": (PRECISION_RATE_FLOOR, sc.w_scale),
-              "wheel_momentum_offset": (PRECISION_MOMENTUM_FLOOR, 2.2 * h)}
+              "wheel_momentum_offset": (PRECISION_MOMENTUM_FLOOR, 2.2 * h),
+              "rate_estimate": (PRECISION_RATE_FLOOR, sc.w_scale)}
     layout = scenario.observation_layout
     fields = []
     for f in layout.fields:

@@ -46,7 +46,9 @@ The policy's weights (network and ``log_std``) and the VecNormalize statistics a
 the algorithm's settings (learning rate, clip range, ...) and the optimizer start fresh from
 the hyperparameter entry, and the env keywords may differ (e.g. a tighter success
 criterion). The source must have the same algorithm, pure/residual kind, network,
-normalization and observation/action spaces. ``--init-log-std X`` then overwrites the
+normalization and action space, and the same observation space or that one with entries appended
+(``observation_extras``: the new inputs' first-layer weights start at zero and their statistics at
+mean 0, variance 1, so the widened agent starts as the source). ``--init-log-std X`` then overwrites the
 copied ``log_std`` (less exploration noise for fine-tuning). The card records both under
 ``init_from``. ``--critic-warmup N`` (SAC, with ``--init-from``) keeps the copied actor frozen
 for the first N steps while the critics (and the entropy coefficient) learn: a fine-tune on a
@@ -591,13 +593,22 @@ def _copy_weights(init: dict[str, Any], model: Any, source: str, log_std: float 
     """Copy the source policy into ``model`` (checking spaces and network); the card's ``init_from``."""
     import torch
 
+    from training.envs import appended_entries
+
     src = init["agent"].model
-    for name in ("observation_space", "action_space"):
-        if getattr(src, name) != getattr(model, name):
-            raise ConfigError(f"--init-from {source!r}: {name} {getattr(src, name)} differs from the env's "
-                              f"{getattr(model, name)}")
+    if src.action_space != model.action_space:
+        raise ConfigError(f"--init-from {source!r}: action_space {src.action_space} differs from the env's "
+                          f"{model.action_space}")
+    added = appended_entries(src.observation_space, model.observation_space)
+    if added < 0:
+        raise ConfigError(f"--init-from {source!r}: observation_space (shape {src.observation_space.shape}) differs "
+                          f"from the env's (shape {model.observation_space.shape}) other than by entries appended at "
+                          "its end")
+    weights = src.policy.state_dict()
+    if added:  # the source's observation plus appended entries (observation_extras): the same policy at the start
+        weights = _widened_inputs(weights, model.policy.state_dict(), src.observation_space.shape[0])
     try:
-        model.policy.load_state_dict(src.policy.state_dict())
+        model.policy.load_state_dict(weights)
     except RuntimeError as e:
         raise ConfigError(f"--init-from {source!r}: its network does not match the hyperparameters' "
                           f"policy_kwargs ({str(e).splitlines()[0]} ...)") from e
@@ -609,7 +620,27 @@ def _copy_weights(init: dict[str, Any], model: Any, source: str, log_std: float 
     folder = init["agent"].folder
     return {"source": source, "folder": _relative(folder), "source_command": init["agent"].card.get("command"),
             "source_num_timesteps": int(src.num_timesteps), "source_env_kwargs": init["agent"].card.get("env_kwargs"),
-            "log_std": log_std, "critic_warmup": critic_warmup}
+            "log_std": log_std, "critic_warmup": critic_warmup, "appended_inputs": added}
+
+
+def _widened_inputs(weights: dict[str, Any], target: dict[str, Any], n_obs: int) -> dict[str, Any]:
+    """``weights`` for a network whose observation has entries appended after the first ``n_obs``: every first
+    layer that reads the observation (and, for SAC's critics, the action after it) gets zero weights for the new
+    entries, so the widened network computes what the source did until training moves them."""
+    import torch
+
+    out = {}
+    for key, w in weights.items():
+        want = target.get(key)
+        if want is not None and w.ndim == 2 and want.ndim == 2 and w.shape[0] == want.shape[0] \
+                and want.shape[1] > w.shape[1] >= n_obs:
+            wide = torch.zeros_like(want)
+            k = want.shape[1] - w.shape[1]
+            wide[:, :n_obs] = w[:, :n_obs]
+            wide[:, n_obs + k:] = w[:, n_obs:]
+            w = wide
+        out[key] = w
+    return out
 
 
 def _relative(path: Path) -> str:

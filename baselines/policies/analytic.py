@@ -36,7 +36,6 @@ from ssap_env.layout import (
     O_J,
     O_W,
     OBS_SIZE,
-    OBSERVATIONS,
     Observation,
     ObservationScales,
     decode_observation,
@@ -149,7 +148,7 @@ class AnalyticPolicy:
         self.scales = sc.observation_scales
         #: the observation layout of the env it was built for (its standard entries are read)
         self.observation: str = sc.observation
-        self._width = OBSERVATIONS[sc.observation].size
+        self._width = sc.observation_layout.size
         self._consts = np.array([*p.inertia, p.max_torque, p.max_wheel_momentum, sc.w_scale,
                                  p.wheel_time_constant, p.wheel_inertia, sc.control_period])
 

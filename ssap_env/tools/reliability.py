@@ -17,8 +17,8 @@ Two measurements, printed as a table (the README's reliability section quotes it
   knobs (:func:`random_realism`: per-wheel friction with and without a Stribeck branch,
   torque-speed limits, torque noise, one-wheel and per-wheel faults, sensor and command
   delays, sensor noise, external torques, gravity gradient), short episodes (autoresets)
-  and random actions in every action mode: counts of non-finite values and observations
-  outside the space.
+  and random actions in every action mode, observation layout and set of opt-in entries
+  (``observation_extras``): counts of non-finite values and observations outside the space.
 
 The property-based version of the fuzz (hypothesis, shrinking to a minimal failing
 example) is ``tests/test_fuzz.py``; this command gives the figures.
@@ -37,6 +37,8 @@ from numpy.typing import NDArray
 
 from ssap_env.dynamics import MODES, propagate, total_momentum_inertial
 from ssap_env.env import UnderactuatedPointingEnv
+from ssap_env.layout import OBSERVATIONS
+from ssap_env.observation_extras import EXTRAS
 from ssap_env.params import SpacecraftParams
 from ssap_env.realism.knobs import FAULTS, KNOWLEDGE, RPM, Realism
 from ssap_env.vector_env import UnderactuatedPointingVectorEnv
@@ -223,8 +225,13 @@ def realism_fuzz(steps: int, *, seed: int = 0, copies: int = 100, batch_steps: i
         params = random_params(rng)
         time_limit = float(rng.uniform(20.0, 150.0))
         realism = random_realism(rng, params, time_limit)
-        env = UnderactuatedPointingVectorEnv(copies, params=params, action_mode=str(rng.choice(sorted(MODES))),
-                                             time_limit=time_limit, target="random", realism=realism)
+        mode = str(rng.choice(sorted(MODES)))
+        # the observation layouts and the opt-in entries too: all of them must stay inside the space
+        observation = str(rng.choice(sorted(OBSERVATIONS)))
+        extras = [name for name in EXTRAS.names if rng.random() < 0.5]
+        env = UnderactuatedPointingVectorEnv(copies, params=params, action_mode=mode, time_limit=time_limit,
+                                             target="random", realism=realism, observation=observation,
+                                             observation_extras=extras)
         space = env.single_observation_space
         low, high = space.low, space.high  # type: ignore[attr-defined]
         obs, _ = env.reset(seed=int(rng.integers(2**31)))
