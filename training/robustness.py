@@ -38,7 +38,7 @@ from training.compare import (
 )
 from training.loading import AGENTS_DIR
 
-__all__ = ["LEVELS", "main"]
+__all__ = ["LEVELS", "LEVELS_DOUBLE", "main"]
 
 REALISTIC = PRESETS["realistic"]
 TAU_BODY = REALISTIC.external_torque_body_nm
@@ -63,16 +63,39 @@ LEVELS: dict[str, list[dict[str, Any]]] = {
 }
 
 
+def _doubled(level: dict[str, Any]) -> dict[str, Any]:
+    """A realistic level made twice as harsh: noise, bias, delays, friction, torque noise, external torque and the
+    stuck time doubled; the wheel speed limit halved; the torque a drop leaves halved (0.5 -> 0.25 of g_max)."""
+    out: dict[str, Any] = {}
+    for k, v in level.items():
+        if k == "max_wheel_speed_rpm" or k == "fault_torque_fraction":
+            out[k] = v / 2.0
+        elif k in ("fault", "fault_window_s", "gravity_gradient_altitude_km"):
+            out[k] = v
+        elif isinstance(v, tuple):
+            out[k] = tuple(2.0 * t for t in v)
+        else:
+            out[k] = 2.0 * v
+    return out
+
+
+#: ``--levels double``: one level per knob, twice the realistic one (:func:`_doubled`; issue 24's test of margin)
+LEVELS_DOUBLE: dict[str, list[dict[str, Any]]] = {knob: [_doubled(levels[0])] for knob, levels in LEVELS.items()}
+LEVEL_SETS = {"default": LEVELS, "double": LEVELS_DOUBLE}
+
+
 def _level_label(knobs: dict[str, Any]) -> str:
     return ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in knobs.items())
 
 
-def _summary(out: dict[str, Any]) -> dict[str, Any]:
-    """Success at 0.1 deg and 1 deg (the compare table's criteria), t_f median/p90 of the 0.1 deg successes."""
-    s = summarize(out)
+def _summary(out: dict[str, Any], hold_s: float = 0.0, period: float = 0.5) -> dict[str, Any]:
+    """Success at 0.1 deg and 1 deg (the compare table's criteria), t_f median/p90 of the 0.1 deg successes, and
+    with ``hold_s`` > 0 the share of starts where the paper's criterion then held that long."""
+    s = summarize(out, hold_s, period)
     t = np.asarray(out["t_reached"])[:, 0]
     ok = t[np.isfinite(t)]
-    return {
+    held = {"held_rate": s["held"][0], "held_wilson_low": s["held"][1]} if hold_s > 0 else {}
+    return {**held,
         "success_rate": s[CRITERIA[0][0]][0],
         "success_1deg_rate": s[CRITERIA[1][0]][0],
         "t_f_median": float(np.median(ok)) if len(ok) else math.nan,
@@ -83,7 +106,8 @@ def _summary(out: dict[str, Any]) -> dict[str, Any]:
 
 
 def _row(policy: str, s: dict[str, Any]) -> str:
-    return (f"| {policy} | {s['success_rate'] * 100:.0f} % | {s['success_1deg_rate'] * 100:.0f} % | "
+    held = f" {s['held_rate'] * 100:.0f} % |" if "held_rate" in s else ""
+    return (f"| {policy} | {s['success_rate'] * 100:.0f} % |{held} {s['success_1deg_rate'] * 100:.0f} % | "
             f"{s['t_f_median']:.0f} | {s['t_f_p90']:.0f} | {s['final_attitude_err_deg_median']:.3g} | "
             f"{s['effort_abs_mean']:.3g} |")
 
@@ -95,19 +119,20 @@ def _plot(results: dict[str, Any], out: Path) -> Path:
     import matplotlib.pyplot as plt
 
     knobs = [k for k in results if k in LEVELS]
+    metric = "held_rate" if "held_rate" in next(iter(results["ideal"][0]["policies"].values())) else "success_rate"
     cols = 4
     rows = math.ceil(len(knobs) / cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3 * rows), squeeze=False)
     for ax, knob in zip(axes.flat, knobs, strict=False):
         levels = [results["ideal"][0], *results[knob]]
         for policy in levels[0]["policies"]:
-            y = [100 * lv["policies"][policy]["success_rate"] for lv in levels]
+            y = [100 * lv["policies"][policy][metric] for lv in levels]
             ax.plot(range(len(y)), y, marker="o", label=policy)
         ax.set_title(knob, fontsize=9)
         ax.set_xticks(range(len(levels)))
         ax.set_xlabel("level (0 = ideal, 1 = realistic)")
         ax.set_ylim(-5, 105)
-        ax.set_ylabel("success at 0.1 deg (%)")
+        ax.set_ylabel("held at 0.1 deg (%)" if metric == "held_rate" else "success at 0.1 deg (%)")
     for ax in list(axes.flat)[len(knobs):]:
         ax.axis("off")
     axes.flat[0].legend(fontsize=8)
@@ -132,12 +157,21 @@ def main(argv: list[str] | None = None) -> int:
                              "interface (e.g. UnderactuatedPointingPrecision-v0) run through their own")
     parser.add_argument("--knobs", nargs="*", default=None, choices=list(LEVELS), metavar="KNOB",
                         help="a subset of the knobs (default all)")
+    parser.add_argument("--levels", default="default", choices=list(LEVEL_SETS),
+                        help="default: the realistic level of each knob, then harsher ones; double: one level per "
+                             "knob, twice as harsh as the realistic one")
+    parser.add_argument("--hold-time", type=float, default=0.0, metavar="S",
+                        help="also report whether the paper's criterion then held for S s (each run flies on up to "
+                             "S s past the time limit; default 0: the first entry only)")
     parser.add_argument("--time-limit", type=float, default=1500.0, help="simulated time per episode, s")
     parser.add_argument("--out", type=Path, default=Path("results/robustness"), help="report folder")
     add_workers_argument(parser)
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes must be a positive integer, got {args.episodes}")
+    if not (math.isfinite(args.hold_time) and 0.0 <= args.hold_time < args.time_limit):
+        parser.error(f"--hold-time must be in [0, --time-limit = {args.time_limit:g}) s, got {args.hold_time:g}")
+    level_set = LEVEL_SETS[args.levels]
     check_workers(parser, args)
     t0 = time.perf_counter()
     agents = list(args.agents) if args.agents is not None else (
@@ -155,17 +189,20 @@ def main(argv: list[str] | None = None) -> int:
     base_kwargs = dict(ssap_env.ENV_IDS[args.env])
     cases: list[tuple[str, str, dict[str, Any]]] = [("ideal", "none", base_kwargs)]
     for knob in args.knobs or list(LEVELS):
-        for level in LEVELS[knob]:
+        for level in level_set[knob]:
             cases.append((knob, _level_label(level), {**base_kwargs, "realism": level}))
     cases.append(("realistic set", "realism='realistic'", {**base_kwargs, "realism": "realistic"}))
     real_kwargs = dict(ssap_env.ENV_IDS["UnderactuatedPointingRealistic-v0"])
     cases.append(("UnderactuatedPointingRealistic-v0", "registered variant", real_kwargs))
     results: dict[str, Any] = {}
+    hold = args.hold_time > 0
     lines = [f"# Who survives: policies under each realism knob\n\nCommand: `python -m training.robustness "
              f"{' '.join(argv if argv is not None else sys.argv[1:])}`\n\n{args.episodes} starts per policy and "
              f"level (seed {args.seed}, base env {args.env}; the registered variant draws its own starts). Success "
              f"at 0.1 deg is the paper's criterion (0.1 deg, 0.01 deg/s), at 1 deg (1 deg, 0.1 deg/s); t_f of the "
-             f"0.1 deg successes; final attitude error median; mean int |g| dt (N m s).\n"]
+             f"0.1 deg successes; final attitude error median; mean int |g| dt (N m s)."
+             + (f" Held: the paper's criterion, once reached, held for {args.hold_time:g} s (share of all starts)."
+                if args.hold_time > 0 else "") + f" Levels: {args.levels}.\n"]
     with parallel_workers(args.workers, torch_threads=bool(agents)):
         starts: dict[str, tuple[Any, Any]] = {}
         for knob, label, kwargs in cases:
@@ -176,11 +213,18 @@ def main(argv: list[str] | None = None) -> int:
             states, targets = starts[key]
             per_policy: dict[str, dict[str, Any]] = {}
             entry = {"level": label, "policies": per_policy}
-            lines += [f"\n## {knob}: {label}\n", "| policy | success 0.1 deg | success 1 deg | t_f median (s) | "
-                      "t_f p90 (s) | final att. err median (deg) | effort (N m s) |", "|---|---|---|---|---|---|---|"]
-            outs = run_entries(policies, states, targets, kwargs, args.time_limit, args.seed, criteria)
+            held_col = f" held {args.hold_time:g} s |" if hold else ""
+            lines += [f"\n## {knob}: {label}\n", f"| policy | success 0.1 deg |{held_col} success 1 deg | t_f median "
+                      "(s) | t_f p90 (s) | final att. err median (deg) | effort (N m s) |",
+                      "|---|---|---|---|---|---|---|" + ("---|" if hold else "")]
+            # as in training.compare: the limit is extended by the hold, and only entries before it count as reached
+            run_kwargs = {**kwargs, "hold_time": args.hold_time} if hold else kwargs
+            outs = run_entries(policies, states, targets, run_kwargs, args.time_limit + args.hold_time, args.seed,
+                               criteria)
             for name, out in outs.items():
-                s = _summary(out)
+                out["t_reached"][out["t_reached"] > args.time_limit] = np.nan
+                period = float({**kwargs, **policies[name].interface}.get("control_period", 0.5))
+                s = _summary(out, args.hold_time, period)
                 per_policy[name] = s
                 lines.append(_row(name, s))
             results.setdefault(knob, []).append(entry)
