@@ -19,12 +19,16 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from training.docs import RESULTS, ROOT
+from training.docs import BLOCKS, RESULTS, ROOT
 
 __all__ = ["COMPARE_COMMAND", "render_card", "main"]
 
 COMPARE = RESULTS / "compare" / "summary.json"
 COMPARE_COMMAND = "python -m training.compare --episodes 1000 --seed 12345 --out docs/results/compare"
+#: agents trained on the realistic variant are scored by the comparison on that variant (docs/realism.md)
+REALISTIC_ENV = "UnderactuatedPointingRealistic-v0"
+COMPARE_REALISTIC = RESULTS / "compare_realistic" / "summary.json"
+COMPARE_REALISTIC_COMMAND = BLOCKS["compare-realistic"].command
 _LIBRARY = "stable-baselines3"
 
 
@@ -121,7 +125,8 @@ def _training(card: dict[str, Any]) -> list[str]:
     return lines
 
 
-def _results(name: str, card: dict[str, Any], summary: dict[str, Any]) -> list[str]:
+def _results(name: str, card: dict[str, Any], summary: dict[str, Any],
+             source: str = "docs/results/compare/summary.json", command: str = COMPARE_COMMAND) -> list[str]:
     from baselines.reporting import markdown_table
 
     pol = summary["policies"]
@@ -147,7 +152,8 @@ def _results(name: str, card: dict[str, Any], summary: dict[str, Any]) -> list[s
                      _num(c.get("median", math.nan), ".2f") if c.get("starts") else "-",
                      _num(c.get("p90", math.nan), ".2f") if c.get("starts") else "-"])
     bound = (summary.get("ceiling") or {}).get("source", "no bound")
-    return [f"{summary['episodes']:,} starts (seed {summary['seed']}, the paper's Monte Carlo distribution of "
+    starts = ("the paper's Monte Carlo distribution of " if summary["env"] != REALISTIC_ENV else "the draws of ")
+    return [f"{summary['episodes']:,} starts (seed {summary['seed']}, {starts}"
             f"`{summary['env']}`), the same starts for every policy; success is the first step end inside the "
             f"paper's criterion {paper.split('(')[1].rstrip(')')} with a 95 % Wilson interval"
             + (f", held: the criterion then held for {hold:g} s" if hold else "")
@@ -155,7 +161,7 @@ def _results(name: str, card: dict[str, Any], summary: dict[str, Any]) -> list[s
               "minimum time).", "",
             markdown_table(["policy", "success", f"held {hold:g} s", "t_f p50 (s)", "t_f p90 (s)", "starts with t_opt",
                             "t_f / t_opt p50", "t_f / t_opt p90"], rows), "",
-            f"From `docs/results/compare/summary.json`, written by `{COMPARE_COMMAND}`."]
+            f"From `{source}`, written by `{command}`."]
 
 
 def _limits(name: str, card: dict[str, Any], summary: dict[str, Any]) -> list[str]:
@@ -184,8 +190,12 @@ def _limits(name: str, card: dict[str, Any], summary: dict[str, Any]) -> list[st
     if card.get("residual"):
         out.append("Needs the analytic law at run time (the network only corrects it), and its state: the gate's "
                    "latch per episode.")
-    out.append("The success criterion is the first step end inside it; the env then terminates, so the agent's "
-               "behaviour after success is only measured by the comparison's hold column.")
+    if kw.get("hold_time"):
+        out.append(f"Trained with success declared only once the criterion had held for {kw['hold_time']:g} s "
+                   f"(`hold_bonus={kw.get('hold_bonus', 'every')!r}`); the comparison's hold column measures it.")
+    else:
+        out.append("The success criterion is the first step end inside it; the env then terminates, so the agent's "
+                   "behaviour after success is only measured by the comparison's hold column.")
     return [f"- {line}" for line in out]
 
 
@@ -205,8 +215,21 @@ def _loading(name: str, residual: bool) -> list[str]:
             " what it returns and, for a residual agent, how to add the analytic part; docs/export.md explains it."]
 
 
+def summary_for(name: str, card: dict[str, Any], summary: dict[str, Any]) -> tuple[dict[str, Any], str, str]:
+    """The comparison that scores agent ``name``: v0's (``summary``), or for an agent trained on the realistic
+    variant the comparison on that variant when it ran the agent; with the summary's file and command."""
+    short = name.rsplit("/", 1)[-1]
+    if card.get("env_id") == REALISTIC_ENV and COMPARE_REALISTIC.exists():
+        real = json.loads(COMPARE_REALISTIC.read_text())
+        if short in real["policies"]:
+            view = {**real, "policies": {**real["policies"], name: real["policies"][short]}}
+            return view, str(COMPARE_REALISTIC.relative_to(ROOT)), COMPARE_REALISTIC_COMMAND
+    return summary, str(COMPARE.relative_to(ROOT)), COMPARE_COMMAND
+
+
 def render_card(name: str, card: dict[str, Any], summary: dict[str, Any]) -> str:
     """README.md of the shipped agent ``name``."""
+    summary, source, command = summary_for(name, card, summary)
     env_id = card.get("env_id", "UnderactuatedPointing-v0")
     algo = str(card.get("algo", "")).upper()
     kind = ("a residual agent: a bounded correction added to the paper's analytic law" if card.get("residual")
@@ -216,11 +239,12 @@ def render_card(name: str, card: dict[str, Any], summary: dict[str, Any]) -> str
             + ("`vecnormalize.pkl` (observation normalization), " if card.get("normalize") else "")
             + "`card.json` (the training run's record, from which this page is generated).")
     parts = [_front_matter(name, card, summary), "",
-             "<!-- generated by `python -m training.cards` from card.json and docs/results/compare/summary.json; "
-             "do not edit -->", "", f"# `{name}`: {algo} on `{env_id}`", "", what, "",
+             f"<!-- generated by `python -m training.cards` from card.json and {source}; do not edit -->", "",
+             f"# `{name}`: {algo} on `{env_id}`", "", what, "",
              "## Interface", "", *_interface(card, name), "",
              "## Training", "", *_training(card), "",
-             "## Results against the analytic law and the bound", "", *_results(name, card, summary), "",
+             "## Results against the analytic law and the bound", "", *_results(name, card, summary, source, command),
+             "",
              "## Known limits", "", *_limits(name, card, summary), "",
              "## How to load it", "", *_loading(name, bool(card.get("residual"))), ""]
     return "\n".join(parts)

@@ -31,7 +31,7 @@ __all__ = ["BLOCKS", "ROOT", "render_page", "main"]
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "docs" / "results"
 PAGES = ("README.md", "docs/speed.md", "docs/results.md", "docs/reliability.md", "docs/export.md",
-         "docs/optimal.md")
+         "docs/optimal.md", "docs/realism.md")
 _BLOCK = re.compile(r"(<!-- generated: (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- end generated: (?P=name) -->)", re.S)
 
 
@@ -247,7 +247,37 @@ def _bound_multistart(s: dict[str, Any]) -> str:
 
 
 #: block name -> how it is made
+def _robustness(s: dict[str, Any]) -> str:
+    """Each knob's level, every policy's success and held rate; where the analytic law holds on >= 95 % of the
+    starts, whether each agent is within 5 points of it (issue 24's margin test)."""
+    names = list(s["ideal"][0]["policies"])
+    agents = [n for n in names if n != "analytic"]
+    held = "held_rate" in s["ideal"][0]["policies"][names[0]]
+    key = "held_rate" if held else "success_rate"
+    header = ["knob", "level", *[f"{n} {'held' if held else 'success'}" for n in names],
+              *([f"{a} within 5 points of the law" for a in agents] if "analytic" in names else [])]
+    rows = []
+    for knob, levels in s.items():
+        for lv in levels:
+            p = lv["policies"]
+            row = [knob, f"`{lv['level']}`", *[f"{100 * p[n][key]:.0f} %" for n in names]]
+            if "analytic" in names:
+                law = p["analytic"][key]
+                row += [("yes" if p[a][key] >= law - 0.05 - 1e-12 else "**no**") if law >= 0.95 else "(law < 95 %)"
+                        for a in agents]
+            rows.append(row)
+    return _md_table(header, rows)
+
+
+_ROBUSTNESS_DOUBLE = ("python -m training.robustness --episodes 24 --workers 1 --levels double --hold-time 60 --agents "
+                      "training/agents/realistic/dr_hold_ppo --out docs/results/robustness_double")
+_COMPARE_REALISTIC = ("python -m training.compare --env UnderactuatedPointingRealistic-v0 --episodes 1000 --seed 12345 "
+                      "--allow-env-mismatch --policies analytic --agents training/agents/realistic/dr_precision_ppo "
+                      "training/agents/realistic/dr_hold_ppo --out docs/results/compare_realistic")
+
 BLOCKS: dict[str, Block] = {
+    "compare-realistic": Block("compare_realistic/summary.json", _COMPARE_REALISTIC, _compare),
+    "robustness-double": Block("robustness_double/summary.json", _ROBUSTNESS_DOUBLE, _robustness),
     "cold-start": Block("cold_start/cold_start.json", "python -m training.cold_start --out docs/results/cold_start",
                         _cold_start),
     "bench": Block("bench/bench.json", "python -m ssap_env.tools.bench --out docs/results/bench", _bench),
