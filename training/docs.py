@@ -248,19 +248,20 @@ def _bound_multistart(s: dict[str, Any]) -> str:
 
 #: block name -> how it is made
 def _robustness(s: dict[str, Any]) -> str:
-    """Each knob's level, every policy's success and held rate; where the analytic law holds on >= 95 % of the
-    starts, whether each agent is within 5 points of it (issue 24's margin test)."""
+    """Each knob's level, every policy's success (and held) rate; where the analytic law keeps >= 95 % (held, when
+    measured), whether each agent is within 5 points of it (issue 24's margin test)."""
     names = list(s["ideal"][0]["policies"])
     agents = [n for n in names if n != "analytic"]
     held = "held_rate" in s["ideal"][0]["policies"][names[0]]
     key = "held_rate" if held else "success_rate"
-    header = ["knob", "level", *[f"{n} {'held' if held else 'success'}" for n in names],
+    header = ["knob", "level", *[f"{n} {'success / held' if held else 'success'}" for n in names],
               *([f"{a} within 5 points of the law" for a in agents] if "analytic" in names else [])]
     rows = []
     for knob, levels in s.items():
         for lv in levels:
             p = lv["policies"]
-            row = [knob, f"`{lv['level']}`", *[f"{100 * p[n][key]:.0f} %" for n in names]]
+            row = [knob, f"`{lv['level']}`", *[(f"{100 * p[n]['success_rate']:.0f} / " if held else "")
+                                                 + f"{100 * p[n][key]:.0f} %" for n in names]]
             if "analytic" in names:
                 law = p["analytic"][key]
                 row += [("yes" if p[a][key] >= law - 0.05 - 1e-12 else "**no**") if law >= 0.95 else "(law < 95 %)"
@@ -271,13 +272,21 @@ def _robustness(s: dict[str, Any]) -> str:
 
 _ROBUSTNESS_DOUBLE = ("python -m training.robustness --episodes 24 --workers 1 --levels double --hold-time 60 --agents "
                       "training/agents/realistic/dr_hold_ppo --out docs/results/robustness_double")
+_ROBUSTNESS = ("python -m training.robustness --episodes 24 --workers 1 --hold-time 60 --agents "
+               "training/agents/precision_ppo training/agents/residual_ppo training/agents/realistic/dr_precision_ppo "
+               "training/agents/realistic/dr_hold_ppo --out docs/results/robustness")
+_ROBUSTNESS_EXTRAS = ("python -m training.robustness --episodes 24 --workers 1 --levels double --hold-time 60 --knobs "
+                      "'gyro ARW (rad/s/sqrt(Hz))' 'friction Coulomb (N m)' --agents runs/dr_hold60_ls3 "
+                      "runs/dr_hold60_ls3_rate_estimate runs/dr_hold60_ls3_both --out docs/results/robustness_extras")
 _COMPARE_REALISTIC = ("python -m training.compare --env UnderactuatedPointingRealistic-v0 --episodes 1000 --seed 12345 "
                       "--allow-env-mismatch --policies analytic --agents training/agents/realistic/dr_precision_ppo "
                       "training/agents/realistic/dr_hold_ppo --out docs/results/compare_realistic")
 
 BLOCKS: dict[str, Block] = {
     "compare-realistic": Block("compare_realistic/summary.json", _COMPARE_REALISTIC, _compare),
+    "robustness": Block("robustness/summary.json", _ROBUSTNESS, _robustness),
     "robustness-double": Block("robustness_double/summary.json", _ROBUSTNESS_DOUBLE, _robustness),
+    "robustness-extras": Block("robustness_extras/summary.json", _ROBUSTNESS_EXTRAS, _robustness),
     "cold-start": Block("cold_start/cold_start.json", "python -m training.cold_start --out docs/results/cold_start",
                         _cold_start),
     "bench": Block("bench/bench.json", "python -m ssap_env.tools.bench --out docs/results/bench", _bench),
