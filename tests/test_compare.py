@@ -86,8 +86,8 @@ def test_compare_refuses_an_agent_trained_on_other_env_settings(tmp_path, capsys
     message = str(err.value)
     assert "'ppo'" in message and "time_limit: 1500.0 (card) vs 20.0 (here)" in message
     assert "--allow-env-mismatch" in message
-    with pytest.raises(ValueError, match=r"control_period: 0.5 \(card\) vs 0.1 \(here\)"):
-        main([*argv[:-2], "--env-kwargs", "control_period:0.1", "--agents", str(AGENTS_DIR / "ppo")])
+    with pytest.raises(ValueError, match=r"success_angle_deg: 0.1 \(card\) vs 0.2 \(here\)"):
+        main([*argv[:-2], "--env-kwargs", "success_angle_deg:0.2", "--agents", str(AGENTS_DIR / "ppo")])
     assert main([*argv, "--allow-env-mismatch"]) == 0
     assert "| ppo |" in capsys.readouterr().out
 
@@ -165,9 +165,31 @@ def test_a_precision_agent_runs_through_its_own_interface_on_the_same_starts(tmp
     assert "| precision_ppo | 100.0 % [" in out
     assert "precision_ppo: action_mode='increment', observation='precision', shaping_weight=1.0" in out
     # a setting that is not interface is still refused
-    with pytest.raises(ValueError, match=r"control_period: 0.5 \(card\) vs 0.1 \(here\)"):
-        main(["--episodes", "1", "--quiet", "--out", str(tmp_path), "--env-kwargs", "control_period:0.1",
+    with pytest.raises(ValueError, match=r"success_angle_deg: 0.1 \(card\) vs 0.2 \(here\)"):
+        main(["--episodes", "1", "--quiet", "--out", str(tmp_path), "--env-kwargs", "success_angle_deg:0.2",
               "--agents", str(AGENTS_DIR / "precision_ppo")])
+
+
+@pytest.mark.skipif("ppo" not in SHIPPED, reason="no shipped ppo agent")
+def test_an_agent_at_another_control_period_runs_at_its_own_on_the_same_starts(tmp_path, capsys):
+    import json
+
+    # the shipped ppo agent (momentum commands every 0.5 s), its card saying 0.1 s: an interface difference
+    fast = tmp_path / "fast"
+    shutil.copytree(AGENTS_DIR / "ppo", fast)
+    card = json.loads((fast / "card.json").read_text())
+    card["env_kwargs"] = {**card["env_kwargs"], "control_period": 0.1}
+    (fast / "card.json").write_text(json.dumps(card))
+    out = tmp_path / "out"
+    assert main(["--episodes", "1", "--quiet", "--hold-time", "0", "--no-optimal", "--out", str(out),
+                 "--agents", str(fast)]) == 0
+    text = capsys.readouterr().out
+    row = next(line for line in text.splitlines() if line.startswith("| fast |"))
+    assert row.split("|")[3].strip().startswith("100.0 % [")  # it flew the slew at 0.1 s: 1 deg reached
+    assert "fast: control_period=0.1" in text
+    report = (out / "report.md").read_text()
+    assert "each policy's own step ends (its control period: analytic 0.5 s, fast 0.1 s)" in report
+    assert json.loads((out / "summary.json").read_text())["interfaces"]["fast"] == {"control_period": 0.1}
 
 
 @pytest.mark.skipif("residual_ppo" not in SHIPPED or not (AGENTS_DIR / "hmax1" / "residual_ppo").exists(),

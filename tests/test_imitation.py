@@ -100,6 +100,37 @@ def test_dagger_flies_the_learner_and_labels_with_the_expert(agent, tmp_path):
         assert 0 < from_expert.sum() < len(from_expert)  # both fly, by the per-step draws
 
 
+def test_dagger_labels_every_kth_learner_step_and_moves_the_experts_clock(agent, tmp_path):
+    folder, _, _ = agent
+
+    class ClockedExpert(FakeExpert):
+        def __init__(self, env):
+            super().__init__(env)
+            self.ticks = 0
+
+        def predict(self, obs):
+            self.ticks += 1
+            return super().predict(obs)
+
+        def skip_step(self):
+            self.ticks += 1
+
+    experts = []
+
+    def make(env):
+        experts.append(ClockedExpert(env))
+        return experts[-1]
+
+    options = CollectOptions(episodes=1, seed=900, time_limit_s=5.0, learner=str(folder), label_every=3)
+    collect(options, tmp_path, make_expert=make)
+    with np.load(tmp_path / "episodes" / "episode_0000000.npz") as z:
+        assert len(z["obs"]) == 17  # steps 0, 3, ..., 48 of 50
+        np.testing.assert_allclose(z["label"], _expert(z["obs"]), atol=1e-6)
+    assert experts[0].calls == 17 and experts[0].ticks == 50
+    with pytest.raises(ValueError, match="label_every"):
+        CollectOptions(episodes=1, seed=900, label_every=0)
+
+
 @pytest.mark.parametrize("args, match", [
     (["--beta", "2"], "beta must be in"),
     (["--seed", "13000"], "overlaps the comparison's held-out starts"),
@@ -136,3 +167,58 @@ def test_pipeline_runs_every_stage_once_and_resumes(tmp_path):
                                                validation_episodes=1, validation_seed=300), make_expert=FakeExpert)
     with pytest.raises(ValueError, match="held-out"):
         PipelineOptions(seed=12000)
+
+
+def test_saturation_loss_penalizes_only_the_short_side_of_a_saturated_label():
+    import torch
+
+    from training.imitation.bc import action_loss
+
+    label = torch.tensor([1.0, 1.0, 1.0, -1.0, -1.0, 0.5, 0.5, 0.9995])
+    pred = torch.tensor([1.7, 0.5, -1.0, -3.0, 0.0, 1.5, 0.5, 2.0])
+    got = action_loss(pred, label, "saturation")
+    np.testing.assert_allclose(got.numpy(), [0.0, 0.25, 4.0, 0.0, 1.0, 1.0, 0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(action_loss(pred, label, "mse").numpy(), ((pred - label) ** 2).numpy())
+    with pytest.raises(ValueError, match="loss must be one of"):
+        FitOptions(loss="huber")
+    with pytest.raises(ValueError, match="weight_decay"):
+        FitOptions(weight_decay=-1.0)
+
+
+def test_a_saturation_fit_learns_bang_bang_labels_after_the_clip():
+    # labels at the bounds (sign of a linear function) and a few in between: the clipped output matches them
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(2000, 4)).astype(np.float32)
+    s = obs[:, :2] - 0.5 * obs[:, 2:]
+    label = np.where(np.abs(s) > 0.2, np.sign(s), s / 0.2).astype(np.float32)
+    episode_of = np.repeat(np.arange(20), 100)
+    options = FitOptions(net_arch=(32, 32), epochs=40, batch_size=64, learning_rate=3e-3, validation=0.2,
+                         loss="saturation", weight_decay=1e-6)
+    fitted = fit(obs, label, episode_of, options)
+    last = fitted["history"][fitted["best_epoch"] - 1]
+    # the clip only helps: the saturation loss bounds the error of the clipped action from above
+    assert last["validation_clipped_mse"] < 0.05 and last["validation_clipped_mse"] <= last["validation_loss"] + 1e-6
+    assert {"train_loss", "validation_mse", "validation_loss", "validation_clipped_mse"} <= set(last)
+
+
+def test_a_pipeline_record_from_before_the_loss_option_resumes(tmp_path):
+    from training.imitation.pipeline import PipelineOptions, _options_dict, run_pipeline
+
+    options = PipelineOptions(seed=200, expert_episodes=1, dagger_rounds=0, validation_episodes=1,
+                              validation_seed=300, time_limit_s=2.0,
+                              fit=FitOptions(net_arch=(8,), epochs=1, batch_size=32, validation=0.0))
+    run_pipeline(tmp_path, options, make_expert=FakeExpert, log=lambda _: None)
+    record = json.loads((tmp_path / "pipeline.json").read_text())
+    old = _options_dict(options)
+    del old["fit"]["loss"], old["fit"]["weight_decay"]
+    record["options"] = old
+    (tmp_path / "pipeline.json").write_text(json.dumps(record))
+    said: list[str] = []
+    run_pipeline(tmp_path, options, make_expert=FakeExpert, log=said.append)
+    assert said == []
+    with pytest.raises(ValueError, match="other options"):
+        run_pipeline(tmp_path, PipelineOptions(seed=200, expert_episodes=1, dagger_rounds=0, validation_episodes=1,
+                                               validation_seed=300, time_limit_s=2.0,
+                                               fit=FitOptions(net_arch=(8,), epochs=1, batch_size=32,
+                                                              validation=0.0, loss="saturation")),
+                     make_expert=FakeExpert)

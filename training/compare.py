@@ -12,8 +12,9 @@ CDF of t_f, median pointing error against time with a 10-90 % band, and one traj
 per policy from the same start. An agent whose card names other env settings (control
 period, time limit, spacecraft, starts, success keywords...) is refused unless
 ``--allow-env-mismatch``; one that differs only in its interface (:data:`INTERFACE_KEYS`:
-action mode, observation, reward weights, e.g. an ``UnderactuatedPointingPrecision-v0`` agent in a
-v0 comparison) runs on the same starts through its own interface; a bare SB3
+action mode, control period, observation, reward weights, e.g. an ``UnderactuatedPointingPrecision-v0``
+agent in a v0 comparison, or an imitation agent acting every 0.1 s) runs on the same starts through its
+own interface, its t_f taken at its own step ends; a bare SB3
 ``model.zip`` (no card) needs ``--algo`` and is taken to be a pure agent of this env.
 ``--workers`` sets the numba and torch threads; the report is the same whatever it is,
 apart from its ``Command:`` and ``Wall time:`` lines.
@@ -62,9 +63,10 @@ _NOT_SETTINGS = ("render_mode", *WRAPPER_KEYWORDS, *HOLD_KEYWORDS)
 DEFAULT_HOLD_S = 60.0
 #: keywords that change only how a policy acts, sees and is rewarded, not the spacecraft, the starts or when an
 #: episode ends: an agent trained with other values (e.g. on UnderactuatedPointingPrecision-v0) runs on this
-#: comparison's starts through its own interface
-INTERFACE_KEYS = ("action_mode", "observation", "shaping_weight", "shaping_gamma", "attitude_weight", "rate_weight",
-                  "effort_weight", "success_bonus", "time_penalty")
+#: comparison's starts through its own interface. The control period is one: the physics, the starts and the time
+#: limit (s) are the same; each policy's t_f is the first of its own step ends inside the criterion
+INTERFACE_KEYS = ("action_mode", "control_period", "observation", "shaping_weight", "shaping_gamma", "attitude_weight",
+                  "rate_weight", "effort_weight", "success_bonus", "time_penalty")
 
 
 def initial_conditions(episodes: int, seed: int, env_kwargs: dict[str, Any]) -> tuple[FloatArray, FloatArray]:
@@ -458,7 +460,10 @@ def main(argv: list[str] | None = None) -> int:
             f"{' '.join(argv if argv is not None else sys.argv[1:])}`\n\n{wall}\n\n"
             f"{args.episodes} episodes per policy, seed {args.seed}, env {args.env}, env kwargs "
             f"{env_kwargs or 'default'}, time limit {args.time_limit:g} s. Success rates with 95 % Wilson score "
-            "intervals; t_f: the first step end inside the paper's criterion, over the runs that met it (s)"
+            "intervals; t_f: the first step end inside the paper's criterion, over the runs that met it (s), "
+            "each policy's own step ends (its control period"
+            + (": " + ", ".join(f"{n} {p:g} s" for n, p in periods.items()) if len(set(periods.values())) > 1
+               else f" {next(iter(periods.values())):g} s") + ")"
             + (f"; held: the criterion then held for {args.hold_time:g} s (each run flew on until it did, up to "
                f"{args.hold_time:g} s past the time limit), t_held: the first entry of the stretch that held, "
                "after entry: the worst attitude error (deg) and rate (deg/s) at any step end after the first entry; "

@@ -3,7 +3,10 @@
 Fits the actor of an SB3 PPO ``MlpPolicy`` (``net_arch`` hidden layers, tanh, a linear action head)
 to the expert's labels in the collections ``DATA`` (:mod:`training.imitation.collect`), by mean
 squared error on the action mean, with Adam and a held-out share of the episodes for validation
-(the epoch with the lowest validation loss is kept). The observation normalization is the data's
+(the epoch with the lowest validation loss is kept). ``--loss saturation`` suits the expert's
+bang-bang labels: the env clips actions to [-1, 1], so on a label at a bound (:data:`SATURATED`) only an
+output short of it is penalized (``relu(1 - sign(label) * output) ** 2``), elsewhere the squared error;
+``--weight-decay`` is Adam's L2 term. The observation normalization is the data's
 mean and variance, stored as the ``VecNormalize`` statistics SB3 agents carry, so the agent folder
 (``model.zip``, ``vecnormalize.pkl``, ``card.json``) loads, compares, exports and fine-tunes
 (``training.train --algo ppo --init-from AGENT``) like any trained agent. Deterministic given
@@ -31,6 +34,9 @@ __all__ = ["FitOptions", "fit", "write_agent", "main"]
 
 #: VecNormalize's defaults (clip and epsilon), which the saved statistics are used with
 CLIP_OBS, EPSILON = 10.0, 1e-8
+#: a label at least this far out is at the action bound (the env clips to [-1, 1])
+SATURATED = 0.999
+LOSSES = ("mse", "saturation")
 
 
 @dataclass(frozen=True)
@@ -46,6 +52,11 @@ class FitOptions:
         seed: torch and split seed.
         log_std: PPO's state-independent log standard deviation written into the agent (its
             deterministic action is the mean; this matters only to RL fine-tuning).
+        loss: "mse" (squared error on the raw output) or "saturation" (on a label at a bound, only
+            an output short of the bound is penalized; the squared error elsewhere): the epoch kept is
+            the one with the lowest validation loss of this kind.
+        weight_decay: Adam's L2 penalty (>= 0).
+        keep: "best" (the epoch with the lowest validation loss) or "last" (the last epoch).
     """
 
     net_arch: tuple[int, ...] = (256, 256)
@@ -55,6 +66,9 @@ class FitOptions:
     validation: float = 0.1
     seed: int = 0
     log_std: float = -3.0
+    loss: str = "mse"
+    weight_decay: float = 0.0
+    keep: str = "best"
 
     def __post_init__(self) -> None:
         if not self.net_arch or any(not isinstance(w, int) or w < 1 for w in self.net_arch):
@@ -66,6 +80,28 @@ class FitOptions:
             raise ValueError(f"learning_rate must be > 0, got {self.learning_rate!r}")
         if not 0.0 <= self.validation < 1.0:
             raise ValueError(f"validation must be in [0, 1), got {self.validation!r}")
+        if self.loss not in LOSSES:
+            raise ValueError(f"loss must be one of {LOSSES}, got {self.loss!r}")
+        if not (math.isfinite(self.weight_decay) and self.weight_decay >= 0):
+            raise ValueError(f"weight_decay must be >= 0, got {self.weight_decay!r}")
+        if self.keep not in ("best", "last"):
+            raise ValueError(f"keep must be 'best' or 'last', got {self.keep!r}")
+
+
+def action_loss(pred: Any, label: Any, loss: str) -> Any:
+    """Per-element loss of the actor's outputs ``pred`` against ``label`` (torch tensors).
+
+    ``"mse"``: ``(pred - label) ** 2``. ``"saturation"``: where ``abs(label) >= SATURATED``,
+    ``relu(1 - sign(label) * pred) ** 2`` (an output past the bound on the label's side is clipped to it
+    by the env, so it costs nothing), elsewhere ``(pred - label) ** 2``.
+    """
+    import torch
+
+    sq = (pred - label) ** 2
+    if loss == "mse":
+        return sq
+    hinge = torch.relu(1.0 - torch.sign(label) * pred) ** 2
+    return torch.where(torch.abs(label) >= SATURATED, hinge, sq)
 
 
 def _actor(n_obs: int, net_arch: tuple[int, ...]) -> Any:
@@ -97,7 +133,7 @@ def fit(obs: NDArray[np.float32], label: NDArray[np.float32], episode_of: NDArra
     xt, yt = torch.from_numpy(x[~is_val]), torch.from_numpy(label[~is_val])
     xv, yv = torch.from_numpy(x[is_val]), torch.from_numpy(label[is_val])
     actor = _actor(obs.shape[1], options.net_arch)
-    opt = torch.optim.Adam(actor.parameters(), lr=options.learning_rate)
+    opt = torch.optim.Adam(actor.parameters(), lr=options.learning_rate, weight_decay=options.weight_decay)
 
     def forward(inputs: Any) -> Any:
         return actor["action_net"](actor["policy_net"](inputs))
@@ -110,16 +146,21 @@ def fit(obs: NDArray[np.float32], label: NDArray[np.float32], episode_of: NDArra
         total = 0.0
         for k in range(0, len(order), options.batch_size):
             idx = order[k:k + options.batch_size]
-            loss = torch.mean((forward(xt[idx]) - yt[idx]) ** 2)
+            loss = torch.mean(action_loss(forward(xt[idx]), yt[idx], options.loss))
             opt.zero_grad()
             loss.backward()  # type: ignore[no-untyped-call]
             opt.step()
             total += loss.item() * len(idx)
         with torch.no_grad():
-            val = float(torch.mean((forward(xv) - yv) ** 2)) if len(xv) else math.nan
-        history.append({"epoch": epoch + 1, "train_mse": total / max(len(xt), 1), "validation_mse": val})
-        score = val if len(xv) else history[-1]["train_mse"]
-        if score < best[0]:
+            pv = forward(xv)
+            val = float(torch.mean((pv - yv) ** 2)) if len(xv) else math.nan
+            val_loss = float(torch.mean(action_loss(pv, yv, options.loss))) if len(xv) else math.nan
+            # what the env flies: the output clipped to the bounds
+            val_clipped = float(torch.mean((torch.clamp(pv, -1.0, 1.0) - yv) ** 2)) if len(xv) else math.nan
+        history.append({"epoch": epoch + 1, "train_loss": total / max(len(xt), 1), "validation_mse": val,
+                        "validation_loss": val_loss, "validation_clipped_mse": val_clipped})
+        score = val_loss if len(xv) else history[-1]["train_loss"]
+        if score < best[0] or (options.keep == "last" and epoch == options.epochs - 1):
             best = (score, {k: v.detach().clone() for k, v in actor.state_dict().items()}, epoch + 1)
     assert best[1] is not None
     return {"state": best[1], "best_epoch": best[2], "obs_mean": mean, "obs_var": var, "history": history,
@@ -181,10 +222,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--net-arch", type=int, nargs="+", default=list(FitOptions.net_arch))
     parser.add_argument("--validation", type=float, default=FitOptions.validation)
     parser.add_argument("--seed", type=int, default=FitOptions.seed)
+    parser.add_argument("--loss", choices=LOSSES, default=FitOptions.loss)
+    parser.add_argument("--weight-decay", type=float, default=FitOptions.weight_decay)
+    parser.add_argument("--keep", choices=("best", "last"), default=FitOptions.keep,
+                        help="the epoch written: the lowest validation loss, or the last")
+    parser.add_argument("--validate", type=int, default=0, metavar="N",
+                        help="then fly the agent on N validation starts (training.imitation.pipeline.validate, "
+                             "seeds from --validation-seed) and record success and t_f in its card")
+    parser.add_argument("--validation-seed", type=int, default=50_000)
     args = parser.parse_args(argv)
     try:
         options = FitOptions(net_arch=tuple(args.net_arch), epochs=args.epochs, batch_size=args.batch_size,
-                             learning_rate=args.learning_rate, validation=args.validation, seed=args.seed)
+                             learning_rate=args.learning_rate, validation=args.validation, seed=args.seed,
+                             loss=args.loss, weight_decay=args.weight_decay, keep=args.keep)
     except ValueError as e:
         parser.error(str(e))
     settings = []
@@ -207,9 +257,20 @@ def main(argv: list[str] | None = None) -> int:
              "data_steps": int(len(data["obs"])), "data_episodes": len(data["episodes"])}
     write_agent(args.out, fitted, settings[0]["env_kwargs"], options, extra)
     last = fitted["history"][fitted["best_epoch"] - 1]
-    print(f"{args.out}: epoch {fitted['best_epoch']} of {options.epochs}, train MSE {last['train_mse']:.4g}, "
-          f"validation MSE {last['validation_mse']:.4g}, {len(data['obs']):,} samples, "
+    print(f"{args.out}: epoch {fitted['best_epoch']} of {options.epochs}, train {options.loss} "
+          f"{last['train_loss']:.4g}, validation {options.loss} {last['validation_loss']:.4g}, validation MSE "
+          f"(clipped) {last['validation_clipped_mse']:.4g}, {len(data['obs']):,} samples, "
           f"{extra['wall_time_s']:.0f} s")
+    if args.validate > 0:
+        from training.imitation.pipeline import PipelineOptions, validate
+
+        v = validate(args.out, PipelineOptions(validation_episodes=args.validate,
+                                               validation_seed=args.validation_seed))
+        card = json.loads((args.out / "card.json").read_text())
+        card["imitation"]["validation"] = {**v, "seed": args.validation_seed}
+        atomic_write_text(args.out / "card.json", json.dumps(card, indent=1) + "\n")
+        print(f"{args.out}: validation on {v['episodes']} starts from seed {args.validation_seed}: "
+              f"{100 * v['success']:.1f} % success, t_f median {v['t_f_s_median']:.1f} s ({v['wall_s']:.0f} s)")
     return 0
 
 

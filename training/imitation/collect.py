@@ -7,7 +7,9 @@ the capture and the stay are in the data) and is flown to its end. At every step
 layout starts with) gives its action, the label. Without ``--learner`` the expert's action is flown
 (behaviour-cloning data); with ``--learner AGENT`` the learner's is, except on the steps where a draw
 below ``--beta`` flies the expert's (DAgger: the expert labels the states the learner visits; its plan
-re-plans when they leave it).
+re-plans when they leave it). ``--label-every K`` (with a learner) asks the expert only every K-th step
+the learner flies (its clock still advances): a re-plan costs about 0.3 s, so K > 1 spreads the same expert
+time over K times more states and episodes.
 
 Output ``DIR``: ``collect.json`` (the settings; a rerun with other settings is refused),
 ``episodes/episode_NNNNNNN.npz`` (per start index: ``obs`` float32 (T, n), ``label`` and ``flown``
@@ -56,6 +58,8 @@ class CollectOptions:
         time_limit_s: episode time limit, s (> 0).
         learner: agent folder or shipped name that flies (DAgger), or None (the expert flies).
         beta: with a learner, probability per step that the expert's action is flown, in [0, 1].
+        label_every: with a learner, the expert labels every ``label_every``-th step the learner flies (and
+            every step it flies itself); the others are not recorded (>= 1; 1: every step).
     """
 
     episodes: int
@@ -64,6 +68,7 @@ class CollectOptions:
     time_limit_s: float = 300.0
     learner: str | None = None
     beta: float = 0.0
+    label_every: int = 1
 
     def __post_init__(self) -> None:
         if isinstance(self.episodes, bool) or not isinstance(self.episodes, int) or self.episodes < 1:
@@ -75,6 +80,8 @@ class CollectOptions:
             raise ValueError(f"time_limit_s must be a finite time > 0 s, got {self.time_limit_s!r}")
         if not (isinstance(self.beta, (int, float)) and 0.0 <= self.beta <= 1.0):
             raise ValueError(f"beta must be in [0, 1], got {self.beta!r}")
+        if isinstance(self.label_every, bool) or not isinstance(self.label_every, int) or self.label_every < 1:
+            raise ValueError(f"label_every must be an integer >= 1, got {self.label_every!r}")
         if self.env_kwargs.get("action_mode", "momentum") != "torque":
             raise ValueError("env_kwargs must have action_mode='torque' (the expert's interface), got "
                              f"{self.env_kwargs.get('action_mode', 'momentum')!r}")
@@ -116,18 +123,27 @@ def run_episode(index: int, options: CollectOptions, make_expert: Expert = _trac
     rows: dict[str, list[NDArray[np.float32]]] = {"obs": [], "label": [], "flown": []}
     done, start = False, time.perf_counter()
     expert_wall = 0.0
+    step = 0
     while not done:
-        t0 = time.perf_counter()
-        label, _ = expert.predict(obs[:OBS_SIZE])  # every layout starts with the standard entries
-        expert_wall += time.perf_counter() - t0
-        label = np.asarray(label, dtype=np.float32).reshape(2)
-        if learner is None or rng.random() < options.beta:
-            flown = label
-        else:
+        expert_flies = learner is None or rng.random() < options.beta
+        if expert_flies or step % options.label_every == 0:
+            t0 = time.perf_counter()
+            label, _ = expert.predict(obs[:OBS_SIZE])  # every layout starts with the standard entries
+            expert_wall += time.perf_counter() - t0
+            label = np.asarray(label, dtype=np.float32).reshape(2)
+            if expert_flies:
+                flown = label
+            else:
+                assert learner is not None
+                flown = np.asarray(learner.predict(obs)[0], dtype=np.float32).reshape(2)
+            rows["obs"].append(np.asarray(obs, dtype=np.float32))
+            rows["label"].append(label)
+            rows["flown"].append(flown)
+        else:  # an unlabelled step: the expert's clock (its plan's time) moves on all the same
+            assert learner is not None
             flown = np.asarray(learner.predict(obs)[0], dtype=np.float32).reshape(2)
-        rows["obs"].append(np.asarray(obs, dtype=np.float32))
-        rows["label"].append(label)
-        rows["flown"].append(flown)
+            _skip_step(expert)
+        step += 1
         obs, _, terminated, truncated, info = env.step(flown)
         done = bool(terminated or truncated)
     env.close()
@@ -137,6 +153,14 @@ def run_episode(index: int, options: CollectOptions, make_expert: Expert = _trac
             "flown": np.stack(rows["flown"]), "success": success,
             "t_f_s": float(info["time"]) if success else math.nan, "expert_wall_s": expert_wall,
             "wall_s": time.perf_counter() - start, "replans": int(stats.get("replans", 0))}
+
+
+def _skip_step(expert: Any) -> None:
+    """Advance an expert's clock by one control period without asking it (a tracking expert's plan time)."""
+    if hasattr(expert, "skip_step"):
+        expert.skip_step()
+    elif hasattr(expert, "_time") and hasattr(expert, "period"):  # baselines.policies.tracking.TrackingPolicy
+        expert._time += expert.period
 
 
 def _shard(out: Path, index: int) -> Path:
@@ -257,6 +281,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--learner", default=None, help="agent that flies (DAgger); default: the expert flies")
     parser.add_argument("--beta", type=float, default=0.0, help="with --learner: probability per step that the "
                         "expert flies, in [0, 1]")
+    parser.add_argument("--label-every", type=int, default=1, help="with --learner: the expert labels every K-th "
+                        "step the learner flies (default 1: every step)")
     parser.add_argument("--time-limit", type=float, default=300.0, help="episode time limit, s (> 0)")
     parser.add_argument("--env-kwargs", nargs="*", default=None, metavar="KEY:VALUE",
                         help=f"keywords of {ENV_ID} over the defaults {DEFAULT_ENV_KWARGS}")
@@ -269,7 +295,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         env_kwargs = {**DEFAULT_ENV_KWARGS, **parse_env_kwargs(args.env_kwargs)}
         options = CollectOptions(episodes=args.episodes, seed=args.seed, env_kwargs=env_kwargs,
-                                 time_limit_s=args.time_limit, learner=args.learner, beta=args.beta)
+                                 time_limit_s=args.time_limit, learner=args.learner, beta=args.beta,
+                                 label_every=args.label_every)
     except (ConfigError, ValueError) as e:
         parser.error(str(e))
     if options.overlaps_held_out() and not args.allow_held_out:

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from ssap_env.files import atomic_write_text
-from training.imitation.bc import FitOptions, fit, write_agent
+from training.imitation.bc import LOSSES, FitOptions, fit, write_agent
 from training.imitation.collect import DEFAULT_ENV_KWARGS, HELD_OUT, CollectOptions, Expert, collect, load_episodes
 
 __all__ = ["PipelineOptions", "run_pipeline", "validate", "main"]
@@ -73,28 +73,49 @@ class PipelineOptions:
                              f"({self.seed} to {last - 1})")
 
 
+#: looser sets whose first entry :func:`validate` times: (name, attitude error deg, rate deg/s)
+MILESTONES = (("t_5deg_s", 5.0, 0.5), ("t_1deg_s", 1.0, 0.1), ("t_entry_s", 0.1, 0.01))
+
+
 def validate(agent: Path, options: PipelineOptions) -> dict[str, Any]:
-    """Fly ``agent`` in its own env on the validation starts: success at the criterion (hold included) and t_f."""
+    """Fly ``agent`` in its own env on the validation starts: success at the criterion (hold included) and t_f.
+
+    Also the median first entry into looser sets (:data:`MILESTONES`, over the runs that entered; the last is
+    the paper's criterion before its hold), which tells where a slow policy loses its time.
+    """
     from training.loading import load_agent
 
     a = load_agent(agent)
     period = float(a.env_kwargs.get("control_period", 0.5))
     env = a.make_env(max_episode_steps=int(math.ceil(options.time_limit_s / period - 1e-9)))
     t_f = []
+    firsts: dict[str, list[float]] = {name: [] for name, _, _ in MILESTONES}
     t0 = time.perf_counter()
     for i in range(options.validation_episodes):
         obs, info = env.reset(seed=options.validation_seed + i)
         done = False
+        first = dict.fromkeys(firsts, math.nan)
         while not done:
             action, _ = a.predict(obs)
             obs, _, terminated, truncated, info = env.step(action)
             done = bool(terminated or truncated)
+            rate = math.degrees(info["rate_norm"])
+            for name, angle, rate_max in MILESTONES:
+                if math.isnan(first[name]) and info["attitude_error_deg"] < angle and rate < rate_max:
+                    first[name] = float(info["time"])
         t_f.append(float(info["time"]) if info["is_success"] else math.nan)
+        for name in firsts:
+            firsts[name].append(first[name])
     env.close()
     t = np.array(t_f)
     ok = np.isfinite(t)
-    return {"episodes": len(t), "success": float(ok.mean()), "t_f_s_median": float(np.median(t[ok])) if ok.any()
-            else math.nan, "wall_s": time.perf_counter() - t0}
+
+    def median(v: Any) -> float:
+        v = np.asarray(v, dtype=float)
+        return float(np.median(v[np.isfinite(v)])) if np.isfinite(v).any() else math.nan
+
+    return {"episodes": len(t), "success": float(ok.mean()), "t_f_s_median": median(t),
+            **{name: median(v) for name, v in firsts.items()}, "wall_s": time.perf_counter() - t0}
 
 
 def _stage_done(path: Path) -> bool:
@@ -108,6 +129,8 @@ def run_pipeline(out: Path, options: PipelineOptions, *, workers: int = 1, make_
     record_path = out / "pipeline.json"
     record: dict[str, Any] = json.loads(record_path.read_text()) if record_path.exists() else {}
     saved = record.get("options")
+    if saved is not None:  # a record from before a fit option existed: it ran with that option's default
+        saved = {**saved, "fit": {**_options_dict(PipelineOptions())["fit"], **saved.get("fit", {})}}
     mine = json.loads(json.dumps(_options_dict(options)))
     if saved is not None and saved != mine:
         raise ValueError(f"{out} holds a pipeline run with other options ({record_path}); use another --out")
@@ -218,6 +241,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--validation-seed", type=int, default=d.validation_seed)
     parser.add_argument("--epochs", type=int, default=d.fit.epochs)
     parser.add_argument("--net-arch", type=int, nargs="+", default=list(d.fit.net_arch))
+    parser.add_argument("--loss", choices=LOSSES, default=d.fit.loss)
+    parser.add_argument("--weight-decay", type=float, default=d.fit.weight_decay)
     parser.add_argument("--workers", type=int, default=1)
     args = parser.parse_args(argv)
     try:
@@ -225,7 +250,8 @@ def main(argv: list[str] | None = None) -> int:
                                   dagger_rounds=args.dagger_rounds, dagger_episodes=args.dagger_episodes,
                                   beta0=args.beta0, beta_decay=args.beta_decay,
                                   validation_episodes=args.validation_episodes, validation_seed=args.validation_seed,
-                                  fit=replace(FitOptions(), epochs=args.epochs, net_arch=tuple(args.net_arch)))
+                                  fit=replace(FitOptions(), epochs=args.epochs, net_arch=tuple(args.net_arch),
+                                              loss=args.loss, weight_decay=args.weight_decay))
     except ValueError as e:
         parser.error(str(e))
     record = run_pipeline(args.out, options, workers=args.workers)
