@@ -183,6 +183,15 @@ def test_saturation_loss_penalizes_only_the_short_side_of_a_saturated_label():
         FitOptions(loss="huber")
     with pytest.raises(ValueError, match="weight_decay"):
         FitOptions(weight_decay=-1.0)
+    # asinh: relative above the scale, so a 1e-3 error on a 1e-5 label costs more than being 0.5 short of a 1
+    small = action_loss(torch.tensor([1e-3, 0.5]), torch.tensor([1e-5, 1.0]), "asinh", 1e-4).numpy()
+    np.testing.assert_allclose(small, (np.arcsinh([10.0, 5e3]) - np.arcsinh([0.1, 1e4])) ** 2, rtol=1e-5)
+    assert 1.0 < small[0] / small[1] < 20.0
+    with pytest.raises(ValueError, match="asinh_scale"):
+        FitOptions(asinh_scale=0.0)
+    mixed = action_loss(pred, label, "mse+asinh", 1e-2, 0.1)
+    np.testing.assert_allclose(mixed.numpy(), (action_loss(pred, label, "mse")
+                                               + 0.1 * action_loss(pred, label, "asinh", 1e-2)).numpy(), rtol=1e-6)
 
 
 def test_a_saturation_fit_learns_bang_bang_labels_after_the_clip():
@@ -222,3 +231,45 @@ def test_a_pipeline_record_from_before_the_loss_option_resumes(tmp_path):
                                                fit=FitOptions(net_arch=(8,), epochs=1, batch_size=32,
                                                               validation=0.0, loss="saturation")),
                      make_expert=FakeExpert)
+
+
+def test_capture_deg_must_be_a_positive_angle():
+    with pytest.raises(ValueError, match="capture_deg"):
+        CollectOptions(episodes=1, seed=900, capture_deg=0.0)
+    assert CollectOptions(episodes=1, seed=900, capture_deg=1.0).capture_deg == 1.0
+
+
+@pytest.mark.slow
+def test_the_capture_expert_flies_a_start_into_the_criterion_with_its_lqr():
+    import gymnasium as gym
+
+    import ssap_env  # noqa: F401
+    from ssap_env.layout import OBS_SIZE
+    from training.imitation.collect import CaptureExpert
+
+    env = gym.make("UnderactuatedPointing-v0", max_episode_steps=3000, **DEFAULT_ENV_KWARGS)
+    expert = CaptureExpert(env, 1.0)
+    obs, info = env.reset(seed=50000)
+    expert.reset()
+    done, cheap = False, 0
+    while not done:
+        cheap += expert.cheap(obs[:OBS_SIZE])
+        action, _ = expert.predict(obs[:OBS_SIZE])
+        obs, _, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
+    assert info["is_success"] and cheap > 300  # the LQR labelled (and flew) the capture and the hold
+
+
+def test_bc_takes_collections_that_differ_only_in_their_hold(tmp_path, capsys):
+    from training.imitation.bc import main as bc_main
+
+    for name, extra in (("a", {}), ("b", {"hold_time": 60.0}), ("c", {"observation": "standard"})):
+        collect(CollectOptions(episodes=1, seed=777, time_limit_s=2.0, env_kwargs={**DEFAULT_ENV_KWARGS, **extra}),
+                tmp_path / name, make_expert=FakeExpert)
+    fit_args = ["--epochs", "1", "--net-arch", "8", "--validation", "0"]
+    assert bc_main([str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(tmp_path / "agent"), *fit_args]) == 0
+    card = json.loads((tmp_path / "agent" / "card.json").read_text())
+    assert card["env_kwargs"] == DEFAULT_ENV_KWARGS and card["data_steps"] == 40
+    with pytest.raises(SystemExit):
+        bc_main([str(tmp_path / "a"), str(tmp_path / "c"), "--out", str(tmp_path / "agent2"), *fit_args])
+    assert "different env keywords" in capsys.readouterr().err

@@ -36,7 +36,8 @@ __all__ = ["FitOptions", "fit", "write_agent", "main"]
 CLIP_OBS, EPSILON = 10.0, 1e-8
 #: a label at least this far out is at the action bound (the env clips to [-1, 1])
 SATURATED = 0.999
-LOSSES = ("mse", "saturation")
+LOSSES = ("mse", "saturation", "asinh", "mse+asinh")
+
 
 
 @dataclass(frozen=True)
@@ -52,11 +53,16 @@ class FitOptions:
         seed: torch and split seed.
         log_std: PPO's state-independent log standard deviation written into the agent (its
             deterministic action is the mean; this matters only to RL fine-tuning).
-        loss: "mse" (squared error on the raw output) or "saturation" (on a label at a bound, only
-            an output short of the bound is penalized; the squared error elsewhere): the epoch kept is
-            the one with the lowest validation loss of this kind.
+        loss: "mse" (squared error on the raw output), "saturation" (on a label at a bound, only
+            an output short of the bound is penalized; the squared error elsewhere) or "asinh" (squared
+            error of ``asinh(a / asinh_scale)``: relative above ``asinh_scale``, so that the hold's
+            small torques, a few 1e-5 g_max, weigh about as much as the slew's saturated ones): the
+            epoch kept is the one with the lowest validation loss of this kind. "mse+asinh": the squared
+            error plus ``asinh_weight`` times the asinh term.
         weight_decay: Adam's L2 penalty (>= 0).
         keep: "best" (the epoch with the lowest validation loss) or "last" (the last epoch).
+        asinh_scale: the action scale of ``loss="asinh"`` (> 0).
+        asinh_weight: the asinh term's weight in ``loss="mse+asinh"`` (>= 0).
     """
 
     net_arch: tuple[int, ...] = (256, 256)
@@ -69,6 +75,8 @@ class FitOptions:
     loss: str = "mse"
     weight_decay: float = 0.0
     keep: str = "best"
+    asinh_scale: float = 1e-4
+    asinh_weight: float = 0.05
 
     def __post_init__(self) -> None:
         if not self.net_arch or any(not isinstance(w, int) or w < 1 for w in self.net_arch):
@@ -86,9 +94,13 @@ class FitOptions:
             raise ValueError(f"weight_decay must be >= 0, got {self.weight_decay!r}")
         if self.keep not in ("best", "last"):
             raise ValueError(f"keep must be 'best' or 'last', got {self.keep!r}")
+        if not (math.isfinite(self.asinh_scale) and self.asinh_scale > 0):
+            raise ValueError(f"asinh_scale must be > 0, got {self.asinh_scale!r}")
+        if not (math.isfinite(self.asinh_weight) and self.asinh_weight >= 0):
+            raise ValueError(f"asinh_weight must be >= 0, got {self.asinh_weight!r}")
 
 
-def action_loss(pred: Any, label: Any, loss: str) -> Any:
+def action_loss(pred: Any, label: Any, loss: str, asinh_scale: float = 1e-4, asinh_weight: float = 0.05) -> Any:
     """Per-element loss of the actor's outputs ``pred`` against ``label`` (torch tensors).
 
     ``"mse"``: ``(pred - label) ** 2``. ``"saturation"``: where ``abs(label) >= SATURATED``,
@@ -100,6 +112,9 @@ def action_loss(pred: Any, label: Any, loss: str) -> Any:
     sq = (pred - label) ** 2
     if loss == "mse":
         return sq
+    if loss in ("asinh", "mse+asinh"):
+        rel = (torch.asinh(pred / asinh_scale) - torch.asinh(label / asinh_scale)) ** 2
+        return rel if loss == "asinh" else sq + asinh_weight * rel
     hinge = torch.relu(1.0 - torch.sign(label) * pred) ** 2
     return torch.where(torch.abs(label) >= SATURATED, hinge, sq)
 
@@ -146,7 +161,8 @@ def fit(obs: NDArray[np.float32], label: NDArray[np.float32], episode_of: NDArra
         total = 0.0
         for k in range(0, len(order), options.batch_size):
             idx = order[k:k + options.batch_size]
-            loss = torch.mean(action_loss(forward(xt[idx]), yt[idx], options.loss))
+            loss = torch.mean(action_loss(forward(xt[idx]), yt[idx], options.loss, options.asinh_scale,
+                                          options.asinh_weight))
             opt.zero_grad()
             loss.backward()  # type: ignore[no-untyped-call]
             opt.step()
@@ -154,7 +170,8 @@ def fit(obs: NDArray[np.float32], label: NDArray[np.float32], episode_of: NDArra
         with torch.no_grad():
             pv = forward(xv)
             val = float(torch.mean((pv - yv) ** 2)) if len(xv) else math.nan
-            val_loss = float(torch.mean(action_loss(pv, yv, options.loss))) if len(xv) else math.nan
+            val_loss = (float(torch.mean(action_loss(pv, yv, options.loss, options.asinh_scale,
+                                                     options.asinh_weight))) if len(xv) else math.nan)
             # what the env flies: the output clipped to the bounds
             val_clipped = float(torch.mean((torch.clamp(pv, -1.0, 1.0) - yv) ** 2)) if len(xv) else math.nan
         history.append({"epoch": epoch + 1, "train_loss": total / max(len(xt), 1), "validation_mse": val,
@@ -224,6 +241,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=FitOptions.seed)
     parser.add_argument("--loss", choices=LOSSES, default=FitOptions.loss)
     parser.add_argument("--weight-decay", type=float, default=FitOptions.weight_decay)
+    parser.add_argument("--asinh-scale", type=float, default=FitOptions.asinh_scale)
+    parser.add_argument("--asinh-weight", type=float, default=FitOptions.asinh_weight)
     parser.add_argument("--keep", choices=("best", "last"), default=FitOptions.keep,
                         help="the epoch written: the lowest validation loss, or the last")
     parser.add_argument("--validate", type=int, default=0, metavar="N",
@@ -234,7 +253,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         options = FitOptions(net_arch=tuple(args.net_arch), epochs=args.epochs, batch_size=args.batch_size,
                              learning_rate=args.learning_rate, validation=args.validation, seed=args.seed,
-                             loss=args.loss, weight_decay=args.weight_decay, keep=args.keep)
+                             loss=args.loss, weight_decay=args.weight_decay, keep=args.keep,
+                             asinh_scale=args.asinh_scale, asinh_weight=args.asinh_weight)
     except ValueError as e:
         parser.error(str(e))
     settings = []
@@ -243,7 +263,11 @@ def main(argv: list[str] | None = None) -> int:
         if not manifest.exists():
             parser.error(f"{folder}: no collect.json (not a collection of python -m training.imitation.collect)")
         settings.append(json.loads(manifest.read_text()))
-    kwargs = {json.dumps(s["env_kwargs"], sort_keys=True) for s in settings}
+    from training.loading import HOLD_KEYWORDS
+
+    # the hold only decides when an episode ends (not what the policy sees or does): collections may differ in it
+    kwargs = {json.dumps({k: v for k, v in s["env_kwargs"].items() if k not in HOLD_KEYWORDS}, sort_keys=True)
+              for s in settings}
     if len(kwargs) != 1:
         parser.error(f"the collections were flown with different env keywords: {sorted(kwargs)}")
     t0 = time.perf_counter()

@@ -8,8 +8,11 @@ layout starts with) gives its action, the label. Without ``--learner`` the exper
 (behaviour-cloning data); with ``--learner AGENT`` the learner's is, except on the steps where a draw
 below ``--beta`` flies the expert's (DAgger: the expert labels the states the learner visits; its plan
 re-plans when they leave it). ``--label-every K`` (with a learner) asks the expert only every K-th step
-the learner flies (its clock still advances): a re-plan costs about 0.3 s, so K > 1 spreads the same expert
-time over K times more states and episodes.
+the learner flies (its clock still advances) while it still tracks a plan: a re-plan costs about 0.3 s, so
+K > 1 spreads the same expert time over K times more states and episodes; after its hand-over to the LQR
+(the final capture) every step is labelled, at no cost. ``--capture-deg D`` labels with the expert's own LQR
+(its hand-over law) whenever the attitude error is below D deg, instead of its minimum-time re-plans, whose
+bang-bang answers near the target a network at 0.1 s cannot follow (:class:`CaptureExpert`).
 
 Output ``DIR``: ``collect.json`` (the settings; a rerun with other settings is refused),
 ``episodes/episode_NNNNNNN.npz`` (per start index: ``obs`` float32 (T, n), ``label`` and ``flown``
@@ -58,8 +61,11 @@ class CollectOptions:
         time_limit_s: episode time limit, s (> 0).
         learner: agent folder or shipped name that flies (DAgger), or None (the expert flies).
         beta: with a learner, probability per step that the expert's action is flown, in [0, 1].
-        label_every: with a learner, the expert labels every ``label_every``-th step the learner flies (and
-            every step it flies itself); the others are not recorded (>= 1; 1: every step).
+        label_every: with a learner, the expert labels every ``label_every``-th step the learner flies while
+            it tracks a plan (and every step it flies itself, and every step after its hand-over to the LQR);
+            the others are not recorded (>= 1; 1: every step).
+        capture_deg: with a learner, label with the expert's LQR inside this attitude error, deg (> 0), or
+            None (the tracking expert as it is).
     """
 
     episodes: int
@@ -69,6 +75,7 @@ class CollectOptions:
     learner: str | None = None
     beta: float = 0.0
     label_every: int = 1
+    capture_deg: float | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.episodes, bool) or not isinstance(self.episodes, int) or self.episodes < 1:
@@ -82,6 +89,8 @@ class CollectOptions:
             raise ValueError(f"beta must be in [0, 1], got {self.beta!r}")
         if isinstance(self.label_every, bool) or not isinstance(self.label_every, int) or self.label_every < 1:
             raise ValueError(f"label_every must be an integer >= 1, got {self.label_every!r}")
+        if self.capture_deg is not None and not (math.isfinite(self.capture_deg) and self.capture_deg > 0):
+            raise ValueError(f"capture_deg must be a finite angle > 0 deg or None, got {self.capture_deg!r}")
         if self.env_kwargs.get("action_mode", "momentum") != "torque":
             raise ValueError("env_kwargs must have action_mode='torque' (the expert's interface), got "
                              f"{self.env_kwargs.get('action_mode', 'momentum')!r}")
@@ -100,6 +109,50 @@ def _tracking_expert(env: Any) -> Any:
     return TrackingPolicy(env)
 
 
+class CaptureExpert:
+    """The tracking expert, but its LQR (the law it hands over to at its plan's end) whenever the attitude
+    error to the nearer rest attitude is below ``capture_deg``; its plan clock runs on meanwhile."""
+
+    def __init__(self, env: Any, capture_deg: float) -> None:
+        from baselines.policies.tracking import TrackingPolicy
+
+        self.tracking = TrackingPolicy(env)
+        self.capture_rad = math.radians(capture_deg)
+
+    @property
+    def stats(self) -> dict[str, Any]:
+        return self.tracking.stats
+
+    def reset(self) -> None:
+        self.tracking.reset()
+
+    def skip_step(self) -> None:
+        self.tracking._time += self.tracking.period
+
+    def _captured(self, obs: Any) -> bool:
+        from ssap_env.layout import OBS
+
+        err = float(np.asarray(obs).reshape(-1)[OBS["attitude_error"]][0]) * math.pi
+        return err < self.capture_rad and hasattr(self.tracking, "_geo")  # _geo: after the first plan
+
+    def cheap(self, obs: Any) -> bool:
+        """Whether this step's label costs no solve (the LQR's)."""
+        t = self.tracking
+        return self._captured(obs) or (t._plan is None and t._gain is not None)
+
+    def predict(self, obs: Any) -> tuple[NDArray[np.float32], None]:
+        from baselines.policies.tracking import decode_observation
+
+        t = self.tracking
+        if not self._captured(obs):
+            action, _ = t.predict(obs)
+            return np.asarray(action, dtype=np.float32), None
+        d = decode_observation(np.asarray(obs, dtype=np.float64).reshape(-1), t.nominal, t.w_scale)
+        g = t._lqr_torque(d)
+        t._time += t.period
+        return np.clip(g / d["params"].max_torque, -1.0, 1.0).astype(np.float32), None
+
+
 def run_episode(index: int, options: CollectOptions, make_expert: Expert = _tracking_expert) -> dict[str, Any]:
     """Fly start ``index`` (seed ``options.seed + index``); the labelled steps and the outcome."""
     import gymnasium as gym
@@ -110,7 +163,10 @@ def run_episode(index: int, options: CollectOptions, make_expert: Expert = _trac
     period = float(options.env_kwargs.get("control_period", 0.5))
     env = gym.make(ENV_ID, max_episode_steps=int(math.ceil(options.time_limit_s / period - 1e-9)),
                    **options.env_kwargs)
-    expert = make_expert(env)
+    if options.capture_deg is not None and make_expert is _tracking_expert:
+        expert: Any = CaptureExpert(env, options.capture_deg)
+    else:
+        expert = make_expert(env)
     learner = None
     if options.learner is not None:
         from training.loading import load_agent
@@ -126,7 +182,10 @@ def run_episode(index: int, options: CollectOptions, make_expert: Expert = _trac
     step = 0
     while not done:
         expert_flies = learner is None or rng.random() < options.beta
-        if expert_flies or step % options.label_every == 0:
+        # after the tracking expert's hand-over to its LQR (stats["handover_time"] set) a label costs nothing
+        cheap = (expert.cheap(obs[:OBS_SIZE]) if hasattr(expert, "cheap")
+                 else math.isfinite(getattr(expert, "stats", {}).get("handover_time", math.nan)))
+        if expert_flies or cheap or step % options.label_every == 0:
             t0 = time.perf_counter()
             label, _ = expert.predict(obs[:OBS_SIZE])  # every layout starts with the standard entries
             expert_wall += time.perf_counter() - t0
@@ -283,6 +342,8 @@ def main(argv: list[str] | None = None) -> int:
                         "expert flies, in [0, 1]")
     parser.add_argument("--label-every", type=int, default=1, help="with --learner: the expert labels every K-th "
                         "step the learner flies (default 1: every step)")
+    parser.add_argument("--capture-deg", type=float, default=None, help="with --learner: label with the "
+                        "expert's LQR inside this attitude error, deg (default: the tracking expert as it is)")
     parser.add_argument("--time-limit", type=float, default=300.0, help="episode time limit, s (> 0)")
     parser.add_argument("--env-kwargs", nargs="*", default=None, metavar="KEY:VALUE",
                         help=f"keywords of {ENV_ID} over the defaults {DEFAULT_ENV_KWARGS}")
@@ -296,7 +357,7 @@ def main(argv: list[str] | None = None) -> int:
         env_kwargs = {**DEFAULT_ENV_KWARGS, **parse_env_kwargs(args.env_kwargs)}
         options = CollectOptions(episodes=args.episodes, seed=args.seed, env_kwargs=env_kwargs,
                                  time_limit_s=args.time_limit, learner=args.learner, beta=args.beta,
-                                 label_every=args.label_every)
+                                 label_every=args.label_every, capture_deg=args.capture_deg)
     except (ConfigError, ValueError) as e:
         parser.error(str(e))
     if options.overlaps_held_out() and not args.allow_held_out:

@@ -81,23 +81,47 @@ def validate(agent: Path, options: PipelineOptions) -> dict[str, Any]:
     """Fly ``agent`` in its own env on the validation starts: success at the criterion (hold included) and t_f.
 
     Also the median first entry into looser sets (:data:`MILESTONES`, over the runs that entered; the last is
-    the paper's criterion before its hold), which tells where a slow policy loses its time.
+    the paper's criterion before its hold) and the share of runs that entered each (``entered_5deg``...),
+    which tell where a slow policy loses its time.
     """
     from training.loading import load_agent
 
     a = load_agent(agent)
     period = float(a.env_kwargs.get("control_period", 0.5))
     env = a.make_env(max_episode_steps=int(math.ceil(options.time_limit_s / period - 1e-9)))
+    return _fly(env, lambda obs: a.predict(obs)[0], None, options)
+
+
+def validate_expert(options: PipelineOptions, episodes: int | None = None) -> dict[str, Any]:
+    """:func:`validate`'s figures for the tracking expert in the learners' env (the first ``episodes`` starts)."""
+    import gymnasium as gym
+
+    import ssap_env  # noqa: F401  (registers the ids)
+    from baselines.policies.tracking import TrackingPolicy
+    from ssap_env.layout import OBS_SIZE
+    from training.imitation.collect import ENV_ID
+
+    period = float(DEFAULT_ENV_KWARGS["control_period"])
+    env = gym.make(ENV_ID, max_episode_steps=int(math.ceil(options.time_limit_s / period - 1e-9)),
+                   **DEFAULT_ENV_KWARGS)
+    expert = TrackingPolicy(env)
+    if episodes is not None:
+        options = replace(options, validation_episodes=episodes)
+    return _fly(env, lambda obs: expert.predict(obs[:OBS_SIZE])[0], expert.reset, options)
+
+
+def _fly(env: Any, act: Any, reset: Any, options: PipelineOptions) -> dict[str, Any]:
     t_f = []
     firsts: dict[str, list[float]] = {name: [] for name, _, _ in MILESTONES}
     t0 = time.perf_counter()
     for i in range(options.validation_episodes):
         obs, info = env.reset(seed=options.validation_seed + i)
+        if reset is not None:
+            reset()
         done = False
         first = dict.fromkeys(firsts, math.nan)
         while not done:
-            action, _ = a.predict(obs)
-            obs, _, terminated, truncated, info = env.step(action)
+            obs, _, terminated, truncated, info = env.step(act(obs))
             done = bool(terminated or truncated)
             rate = math.degrees(info["rate_norm"])
             for name, angle, rate_max in MILESTONES:
@@ -115,7 +139,9 @@ def validate(agent: Path, options: PipelineOptions) -> dict[str, Any]:
         return float(np.median(v[np.isfinite(v)])) if np.isfinite(v).any() else math.nan
 
     return {"episodes": len(t), "success": float(ok.mean()), "t_f_s_median": median(t),
-            **{name: median(v) for name, v in firsts.items()}, "wall_s": time.perf_counter() - t0}
+            **{name: median(v) for name, v in firsts.items()},
+            **{name.replace("t_", "entered_", 1).removesuffix("_s"): float(np.isfinite(v).mean())
+               for name, v in firsts.items()}, "wall_s": time.perf_counter() - t0}
 
 
 def _stage_done(path: Path) -> bool:
