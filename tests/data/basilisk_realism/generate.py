@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import math
 import platform
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -58,19 +59,65 @@ def _commands(name: str, n: int) -> np.ndarray:
     return np.zeros((n, 2))
 
 
+def rigid_hub(inertia: list[float], q0: list[float], w0: list[float]) -> tuple[spacecraft.Spacecraft, np.ndarray]:
+    """A rigid hub (J = the total inertia) starting at attitude ``q0`` (normalized, returned) and rate ``w0``."""
+    sc = spacecraft.Spacecraft()
+    sc.hub.mHub = 100.0
+    sc.hub.r_BcB_B = [[0.0], [0.0], [0.0]]
+    sc.hub.IHubPntBc_B = np.diag(inertia).tolist()
+    q = np.array(q0, dtype=float)
+    q /= np.linalg.norm(q)
+    sc.hub.sigma_BNInit = [[v] for v in rbk.EP2MRP(q)]
+    sc.hub.omega_BN_BInit = [[v] for v in w0]
+    return sc, q
+
+
+def add_body_torque(sim: SimulationBaseClass.SimBaseClass, sc: spacecraft.Spacecraft, torque: list[float]) -> None:
+    """A constant external torque in body axes (``extForceTorque``)."""
+    ext = extForceTorque.ExtForceTorque()
+    ext.ModelTag = "ext"
+    ext.extTorquePntB_B = [[v] for v in torque]
+    sc.addDynamicEffector(ext)
+    sim.AddModelToTask("task", ext, 150)
+
+
+def state_row(sc: spacecraft.Spacecraft, rw_eff: object, rows: list[list[float]], t: float, jw: float,
+              g: np.ndarray) -> list[float]:
+    """The row (t, q0..q3, w1..w3, h1, h2, g1, g2) of the state now, the quaternion's sign kept continuous."""
+    st = sc.scStateOutMsg.read()
+    speeds = rw_eff.rwSpeedOutMsg.read().wheelSpeeds  # type: ignore[attr-defined]
+    q = rbk.MRP2EP(np.array(st.sigma_BN))
+    if rows and float(np.dot(q, rows[-1][1:5])) < 0:
+        q = -q  # keep the quaternion's sign continuous (MRP shadow switches)
+    return [t, *q, *st.omega_BN_B, jw * speeds[0], jw * speeds[1], *g]
+
+
+def fly(sim: SimulationBaseClass.SimBaseClass, cmd_msg: messaging.ArrayMotorTorqueMsg, g: np.ndarray,
+        dt_ctrl: float, record: Callable[[int], None], rows: list[list[float]], q0: np.ndarray) -> None:
+    """Motor torques ``g[k]`` zero-order held on the ``dt_ctrl`` grid, written into ``cmd_msg`` before each
+    ``ExecuteSimulation`` to the next grid time; ``record(k)`` at every grid time (row 0 gets ``q0`` as given)."""
+    payload = messaging.ArrayMotorTorqueMsgPayload()
+    payload.motorTorque = [0.0] * 36
+    cmd_msg.write(payload)
+    sim.ConfigureStopTime(0)
+    sim.ExecuteSimulation()
+    record(0)
+    rows[0][1:5] = q0.tolist()
+    for k in range(len(g)):
+        payload = messaging.ArrayMotorTorqueMsgPayload()
+        payload.motorTorque = [float(g[k, 0]), float(g[k, 1])] + [0.0] * 34
+        cmd_msg.write(payload)
+        sim.ConfigureStopTime(macros.sec2nano(round((k + 1) * dt_ctrl, 9)))
+        sim.ExecuteSimulation()
+        record(k + 1)
+
+
 def run(name: str) -> tuple[np.ndarray, dict[str, object]]:
     case = CASES[name]
     sim = SimulationBaseClass.SimBaseClass()
     proc = sim.CreateNewProcess("proc")
     proc.addTask(sim.CreateNewTask("task", STEP_NS))
-    sc = spacecraft.Spacecraft()
-    sc.hub.mHub = 100.0
-    sc.hub.r_BcB_B = [[0.0], [0.0], [0.0]]
-    sc.hub.IHubPntBc_B = np.diag(J).tolist()
-    q0 = np.array(case["q0"], dtype=float)
-    q0 /= np.linalg.norm(q0)
-    sc.hub.sigma_BNInit = [[v] for v in rbk.EP2MRP(q0)]
-    sc.hub.omega_BN_BInit = [[v] for v in case["w0"]]
+    sc, q0 = rigid_hub(J, case["q0"], case["w0"])
     extra: dict[str, object] = {}
     if case["gravity_gradient"]:
         grav = simIncludeGravBody.gravBodyFactory()
@@ -92,11 +139,7 @@ def run(name: str) -> tuple[np.ndarray, dict[str, object]]:
         extra = {"mu": mu, "orbit_radius": radius, "r0": r0.tolist(), "v0": v0.tolist(),
                  "orbit_rate": math.sqrt(mu / radius**3)}
     if case["torque_body"] is not None:
-        ext = extForceTorque.ExtForceTorque()
-        ext.ModelTag = "ext"
-        ext.extTorquePntB_B = [[v] for v in case["torque_body"]]
-        sc.addDynamicEffector(ext)
-        sim.AddModelToTask("task", ext, 150)
+        add_body_torque(sim, sc, case["torque_body"])
     rw_eff = reactionWheelStateEffector.ReactionWheelStateEffector()
     rw_eff.ModelTag = "rw"
     for axis, h in zip(([1.0, 0.0, 0.0], [0.0, 1.0, 0.0]), case["h0"], strict=True):
@@ -117,31 +160,12 @@ def run(name: str) -> tuple[np.ndarray, dict[str, object]]:
     sim.InitializeSimulation()
     n = round(DURATION / DT_CTRL)
     g = _commands(name, n)
-    rows = []
+    rows: list[list[float]] = []
 
     def record(k: int) -> None:
-        st = sc.scStateOutMsg.read()
-        speeds = rw_eff.rwSpeedOutMsg.read().wheelSpeeds
-        q = rbk.MRP2EP(np.array(st.sigma_BN))
-        if rows and float(np.dot(q, rows[-1][1:5])) < 0:
-            q = -q  # keep the quaternion's sign continuous (MRP shadow switches)
-        gk = g[k] if k < n else np.zeros(2)
-        rows.append([k * DT_CTRL, *q, *st.omega_BN_B, JW * speeds[0], JW * speeds[1], *gk])
+        rows.append(state_row(sc, rw_eff, rows, k * DT_CTRL, JW, g[k] if k < n else np.zeros(2)))
 
-    payload = messaging.ArrayMotorTorqueMsgPayload()
-    payload.motorTorque = [0.0] * 36
-    cmd_msg.write(payload)
-    sim.ConfigureStopTime(0)
-    sim.ExecuteSimulation()
-    record(0)
-    rows[0][1:5] = q0.tolist()
-    for k in range(n):
-        payload = messaging.ArrayMotorTorqueMsgPayload()
-        payload.motorTorque = [float(g[k, 0]), float(g[k, 1])] + [0.0] * 34
-        cmd_msg.write(payload)
-        sim.ConfigureStopTime(macros.sec2nano(round((k + 1) * DT_CTRL, 9)))
-        sim.ExecuteSimulation()
-        record(k + 1)
+    fly(sim, cmd_msg, g, DT_CTRL, record, rows, q0)
     meta = {"file": f"{name}.csv", "n_rows": n + 1, "J": J, "Jw": JW, "dt_ctrl": DT_CTRL, "duration": DURATION,
             **case, "q0": q0.tolist(), "friction": FRICTION, **extra}
     return np.array(rows), meta

@@ -6,9 +6,10 @@ Run once with Basilisk installed (``pip install bsk==2.12.1``; Basilisk is impor
     .venv/bin/python tests/data/basilisk_realism/generate_wheels.py
 
 Writes ``w1.csv``, ``w2.csv``, ``w3.csv`` and ``wheels.json`` next to this file. Same set-up as
-``generate.py`` (rigid hub with BalancedWheels about body e1, e2, RK4 at a fixed 1 ms step, the RW
-effector before the spacecraft in the task, motor torques zero-order held on the row grid), but each
-wheel has its own friction, J and Jw differ from the f cases, and every run lasts 300 s.
+``generate.py``, whose hub, body torque, row and drive loop it imports (rigid hub with BalancedWheels
+about body e1, e2, RK4 at a fixed 1 ms step, the RW effector before the spacecraft in the task, motor
+torques zero-order held on the row grid), but each wheel has its own friction, J and Jw differ from
+the f cases, and every run lasts 300 s.
 
 * w1: per-wheel Coulomb + viscous friction, no wheel near zero speed.
 * w2: per-wheel friction + a constant body torque; both wheels reverse through zero speed
@@ -31,9 +32,9 @@ from pathlib import Path
 import numpy as np
 from Basilisk import __version__ as bsk_version
 from Basilisk.architecture import messaging
-from Basilisk.simulation import extForceTorque, reactionWheelStateEffector, spacecraft
-from Basilisk.utilities import RigidBodyKinematics as rbk
+from Basilisk.simulation import reactionWheelStateEffector
 from Basilisk.utilities import SimulationBaseClass, macros
+from generate import add_body_torque, fly, rigid_hub, state_row  # the set-up and the drive loop they share
 
 HERE = Path(__file__).resolve().parent
 STEP = 1e-3  # s, Basilisk's fixed RK4 step (the replay uses the same)
@@ -80,20 +81,9 @@ def run(name: str) -> tuple[np.ndarray, dict[str, object]]:
     sim = SimulationBaseClass.SimBaseClass()
     proc = sim.CreateNewProcess("proc")
     proc.addTask(sim.CreateNewTask("task", macros.sec2nano(STEP)))
-    sc = spacecraft.Spacecraft()
-    sc.hub.mHub = 100.0
-    sc.hub.r_BcB_B = [[0.0], [0.0], [0.0]]
-    sc.hub.IHubPntBc_B = np.diag(case["J"]).tolist()
-    q0 = np.array(case["q0"], dtype=float)
-    q0 /= np.linalg.norm(q0)
-    sc.hub.sigma_BNInit = [[v] for v in rbk.EP2MRP(q0)]
-    sc.hub.omega_BN_BInit = [[v] for v in case["w0"]]
+    sc, q0 = rigid_hub(case["J"], case["q0"], case["w0"])
     if case["torque_body"] is not None:
-        ext = extForceTorque.ExtForceTorque()
-        ext.ModelTag = "ext"
-        ext.extTorquePntB_B = [[v] for v in case["torque_body"]]
-        sc.addDynamicEffector(ext)
-        sim.AddModelToTask("task", ext, 150)
+        add_body_torque(sim, sc, case["torque_body"])
     rw_eff = reactionWheelStateEffector.ReactionWheelStateEffector()
     rw_eff.ModelTag = "rw"
     wheels = []
@@ -119,33 +109,14 @@ def run(name: str) -> tuple[np.ndarray, dict[str, object]]:
     sim.InitializeSimulation()
     n = round(DURATION / DT_CTRL)
     g = _commands(name, n)
-    rows = []
+    rows: list[list[float]] = []
 
     def record(k: int) -> None:
-        st = sc.scStateOutMsg.read()
-        speeds = rw_eff.rwSpeedOutMsg.read().wheelSpeeds
-        q = rbk.MRP2EP(np.array(st.sigma_BN))
-        if rows and float(np.dot(q, rows[-1][1:5])) < 0:
-            q = -q  # keep the quaternion's sign continuous (MRP shadow switches)
-        gk = g[k] if k < n else np.zeros(2)
-        rows.append([k * DT_CTRL, *q, *st.omega_BN_B, jw * speeds[0], jw * speeds[1], *gk,
-                     wheels[0].frictionTorque, wheels[1].frictionTorque,
+        row = state_row(sc, rw_eff, rows, k * DT_CTRL, jw, g[k] if k < n else np.zeros(2))
+        rows.append([*row, wheels[0].frictionTorque, wheels[1].frictionTorque,
                      float(wheels[0].frictionStribeck), float(wheels[1].frictionStribeck)])
 
-    payload = messaging.ArrayMotorTorqueMsgPayload()
-    payload.motorTorque = [0.0] * 36
-    cmd_msg.write(payload)
-    sim.ConfigureStopTime(0)
-    sim.ExecuteSimulation()
-    record(0)
-    rows[0][1:5] = q0.tolist()
-    for k in range(n):
-        payload = messaging.ArrayMotorTorqueMsgPayload()
-        payload.motorTorque = [float(g[k, 0]), float(g[k, 1])] + [0.0] * 34
-        cmd_msg.write(payload)
-        sim.ConfigureStopTime(macros.sec2nano(round((k + 1) * DT_CTRL, 9)))
-        sim.ExecuteSimulation()
-        record(k + 1)
+    fly(sim, cmd_msg, g, DT_CTRL, record, rows, q0)
     evidence = []
     for rec, fr in zip(recorders, case["wheels"], strict=True):
         # each 1 ms sample: the friction of the previous step's last RK4 stage, and Omega at the sample
