@@ -38,8 +38,9 @@ class IdealPath:
     def __init__(self, scenario: Scenario, finished: Any = None) -> None:
         self.scenario = scenario
         self.finished = finished
-        #: the opt-in observation entries, written after the kernels' (ssap_env.observation_extras)
-        self.extras = scenario.extras
+        #: the opt-in observation entries, written after the kernels' (ssap_env.observation_extras); None without
+        #: them, so that the step pays one identity test
+        self.extras = scenario.extras or None
         self._bind()
 
     def _bind(self) -> None:
@@ -71,7 +72,7 @@ class IdealPath:
         self.observe_kernel(x[idx], p[idx], task[idx], rw, o, t)
         obs[idx] = o
         terms[idx] = t
-        if self.extras:
+        if self.extras is not None:
             self.extras.fill(obs, idx, x, p, task, None)
 
     def step(self, x: FloatArray, actions: FloatArray, mode: int, p: FloatArray, task: FloatArray, rw: FloatArray,
@@ -79,7 +80,7 @@ class IdealPath:
              active: Any = None) -> int:
         """One control period of every copy, in place; the first row with a non-finite action, or -1."""
         bad: int = self.step_kernel(x, actions, mode, p, task, rw, self.scenario.n_substeps, obs, terms, clipped)
-        if self.extras and bad < 0:
+        if self.extras is not None and bad < 0:
             self.extras.fill(obs, None, x, p, task, actions)
         return bad
 
@@ -90,7 +91,7 @@ class IdealPath:
         """The vector env's step and its bookkeeping (steps, info columns, terminated / truncated) in one kernel."""
         bad: int = self.finished(x, actions, mode, p, task, rw, self.scenario.n_substeps, obs, terms, clipped, steps,
                                  max_steps, period, degrees, flags, effort, time, ends)
-        if self.extras and bad < 0:
+        if self.extras is not None and bad < 0:
             self.extras.fill(obs, None, x, p, task, actions)
         return bad
 

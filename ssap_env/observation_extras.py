@@ -102,8 +102,6 @@ class ObservationExtras:
              task: FloatArray, last_action: FloatArray | None) -> None:
         """Rows ``idx`` (all when None) of ``obs`` from the states the observation was built from (``seen``), the
         parameter and task rows, and the applied actions (None: a reset, the last command is 0)."""
-        if not self.extras:
-            return
         sel = slice(None) if idx is None else idx
         x, pp, tk = seen[sel], p[sel], task[sel]
         at = self.start

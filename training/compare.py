@@ -318,6 +318,10 @@ class Entry:
     interface: dict[str, Any]
     max_envs: int | None = None
 
+    def period(self, env_kwargs: dict[str, Any]) -> float:
+        """The control period (s) the policy flies at under the comparison's ``env_kwargs`` and its interface."""
+        return float({**env_kwargs, **self.interface}.get("control_period", DEFAULT_CONTROL_PERIOD))
+
 
 def policy_entries(names: list[str], agent_paths: list[Path], algo: str | None, settings: dict[str, Any] | None,
                    here: dict[str, Any]) -> dict[str, Entry]:
@@ -355,14 +359,22 @@ def policy_entries(names: list[str], agent_paths: list[Path], algo: str | None, 
 
 def run_entries(entries: dict[str, Entry], states: FloatArray, targets: FloatArray, env_kwargs: dict[str, Any],
                 time_limit: float, seed: int, criteria: list[tuple[float, float]],
-                progress: Callable[[int], None] | None = None) -> dict[str, dict[str, FloatArray]]:
-    """Every entry on the same starts (:func:`rollout_from_states`), each through its own interface."""
+                progress: Callable[[int], None] | None = None, hold_s: float = 0.0
+                ) -> dict[str, dict[str, FloatArray]]:
+    """Every entry on the same starts (:func:`rollout_from_states`), each through its own interface.
+
+    With ``hold_s`` > 0 the runs fly with ``hold_time=hold_s``: a run that reaches the criterion near the time limit
+    still gets its hold, so the limit is extended by the hold, and only entries before ``time_limit`` count as
+    reached (``t_reached`` NaN after it)."""
+    if hold_s > 0:
+        env_kwargs = {**env_kwargs, "hold_time": hold_s}
     outs: dict[str, dict[str, FloatArray]] = {}
     for name, entry in entries.items():
-        outs[name] = rollout_from_states(entry.make, states, targets=targets,
-                                         env_kwargs={**env_kwargs, **entry.interface}, time_limit=time_limit,
-                                         seed=seed, progress=progress, criteria=criteria,
-                                         **({} if entry.max_envs is None else {"batch": entry.max_envs}))
+        out = rollout_from_states(entry.make, states, targets=targets, env_kwargs={**env_kwargs, **entry.interface},
+                                  time_limit=time_limit + hold_s, seed=seed, progress=progress, criteria=criteria,
+                                  **({} if entry.max_envs is None else {"batch": entry.max_envs}))
+        out["t_reached"][out["t_reached"] > time_limit] = np.nan
+        outs[name] = out
     return outs
 
 
@@ -431,16 +443,9 @@ def main(argv: list[str] | None = None) -> int:
     criteria = [(angle, rate) for _, angle, rate in CRITERIA]
     with tqdm(total=args.episodes * len(policies), desc="episodes", unit="ep", disable=args.quiet) as bar, \
             parallel_workers(args.workers, torch_threads=bool(agent_paths)):
-        # a run that reaches the criterion near the time limit still gets its hold: the limit is extended by the
-        # hold, and only entries before --time-limit count as reached
-        hold_kwargs = {**env_kwargs, "hold_time": args.hold_time} if args.hold_time > 0 else env_kwargs
-        outs = run_entries(policies, states, targets, hold_kwargs, args.time_limit + args.hold_time, args.seed,
-                           criteria, bar.update)
-    for out in outs.values():
-        late = out["t_reached"] > args.time_limit
-        out["t_reached"][late] = np.nan
-    periods = {name: float({**env_kwargs, **e.interface}.get("control_period", DEFAULT_CONTROL_PERIOD))
-               for name, e in policies.items()}
+        outs = run_entries(policies, states, targets, env_kwargs, args.time_limit, args.seed, criteria, bar.update,
+                           hold_s=args.hold_time)
+    periods = {name: e.period(env_kwargs) for name, e in policies.items()}
     summaries = {name: summarize(out, args.hold_time, periods[name]) for name, out in outs.items()}
     interfaces = {name: e.interface for name, e in policies.items() if e.interface}
     table = _table(summaries)

@@ -26,6 +26,7 @@ import numpy as np
 
 import ssap_env
 from baselines.workers import add_workers_argument, check_workers, parallel_workers
+from ssap_env.env import DEFAULT_CONTROL_PERIOD
 from ssap_env.files import atomic_write, atomic_write_text
 from ssap_env.realism import PRESETS
 from training.compare import (
@@ -88,7 +89,7 @@ def _level_label(knobs: dict[str, Any]) -> str:
     return ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in knobs.items())
 
 
-def _summary(out: dict[str, Any], hold_s: float = 0.0, period: float = 0.5) -> dict[str, Any]:
+def _summary(out: dict[str, Any], hold_s: float = 0.0, period: float = DEFAULT_CONTROL_PERIOD) -> dict[str, Any]:
     """Success at 0.1 deg and 1 deg (the compare table's criteria), t_f median/p90 of the 0.1 deg successes, and
     with ``hold_s`` > 0 the share of starts where the paper's criterion then held that long."""
     s = summarize(out, hold_s, period)
@@ -217,14 +218,10 @@ def main(argv: list[str] | None = None) -> int:
             lines += [f"\n## {knob}: {label}\n", f"| policy | success 0.1 deg |{held_col} success 1 deg | t_f median "
                       "(s) | t_f p90 (s) | final att. err median (deg) | effort (N m s) |",
                       "|---|---|---|---|---|---|---|" + ("---|" if hold else "")]
-            # as in training.compare: the limit is extended by the hold, and only entries before it count as reached
-            run_kwargs = {**kwargs, "hold_time": args.hold_time} if hold else kwargs
-            outs = run_entries(policies, states, targets, run_kwargs, args.time_limit + args.hold_time, args.seed,
-                               criteria)
+            outs = run_entries(policies, states, targets, kwargs, args.time_limit, args.seed, criteria,
+                               hold_s=args.hold_time)
             for name, out in outs.items():
-                out["t_reached"][out["t_reached"] > args.time_limit] = np.nan
-                period = float({**kwargs, **policies[name].interface}.get("control_period", 0.5))
-                s = _summary(out, args.hold_time, period)
+                s = _summary(out, args.hold_time, policies[name].period(kwargs))
                 per_policy[name] = s
                 lines.append(_row(name, s))
             results.setdefault(knob, []).append(entry)

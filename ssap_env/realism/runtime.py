@@ -73,9 +73,10 @@ class RealisticPath:
         self.time = np.zeros(n)
         lam, eta = sensor_angles(scenario.sigma_b)
         self._lam, self._eta = float(lam), float(eta)
-        # the kernels write the observation layout's entries; the opt-in extras come after them
-        self._obs_size = scenario.extras.start
-        self.extras = scenario.extras
+        # the kernels write the observation layout's entries; the opt-in extras (None without them) come after them
+        extras = scenario.extras
+        self._obs_size = extras.start
+        self.extras = extras or None
         self._observation = observation_code(scenario.observation)
         self._observe = observe_kernel(scenario.observation)
         self._obs_scratch = np.zeros((n, self._obs_size), dtype=np.float32)
@@ -107,7 +108,7 @@ class RealisticPath:
         terms[idx] = t
         self._observe(self.measured[idx], p[idx], task[idx], rw, o, t)
         obs[idx, :self._obs_size] = o
-        if self.extras:
+        if self.extras is not None:
             self.extras.fill(obs, idx, self.measured, p, task, None)
 
     # ------------------------------------------------------------------ steps
@@ -148,7 +149,7 @@ class RealisticPath:
         a_sq = np.sum(a * a, axis=1)
         evaluate_rows(x, p, task, rw, acc, a_sq, self._obs_scratch, terms, phi_before, self._observation)
         evaluate_rows(self.measured, p, task, rw, acc, a_sq, obs, self._terms_scratch, phi_before, self._observation)
-        if self.extras:
+        if self.extras is not None:
             self.extras.fill(obs, None, self.measured, p, task, a)
         return -1
 
