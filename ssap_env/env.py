@@ -164,6 +164,11 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     the current H), ``info["target_admissible"]`` is False and the episode ends with
     ``truncated=True`` (no rest attitude exists to reach). ``UnderactuatedPointingRealistic-v0``
     is the randomized variant with ``realism="realistic"`` (a 10 kg m^2 class spacecraft).
+    A list of knob sets (a *mixture*), or the mixture name ``"realistic_wide"``
+    (:data:`ssap_env.realism.REALISTIC_WIDE`: the realistic set, or it with one knob 2.5 times
+    as harsh or a wheel fault), randomizes the imperfections: each episode draws one set
+    uniformly from the env's ``np_random`` (``info["realism_set"]``, its index); the sets
+    must share ``sensor_delay_s``, ``command_delay_s`` and ``parameter_knowledge``.
 
     ## Arguments
     ``params`` (:class:`SpacecraftParams`, or a mapping of its field overrides), ``action_mode``, ``control_period`` (s, a
@@ -185,6 +190,8 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     ``feasibility_margin_deg``, ``rest_attitudes``.
 
     ## Version History
+    * ``realism`` as a mixture of knob sets (ssap_env > 0.1.0, opt-in): each episode draws one; a single set, and
+      v0, unchanged.
     * the keyword ``observation_extras`` (ssap_env > 0.1.0, opt-in): a rate estimate from the wheel momenta and
       the known |H|, and the last command, appended to the observation; without it the observation is unchanged.
     * the keyword ``hold_bonus`` (ssap_env > 0.1.0, opt-in): the success bonus once, at the held success.
@@ -228,7 +235,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         observation_extras: Sequence[str] | str | None = (),
         shaping_weight: float = 0.0,
         shaping_gamma: float = 0.995,
-        realism: Realism | Mapping[str, Any] | str | None = None,
+        realism: Realism | Mapping[str, Any] | str | Sequence[Realism | Mapping[str, Any] | str] | None = None,
         hold_time: float = 0.0,
         hold_bonus: str = "every",
         render_mode: str | None = None,
@@ -273,11 +280,12 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         self._renderer: Any = None
         # Nominal until the first reset draws the episode's (possibly randomized) parameters.
         self._episode_params: SpacecraftParams = self.scenario.params
-        knobs = self.scenario.realism_knobs
+        sets = self.scenario.realism_sets
         # all knobs off: the ideal v0 kernels, untouched (ssap_env.ideal_path); any on: the realistic path
         # (ssap_env.realism.runtime); both are called the same way
-        self._path: IdealPath | RealisticPath = (IdealPath(self.scenario) if knobs.is_ideal else
-                                                 RealisticPath(knobs, self.scenario, self.time_limit, 1))
+        self._path: IdealPath | RealisticPath = (
+            IdealPath(self.scenario) if all(r.is_ideal for r in sets)
+            else RealisticPath(sets, self.scenario, self.time_limit, 1))
 
     @property
     def params(self) -> SpacecraftParams:

@@ -45,7 +45,7 @@ from ssap_env.layout import (
 )
 from ssap_env.observation_extras import ObservationExtras, check_observation_extras, observation_layout
 from ssap_env.params import SpacecraftParams
-from ssap_env.realism import Realism, as_realism
+from ssap_env.realism import Realism, as_realism_sets
 from ssap_env.transition import task_rows
 
 __all__ = ["Scenario", "DEFAULT_CONTROL_PERIOD", "DEFAULT_TIME_LIMIT", "PAPER_SENSOR_ELEVATION",
@@ -110,8 +110,9 @@ class Scenario:
     #: weight and gamma of the potential-based shaping term (0: none; the env docstring's Rewards)
     shaping_weight: float = 0.0
     shaping_gamma: float = 0.995
-    #: opt-in imperfections (ssap_env.realism): a Realism, a mapping of knobs, a preset name, or None (ideal)
-    realism: Realism | Mapping[str, Any] | str | None = None
+    #: opt-in imperfections (ssap_env.realism): a Realism, a mapping of knobs, a preset name, or None (ideal); or a
+    #: mixture (a list of knob sets or a mixture name): each episode draws one set
+    realism: Realism | Mapping[str, Any] | str | Sequence[Realism | Mapping[str, Any] | str] | None = None
     # derived in __post_init__
     n_substeps: int = field(init=False, repr=False)
     sigma_b: FloatArray = field(init=False, repr=False)
@@ -178,7 +179,7 @@ class Scenario:
         object.__setattr__(self, "reward_config", rw)
         jmin = min(self.params.inertia) * (1.0 - spread.get("inertia", 0.0))
         object.__setattr__(self, "w_scale", 2.6 * self.params.max_wheel_momentum / jmin)
-        object.__setattr__(self, "realism", as_realism(self.realism))
+        object.__setattr__(self, "realism", as_realism_sets(self.realism))
 
     @property
     def observation_layout(self) -> Layout:
@@ -192,8 +193,18 @@ class Scenario:
 
     @property
     def realism_knobs(self) -> Realism:
-        """The validated :class:`~ssap_env.realism.Realism` (``realism`` after ``__post_init__``)."""
-        assert isinstance(self.realism, Realism)
+        """The validated :class:`~ssap_env.realism.Realism` of a single knob set (``realism`` after
+        ``__post_init__``); a mixture has several: :attr:`realism_sets`."""
+        if not isinstance(self.realism, Realism):
+            raise TypeError(f"realism is a mixture of {len(self.realism_sets)} knob sets; use realism_sets")
+        return self.realism
+
+    @property
+    def realism_sets(self) -> tuple[Realism, ...]:
+        """The knob sets an episode draws from: one, or a mixture's (each episode draws one uniformly)."""
+        if isinstance(self.realism, Realism):
+            return (self.realism,)
+        assert isinstance(self.realism, tuple)  # __post_init__ made it one Realism or a tuple of them
         return self.realism
 
     @property
@@ -309,7 +320,7 @@ class Scenario:
             params.max_torque / nominal.max_torque,
         ])
         shown = params
-        if self.realism_knobs.parameter_knowledge == "nominal":  # what a flight controller knows
+        if self.realism_sets[0].parameter_knowledge == "nominal":  # what a flight controller knows (one per mixture)
             param_obs = np.array([1.0, 1.0, 1.0, nominal.residual_momentum / params.max_wheel_momentum, 1.0])
             shown = nominal
         task = task_rows(geo.c_in, geo.quat, self.sigma_b[None], geo.alpha, param_obs[None],

@@ -133,12 +133,12 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         self._rngs: list[np.random.Generator] = [np.random.default_rng() for _ in range(n)]
         self._mask = np.ones(n, dtype=bool)
         self._started = False
-        knobs = self.scenario.realism_knobs
+        sets = self.scenario.realism_sets
         # all knobs off: the ideal kernels, the step and its bookkeeping fused (ssap_env.ideal_path); any on: the
         # realistic path (ssap_env.realism.runtime); both shared with the single env and called the same way
         self._path: IdealPath | RealisticPath = (
-            IdealPath(self.scenario, self._kernel) if knobs.is_ideal
-            else RealisticPath(knobs, self.scenario, float(time_limit), n))
+            IdealPath(self.scenario, self._kernel) if all(r.is_ideal for r in sets)
+            else RealisticPath(sets, self.scenario, float(time_limit), n))
         #: success must hold this long, s (ssap_env.hold; 0: the first step end inside the criterion, v0's)
         self.hold_time = check_hold_time(hold_time, float(time_limit))
         #: where the success bonus is paid under hold_time > 0: "every" step end inside, or once, "declared"

@@ -30,6 +30,9 @@ def _steps(env, actions, seed=0, options=None):
     {"command_delay_s": 0.15, "sensor_delay_s": 0.6, "torque_noise_nm": 1e-3},
     {"fault": "stuck", "fault_window_s": (0.0, 5.0), "fault_duration_s": 3.0, "gyro_bias_rad_s": 1e-4},
     {"external_torque_inertial_nm": (1e-4, 0, 0), "parameter_knowledge": "nominal"},
+    # a mixture: each copy draws its set (noise, torque noise, external torque and a fault in some sets only)
+    [{"gyro_noise_rad_s_sqrt_hz": 1e-4, "torque_noise_nm": 1e-3}, {"external_torque_body_nm": (1e-4, 0, 0)},
+     {"fault": "stuck", "fault_window_s": (0.0, 5.0), "fault_duration_s": 3.0, "star_tracker_noise_arcsec": 60.0}],
 ])
 @pytest.mark.parametrize("num_envs", [3, 70])
 def test_vector_env_agrees_with_single_envs(realism, num_envs):

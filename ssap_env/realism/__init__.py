@@ -1,6 +1,6 @@
 """Opt-in imperfections: sensors, actuators, disturbances, faults (docs/realism.md).
 
-* :mod:`.knobs`: :class:`Realism` (every knob, in physical units, off by default), the presets and the
+* :mod:`.knobs`: :class:`Realism` (every knob, in physical units, off by default), the presets, the mixtures and the
   per-episode row the kernel reads (:data:`REALISM`);
 * :mod:`.sensors`: star tracker and gyro measurement models;
 * :mod:`.actuators`: wheel friction and the motor's torque-speed limit;
@@ -17,14 +17,17 @@ from ssap_env.realism.knobs import (
     FAULTS,
     KNOBS,
     KNOWLEDGE,
+    MIXTURES,
     N_REALISM,
     PRESETS,
     REALISM,
     REALISTIC,
+    REALISTIC_WIDE,
     RPM,
     Realism,
     as_realism,
+    as_realism_sets,
 )
 
-__all__ = ["Realism", "PRESETS", "REALISTIC", "KNOBS", "FAULTS", "KNOWLEDGE", "as_realism", "REALISM", "N_REALISM",
-           "EARTH_MU", "EARTH_RADIUS", "ARCSEC", "RPM"]
+__all__ = ["Realism", "PRESETS", "REALISTIC", "MIXTURES", "REALISTIC_WIDE", "KNOBS", "FAULTS", "KNOWLEDGE",
+           "as_realism", "as_realism_sets", "REALISM", "N_REALISM", "EARTH_MU", "EARTH_RADIUS", "ARCSEC", "RPM"]

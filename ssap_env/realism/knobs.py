@@ -24,7 +24,8 @@ from ssap_env.layout import Field, Layout
 from ssap_env.params import SpacecraftParams
 
 __all__ = ["Realism", "PRESETS", "FAULTS", "KNOWLEDGE", "as_realism", "EARTH_MU", "EARTH_RADIUS",
-           "ARCSEC", "RPM", "REALISM", "N_REALISM", "REALISTIC", "KNOBS", "WHEEL_KNOBS", "Wheels", "wheels"]
+           "ARCSEC", "RPM", "REALISM", "N_REALISM", "REALISTIC", "KNOBS", "WHEEL_KNOBS", "Wheels", "wheels",
+           "MIXTURES", "REALISTIC_WIDE", "SHARED_KNOBS", "as_realism_sets"]
 
 FloatArray = NDArray[np.float64]
 ARCSEC = math.pi / (180.0 * 3600.0)  # rad
@@ -411,6 +412,34 @@ REALISTIC = Realism(
 PRESETS: dict[str, Realism] = {"ideal": Realism(), "realistic": REALISTIC}
 
 
+def _harsher(factor: float, **knobs: Any) -> Realism:
+    """The realistic set with the named knobs (realistic values) made ``factor`` times larger."""
+    return REALISTIC.replace(**{k: tuple(factor * t for t in v) if isinstance(v, tuple) else factor * v
+                                for k, v in knobs.items()})
+
+
+#: Domain randomization of the imperfections: each episode flies the realistic set (a quarter of the episodes) or
+#: the realistic set with one knob 2.5 times as harsh (each of the nine others a twelfth), or with a wheel fault.
+#: The delays are the realistic ones in every set: the delay lines are sized once per env. The wheel speed limit
+#: goes to 14,000 rpm, not 24,000 / 2.5: the variant's largest |H| (1.275 N m s) needs 12,175 rpm at rest.
+REALISTIC_WIDE: tuple[Realism, ...] = (
+    REALISTIC, REALISTIC, REALISTIC,
+    _harsher(2.5, star_tracker_noise_arcsec=6.0),
+    _harsher(2.5, gyro_noise_rad_s_sqrt_hz=4.4e-5),
+    _harsher(2.5, gyro_bias_rad_s=4.8e-6, gyro_bias_walk_rad_s_sqrt_s=1.0e-7),
+    _harsher(2.5, friction_coulomb_nm=2.5e-4, friction_viscous_nms_rad=3.0e-7),
+    _harsher(2.5, torque_noise_nm=1.0e-4),
+    _harsher(2.5, external_torque_body_nm=(1.0e-6, -1.0e-6, 5.0e-7)),
+    REALISTIC.replace(max_wheel_speed_rpm=14_000.0),
+    REALISTIC.replace(fault="torque_drop", fault_window_s=(0.0, 300.0), fault_torque_fraction=0.2),
+    REALISTIC.replace(fault="stuck", fault_window_s=(0.0, 300.0), fault_duration_s=75.0),
+)
+#: named mixtures of knob sets (``realism="realistic_wide"``): each episode draws one of the sets, uniformly
+MIXTURES: dict[str, tuple[Realism, ...]] = {"realistic_wide": REALISTIC_WIDE}
+#: knobs every set of a mixture must share: the delay lines and what the observation shows are sized per env
+SHARED_KNOBS = ("sensor_delay_s", "command_delay_s", "parameter_knowledge")
+
+
 def as_realism(value: Realism | Mapping[str, Any] | str | None) -> Realism:
     """The env's ``realism`` keyword: a :class:`Realism`, a mapping of knobs, a preset name, or None (ideal)."""
     if value is None:
@@ -419,11 +448,35 @@ def as_realism(value: Realism | Mapping[str, Any] | str | None) -> Realism:
         return value
     if isinstance(value, str):
         if value not in PRESETS:
-            raise ValueError(f"realism must be one of the presets {sorted(PRESETS)}, a Realism or a mapping of "
-                             f"knobs, got {value!r}")
+            raise ValueError(f"realism must be one of the presets {sorted(PRESETS)}, a mixture name "
+                             f"{sorted(MIXTURES)}, a Realism, a mapping of knobs or a list of them, got {value!r}")
         return PRESETS[value]
     if isinstance(value, Mapping):
         check_keywords("Realism", value, KNOBS)
         return Realism(**value)
-    raise TypeError(f"realism must be a Realism, a mapping of knobs, a preset name {sorted(PRESETS)} or None, "
-                    f"got {type(value).__name__}")
+    raise TypeError(f"realism must be a Realism, a mapping of knobs, a preset name {sorted(PRESETS)}, a mixture "
+                    f"name {sorted(MIXTURES)}, a list of knob sets or None, got {type(value).__name__}")
+
+
+def as_realism_sets(value: Any) -> Realism | tuple[Realism, ...]:
+    """The ``realism`` keyword, validated: one :class:`Realism`, or a mixture (a tuple of two or more sets, each
+    episode drawing one uniformly; a list or tuple of knob sets or a :data:`MIXTURES` name). The sets of a mixture
+    must agree on :data:`SHARED_KNOBS`; a list of one set is that set."""
+    if isinstance(value, str) and value in MIXTURES:
+        return MIXTURES[value]
+    if not isinstance(value, (list, tuple)):
+        return as_realism(value)
+    if not value:
+        raise ValueError("realism as a list of knob sets (a mixture) needs at least one set, got an empty list")
+    sets = []
+    for k, item in enumerate(value):
+        if isinstance(item, (list, tuple)) or (isinstance(item, str) and item in MIXTURES):
+            raise TypeError(f"realism[{k}] must be one knob set (a Realism, a mapping of knobs or a preset name), "
+                            f"got {item!r}: mixtures do not nest")
+        sets.append(as_realism(item))
+    for name in SHARED_KNOBS:
+        values = [getattr(r, name) for r in sets]
+        if any(v != values[0] for v in values):
+            raise ValueError(f"realism: every knob set of a mixture must have the same {name} (the delay lines and "
+                             f"the observation are sized once per env), got {values}")
+    return sets[0] if len(sets) == 1 else tuple(sets)

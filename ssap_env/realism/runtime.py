@@ -10,9 +10,11 @@ current H when an external torque is on, and writes the reward terms from the tr
 and the observation from the measured one (:func:`ssap_env.transition.evaluate_rows`).
 
 Every random number comes from the copy's own generator (the env's ``np_random``), in a
-fixed order: at reset the orbit phase and the fault (:meth:`Realism.draw_row`), the gyro
-bias, then the measurement noise; at a step the torque noise, the bias walk, then the
-measurement noise. A copy waiting for its autoreset draws nothing.
+fixed order: at reset the knob set (a mixture only), the orbit phase and the fault
+(:meth:`Realism.draw_row`), the gyro bias, then the measurement noise; at a step the torque
+noise, the bias walk, then the measurement noise, each only if the copy's set has the knob. A
+copy waiting for its autoreset draws nothing. A mixture (several knob sets, ``realism=[...]``)
+keeps each copy's set and its noise levels per copy; the sets share the delays and the knowledge.
 """
 
 from __future__ import annotations
@@ -39,17 +41,46 @@ from ssap_env.vector_step import finish_rows
 __all__ = ["RealisticPath", "REALISM_INFO_KEYS"]
 
 FloatArray = NDArray[np.float64]
-#: the keys the realistic path adds to ``info`` (arrays over the copies in the vector env)
+#: the keys the realistic path adds to ``info`` (arrays over the copies in the vector env); a mixture adds
+#: "realism_set", the index of the episode's knob set
 REALISM_INFO_KEYS = ("measured_attitude", "measured_rates", "measured_wheel_momentum", "gyro_bias",
                      "momentum_inertial", "target_admissible", "fault_active")
+#: columns of a knob set's noise levels (:func:`_noise_levels`)
+_TORQUE = slice(0, 2)
+_BIAS, _WALK, _STAR, _GYRO = 2, 3, 4, 5
+
+
+def _noise_levels(r: Realism) -> list[float]:
+    """A knob set's noise levels, 1 sigma: torque noise of e1, e2 (N m), gyro bias (rad/s), bias walk
+    (rad/s/sqrt(s)), star tracker (arcsec), gyro angle random walk (rad/s/sqrt(Hz))."""
+    return [*wheels(r.torque_noise_nm), r.gyro_bias_rad_s, r.gyro_bias_walk_rad_s_sqrt_s, r.star_tracker_noise_arcsec,
+            r.gyro_noise_rad_s_sqrt_hz]
+
+
+def _draw_parts(r: Realism, torque: bool, n_sub: int) -> list[tuple[str, int]]:
+    """What a copy of knob set ``r`` draws at a step (``torque``) or a reset, in order: (name, count)."""
+    parts = []
+    if torque and r.torque_noise_nm:
+        parts.append(("torque", 2 * n_sub))
+    if (r.gyro_bias_walk_rad_s_sqrt_s if torque else r.gyro_bias_rad_s):
+        parts.append(("bias", 3))
+    if r.star_tracker_noise_arcsec:
+        parts.append(("star_tracker", 3))
+    if r.gyro_noise_rad_s_sqrt_hz:
+        parts.append(("gyro", 3))
+    return parts
 
 
 class RealisticPath:
     """State and step of the realistic path for ``n`` env copies."""
 
-    def __init__(self, realism: Realism, scenario: Scenario, time_limit: float, n: int) -> None:
-        realism.check(scenario.params, scenario.control_period, time_limit, scenario.spread)
-        self.realism = realism
+    def __init__(self, realism: Realism | Sequence[Realism], scenario: Scenario, time_limit: float, n: int) -> None:
+        sets = (realism,) if isinstance(realism, Realism) else tuple(realism)
+        for r in sets:
+            r.check(scenario.params, scenario.control_period, time_limit, scenario.spread)
+        #: the knob sets an episode draws from (one, or a mixture's); they share the delays and the knowledge
+        self.sets = sets
+        realism = self.realism = sets[0]
         self.scenario = scenario
         self.time_limit = time_limit
         self.n_sub = scenario.n_substeps
@@ -62,7 +93,13 @@ class RealisticPath:
         self._pick = self.k_cmd - 1 + np.floor_divide(sub - self.m_cmd, self.n_sub)
         self.rows = np.zeros((n, N_REALISM))
         self.latch = np.zeros((n, 2))  # the wheels' Stribeck latches, carried from step to step
-        self._noise_sd = np.array(wheels(realism.torque_noise_nm))
+        # each copy's knob set (its index in self.sets) and the noise levels it sets, 1 sigma
+        self.choice = np.zeros(n, dtype=np.intp)
+        self._levels = np.array([_noise_levels(r) for r in sets])  # (sets, 6), columns: _LEVEL_COLUMNS
+        self._level = np.repeat(self._levels[:1], n, axis=0)
+        self._parts = [(_draw_parts(r, True, self.n_sub), _draw_parts(r, False, self.n_sub)) for r in sets]
+        self._torque_noise = any(r.torque_noise_nm for r in sets)
+        self._moves = np.array([r.changes_momentum for r in sets])
         self.commands = np.zeros((n, self.k_cmd, 2))
         self.history = np.zeros((n, self.m_sen + 1, STATE_SIZE))
         self.bias = np.zeros((n, 3))
@@ -85,9 +122,11 @@ class RealisticPath:
     # ------------------------------------------------------------------ resets
     def reset_one(self, i: int, rng: np.random.Generator, draw: dict[str, Any], mode: int) -> None:
         """Start copy ``i``'s episode from a :meth:`Scenario.reset_draw` result (draws its realism)."""
-        r = self.realism
+        k = int(rng.integers(len(self.sets))) if len(self.sets) > 1 else 0
+        self.choice[i] = k
+        self._level[i] = self._levels[k]
         x = draw["x"]
-        self.rows[i] = r.draw_row(rng, draw["params"], self.time_limit)
+        self.rows[i] = self.sets[k].draw_row(rng, draw["params"], self.time_limit)
         self.latch[i] = 0.0
         self.commands[i] = x[STATE["wheel_momentum"]] if mode in (MOMENTUM, INCREMENT) else 0.0
         self.history[i] = x
@@ -137,14 +176,16 @@ class RealisticPath:
         idx = np.flatnonzero(active)
         z = self._draws(idx, [rngs[int(i)] for i in idx], torque=True)
         noise = np.zeros((n, self.n_sub, 2))
-        if self.realism.torque_noise_nm:
-            noise[idx] = self._noise_sd * z.pop("torque").reshape(-1, self.n_sub, 2)
+        if self._torque_noise and "torque" in z:
+            noise[idx] = self._level[idx, None, _TORQUE] * z.pop("torque").reshape(-1, self.n_sub, 2)
         acc, trace = propagate_realistic(x, u, noise, p, self.rows, self.time.copy(), self.dt,
                                          MOMENTUM if mode == INCREMENT else mode, self.latch)
         self.history = np.concatenate([self.history, trace], axis=1)[:, -(self.m_sen + 1):].copy()
         self.time += self.scenario.control_period
-        if self.realism.changes_momentum:
+        if self._moves.all():
             self._follow_momentum(x, p, task)
+        elif self._moves.any():  # a mixture: only the copies whose set has an external torque
+            self._follow_momentum(x, p, task, np.flatnonzero(self._moves[self.choice]))
         self._measure(idx, z)
         a_sq = np.sum(a * a, axis=1)
         evaluate_rows(x, p, task, rw, acc, a_sq, self._obs_scratch, terms, phi_before, self._observation)
@@ -169,10 +210,17 @@ class RealisticPath:
             np.logical_or(terminated, truncated, out=ended)
         return bad
 
-    def _follow_momentum(self, x: FloatArray, p: FloatArray, task: FloatArray) -> None:
-        """H changed: rest attitudes and feasibility from the current H (a target left behind is flagged)."""
-        follow_momentum(x, p, self._lam, self._eta, self.target, self.realism.parameter_knowledge == "drawn",
-                        task, self.h_n, self.admissible)
+    def _follow_momentum(self, x: FloatArray, p: FloatArray, task: FloatArray,
+                         rows: NDArray[np.intp] | None = None) -> None:
+        """H changed: rest attitudes and feasibility from the current H (a target left behind is flagged);
+        of the copies ``rows`` only (None: all)."""
+        drawn = self.realism.parameter_knowledge == "drawn"
+        if rows is None:
+            follow_momentum(x, p, self._lam, self._eta, self.target, drawn, task, self.h_n, self.admissible)
+            return
+        sub_task, sub_h, sub_ok = task[rows], self.h_n[rows], self.admissible[rows]
+        follow_momentum(x[rows], p[rows], self._lam, self._eta, self.target[rows], drawn, sub_task, sub_h, sub_ok)
+        task[rows], self.h_n[rows], self.admissible[rows] = sub_task, sub_h, sub_ok
 
     def _draws(self, idx: NDArray[np.intp], rngs: Sequence[np.random.Generator], *, torque: bool
                ) -> dict[str, FloatArray]:
@@ -180,40 +228,43 @@ class RealisticPath:
 
         Each copy draws, in this order, only what its knobs use: the torque noise (2 per integration
         step), then the bias walk (3; the initial bias at reset), the star tracker (3), the gyro (3).
+        A part that some copies of a mixture do not draw is 0 in their rows (their level is 0 too).
         """
-        r = self.realism
-        parts = []
-        if torque and r.torque_noise_nm:
-            parts.append(("torque", 2 * self.n_sub))
-        if (r.gyro_bias_walk_rad_s_sqrt_s if torque else r.gyro_bias_rad_s):
-            parts.append(("bias", 3))
-        if r.star_tracker_noise_arcsec:
-            parts.append(("star_tracker", 3))
-        if r.gyro_noise_rad_s_sqrt_hz:
-            parts.append(("gyro", 3))
-        total = sum(k for _, k in parts)
-        z = np.empty((len(idx), total))
-        if total:
-            for k, rng in enumerate(rngs):
-                z[k] = rng.standard_normal(total)
-        out, at = {}, 0
-        for name, k in parts:
-            out[name] = z[:, at:at + k]
-            at += k
+        which = 0 if torque else 1
+        if len(self.sets) == 1:
+            groups = [(self._parts[0][which], np.arange(len(idx)))]
+        else:
+            sets = self.choice[idx]
+            groups = [(self._parts[k][which], np.flatnonzero(sets == k)) for k in np.unique(sets)]
+        out: dict[str, FloatArray] = {}
+        for parts, rows in groups:
+            total = sum(k for _, k in parts)
+            if not total:
+                continue
+            z = np.empty((len(rows), total))
+            for j, row in enumerate(rows):
+                z[j] = rngs[int(row)].standard_normal(total)
+            at = 0
+            for name, k in parts:
+                if name not in out:
+                    out[name] = np.zeros((len(idx), k)) if len(groups) > 1 else z[:, at:at + k]
+                if len(groups) > 1:
+                    out[name][rows] = z[:, at:at + k]
+                at += k
         return out
 
     def _measure(self, idx: NDArray[np.intp], z: dict[str, FloatArray], *, at_reset: bool = False) -> None:
         """Measured states of rows ``idx`` from the delayed true state, the gyro bias and the draws ``z``."""
-        r = self.realism
         period = self.scenario.control_period
+        level = self._level[idx]
         if "bias" in z:  # a step's walk K sqrt(T), or the initial bias at reset (self.bias is 0 there)
-            sd = r.gyro_bias_rad_s if at_reset else r.gyro_bias_walk_rad_s_sqrt_s * math.sqrt(period)
+            sd = level[:, _BIAS, None] if at_reset else level[:, _WALK, None] * math.sqrt(period)
             self.bias[idx] += sd * z["bias"]
         m = self.history[idx, 0].copy()
         if "star_tracker" in z:
-            m[:, STATE["attitude"]] = star_tracker_attitude(m[:, STATE["attitude"]], r.star_tracker_noise_arcsec,
+            m[:, STATE["attitude"]] = star_tracker_attitude(m[:, STATE["attitude"]], level[:, _STAR, None],
                                                             z["star_tracker"])
-        m[:, STATE["rates"]] = gyro_rates(m[:, STATE["rates"]], self.bias[idx], r.gyro_noise_rad_s_sqrt_hz, period,
+        m[:, STATE["rates"]] = gyro_rates(m[:, STATE["rates"]], self.bias[idx], level[:, _GYRO, None], period,
                                           z.get("gyro"))
         self.measured[idx] = m
 
@@ -224,7 +275,9 @@ class RealisticPath:
         end = self.rows[:, REALISM["fault_end"]]
         # the kernel tests the fault at each integration step's start; the step just taken ended at self.time
         last = self.time - self.dt
+        mixture = {"realism_set": self.choice.copy()} if len(self.sets) > 1 else {}
         return {
+            **mixture,
             "measured_attitude": self.measured[:, STATE["attitude"]].copy(),
             "measured_rates": self.measured[:, STATE["rates"]].copy(),
             "measured_wheel_momentum": self.measured[:, STATE["wheel_momentum"]].copy(),

@@ -21,9 +21,10 @@ __all__ = ["star_tracker_attitude", "gyro_rates"]
 FloatArray = NDArray[np.float64]
 
 
-def star_tracker_attitude(q: FloatArray, noise_arcsec: float, z: FloatArray) -> FloatArray:
+def star_tracker_attitude(q: FloatArray, noise_arcsec: float | FloatArray, z: FloatArray) -> FloatArray:
     """Measured attitudes (N, 4): a small rotation about the body axes, q (x) exp(dtheta / 2), with
-    dtheta = noise (1 sigma per axis, arcsec) times the standard normal draws ``z`` (N, 3)."""
+    dtheta = noise (1 sigma per axis, arcsec; one for all rows or one per row, (N, 1)) times the standard normal
+    draws ``z`` (N, 3)."""
     dth = noise_arcsec * ARCSEC * z
     ang = np.linalg.norm(dth, axis=1)
     safe = np.where(ang > 0, ang, 1.0)
@@ -32,10 +33,11 @@ def star_tracker_attitude(q: FloatArray, noise_arcsec: float, z: FloatArray) -> 
     return quat_multiply(q, dq)
 
 
-def gyro_rates(w: FloatArray, bias: FloatArray, noise_density: float, period: float,
+def gyro_rates(w: FloatArray, bias: FloatArray, noise_density: float | FloatArray, period: float,
                z: FloatArray | None) -> FloatArray:
     """Measured rates (N, 3), rad/s: the true rates plus the bias, plus white noise of density
-    ``noise_density`` (rad/s/sqrt(Hz)) averaged over one control period (s) when ``z`` is given."""
+    ``noise_density`` (rad/s/sqrt(Hz); one for all rows or one per row, (N, 1)) averaged over one control period
+    (s) when ``z`` is given."""
     rates = w + bias
     if z is not None:
         rates = rates + noise_density / math.sqrt(period) * z
