@@ -112,6 +112,49 @@ def test_the_graph_clips_to_the_env_bounds(exported: dict[str, Path]) -> None:
     assert action.shape == (257, 2) and action.dtype == np.float32 and np.abs(action).max() <= 1.0
 
 
+@pytest.mark.parametrize("name", FAST)
+def test_numpy_runtime_computes_the_onnx_graph(exported: dict[str, Path], name: str) -> None:
+    """NumPy and ONNX Runtime on the same file: the same actions to float32 rounding at batch 1 and in a batch, on
+    closed-loop observations and far outside them (clipped to the bounds), in the flight loop to the same t_f."""
+    from training.numpy_policy import NumpyPolicy, one_blas_thread
+
+    path = exported[name] / "policy.onnx"
+    ours, session = NumpyPolicy(path), export.session(path)
+    rng = np.random.default_rng(1)
+    closed_loop = flight.record_observations(load_agent(name), 300, seed=5)
+    wild = rng.normal(0, 50, size=(257, closed_loop.shape[1])).astype(np.float32)
+    with one_blas_thread():
+        for obs in (closed_loop, wild):
+            theirs = session.run(["action"], {"obs": obs})[0]
+            batch = ours(obs)
+            single = np.concatenate([ours(o[None]) for o in obs])
+            assert batch.dtype == single.dtype == np.float32 and batch.shape == single.shape == theirs.shape
+            assert np.max(np.abs(batch - theirs)) <= 1e-5 and np.max(np.abs(single - theirs)) <= 1e-5
+        assert np.abs(ours(wild)).max() <= 1.0
+    with pytest.raises(ValueError, match=r"float32 of shape \(batch, \d+\)"):
+        ours(closed_loop.astype(np.float64))
+    controller = flight.OnnxController(exported[name], runtime="numpy")
+    i = controller.interface
+    seeds = list(range(12345, 12350))
+    with flight.one_thread("numpy"):
+        got = flight.run_episodes(controller.act, i["env_id"], i["env_kwargs"], seeds)
+    want = flight.run_episodes(flight.OnnxController(exported[name]).act, i["env_id"], i["env_kwargs"], seeds)
+    assert np.isfinite(got["t_f"]).all() and _tf_equal(got["t_f"], want["t_f"])
+
+
+def test_numpy_runtime_refuses_an_operator_it_does_not_evaluate(tmp_path: Path) -> None:
+    from onnx import TensorProto, helper
+
+    from training.numpy_policy import NumpyPolicy
+
+    graph = helper.make_graph([helper.make_node("Softmax", ["obs"], ["action"])], "g",
+                              [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", 2])],
+                              [helper.make_tensor_value_info("action", TensorProto.FLOAT, ["batch", 2])])
+    onnx.save(helper.make_model(graph), str(tmp_path / "policy.onnx"))
+    with pytest.raises(export.UsageError, match=r"operators \['Softmax'\] are not evaluated by the NumPy runtime"):
+        NumpyPolicy(tmp_path / "policy.onnx")
+
+
 def test_flight_command_reports_latency_and_the_budget(exported: dict[str, Path], tmp_path: Path,
                                                        capsys: pytest.CaptureFixture[str]) -> None:
     folder = exported["precision_ppo"]
@@ -129,6 +172,11 @@ def test_flight_command_reports_latency_and_the_budget(exported: dict[str, Path]
     (r,) = json.loads((tmp_path / "b" / "summary.json").read_text())["runs"]
     assert r["fits"] is False and r["missed_deadlines"] is not None and r["t_f"] == s["runs"][0]["t_f"][:1]
     assert "**no**" in capsys.readouterr().out
+    # the same flight through the NumPy runtime: the same episodes, its name in the report
+    assert flight.main([str(folder), "--episodes", "2", "--runtime", "numpy", "--out", str(tmp_path / "c")]) == 0
+    (r,) = json.loads((tmp_path / "c" / "summary.json").read_text())["runs"]
+    assert r["runtime"] == "numpy" and r["t_f"] == s["runs"][0]["t_f"] and s["runs"][0]["runtime"] == "onnx"
+    assert "| numpy |" in (tmp_path / "c" / "report.md").read_text()
 
 
 @pytest.mark.parametrize("argv, names", [

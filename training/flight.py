@@ -13,6 +13,8 @@ budget: its worst call within ``--budget-us`` (default 1000 µs), which must its
 control period (2 Hz at the default 0.5 s). ``--realtime X`` paces the loop at X times real time
 (1: the control period on the wall clock) and counts missed deadlines; by default the loop runs
 as fast as it can, one call per simulated period, which changes neither the actions nor t_f.
+``--runtime numpy`` evaluates the same ``policy.onnx`` with NumPy instead of ONNX Runtime
+(:class:`training.numpy_policy.NumpyPolicy`, BLAS on one thread): no session, a few µs less per call.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import platform
 import sys
 import time
 from collections.abc import Callable
+from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +42,8 @@ __all__ = ["OnnxController", "SB3Controller", "run_episodes", "record_observatio
 #: boot: the first ONNX Runtime calls allocate, and the analytic law of a residual agent compiles on its first call)
 WARMUP_CALLS = 20
 DEFAULT_BUDGET_US = 1000.0
+#: what evaluates policy.onnx: ONNX Runtime (one thread) or NumPy (training.numpy_policy)
+RUNTIMES = ("onnx", "numpy")
 Act = Callable[[NDArray[np.float32], NDArray[np.bool_]], NDArray[np.float32]]
 
 
@@ -68,16 +73,28 @@ def load_interface(folder: Path) -> dict[str, Any]:
 
 
 class OnnxController:
-    """Observation -> env action from an exported folder, timing each call (``onnx_ns``, ``step_ns``).
+    """Observation -> env action from an exported folder, timing each call (``onnx_ns``: the network,
+    ``step_ns``: the whole controller).
 
     ``act(obs, starts)`` takes float32 observations ``(n, n_obs)`` and which rows start an
     episode; for a residual agent it adds the analytic action with the gate and latch of
-    ``interface.json`` exactly as :meth:`training.loading.Agent.predict` does.
+    ``interface.json`` exactly as :meth:`training.loading.Agent.predict` does. ``runtime``
+    (:data:`RUNTIMES`) says what evaluates ``policy.onnx``.
     """
 
-    def __init__(self, folder: Path) -> None:
+    def __init__(self, folder: Path, runtime: str = "onnx") -> None:
+        if runtime not in RUNTIMES:
+            raise UsageError(f"--runtime must be one of {list(RUNTIMES)}, got {runtime!r}")
         self.interface = load_interface(folder)
-        self.session = session(folder / "policy.onnx")
+        self.runtime = runtime
+        self._network: Callable[[NDArray[np.float32]], NDArray[np.float32]]
+        if runtime == "numpy":
+            from training.numpy_policy import NumpyPolicy
+
+            self._network = NumpyPolicy(folder / "policy.onnx")
+        else:
+            onnx_session = session(folder / "policy.onnx")
+            self._network = lambda obs: onnx_session.run([OUTPUT], {INPUT: obs})[0]
         self.onnx_ns: list[int] = []
         self.step_ns: list[int] = []
         r = self.interface["residual"]
@@ -101,9 +118,9 @@ class OnnxController:
         self._state, self._latched = None, np.zeros(0, dtype=bool)
 
     def network(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
-        """The ONNX call alone, timed."""
+        """The network call alone (ONNX Runtime or NumPy), timed."""
         t0 = time.perf_counter_ns()
-        out: NDArray[np.float32] = self.session.run([OUTPUT], {INPUT: obs})[0]
+        out: NDArray[np.float32] = self._network(obs)
         self.onnx_ns.append(time.perf_counter_ns() - t0)
         return out
 
@@ -208,30 +225,41 @@ def record_observations(agent: Any, n: int, seed: int = 0, parallel: int = 20) -
     return np.concatenate(seen)[:n]
 
 
+def one_thread(runtime: str) -> AbstractContextManager[None]:
+    """The NumPy runtime's BLAS on one thread (the ONNX session has one of its own)."""
+    if runtime == "numpy":
+        from training.numpy_policy import one_blas_thread
+
+        return one_blas_thread()
+    return nullcontext()
+
+
 def _percentiles_us(ns: list[int]) -> dict[str, float]:
     a = np.asarray(ns, dtype=np.float64) / 1e3
     return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)), "max": float(a.max())}
 
 
-def fly(folder: Path, episodes: int, seed: int, budget_us: float, realtime: float = 0.0) -> dict[str, Any]:
+def fly(folder: Path, episodes: int, seed: int, budget_us: float, realtime: float = 0.0,
+        runtime: str = "onnx") -> dict[str, Any]:
     """Fly ``episodes`` episodes of the exported policy in ``folder``, one env, one call per period."""
-    controller = OnnxController(folder)
+    controller = OnnxController(folder, runtime)
     i = controller.interface
     env = make_env(i["env_id"], i["env_kwargs"])
     first = env.reset(seed=seed)[0][None]
     env.close()
-    controller.warm_up(first, WARMUP_CALLS)
-    t0 = time.perf_counter()
-    result = run_episodes(controller.act, i["env_id"], i["env_kwargs"], list(range(seed, seed + episodes)),
-                          realtime=realtime)
-    wall = time.perf_counter() - t0
+    with one_thread(runtime):
+        controller.warm_up(first, WARMUP_CALLS)
+        t0 = time.perf_counter()
+        result = run_episodes(controller.act, i["env_id"], i["env_kwargs"], list(range(seed, seed + episodes)),
+                              realtime=realtime)
+        wall = time.perf_counter() - t0
     t_f = result["t_f"]
     ok = t_f[np.isfinite(t_f)]
     onnx_us, step_us = _percentiles_us(controller.onnx_ns), _percentiles_us(controller.step_ns)
     period_us = 1e6 * i["control_period_s"]
     return {
         "agent": i["agent"], "dir": str(folder), "env_id": i["env_id"], "env_kwargs": i["env_kwargs"],
-        "residual": i["residual"] is not None, "episodes": episodes, "seed": seed,
+        "residual": i["residual"] is not None, "episodes": episodes, "seed": seed, "runtime": runtime,
         "control_period_s": i["control_period_s"], "calls": len(controller.step_ns), "warmup_calls": WARMUP_CALLS,
         "onnx_us": onnx_us, "controller_us": step_us, "budget_us": budget_us,
         "fits": bool(step_us["max"] <= budget_us <= period_us),
@@ -257,7 +285,7 @@ def _machine() -> dict[str, Any]:
         pass
     ort = require("onnxruntime")
     return {"cpu": cpu, "cores": os.cpu_count(), "load_average_1min": round(os.getloadavg()[0], 2),
-            "onnxruntime": ort.__version__, "python": platform.python_version(),
+            "onnxruntime": ort.__version__, "numpy": np.__version__, "python": platform.python_version(),
             "threads": {"intra_op": 1, "inter_op": 1}}
 
 
@@ -268,7 +296,8 @@ def report(summary: dict[str, Any]) -> str:
     rows = []
     for r in summary["runs"]:
         o, c = r["onnx_us"], r["controller_us"]
-        rows.append([r["agent"], f"{r['control_period_s']:g}", f"{r['successes']} / {r['episodes']}",
+        rows.append([r["agent"], r.get("runtime", "onnx"), f"{r['control_period_s']:g}",
+                     f"{r['successes']} / {r['episodes']}",
                      "-" if math.isnan(r["t_f_p50"]) else f"{r['t_f_p50']:.1f}", f"{r['calls']:,}",
                      f"{o['p50']:.1f} / {o['p99']:.1f} / {o['max']:.1f}",
                      f"{c['p50']:.1f} / {c['p99']:.1f} / {c['max']:.1f}" + (" (with the analytic law)"
@@ -279,15 +308,16 @@ def report(summary: dict[str, Any]) -> str:
     text = [f"# Flight loop: {len(summary['runs'])} exported policies", "",
             f"Command: `{summary['command']}`", "",
             f"One env per policy, episodes from `env.reset(seed={summary['seed']} + i)`, i < {summary['episodes']}; "
-            f"one ONNX Runtime call per control period on the float32 observation (batch 1, "
-            f"{m['threads']['intra_op']} intra-op / {m['threads']['inter_op']} inter-op thread), after "
-            f"{WARMUP_CALLS} warm-up calls. Latency from `time.perf_counter_ns` around the ONNX call and around the "
+            f"one call of `policy.onnx` per control period on the float32 observation (batch 1; runtime onnx: ONNX "
+            f"Runtime, {m['threads']['intra_op']} intra-op / {m['threads']['inter_op']} inter-op thread; numpy: "
+            f"training.numpy_policy, BLAS on one thread), after "
+            f"{WARMUP_CALLS} warm-up calls. Latency from `time.perf_counter_ns` around the network call and around the "
             f"whole controller (observation in, action out). Fits: the controller's worst call within the budget of "
             f"{budget:g} µs, and the budget within the control period. {m['cpu']}, {m['cores']} cores (shared with "
             f"other work: load average {m['load_average_1min']:g} at the end), onnxruntime {m['onnxruntime']}, "
             f"Python {m['python']}.", "",
-            markdown_table(["policy", "period (s)", "success", "t_f p50 (s)", "calls",
-                            "ONNX call p50 / p99 / max (µs)", "controller p50 / p99 / max (µs)",
+            markdown_table(["policy", "runtime", "period (s)", "success", "t_f p50 (s)", "calls",
+                            "network call p50 / p99 / max (µs)", "controller p50 / p99 / max (µs)",
                             f"fits {budget:g} µs"], rows), ""]
     return "\n".join(text)
 
@@ -304,6 +334,9 @@ def run(argv: list[str] | None = None) -> int:
     parser.add_argument("--realtime", type=float, default=0.0, metavar="X",
                         help="pace the loop at X times real time (1: the control period on the wall clock; "
                              "default 0: as fast as possible)")
+    parser.add_argument("--runtime", default="onnx", choices=RUNTIMES,
+                        help="what evaluates policy.onnx: onnx (ONNX Runtime, default) or numpy (NumPy ufuncs, "
+                             "training.numpy_policy)")
     parser.add_argument("--out", type=Path, default=Path("results/flight"), help="report folder")
     args = parser.parse_args(argv)
     if args.episodes < 1:
@@ -314,11 +347,12 @@ def run(argv: list[str] | None = None) -> int:
         raise UsageError(f"--realtime must be a finite factor >= 0 (0: unpaced), got {args.realtime}")
     for d in args.dirs:
         load_interface(d)  # every folder checked before the first flight
-    runs = [fly(d, args.episodes, args.seed, args.budget_us, args.realtime) for d in args.dirs]
+    runs = [fly(d, args.episodes, args.seed, args.budget_us, args.realtime, args.runtime) for d in args.dirs]
     shown = " ".join(str(d) for d in args.dirs)
     command = (f"python -m training.flight {shown} --episodes {args.episodes} --seed {args.seed}"
                + (f" --budget-us {args.budget_us:g}" if args.budget_us != DEFAULT_BUDGET_US else "")
-               + (f" --realtime {args.realtime:g}" if args.realtime else "") + f" --out {args.out}")
+               + (f" --realtime {args.realtime:g}" if args.realtime else "")
+               + (f" --runtime {args.runtime}" if args.runtime != "onnx" else "") + f" --out {args.out}")
     summary = {"command": command, "episodes": args.episodes, "seed": args.seed, "budget_us": args.budget_us,
                "machine": _machine(), "runs": runs}
     args.out.mkdir(parents=True, exist_ok=True)
