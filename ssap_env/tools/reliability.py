@@ -16,7 +16,8 @@ Two measurements, printed as a table (the README's reliability section quotes it
   realistic path, each batch of copies with its own random parameters and random realism
   knobs (:func:`random_realism`: per-wheel friction with and without a Stribeck branch,
   torque-speed limits, torque noise, one-wheel and per-wheel faults, sensor and command
-  delays, sensor noise, external torques, gravity gradient), short episodes (autoresets)
+  delays, sensor noise, external torques, gravity gradient; a third of the batches a mixture of
+  two or three such sets, each episode drawing one), short episodes (autoresets)
   and random actions in every action mode, observation layout and set of opt-in entries
   (``observation_extras``): counts of non-finite values and observations outside the space.
 
@@ -40,7 +41,7 @@ from ssap_env.env import UnderactuatedPointingEnv
 from ssap_env.layout import OBSERVATIONS
 from ssap_env.observation_extras import EXTRAS
 from ssap_env.params import SpacecraftParams
-from ssap_env.realism.knobs import FAULTS, KNOWLEDGE, RPM, Realism
+from ssap_env.realism.knobs import FAULTS, KNOWLEDGE, RPM, SHARED_KNOBS, Realism
 from ssap_env.vector_env import UnderactuatedPointingVectorEnv
 
 __all__ = ["Episode", "FuzzReport", "fuzz", "long_horizon_drift", "main", "random_params", "run_episode",
@@ -224,7 +225,11 @@ def realism_fuzz(steps: int, *, seed: int = 0, copies: int = 100, batch_steps: i
     while report.steps < steps:
         params = random_params(rng)
         time_limit = float(rng.uniform(20.0, 150.0))
-        realism = random_realism(rng, params, time_limit)
+        realism: Any = random_realism(rng, params, time_limit)
+        if rng.random() < 0.3:  # a mixture: each episode draws one of 2-3 sets, which share the delays and knowledge
+            shared = {k: getattr(realism, k) for k in SHARED_KNOBS}
+            realism = [realism, *(random_realism(rng, params, time_limit).replace(**shared)
+                                  for _ in range(int(rng.integers(1, 3))))]
         mode = str(rng.choice(sorted(MODES)))
         # the observation layouts and the opt-in entries too: all of them must stay inside the space
         observation = str(rng.choice(sorted(OBSERVATIONS)))
