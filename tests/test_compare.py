@@ -199,3 +199,26 @@ def test_agents_of_the_same_folder_name_are_told_apart(tmp_path, capsys):
                  "--agents", str(AGENTS_DIR / "residual_ppo"), str(AGENTS_DIR / "hmax1" / "residual_ppo")]) == 0
     out = capsys.readouterr().out
     assert "| residual_ppo |" in out and "| hmax1/residual_ppo |" in out
+
+
+def test_failures_say_where_the_runs_that_did_not_hold_ended():
+    """Parked (never inside, at rest outside the criterion), still turning, or inside once and then left."""
+    import math
+
+    from training.compare import failures
+
+    deg = math.pi / 180
+    nan = np.nan
+    out = {  # five runs of three step ends: held, parked at 2 deg, still turning, left, parked at 0.5 deg
+        "t_f": np.array([70.0, nan, nan, nan, nan]),
+        "t_reached": np.array([[10.0] * 3, [nan] * 3, [nan] * 3, [20.0] * 3, [nan] * 3]),
+        "rate": np.array([[1, 1, nan], [1, 1e-4, 1e-4], [1, 1, 0.02], [1, 1, 1], [1, 5e-5, nan]]) * deg,
+        "final_attitude_error": np.array([0.01, 2.0, 30.0, 1.0, 0.5]) * deg,
+    }
+    f = failures(out, hold_s=60.0)
+    assert (f["parked"], f["moving"], f["left"]) == ([1, 4], [2], [3])
+    np.testing.assert_allclose(f["parked_error_deg"], [0.5, 1.25, 2.0])
+    # without a hold, the runs that reached count as successes
+    f = failures(out, hold_s=0.0)
+    assert (f["parked"], f["moving"], f["left"]) == ([1, 4], [2], [])
+

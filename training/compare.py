@@ -131,7 +131,39 @@ def summarize(out: dict[str, FloatArray], hold_s: float = 0.0, period: float = D
     s["effort_sq"] = float(out["effort_sq"].mean())
     s["peak_h"] = float(out["peak_wheel_momentum"].max())
     s["torque_limited"] = float(out["torque_limited_fraction"].mean())
+    s["failures"] = failures(out, hold_s)
     return s
+
+
+def failures(out: dict[str, FloatArray], hold_s: float = 0.0) -> dict[str, Any]:
+    """How the runs that did not succeed (held, with ``hold_s`` > 0; else reached) ended, by start index.
+
+    ``parked``: never inside the paper's criterion and at rest outside it at the end (rate below the criterion's
+    rate), with their final attitude errors (deg: min, median, max); ``moving``: never inside and still turning
+    faster than that at the end; ``left``: inside at least once, and not held.
+    """
+    _, _, rate_deg = CRITERIA[0]
+    first = out["t_reached"][:, 0]
+    ok = np.isfinite(out["t_f"]) if hold_s > 0 else np.isfinite(first)
+    rates = _filled(out["rate"])[:, -1]
+    never = ~ok & ~np.isfinite(first)
+    parked = never & (np.degrees(rates) < rate_deg)
+    groups = {"parked": parked, "moving": never & ~parked, "left": ~ok & np.isfinite(first)}
+    att = np.degrees(out["final_attitude_error"][parked])
+    return {**{k: [int(i) for i in np.flatnonzero(v)] for k, v in groups.items()},
+            "parked_error_deg": [float(v) for v in np.percentile(att, [0, 50, 100])] if len(att) else None}
+
+
+def _failure_table(summaries: dict[str, dict[str, Any]]) -> str:
+    """Where the runs that did not succeed ended (:func:`failures`), one row per policy."""
+    rows = []
+    for name, s in summaries.items():
+        f = s["failures"]
+        e = f["parked_error_deg"]
+        rows.append([name, len(f["parked"]), "-" if e is None else f"{e[0]:.3g} / {e[1]:.3g} / {e[2]:.3g}",
+                     len(f["moving"]), len(f["left"])])
+    return markdown_table(["policy", "parked (at rest outside the criterion)", "parked: final attitude error (deg, "
+                           "min / median / max)", "still turning at the end", "reached, then left"], rows)
 
 
 def _table(summaries: dict[str, dict[str, Any]]) -> str:
@@ -452,6 +484,9 @@ def main(argv: list[str] | None = None) -> int:
     if interfaces:
         table += "\n\nThrough their own interface (same starts, physics and criterion): " + "; ".join(
             f"{name}: " + ", ".join(f"{k}={v!r}" for k, v in kw.items()) for name, kw in interfaces.items()) + "."
+    table += ("\n\nWhere the others ended (never inside the paper's criterion: at rest outside it, or still turning "
+              "faster than its rate at the end; or inside it, then left; start indices in summary.json):\n\n"
+              + _failure_table(summaries))
     ceiling_text, ceiling = ("", None) if bound is None else _ceiling_table(outs, bound)
     if ceiling_text:
         table += "\n\n" + ceiling_text
