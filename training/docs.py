@@ -271,7 +271,8 @@ def _robustness(s: dict[str, Any]) -> str:
 
 
 _ROBUSTNESS_DOUBLE = ("python -m training.robustness --episodes 24 --workers 1 --levels double --hold-time 60 --agents "
-                      "training/agents/realistic/dr_hold_ppo --out docs/results/robustness_double")
+                      "training/agents/realistic/dr_hold_ppo training/agents/realistic/dr_wide_ppo --out "
+                      "docs/results/robustness_double")
 _ROBUSTNESS = ("python -m training.robustness --episodes 24 --workers 1 --hold-time 60 --agents "
                "training/agents/precision_ppo training/agents/residual_ppo training/agents/realistic/dr_precision_ppo "
                "training/agents/realistic/dr_hold_ppo --out docs/results/robustness")
@@ -280,7 +281,8 @@ _ROBUSTNESS_EXTRAS = ("python -m training.robustness --episodes 24 --workers 1 -
                       "runs/dr_hold60_ls3_rate_estimate runs/dr_hold60_ls3_both --out docs/results/robustness_extras")
 _COMPARE_REALISTIC = ("python -m training.compare --env UnderactuatedPointingRealistic-v0 --episodes 1000 --seed 12345 "
                       "--allow-env-mismatch --policies analytic --agents training/agents/realistic/dr_precision_ppo "
-                      "training/agents/realistic/dr_hold_ppo --out docs/results/compare_realistic")
+                      "training/agents/realistic/dr_hold_ppo training/agents/realistic/dr_wide_ppo --out "
+                      "docs/results/compare_realistic")
 
 BLOCKS: dict[str, Block] = {
     "compare-realistic": Block("compare_realistic/summary.json", _COMPARE_REALISTIC, _compare),
