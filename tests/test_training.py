@@ -370,6 +370,35 @@ def test_critic_warmup_keeps_the_actor_frozen_while_the_critics_learn(tmp_path):
                   *extra, *FAST])
 
 
+def test_ppo_critic_warmup_trains_only_the_value_net_and_freeze_stats_keeps_the_statistics(tmp_path):
+    """PPO from a copied actor (a behaviour clone's): the warm-up moves the value branch and head only, and
+    --freeze-stats leaves the copied observation statistics as they were; thawed, the actor learns again."""
+    src = tmp_path / "src"
+    hp = _hp(tmp_path, "ppo")
+    main(["--algo", "ppo", "--out", str(src), "--hyperparams", hp, "--timesteps", "128", "--eval-freq", "0", *FAST])
+    source = load_agent(src)
+    actor_keys = ("mlp_extractor.policy_net", "action_net", "log_std")
+    for warmup, freeze in ((1000, True), (128, False)):  # frozen for the whole run; thawed after 128 of 512 steps
+        out = tmp_path / f"w{warmup}"
+        card = main(["--algo", "ppo", "--out", str(out), "--hyperparams", hp, "--timesteps", "512", "--eval-freq",
+                     "0", "--init-from", str(src), "--critic-warmup", str(warmup), *(["--freeze-stats"] * freeze),
+                     *FAST])
+        new = load_agent(out)
+        before, after = source.model.policy.state_dict(), new.model.policy.state_dict()
+        moved = {k for k in before if not torch.equal(before[k], after[k])}
+        actor_moved = {k for k in moved if k.startswith(actor_keys)}
+        assert moved - actor_moved, "the value net learns"
+        assert bool(actor_moved) is (warmup < 512), (warmup, actor_moved)
+        assert all(p.requires_grad for p in new.model.policy.parameters())
+        same_stats = np.array_equal(source.vec_normalize.obs_rms.mean, new.vec_normalize.obs_rms.mean)
+        assert same_stats is freeze and new.vec_normalize.training is not freeze
+        assert card["init_from"]["critic_warmup"] == warmup and card["init_from"]["freeze_stats"] is freeze
+        assert ("--freeze-stats" in card["command"]) is freeze
+    with pytest.raises(ConfigError, match="--freeze-stats needs --init-from"):
+        main(["--algo", "ppo", "--out", str(tmp_path / "bad"), "--hyperparams", hp, "--timesteps", "64",
+              "--freeze-stats", *FAST])
+
+
 @pytest.mark.parametrize("extra, match", [
     (["--init-from", "no/such/run"], r"--init-from 'no/such/run': no agent at"),
     (["--init-from", "sac"], r"--init-from 'sac': a SAC model, not PPO"),
@@ -390,8 +419,8 @@ def test_train_options_are_the_command_line() -> None:
 
     opts = TrainOptions(algo="sac", out=Path("runs/x"), env="UnderactuatedPointingPrecision-v0", seed=3,
                         timesteps=1000, env_kwargs=("rate_weight:2.0",), hyperparams=Path("h.yml"), resume=True,
-                        residual=True, init_from="ppo", init_log_std=-1.0, critic_warmup=500, eval_episodes=5,
-                        eval_freq=0, eval_seed=7, checkpoint_freq=100, torch_threads=2, device="cpu",
+                        residual=True, init_from="ppo", init_log_std=-1.0, critic_warmup=500, freeze_stats=True,
+                        eval_episodes=5, eval_freq=0, eval_seed=7, checkpoint_freq=100, torch_threads=2, device="cpu",
                         progress_bar=False, verbose=1)
     ns = vars(parse_args(opts.argv()))
     for f in dataclasses.fields(TrainOptions):

@@ -19,8 +19,8 @@ from stable_baselines3.common.vec_env import VecEnv, sync_envs_normalization
 from ssap_env.files import atomic_write, atomic_write_text
 from training.checkpoints import CHECKPOINT_PREFIX, save_checkpoint
 
-__all__ = ["FrozenActor", "ResumableCheckpoint", "ResumableEval", "TorchThreads", "TqdmProgress", "evaluate",
-           "progress_callback"]
+__all__ = ["FrozenActor", "ResumableCheckpoint", "ResumableEval", "TorchThreads", "TqdmProgress", "actor_parameters",
+           "evaluate", "progress_callback"]
 
 
 def evaluate(model: Any, eval_env: VecEnv, n_episodes: int) -> dict[str, Any]:
@@ -164,13 +164,33 @@ class ResumableCheckpoint(CheckpointCallback):
         save_checkpoint(self.model, Path(self.save_path), self.wall_time(), self.save_replay_buffer)
 
 
-class FrozenActor(BaseCallback):
-    """SAC: the actor's weights stay as they are until the model has taken ``steps`` env steps; the critics learn.
+def actor_parameters(model: Any) -> list[Any]:
+    """The parameters of ``model``'s actor: SAC's ``actor``; for PPO (an ``ActorCriticPolicy``) the policy
+    branch of the MLP extractor, its features extractor when not shared with the value, the action head and
+    ``log_std`` (when state-independent)."""
+    import torch
 
-    ``requires_grad`` is off for the actor's parameters, so its optimizer has nothing to move (the actor
-    loss still runs; the critics' gradients from it are zeroed before each critic update, as in SB3). The
-    entropy coefficient keeps adapting. Checked at every env step, so the actor thaws within one vector
-    step of ``steps``; a run resumed past ``steps`` is not frozen.
+    if hasattr(model, "actor"):  # SAC
+        return list(model.actor.parameters())
+    policy = model.policy
+    params = list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
+    if not getattr(policy, "share_features_extractor", True):
+        params += list(policy.pi_features_extractor.parameters())
+    if isinstance(getattr(policy, "log_std", None), torch.nn.Parameter):
+        params.append(policy.log_std)
+    return params
+
+
+class FrozenActor(BaseCallback):
+    """The actor's weights stay as they are until the model has taken ``steps`` env steps; the critic(s) learn.
+
+    ``requires_grad`` is off for the actor's parameters, so its optimizer has nothing to move. SAC: the
+    actor loss still runs; the critics' gradients from it are zeroed before each critic update, as in SB3;
+    the entropy coefficient keeps adapting. PPO: the actor is the policy branch of the MLP extractor, the
+    action head and ``log_std`` (:func:`actor_parameters`); the PPO loss still runs (its policy term moves
+    nothing), so only the value branch and head learn, and the rollouts keep coming from the copied policy.
+    Checked at every env step, so the actor thaws within one vector step of ``steps``; a run resumed past
+    ``steps`` is not frozen.
     """
 
     def __init__(self, steps: int) -> None:
@@ -179,7 +199,7 @@ class FrozenActor(BaseCallback):
         self.frozen = False
 
     def _set(self, frozen: bool) -> None:
-        for param in self.model.actor.parameters():  # type: ignore[attr-defined]  # SAC
+        for param in actor_parameters(self.model):
             param.requires_grad_(not frozen)
         self.frozen = frozen
 

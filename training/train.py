@@ -50,10 +50,13 @@ normalization and action space, and the same observation space or that one with 
 (``observation_extras``: the new inputs' first-layer weights start at zero and their statistics at
 mean 0, variance 1, so the widened agent starts as the source). ``--init-log-std X`` then overwrites the
 copied ``log_std`` (less exploration noise for fine-tuning). The card records both under
-``init_from``. ``--critic-warmup N`` (SAC, with ``--init-from``) keeps the copied actor frozen
-for the first N steps while the critics (and the entropy coefficient) learn: a fine-tune on a
-changed reward or episode end (e.g. ``hold_time``) then starts the actor's updates from critics
-that value the new task, not the old one (:class:`training.callbacks.FrozenActor`).
+``init_from``. ``--critic-warmup N`` (with ``--init-from``) keeps the copied actor frozen
+for the first N steps while the critics (and SAC's entropy coefficient; PPO: the value net) learn:
+a fine-tune on a changed reward or episode end (e.g. ``hold_time``), or from a behaviour clone
+whose PPO value net was never trained, then starts the actor's updates from critics that value
+the new task, not the old one (:class:`training.callbacks.FrozenActor`). ``--freeze-stats``
+keeps the copied observation statistics fixed (by default they keep adapting to the states the
+new run visits, which moves the actor's inputs under it).
 
 New residual models start with a zeroed actor output (``training.residual.zero_init_actor``),
 i.e. exactly at the analytic policy. The closing throughput line reports training FPS
@@ -106,7 +109,10 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--init-log-std", type=float, default=None, metavar="X",
                    help="with --init-from: set the policy's log_std to X after copying the weights (PPO)")
     p.add_argument("--critic-warmup", type=int, default=None, metavar="N",
-                   help="SAC with --init-from: keep the actor frozen for the first N steps (the critics learn)")
+                   help="with --init-from: keep the actor frozen for the first N steps (the critics, or PPO's "
+                        "value net, learn)")
+    p.add_argument("--freeze-stats", action="store_true",
+                   help="with --init-from: keep the copied VecNormalize statistics fixed (default: they adapt)")
     p.add_argument("--eval-episodes", type=int, default=None,
                    help="episodes per evaluation, fixed starts (default 100, fewer for short runs)")
     p.add_argument("--eval-freq", type=int, default=None,
@@ -143,6 +149,7 @@ class TrainOptions:
     init_from: str | None = None
     init_log_std: float | None = None
     critic_warmup: int | None = None
+    freeze_stats: bool = False
     eval_episodes: int | None = None
     eval_freq: int | None = None
     eval_seed: int = DEFAULT_EVAL_SEED
@@ -170,7 +177,7 @@ class TrainOptions:
             out += ["--device", self.device]
         if self.verbose:
             out += ["--verbose", str(self.verbose)]
-        out += ["--resume"] * self.resume + ["--residual"] * self.residual
+        out += ["--resume"] * self.resume + ["--residual"] * self.residual + ["--freeze-stats"] * self.freeze_stats
         out += [] if self.progress_bar else ["--no-progress-bar"]
         if self.env_kwargs:
             out += ["--env-kwargs", *self.env_kwargs]
@@ -309,6 +316,8 @@ def plan_run(args: argparse.Namespace) -> Plan:
         setup["init_from"] = {"source": str(args.init_from), "log_std": args.init_log_std}
         if args.critic_warmup is not None:  # absent otherwise, as above
             setup["init_from"]["critic_warmup"] = args.critic_warmup
+        if args.freeze_stats:  # absent otherwise, as above
+            setup["init_from"]["freeze_stats"] = True
     setup = json.loads(json.dumps(setup, default=str))  # as it reads back from disk
     resume_from = None
     if args.resume:
@@ -329,9 +338,13 @@ def plan_run(args: argparse.Namespace) -> Plan:
         init = _init_source(args.init_from, algo, prep)
     elif args.init_log_std is not None and args.init_from is None:
         raise ConfigError("--init-log-std needs --init-from")
+    if args.freeze_stats and args.init_from is None:
+        raise ConfigError("--freeze-stats needs --init-from (statistics to keep)")
+    if args.freeze_stats and prep.normalize is None:
+        raise ConfigError("--freeze-stats: the hyperparameters do not normalize (no statistics to keep)")
     if args.critic_warmup is not None:
-        if args.init_from is None or algo != "sac":
-            raise ConfigError("--critic-warmup needs --algo sac and --init-from (a trained actor to keep frozen)")
+        if args.init_from is None:
+            raise ConfigError("--critic-warmup needs --init-from (a trained actor to keep frozen)")
         if args.critic_warmup < 0:
             raise ConfigError(f"--critic-warmup must be an integer >= 0, got {args.critic_warmup}")
     return Plan(algo=algo, hp_path=hp_path, entry=entry, prep=prep, env_kwargs=env_kwargs, total=total,
@@ -381,7 +394,8 @@ def build(plan: Plan, args: argparse.Namespace) -> Built:
     except (TypeError, ValueError) as e:
         raise ConfigError(f"cannot build env {args.env} with env kwargs {plan.env_kwargs}: {e}") from e
     if init is not None and stats is not None:
-        env.training = True  # type: ignore[attr-defined]  # the copied statistics keep adapting
+        # the copied statistics keep adapting, unless --freeze-stats (a resumed run keeps its checkpoint's setting)
+        env.training = not args.freeze_stats  # type: ignore[attr-defined]
 
     wall_before = 0.0
     out: Path = args.out
@@ -399,7 +413,8 @@ def build(plan: Plan, args: argparse.Namespace) -> Built:
 
             zero_init_actor(model)  # start exactly at the analytic policy
         if init is not None:
-            init_from = _copy_weights(init, model, args.init_from, args.init_log_std, args.critic_warmup)
+            init_from = _copy_weights(init, model, args.init_from, args.init_log_std, args.critic_warmup,
+                                      args.freeze_stats)
     else:
         ckpt, meta = resume_from
         model = algo_cls.load(str(ckpt), env=env, device=args.device, verbose=args.verbose)
@@ -589,7 +604,7 @@ def _init_source(source: str, algo: str, prep: Any) -> dict[str, Any]:
 
 
 def _copy_weights(init: dict[str, Any], model: Any, source: str, log_std: float | None,
-                  critic_warmup: int | None = None) -> dict[str, Any]:
+                  critic_warmup: int | None = None, freeze_stats: bool = False) -> dict[str, Any]:
     """Copy the source policy into ``model`` (checking spaces and network); the card's ``init_from``."""
     import torch
 
@@ -620,7 +635,8 @@ def _copy_weights(init: dict[str, Any], model: Any, source: str, log_std: float 
     folder = init["agent"].folder
     return {"source": source, "folder": _relative(folder), "source_command": init["agent"].card.get("command"),
             "source_num_timesteps": int(src.num_timesteps), "source_env_kwargs": init["agent"].card.get("env_kwargs"),
-            "log_std": log_std, "critic_warmup": critic_warmup, "appended_inputs": added}
+            "log_std": log_std, "critic_warmup": critic_warmup, "freeze_stats": freeze_stats,
+            "appended_inputs": added}
 
 
 def _widened_inputs(weights: dict[str, Any], target: dict[str, Any], n_obs: int) -> dict[str, Any]:
