@@ -11,7 +11,8 @@
 # with target_kl 0.01 does not; gamma 0.999 (100 s at 0.1 s) so that the 60 s hold's declared bonus is
 # in the horizon; gae_lambda 0.99 because the critic cannot see the hold timer (at 0.95 the advantage of
 # an action that ends a hold leans on a value that cannot tell; with time_penalty 1.0 the hold fell to
-# 47 % at 0.95 and stayed at 93-100 % from 1M steps on at 0.99). 200 starts: 99.0 % held at 4.19x t_opt.
+# 47 % at 0.95 and stayed at 93-100 % from 1M steps on at 0.99). 200 starts: 99.0 % held at 4.19x
+# t_opt with seed 0, 93.0 % at 3.88x with seed 1 (the clone: 97.0 % at 3.77x): no faster, the hold within noise.
 UnderactuatedPointing-v0:
   n_envs: 32
   n_timesteps: !!float 3e6
