@@ -112,14 +112,17 @@ def test_the_graph_clips_to_the_env_bounds(exported: dict[str, Path]) -> None:
     assert action.shape == (257, 2) and action.dtype == np.float32 and np.abs(action).max() <= 1.0
 
 
+@pytest.mark.parametrize("runtime", ["numpy", "numba"])
 @pytest.mark.parametrize("name", FAST)
-def test_numpy_runtime_computes_the_onnx_graph(exported: dict[str, Path], name: str) -> None:
-    """NumPy and ONNX Runtime on the same file: the same actions to float32 rounding at batch 1 and in a batch, on
-    closed-loop observations and far outside them (clipped to the bounds), in the flight loop to the same t_f."""
+def test_numpy_and_numba_runtimes_compute_the_onnx_graph(exported: dict[str, Path], name: str, runtime: str) -> None:
+    """NumPy (or the compiled MLP) and ONNX Runtime on the same file: the same actions to float32 rounding at
+    batch 1 and in a batch, on closed-loop observations and far outside them (clipped to the bounds), in the
+    flight loop to the same t_f."""
+    from training.numba_policy import NumbaPolicy
     from training.numpy_policy import NumpyPolicy, one_blas_thread
 
     path = exported[name] / "policy.onnx"
-    ours, session = NumpyPolicy(path), export.session(path)
+    ours, session = (NumpyPolicy if runtime == "numpy" else NumbaPolicy)(path), export.session(path)
     rng = np.random.default_rng(1)
     closed_loop = flight.record_observations(load_agent(name), 300, seed=5)
     wild = rng.normal(0, 50, size=(257, closed_loop.shape[1])).astype(np.float32)
@@ -133,13 +136,38 @@ def test_numpy_runtime_computes_the_onnx_graph(exported: dict[str, Path], name: 
         assert np.abs(ours(wild)).max() <= 1.0
     with pytest.raises(ValueError, match=r"float32 of shape \(batch, \d+\)"):
         ours(closed_loop.astype(np.float64))
-    controller = flight.OnnxController(exported[name], runtime="numpy")
+    controller = flight.OnnxController(exported[name], runtime=runtime)
     i = controller.interface
     seeds = list(range(12345, 12350))
-    with flight.one_thread("numpy"):
+    with flight.one_thread(runtime):
         got = flight.run_episodes(controller.act, i["env_id"], i["env_kwargs"], seeds)
     want = flight.run_episodes(flight.OnnxController(exported[name]).act, i["env_id"], i["env_kwargs"], seeds)
     assert np.isfinite(got["t_f"]).all() and _tf_equal(got["t_f"], want["t_f"])
+
+
+def test_fast_tanh_is_within_3_5e_7_of_tanh() -> None:
+    from training.numba_policy import fast_tanh
+
+    x = np.linspace(-12.0, 12.0, 240_001, dtype=np.float32)
+    x = np.concatenate([x, np.float32([0.0, -0.0, 1e-30, 3.9e-4, 4.1e-4, 7.9, 8.0, 1e30, -1e30])])
+    got = np.array([fast_tanh(v) for v in x], dtype=np.float32)
+    assert got.dtype == np.float32 and np.max(np.abs(got.astype(np.float64) - np.tanh(x.astype(np.float64)))) < 3.5e-7
+    # bounded, odd, and monotone up to its error (near |tanh| = 1 the rational form wiggles by a few ulps)
+    assert np.all(np.abs(got) <= 1.0) and np.diff(got[:240_001]).min() >= -2 * 3.5e-7
+    np.testing.assert_array_equal(got[:240_001], -got[:240_001][::-1])
+
+
+def test_numba_runtime_refuses_a_graph_that_is_not_an_mlp_actor(tmp_path: Path) -> None:
+    from onnx import TensorProto, helper
+
+    from training.numba_policy import NumbaPolicy
+
+    graph = helper.make_graph([helper.make_node("Tanh", ["obs"], ["action"])], "g",
+                              [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", 2])],
+                              [helper.make_tensor_value_info("action", TensorProto.FLOAT, ["batch", 2])])
+    onnx.save(helper.make_model(graph), str(tmp_path / "policy.onnx"))
+    with pytest.raises(export.UsageError, match=r"not an MLP actor .*\['Tanh'\].*--runtime numpy or onnx"):
+        NumbaPolicy(tmp_path / "policy.onnx")
 
 
 def test_numpy_runtime_refuses_an_operator_it_does_not_evaluate(tmp_path: Path) -> None:
@@ -177,6 +205,9 @@ def test_flight_command_reports_latency_and_the_budget(exported: dict[str, Path]
     (r,) = json.loads((tmp_path / "c" / "summary.json").read_text())["runs"]
     assert r["runtime"] == "numpy" and r["t_f"] == s["runs"][0]["t_f"] and s["runs"][0]["runtime"] == "onnx"
     assert "| numpy |" in (tmp_path / "c" / "report.md").read_text()
+    assert flight.main([str(folder), "--episodes", "2", "--runtime", "numba", "--out", str(tmp_path / "d")]) == 0
+    (r,) = json.loads((tmp_path / "d" / "summary.json").read_text())["runs"]
+    assert r["runtime"] == "numba" and r["t_f"] == s["runs"][0]["t_f"]
 
 
 @pytest.mark.parametrize("argv, names", [

@@ -211,9 +211,13 @@ def _flight(s: dict[str, Any]) -> str:
     return "\n".join(report(s).splitlines()[4:]).strip()
 
 
-_FLIGHT = ("python -m training.export all --out exported && python -m training.flight exported/ppo exported/sac "
-           "exported/precision_ppo exported/precision_sac exported/residual_ppo exported/hmax1/residual_ppo "
-           "exported/realistic/dr_precision_ppo --episodes 20 --out docs/results/flight")
+_FLOWN = ("exported/ppo exported/sac exported/precision_ppo exported/precision_sac exported/residual_ppo "
+          "exported/hmax1/residual_ppo exported/realistic/dr_precision_ppo exported/realistic/dr_hold_ppo "
+          "exported/realistic/dr_wide_ppo --episodes 20")
+_FLIGHT = (f"python -m training.export all --out exported && python -m training.flight {_FLOWN} "
+           "--out docs/results/flight")
+_FLIGHT_NUMPY = f"python -m training.flight {_FLOWN} --runtime numpy --out docs/results/flight_numpy"
+_FLIGHT_NUMBA = f"python -m training.flight {_FLOWN} --runtime numba --out docs/results/flight_numba"
 _MC_BENCH = "python -m baselines.montecarlo.bench --compare --out docs/results/bench_mc"
 def _headline(s: dict[str, Any]) -> str:
     """The README's sentences about the table, their figures from the same summary."""
@@ -309,6 +313,8 @@ BLOCKS: dict[str, Block] = {
     "ceiling": Block("compare/summary.json",
                      "python -m training.compare --episodes 1000 --seed 12345 --out docs/results/compare", _ceiling),
     "flight": Block("flight/summary.json", _FLIGHT, _flight),
+    "flight-numpy": Block("flight_numpy/summary.json", _FLIGHT_NUMPY, _flight),
+    "flight-numba": Block("flight_numba/summary.json", _FLIGHT_NUMBA, _flight),
     "compare": Block("compare/summary.json",
                      "python -m training.compare --episodes 1000 --seed 12345 --out docs/results/compare", _compare),
 }

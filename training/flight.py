@@ -14,7 +14,8 @@ control period (2 Hz at the default 0.5 s). ``--realtime X`` paces the loop at X
 (1: the control period on the wall clock) and counts missed deadlines; by default the loop runs
 as fast as it can, one call per simulated period, which changes neither the actions nor t_f.
 ``--runtime numpy`` evaluates the same ``policy.onnx`` with NumPy instead of ONNX Runtime
-(:class:`training.numpy_policy.NumpyPolicy`, BLAS on one thread): no session, a few µs less per call.
+(:class:`training.numpy_policy.NumpyPolicy`, BLAS on one thread): no session, a few µs less per call;
+``--runtime numba`` runs an MLP actor's graph as one compiled call (:class:`training.numba_policy.NumbaPolicy`).
 """
 
 from __future__ import annotations
@@ -42,8 +43,9 @@ __all__ = ["OnnxController", "SB3Controller", "run_episodes", "record_observatio
 #: boot: the first ONNX Runtime calls allocate, and the analytic law of a residual agent compiles on its first call)
 WARMUP_CALLS = 20
 DEFAULT_BUDGET_US = 1000.0
-#: what evaluates policy.onnx: ONNX Runtime (one thread) or NumPy (training.numpy_policy)
-RUNTIMES = ("onnx", "numpy")
+#: what evaluates policy.onnx: ONNX Runtime (one thread), NumPy (training.numpy_policy) or one compiled call of an
+#: MLP actor's graph (training.numba_policy)
+RUNTIMES = ("onnx", "numpy", "numba")
 Act = Callable[[NDArray[np.float32], NDArray[np.bool_]], NDArray[np.float32]]
 
 
@@ -92,6 +94,10 @@ class OnnxController:
             from training.numpy_policy import NumpyPolicy
 
             self._network = NumpyPolicy(folder / "policy.onnx")
+        elif runtime == "numba":
+            from training.numba_policy import NumbaPolicy
+
+            self._network = NumbaPolicy(folder / "policy.onnx")
         else:
             onnx_session = session(folder / "policy.onnx")
             self._network = lambda obs: onnx_session.run([OUTPUT], {INPUT: obs})[0]
@@ -310,7 +316,7 @@ def report(summary: dict[str, Any]) -> str:
             f"One env per policy, episodes from `env.reset(seed={summary['seed']} + i)`, i < {summary['episodes']}; "
             f"one call of `policy.onnx` per control period on the float32 observation (batch 1; runtime onnx: ONNX "
             f"Runtime, {m['threads']['intra_op']} intra-op / {m['threads']['inter_op']} inter-op thread; numpy: "
-            f"training.numpy_policy, BLAS on one thread), after "
+            f"training.numpy_policy, BLAS on one thread; numba: training.numba_policy, one compiled call), after "
             f"{WARMUP_CALLS} warm-up calls. Latency from `time.perf_counter_ns` around the network call and around the "
             f"whole controller (observation in, action out). Fits: the controller's worst call within the budget of "
             f"{budget:g} µs, and the budget within the control period. {m['cpu']}, {m['cores']} cores (shared with "
@@ -335,8 +341,9 @@ def run(argv: list[str] | None = None) -> int:
                         help="pace the loop at X times real time (1: the control period on the wall clock; "
                              "default 0: as fast as possible)")
     parser.add_argument("--runtime", default="onnx", choices=RUNTIMES,
-                        help="what evaluates policy.onnx: onnx (ONNX Runtime, default) or numpy (NumPy ufuncs, "
-                             "training.numpy_policy)")
+                        help="what evaluates policy.onnx: onnx (ONNX Runtime, default), numpy (NumPy ufuncs, "
+                             "training.numpy_policy) or numba (an MLP actor's graph as one compiled call, "
+                             "training.numba_policy)")
     parser.add_argument("--out", type=Path, default=Path("results/flight"), help="report folder")
     args = parser.parse_args(argv)
     if args.episodes < 1:

@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 
 from training.export import INPUT, OUTPUT, UsageError, require
 
-__all__ = ["NumpyPolicy", "one_blas_thread", "OPERATORS"]
+__all__ = ["NumpyPolicy", "one_blas_thread", "read_graph", "OPERATORS"]
 
 Op = Callable[[], object]
 #: the ONNX operators NumpyPolicy evaluates (those training.export.build_graph writes)
@@ -30,6 +30,20 @@ OPERATORS = ("Cast", "Sub", "Div", "Add", "Mul", "Clip", "Gemm", "Tanh", "Relu",
              "Max", "Min")
 _BINARY = {"Sub": np.subtract, "Div": np.divide, "Add": np.add, "Mul": np.multiply, "Max": np.maximum,
            "Min": np.minimum}
+
+
+def read_graph(path: Path) -> tuple[dict[str, NDArray[Any]], list[Any], int]:
+    """(initializers by name, nodes in order, n_obs) of ``path``; operators outside :data:`OPERATORS` refused."""
+    onnx = require("onnx")
+    from onnx import numpy_helper
+
+    graph = onnx.load(str(path)).graph
+    unknown = sorted({n.op_type for n in graph.node} - set(OPERATORS))
+    if unknown:
+        raise UsageError(f"{path}: operators {unknown} are not evaluated by the NumPy runtime (it evaluates "
+                         f"{list(OPERATORS)}, what python -m training.export writes)")
+    consts = {i.name: numpy_helper.to_array(i) for i in graph.initializer}
+    return consts, list(graph.node), int(graph.input[0].type.tensor_type.shape.dim[1].dim_value)
 
 
 @contextmanager
@@ -44,18 +58,7 @@ class NumpyPolicy:
     """``policy.onnx`` as NumPy: ``policy(obs)`` maps float32 observations (batch, n_obs) to actions (batch, 2)."""
 
     def __init__(self, path: Path) -> None:
-        onnx = require("onnx")
-        from onnx import numpy_helper
-
-        model = onnx.load(str(path))
-        graph = model.graph
-        unknown = sorted({n.op_type for n in graph.node} - set(OPERATORS))
-        if unknown:
-            raise UsageError(f"{path}: operators {unknown} are not evaluated by the NumPy runtime (it evaluates "
-                             f"{list(OPERATORS)}, what python -m training.export writes)")
-        self.consts: dict[str, NDArray[Any]] = {i.name: numpy_helper.to_array(i) for i in graph.initializer}
-        self.nodes = list(graph.node)
-        self.n_obs = int(graph.input[0].type.tensor_type.shape.dim[1].dim_value)
+        self.consts, self.nodes, self.n_obs = read_graph(path)
         self._batch = -1
         self._ops: list[Op] = []
         self._buffers: dict[str, NDArray[Any]] = {}

@@ -1,0 +1,176 @@
+"""An exported ``policy.onnx`` as one compiled call: the flight loop's third runtime (``--runtime numba``).
+
+At batch 1 a NumPy evaluation of the graph is a dozen ufunc calls of about a microsecond each, more than the
+arithmetic of a 256 x 256 network; :class:`NumbaPolicy` reads the same file's weights (as
+:class:`training.numpy_policy.NumpyPolicy` does) and runs the whole graph in one compiled function
+(:func:`mlp_forward`). It takes the graphs :func:`training.export.build_graph` writes for MLP actors: the
+optional VecNormalize step (float64, then float32), Gemm layers with Tanh or Relu between them, SAC's
+tanh squashing and rescaling, and the env's clip; any other graph is refused (the NumPy runtime evaluates
+those). The network runs in float32, tanh by a rational approximation (:func:`fast_tanh`, as ONNX Runtime's
+kernels also do), and its sums in another order than ONNX Runtime's, so the actions agree to float32
+rounding, not bit for bit (``tests/test_export.py``: within 1e-5).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ssap_env.jit import kernel
+from training.export import UsageError
+
+__all__ = ["NumbaPolicy", "mlp_forward", "ACTIVATIONS"]
+
+#: activation codes of mlp_forward's hidden layers
+ACTIVATIONS = {"Tanh": 1, "Relu": 2}
+_NORMALIZE = ["Cast", "Sub", "Div", "Clip", "Cast"]
+_SQUASH = ["Tanh", "Add", "Mul", "Mul", "Add"]
+
+
+#: Eigen's rational approximation of tanh on [-7.905, 7.905] (``generic_fast_tanh_float``; ONNX Runtime's MLAS uses
+#: one of the same form): numerator coefficients of x, x^3, ..., x^13 and denominator ones of 1, x^2, ..., x^6
+_TANH_P = (4.89352455891786e-03, 6.37261928875436e-04, 1.48572235717979e-05, 5.12229709037114e-08,
+           -8.60467152213735e-11, 2.00018790482477e-13, -2.76076847742355e-16)
+_TANH_Q = (4.89352518554385e-03, 2.26843463243900e-03, 1.18534705686654e-04, 1.19825839466702e-06)
+
+
+@kernel(inline=True)
+def fast_tanh(v: np.float32) -> np.float32:
+    """tanh in float32 without a libm call (so that a layer's loop vectorizes): within 3.5e-7 of the exact
+    tanh everywhere (``tests/test_export.py``), ONNX Runtime's own is within 3.3e-7."""
+    f = np.float32
+    x = min(max(v, f(-7.90531110763549805)), f(7.90531110763549805))
+    x2 = x * x
+    p = x2 * f(_TANH_P[6]) + f(_TANH_P[5])
+    p = p * x2 + f(_TANH_P[4])
+    p = p * x2 + f(_TANH_P[3])
+    p = p * x2 + f(_TANH_P[2])
+    p = p * x2 + f(_TANH_P[1])
+    p = p * x2 + f(_TANH_P[0])
+    q = x2 * f(_TANH_Q[3]) + f(_TANH_Q[2])
+    q = q * x2 + f(_TANH_Q[1])
+    q = q * x2 + f(_TANH_Q[0])
+    return x if abs(x) < f(0.0004) else p * x / q
+
+
+@kernel
+def mlp_forward(obs: NDArray[np.float32], norm: bool, mean: NDArray[np.float64], std: NDArray[np.float64],
+                clip_lo: float, clip_hi: float, weights: NDArray[np.float32], biases: NDArray[np.float32],
+                sizes: NDArray[np.int64], act: int, squash: bool, low: NDArray[np.float32],
+                span: NDArray[np.float32], a_lo: NDArray[np.float32], a_hi: NDArray[np.float32],
+                buf_a: NDArray[np.float32], buf_b: NDArray[np.float32], out: NDArray[np.float32]) -> None:
+    """One observation (n_obs,) to one action (out, (n_act,)), as the exported graph computes it.
+
+    ``weights[l, :n_in, :n_out]`` is layer l's W (x @ W), ``biases[l, :n_out]`` its bias, zero-padded to the
+    widest layer (3-D rather than one flat array: with the row's stride known LLVM vectorizes the inner loop,
+    10x faster at 256 x 256); ``sizes`` the widths (n_obs, hidden..., n_act); ``act`` the hidden layers'
+    activation (:data:`ACTIVATIONS`); ``buf_a``, ``buf_b`` scratch of the widest layer.
+    """
+    n_obs = sizes[0]
+    for i in range(n_obs):
+        if norm:  # VecNormalize: float64 arithmetic on the float32 observation, clipped, then float32
+            v = (np.float64(obs[i]) - mean[i]) / std[i]
+            buf_a[i] = np.float32(min(max(v, clip_lo), clip_hi))
+        else:
+            buf_a[i] = obs[i]
+    cur, nxt = buf_a, buf_b
+    n_layers = sizes.shape[0] - 1
+    for layer in range(n_layers):
+        n, m = sizes[layer], sizes[layer + 1]
+        for j in range(m):
+            nxt[j] = biases[layer, j]
+        for i in range(n):  # a row of W at a time: contiguous, vectorized over j
+            xi = cur[i]
+            for j in range(m):
+                nxt[j] += xi * weights[layer, i, j]
+        if layer < n_layers - 1:
+            for j in range(m):
+                nxt[j] = fast_tanh(nxt[j]) if act == 1 else max(nxt[j], np.float32(0.0))
+        cur, nxt = nxt, cur
+    for j in range(sizes[n_layers]):
+        a = cur[j]
+        if squash:  # SB3's unscale_action: low + 0.5 (tanh(u) + 1) (high - low), in its float32 order
+            a = (fast_tanh(a) + np.float32(1.0)) * np.float32(0.5) * span[j] + low[j]
+        out[j] = min(max(a, a_lo[j]), a_hi[j])
+
+
+class NumbaPolicy:
+    """``policy.onnx`` of an MLP actor as one compiled call: ``policy(obs)`` maps float32 observations
+    (batch, n_obs) to actions (batch, n_act), one row at a time."""
+
+    def __init__(self, path: Path) -> None:
+        from training.numpy_policy import read_graph
+
+        consts, nodes, self.n_obs = read_graph(path)
+        kinds = [n.op_type for n in nodes]
+        ops = list(kinds)
+        if not nodes:
+            raise UsageError(f"{path}: an empty graph")
+        refuse = UsageError(f"{path}: the graph is not an MLP actor as python -m training.export writes it "
+                            f"({kinds}); fly it with --runtime numpy or onnx")
+        self.norm = ops[:5] == _NORMALIZE
+        if self.norm:
+            self.mean = consts[nodes[1].input[1]].astype(np.float64).ravel()
+            self.std = consts[nodes[2].input[1]].astype(np.float64).ravel()
+            self.clip = (float(consts[nodes[3].input[1]]), float(consts[nodes[3].input[2]]))
+            nodes, ops = nodes[5:], ops[5:]
+        else:
+            self.mean = self.std = np.zeros(self.n_obs)
+            self.clip = (-np.inf, np.inf)
+        if ops[-2:] != ["Max", "Min"]:
+            raise refuse
+        a_lo, a_hi = consts[nodes[-2].input[1]], consts[nodes[-1].input[1]]
+        nodes, ops = nodes[:-2], ops[:-2]
+        self.squash = ops[-5:] == _SQUASH
+        n_act = a_lo.size
+        low, span = np.zeros(n_act, np.float32), np.ones(n_act, np.float32)
+        if self.squash:
+            sq = nodes[-5:]
+            if not (np.all(consts[sq[1].input[1]] == 1.0) and np.all(consts[sq[2].input[1]] == 0.5)):
+                raise refuse
+            span, low = consts[sq[3].input[1]], consts[sq[4].input[1]]
+            nodes, ops = nodes[:-5], ops[:-5]
+        gemms, acts = nodes[0::2], {n.op_type for n in nodes[1::2]}
+        if (any(n.op_type != "Gemm" for n in gemms) or len(nodes) % 2 != 1 or len(acts) > 1
+                or not acts <= set(ACTIVATIONS)
+                or any(a.name in ("transA", "alpha", "beta") for n in gemms for a in n.attribute)):
+            raise refuse
+        from onnx import helper
+
+        layers, sizes = [], [self.n_obs]
+        for g in gemms:
+            attrs = {a.name: helper.get_attribute_value(a) for a in g.attribute}
+            w = consts[g.input[1]]
+            w = w.T if attrs.get("transB", 0) else w  # (n_in, n_out)
+            if w.shape[0] != sizes[-1]:
+                raise refuse
+            layers.append((w, consts[g.input[2]].ravel()))
+            sizes.append(w.shape[1])
+        width = max(sizes)
+        self.weights = np.zeros((len(layers), width, width), np.float32)
+        self.biases = np.zeros((len(layers), width), np.float32)
+        for k, (w, b) in enumerate(layers):
+            self.weights[k, :w.shape[0], :w.shape[1]] = w
+            self.biases[k, :b.size] = b
+        self.sizes = np.array(sizes, dtype=np.int64)
+        self.act = ACTIVATIONS[acts.pop()] if acts else 1
+        self.low, self.span = np.asarray(low, np.float32).ravel(), np.asarray(span, np.float32).ravel()
+        self.a_lo, self.a_hi = np.asarray(a_lo, np.float32).ravel(), np.asarray(a_hi, np.float32).ravel()
+        width = int(self.sizes.max())
+        self._a, self._b = np.zeros(width, np.float32), np.zeros(width, np.float32)
+
+    def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
+        if obs.dtype != np.float32 or obs.ndim != 2 or obs.shape[1] != self.n_obs:
+            raise ValueError(f"obs must be float32 of shape (batch, {self.n_obs}), got {obs.dtype} {obs.shape}")
+        out = np.empty((obs.shape[0], int(self.sizes[-1])), dtype=np.float32)
+        for k in range(obs.shape[0]):
+            self._row(obs[k], out[k])
+        return out
+
+    def _row(self, x: NDArray[np.float32], out: NDArray[Any]) -> None:
+        mlp_forward(x, self.norm, self.mean, self.std, self.clip[0], self.clip[1], self.weights, self.biases,
+                    self.sizes, self.act, self.squash, self.low, self.span, self.a_lo, self.a_hi, self._a, self._b,
+                    out)
