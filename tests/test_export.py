@@ -157,30 +157,29 @@ def test_fast_tanh_is_within_3_5e_7_of_tanh() -> None:
     np.testing.assert_array_equal(got[:240_001], -got[:240_001][::-1])
 
 
-def test_numba_runtime_refuses_a_graph_that_is_not_an_mlp_actor(tmp_path: Path) -> None:
+def _one_node_graph(tmp_path: Path, op: str) -> Path:
+    """A policy.onnx of one ``op`` node from obs (batch, 2) to action (batch, 2)."""
     from onnx import TensorProto, helper
 
-    from training.numba_policy import NumbaPolicy
-
-    graph = helper.make_graph([helper.make_node("Tanh", ["obs"], ["action"])], "g",
+    graph = helper.make_graph([helper.make_node(op, ["obs"], ["action"])], "g",
                               [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", 2])],
                               [helper.make_tensor_value_info("action", TensorProto.FLOAT, ["batch", 2])])
     onnx.save(helper.make_model(graph), str(tmp_path / "policy.onnx"))
+    return tmp_path / "policy.onnx"
+
+
+def test_numba_runtime_refuses_a_graph_that_is_not_an_mlp_actor(tmp_path: Path) -> None:
+    from training.numba_policy import NumbaPolicy
+
     with pytest.raises(export.UsageError, match=r"not an MLP actor .*\['Tanh'\].*--runtime numpy or onnx"):
-        NumbaPolicy(tmp_path / "policy.onnx")
+        NumbaPolicy(_one_node_graph(tmp_path, "Tanh"))
 
 
 def test_numpy_runtime_refuses_an_operator_it_does_not_evaluate(tmp_path: Path) -> None:
-    from onnx import TensorProto, helper
-
     from training.numpy_policy import NumpyPolicy
 
-    graph = helper.make_graph([helper.make_node("Softmax", ["obs"], ["action"])], "g",
-                              [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["batch", 2])],
-                              [helper.make_tensor_value_info("action", TensorProto.FLOAT, ["batch", 2])])
-    onnx.save(helper.make_model(graph), str(tmp_path / "policy.onnx"))
     with pytest.raises(export.UsageError, match=r"operators \['Softmax'\] are not evaluated by the NumPy runtime"):
-        NumpyPolicy(tmp_path / "policy.onnx")
+        NumpyPolicy(_one_node_graph(tmp_path, "Softmax"))
 
 
 def test_flight_command_reports_latency_and_the_budget(exported: dict[str, Path], tmp_path: Path,

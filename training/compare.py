@@ -145,7 +145,9 @@ def failures(out: dict[str, FloatArray], hold_s: float = 0.0) -> dict[str, Any]:
     _, _, rate_deg = CRITERIA[0]
     first = out["t_reached"][:, 0]
     ok = np.isfinite(out["t_f"]) if hold_s > 0 else np.isfinite(first)
-    rates = _filled(out["rate"])[:, -1]
+    rate = out["rate"]  # NaN after each run's end: take its last step end
+    last = np.where(np.isfinite(rate), np.arange(rate.shape[1]), 0).max(axis=1)
+    rates = rate[np.arange(len(rate)), last]
     never = ~ok & ~np.isfinite(first)
     parked = never & (np.degrees(rates) < rate_deg)
     groups = {"parked": parked, "moving": never & ~parked, "left": ~ok & np.isfinite(first)}
