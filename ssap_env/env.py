@@ -21,7 +21,7 @@ from ssap_env.observation_extras import EXTRAS
 from ssap_env.params import SpacecraftParams
 from ssap_env.realism import Realism
 from ssap_env.realism.runtime import RealisticPath
-from ssap_env.scenario import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT, Scenario
+from ssap_env.scenario import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT, NEAR_TARGET_DEG, Scenario
 
 __all__ = ["UnderactuatedPointingEnv", "DEFAULT_TIME_LIMIT", "DEFAULT_CONTROL_PERIOD", "make_env"]
 
@@ -113,7 +113,12 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     4.2): uniform random attitude (Shoemake), h_i0 = (2 s_i - 1) H0 with s_i uniform,
     w0 = J^-1 (T_BI (0, 0, H0) - h), so H lies along N's third axis.
     ``initial_state="rest"``: at rest with sigma along a uniformly drawn admissible
-    direction. Target ``target="paper"``: lambda = pi/9 sensor, alpha = pi/6 target (tau
+    direction. ``initial_state="near_target"``: captures, at rest with sigma drawn
+    ``near_target_deg`` = (low, high) deg from the episode's target (uniform angle and
+    azimuth, either rest attitude of Eq. 13; default (0.2, 5)): the final degrees, where
+    learned policies park. A mapping such as ``{"paper": 0.7, "near_target": 0.3}`` is a
+    mixture: each episode draws one by weight (``info["initial_state"]``).
+    Target ``target="paper"``: lambda = pi/9 sensor, alpha = pi/6 target (tau
     = (cos alpha, 0, sin alpha) for H along N3); ``"random"``: uniform over the
     admissible part of the sphere; or a fixed unit vector.
     ``reset(options=...)`` takes any of ``attitude`` (quaternion, scalar first),
@@ -222,7 +227,8 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         time_limit: float = DEFAULT_TIME_LIMIT,
         sensor_axis: Sequence[float] | None = None,
         target: str | Sequence[float] = "paper",
-        initial_state: str = "paper",
+        initial_state: str | Mapping[str, float] = "paper",
+        near_target_deg: tuple[float, float] = NEAR_TARGET_DEG,
         randomize: Mapping[str, float] | None = None,
         attitude_weight: float = 1.0,
         rate_weight: float = 1.0,
@@ -243,6 +249,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         self.scenario = Scenario(
             params=SpacecraftParams.coerce(params), action_mode=action_mode,
             control_period=control_period, sensor_axis=sensor_axis, target=target, initial_state=initial_state,
+            near_target_deg=near_target_deg,
             randomize=randomize, attitude_weight=attitude_weight, rate_weight=rate_weight,
             effort_weight=effort_weight, success_bonus=success_bonus, time_penalty=time_penalty,
             success_angle_deg=success_angle_deg,

@@ -1,4 +1,4 @@
-"""Initial states: the paper's Monte Carlo distribution, rest-to-rest starts, explicit states.
+"""Initial states: the paper's Monte Carlo distribution, rest-to-rest and near-target starts, explicit states.
 
 All samplers are batched (``n`` rows of the 9-element state of :mod:`ssap_env.dynamics`)
 and draw their random numbers row by row, so ``n`` draws at once equal ``n`` single
@@ -13,9 +13,16 @@ from numpy.typing import ArrayLike, NDArray
 
 from ssap_env.attitude import dcm_from_quat
 from ssap_env.dynamics import STATE_SIZE
-from ssap_env.geometry import check_row_count, rest_attitudes, sample_admissible_targets
+from ssap_env.geometry import (
+    check_row_count,
+    feasibility_margin,
+    reference_axis,
+    rest_attitudes,
+    sample_admissible_targets,
+)
 
-__all__ = ["shoemake_quaternions", "paper_states", "rest_states", "state_from_parts", "rates_for_momentum"]
+__all__ = ["shoemake_quaternions", "paper_states", "rest_states", "near_target_states", "state_from_parts",
+           "rates_for_momentum"]
 
 FloatArray = NDArray[np.float64]
 H_DIRECTION = np.array([0.0, 0.0, 1.0])  # default inertial direction of H (N's third axis)
@@ -70,6 +77,49 @@ def rest_states(rng: np.random.Generator, n: int, sigma_b: ArrayLike, residual_m
         tau0 = sample_admissible_targets(rng, sigma_b, H_DIRECTION, 1)[0]
         k = int(rng.random() < 0.5)
         geo = rest_attitudes(sigma_b, h0[i] * H_DIRECTION, tau0)
+        out[i, 0:4] = geo.quat[0, k]
+        out[i, 4:7] = 0.0
+        out[i, 7:9] = geo.wheel_momentum[0, k]
+    return out
+
+
+#: how many directions a near-target start may draw before giving up on an admissible one
+NEAR_TARGET_TRIES = 64
+
+
+def near_target_states(rng: np.random.Generator, n: int, sigma_b: ArrayLike, residual_momentum: ArrayLike,
+                       target: ArrayLike, angle_range_rad: tuple[float, float]) -> FloatArray:
+    """Captures: at rest (Eq. 13) with sigma a drawn angle away from ``target`` (H along N3).
+
+    Three draws per try: the angle between sigma and the target, uniform in
+    ``angle_range_rad``; its azimuth about the target, uniform; one of the two rest
+    attitudes. A direction outside the admissible region (Eq. 11) is drawn again.
+    ``target`` is (3,) or (n, 3), inertial.
+    """
+    check_row_count(n)
+    lo, hi = angle_range_rad
+    out = np.empty((n, STATE_SIZE))
+    h0 = np.broadcast_to(np.asarray(residual_momentum, dtype=np.float64), (n,))
+    taus = np.broadcast_to(np.asarray(target, dtype=np.float64), (n, 3))
+    for i in range(n):
+        tau = taus[i] / np.linalg.norm(taus[i])
+        ref = reference_axis(tau)
+        e1 = ref - np.dot(ref, tau) * tau
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(tau, e1)
+        h_n = h0[i] * H_DIRECTION
+        for _ in range(NEAR_TARGET_TRIES):
+            u = rng.random(3)
+            delta, phi = lo + (hi - lo) * u[0], 2.0 * np.pi * u[1]
+            tau0 = np.cos(delta) * tau + np.sin(delta) * (np.cos(phi) * e1 + np.sin(phi) * e2)
+            if float(np.asarray(feasibility_margin(sigma_b, h_n, tau0)).reshape(-1)[0]) >= 0.0:
+                break
+        else:
+            raise ValueError(f"no admissible start within {np.degrees(lo):g}-{np.degrees(hi):g} deg of the target "
+                             f"{tau.tolist()} in {NEAR_TARGET_TRIES} draws; the target is too close to the edge of "
+                             f"the admissible region (Eq. 11) for this near_target_deg")
+        k = int(u[2] < 0.5)
+        geo = rest_attitudes(sigma_b, h_n, tau0)
         out[i, 0:4] = geo.quat[0, k]
         out[i, 4:7] = 0.0
         out[i, 7:9] = geo.wheel_momentum[0, k]

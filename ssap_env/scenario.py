@@ -20,6 +20,7 @@ from ssap_env.dynamics import MODES, momentum_body
 from ssap_env.geometry import reference_axis, rest_attitudes, sample_admissible_targets, target_frame
 from ssap_env.initial_states import (
     H_DIRECTION,
+    near_target_states,
     paper_states,
     rates_for_momentum,
     rest_states,
@@ -49,7 +50,7 @@ from ssap_env.realism import Realism, as_realism_sets
 from ssap_env.transition import task_rows
 
 __all__ = ["Scenario", "DEFAULT_CONTROL_PERIOD", "DEFAULT_TIME_LIMIT", "PAPER_SENSOR_ELEVATION",
-           "PAPER_TARGET_ELEVATION", "RESET_OPTION_KEYS", "RANDOMIZABLE"]
+           "PAPER_TARGET_ELEVATION", "RESET_OPTION_KEYS", "RANDOMIZABLE", "INITIAL_STATES", "NEAR_TARGET_DEG"]
 
 FloatArray = NDArray[np.float64]
 #: the env's default control period, s (see the manual: momentum mode at 0.5 s keeps the paper's law exact)
@@ -61,7 +62,9 @@ PAPER_TARGET_ELEVATION = math.pi / 6  # alpha, paper Section 4
 RESET_OPTION_KEYS = ("attitude", "rates", "wheel_momentum", "target")
 RANDOMIZABLE = ("residual_momentum", "max_torque", "inertia")
 TARGETS = ("paper", "random")
-INITIAL_STATES = ("paper", "rest")
+INITIAL_STATES = ("paper", "rest", "near_target")
+#: the default range of a near-target start's pointing error, deg (the final capture: where agents park)
+NEAR_TARGET_DEG = (0.2, 5.0)
 
 
 def _real(name: str, value: Any, low: float, high: float, *, low_open: bool = False) -> float:
@@ -94,7 +97,10 @@ class Scenario:
     control_period: float = DEFAULT_CONTROL_PERIOD
     sensor_axis: Sequence[float] | None = None
     target: str | Sequence[float] = "paper"
-    initial_state: str = "paper"
+    #: a start distribution of INITIAL_STATES, or a mixture {name: weight}: each episode draws one by weight
+    initial_state: str | Mapping[str, float] = "paper"
+    #: (low, high), deg: the pointing error a "near_target" start draws uniformly, at rest
+    near_target_deg: tuple[float, float] = NEAR_TARGET_DEG
     randomize: Mapping[str, float] | None = None
     attitude_weight: float = 1.0
     rate_weight: float = 1.0
@@ -119,6 +125,8 @@ class Scenario:
     spread: dict[str, float] = field(init=False, repr=False)
     reward_config: FloatArray = field(init=False, repr=False)
     w_scale: float = field(init=False, repr=False)
+    start_modes: tuple[str, ...] = field(init=False, repr=False)
+    start_cdf: FloatArray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not isinstance(self.params, SpacecraftParams):
@@ -144,8 +152,7 @@ class Scenario:
             tau = _vector3("target", self.target)
             rest_attitudes(sigma, H_DIRECTION, tau)  # raises if infeasible for H along N3
             object.__setattr__(self, "target", tuple(tau))
-        if self.initial_state not in INITIAL_STATES:
-            raise ValueError(f"initial_state must be one of {INITIAL_STATES}, got {self.initial_state!r}")
+        self._check_initial_state()
         if self.randomize is not None and not isinstance(self.randomize, Mapping):
             raise TypeError(f"randomize must be a mapping of {RANDOMIZABLE} to relative spreads in [0, 0.9], "
                             f"got {self.randomize!r}")
@@ -214,6 +221,34 @@ class Scenario:
         return ObservationScales(w_scale=self.w_scale, max_wheel_momentum=p.max_wheel_momentum, inertia=p.inertia,
                                  max_torque=p.max_torque)
 
+    def _check_initial_state(self) -> None:
+        start = self.initial_state
+        if isinstance(start, Mapping):
+            if not start or set(start) - set(INITIAL_STATES):
+                raise ValueError(f"initial_state as a mixture must map names among {INITIAL_STATES} to weights, "
+                                 f"got {dict(start)!r}")
+            weights = np.array([_real(f"initial_state[{k!r}]", v, 0.0, 1e6) for k, v in start.items()])
+            if weights.sum() <= 0.0:
+                raise ValueError(f"initial_state weights must not all be 0, got {dict(start)!r}")
+            modes = tuple(start)
+            cdf = np.cumsum(weights) / weights.sum()
+        elif isinstance(start, str) and start in INITIAL_STATES:
+            modes, cdf = (start,), np.ones(1)
+        else:
+            raise ValueError(f"initial_state must be one of {INITIAL_STATES} or a mapping of them to weights, "
+                             f"got {start!r}")
+        cdf.setflags(write=False)
+        object.__setattr__(self, "start_modes", modes)
+        object.__setattr__(self, "start_cdf", cdf)
+        rng_deg = self.near_target_deg
+        if isinstance(rng_deg, (str, bytes)) or not isinstance(rng_deg, Sequence) or len(rng_deg) != 2:
+            raise ValueError(f"near_target_deg must be (low, high) in deg, got {rng_deg!r}")
+        lo = _real("near_target_deg[0]", rng_deg[0], 0.0, 90.0)
+        hi = _real("near_target_deg[1]", rng_deg[1], 0.0, 90.0)
+        if lo > hi:
+            raise ValueError(f"near_target_deg must have low <= high, both in [0, 90] deg, got {rng_deg!r}")
+        object.__setattr__(self, "near_target_deg", (lo, hi))
+
     def _check_randomization(self, spread: Mapping[str, float]) -> None:
         p = self.params
         r_h = spread.get("residual_momentum", 0.0)
@@ -247,14 +282,21 @@ class Scenario:
             changes["max_torque"] = p.max_torque * (1 + self.spread["max_torque"] * d[4])
         return p.replace(**changes)
 
+    def draw_start_mode(self, rng: np.random.Generator) -> str:
+        """The episode's start distribution: the one named, or one of a mixture's (one draw, by weight)."""
+        if len(self.start_modes) == 1:
+            return self.start_modes[0]
+        return self.start_modes[min(int(np.searchsorted(self.start_cdf, rng.random(), side="right")),
+                                    len(self.start_modes) - 1)]
+
     def draw_state(self, rng: np.random.Generator, params: SpacecraftParams,
-                   options: Mapping[str, Any]) -> FloatArray:
-        """Initial state row (9,): explicit parts from ``options``, the rest drawn."""
+                   options: Mapping[str, Any], mode: str = "paper") -> FloatArray:
+        """Initial state row (9,) of a "paper" or "rest" start: explicit parts from ``options``, the rest drawn."""
         j = np.array(params.inertia)
         h0 = params.residual_momentum
         explicit = [k for k in ("attitude", "rates", "wheel_momentum") if k in options]
         if not explicit:
-            if self.initial_state == "rest":
+            if mode == "rest":
                 row: FloatArray = rest_states(rng, 1, self.sigma_b, h0)[0]
             else:
                 row = paper_states(rng, 1, j, h0)[0]
@@ -296,7 +338,14 @@ class Scenario:
         if unknown:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed keys: {RESET_OPTION_KEYS}")
         params = self.draw_params(rng)
-        x = self.draw_state(rng, params, options)
+        mode = self.draw_start_mode(rng)
+        near = mode == "near_target" and not any(k in options for k in ("attitude", "rates", "wheel_momentum"))
+        if near:  # the start is drawn about the target, so the target comes first (H along N3, as for the others)
+            tau = self.draw_target(rng, params.residual_momentum * H_DIRECTION, options)
+            x = near_target_states(rng, 1, self.sigma_b, params.residual_momentum, tau,
+                                   (math.radians(self.near_target_deg[0]), math.radians(self.near_target_deg[1])))[0]
+        else:
+            x = self.draw_state(rng, params, options, mode)
         h_n = dcm_from_quat(x[STATE["attitude"]]) @ momentum_body(x, params.as_row())
         h_norm = float(np.linalg.norm(h_n))
         if not (1e-9 < h_norm < params.max_wheel_momentum):
@@ -311,7 +360,8 @@ class Scenario:
                 f"[-max_wheel_momentum, max_wheel_momentum] = [-{params.max_wheel_momentum:g}, "
                 f"{params.max_wheel_momentum:g}] N m s per wheel"
             )
-        tau = self.draw_target(rng, h_n, options)
+        if not near:
+            tau = self.draw_target(rng, h_n, options)
         geo = rest_attitudes(self.sigma_b, h_n, tau)
         nominal = self.params
         param_obs = np.array([
@@ -333,4 +383,6 @@ class Scenario:
             "feasibility_margin_deg": float(np.degrees(geo.margin[0])),
             "rest_attitudes": geo.quat[0],
         }
+        if len(self.start_modes) > 1:
+            info["initial_state"] = mode
         return {"x": x, "params": params, "p": params.as_row(), "task": task, "info": info, "geometry": geo}

@@ -119,6 +119,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                    help="env steps between evaluations (default: 1/20 of --timesteps, fewer evaluations for short "
                         "runs; 0: final evaluation only)")
     p.add_argument("--eval-seed", type=int, default=DEFAULT_EVAL_SEED)
+    p.add_argument("--eval-env-kwargs", nargs="+", default=None, metavar="KEY:VALUE",
+                   help="env keyword overrides for the evaluations only, on top of --env-kwargs (e.g. "
+                        "initial_state:paper when training also starts near the target)")
     p.add_argument("--checkpoint-freq", type=int, default=None,
                    help="env steps between checkpoints (default: 1/10 of --timesteps; one is always saved at the end)")
     p.add_argument("--torch-threads", type=int, default=1,
@@ -153,6 +156,7 @@ class TrainOptions:
     eval_episodes: int | None = None
     eval_freq: int | None = None
     eval_seed: int = DEFAULT_EVAL_SEED
+    eval_env_kwargs: tuple[str, ...] = ()
     checkpoint_freq: int | None = None
     torch_threads: int = 1
     device: str = "cpu"
@@ -181,6 +185,8 @@ class TrainOptions:
         out += [] if self.progress_bar else ["--no-progress-bar"]
         if self.env_kwargs:
             out += ["--env-kwargs", *self.env_kwargs]
+        if self.eval_env_kwargs:
+            out += ["--eval-env-kwargs", *self.eval_env_kwargs]
         return out
 
 
@@ -240,6 +246,8 @@ class Plan:
     entry: dict[str, Any]
     prep: Prepared
     env_kwargs: dict[str, Any]
+    #: the evaluation env's keywords: env_kwargs with the --eval-env-kwargs overrides
+    eval_env_kwargs: dict[str, Any]
     total: int
     eval_episodes: int
     eval_freq: int
@@ -288,6 +296,8 @@ def plan_run(args: argparse.Namespace) -> Plan:
     if args.residual and prep.residual is None:
         prep.residual = {}
     env_kwargs = {**ssap_env.ENV_IDS[args.env], **prep.env_kwargs, **parse_env_kwargs(args.env_kwargs)}
+    eval_overrides = parse_env_kwargs(args.eval_env_kwargs)
+    eval_env_kwargs = {**env_kwargs, **eval_overrides}
     total = prep.n_timesteps if args.timesteps is None else args.timesteps
     checkpoint_freq = max(total // 10, 1) if args.checkpoint_freq is None else args.checkpoint_freq
     for name, value, least in (("--timesteps", total, 1), ("--eval-episodes", args.eval_episodes, 1),
@@ -312,6 +322,8 @@ def plan_run(args: argparse.Namespace) -> Plan:
     # What a resumed invocation must share with the first one (SB3 restores the model's own settings anyway).
     setup = {"algo": algo, "env_id": args.env, "env_kwargs": env_kwargs, "residual_kwargs": prep.residual,
              "hyperparams": entry, "seed": args.seed, "eval_seed": args.eval_seed, "eval_episodes": eval_episodes}
+    if eval_overrides:  # absent otherwise: older runs' setup.json stays comparable
+        setup["eval_env_kwargs"] = eval_overrides
     if args.init_from is not None:  # absent otherwise: older runs' setup.json stays comparable
         setup["init_from"] = {"source": str(args.init_from), "log_std": args.init_log_std}
         if args.critic_warmup is not None:  # absent otherwise, as above
@@ -347,8 +359,9 @@ def plan_run(args: argparse.Namespace) -> Plan:
             raise ConfigError("--critic-warmup needs --init-from (a trained actor to keep frozen)")
         if args.critic_warmup < 0:
             raise ConfigError(f"--critic-warmup must be an integer >= 0, got {args.critic_warmup}")
-    return Plan(algo=algo, hp_path=hp_path, entry=entry, prep=prep, env_kwargs=env_kwargs, total=total,
-                eval_episodes=eval_episodes, eval_freq=eval_freq, checkpoint_freq=checkpoint_freq, setup=setup,
+    return Plan(algo=algo, hp_path=hp_path, entry=entry, prep=prep, env_kwargs=env_kwargs,
+                eval_env_kwargs=eval_env_kwargs, total=total, eval_episodes=eval_episodes, eval_freq=eval_freq,
+                checkpoint_freq=checkpoint_freq, setup=setup,
                 resume_from=resume_from, init=init,
                 scaled_evaluations=(args.eval_episodes, args.eval_freq) == (None, None)
                 and (eval_episodes, eval_freq) != (100, max(total // 20, 1)))
@@ -389,10 +402,11 @@ def build(plan: Plan, args: argparse.Namespace) -> Built:
         stats = init["stats"]
     try:
         env, base = make_vec_env(prep.n_envs, args.seed, plan.env_kwargs, prep.residual, prep.normalize, stats=stats)
-        eval_env, _ = make_vec_env(min(plan.eval_episodes, _MAX_EVAL_COPIES), args.eval_seed, plan.env_kwargs,
+        eval_env, _ = make_vec_env(min(plan.eval_episodes, _MAX_EVAL_COPIES), args.eval_seed, plan.eval_env_kwargs,
                                    prep.residual, prep.normalize, evaluation=True)
     except (TypeError, ValueError) as e:
-        raise ConfigError(f"cannot build env {args.env} with env kwargs {plan.env_kwargs}: {e}") from e
+        raise ConfigError(f"cannot build env {args.env} with env kwargs {plan.env_kwargs} (evaluation: "
+                          f"{plan.eval_env_kwargs}): {e}") from e
     if init is not None and stats is not None:
         # the copied statistics keep adapting, unless --freeze-stats (a resumed run keeps its checkpoint's setting)
         env.training = not args.freeze_stats  # type: ignore[attr-defined]
