@@ -192,9 +192,13 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     ``torque_limited``, ``momentum_limited``, ``action_clipped``, ``effort_abs``
     (integral of |g_i| dt over the step, N m s), ``effort_sq`` (integral of |g|^2 dt).
     After reset also ``target``, ``residual_momentum``, ``max_torque``, ``inertia``,
-    ``feasibility_margin_deg``, ``rest_attitudes``.
+    ``feasibility_margin_deg``, ``rest_attitudes``, and ``initial_state`` (the start drawn) under a mixture of
+    start distributions.
 
     ## Version History
+    * ``initial_state="near_target"``, the keyword ``near_target_deg`` and mixtures of start distributions
+      (ssap_env > 0.1.0, opt-in): rest starts a few degrees from the target, for training the capture; the
+      paper and rest starts draw exactly as before.
     * ``realism`` as a mixture of knob sets (ssap_env > 0.1.0, opt-in): each episode draws one; a single set, and
       v0, unchanged.
     * the keyword ``observation_extras`` (ssap_env > 0.1.0, opt-in): a rate estimate from the wheel momenta and

@@ -420,15 +420,31 @@ def test_train_options_are_the_command_line() -> None:
     opts = TrainOptions(algo="sac", out=Path("runs/x"), env="UnderactuatedPointingPrecision-v0", seed=3,
                         timesteps=1000, env_kwargs=("rate_weight:2.0",), hyperparams=Path("h.yml"), resume=True,
                         residual=True, init_from="ppo", init_log_std=-1.0, critic_warmup=500, freeze_stats=True,
-                        eval_episodes=5, eval_freq=0, eval_seed=7, checkpoint_freq=100, torch_threads=2, device="cpu",
-                        progress_bar=False, verbose=1)
+                        eval_episodes=5, eval_freq=0, eval_seed=7, eval_env_kwargs=("initial_state:paper",),
+                        checkpoint_freq=100, torch_threads=2, device="cpu", progress_bar=False, verbose=1)
     ns = vars(parse_args(opts.argv()))
     for f in dataclasses.fields(TrainOptions):
         want = getattr(opts, f.name)
         if f.name == "progress_bar":
             assert ns["no_progress_bar"] is (not want)
-        elif f.name == "env_kwargs":
-            assert tuple(ns["env_kwargs"]) == want
+        elif f.name in ("env_kwargs", "eval_env_kwargs"):
+            assert tuple(ns[f.name]) == want, f.name
         else:
             assert ns[f.name] == want, f.name
     assert vars(parse_args(TrainOptions(algo="ppo", out=Path("o")).argv()))["env_kwargs"] is None
+
+
+def test_eval_env_kwargs_override_only_the_evaluations(tmp_path):
+    """Training may start near the target while the evaluations keep the paper's starts."""
+    from training.train import parse_args, plan_run
+
+    args = parse_args(["--algo", "ppo", "--out", str(tmp_path / "r"), "--hyperparams", _hp(tmp_path, "ppo"),
+                       "--env-kwargs", "initial_state:{'paper':0.7,'near_target':0.3}", "time_limit:10",
+                       "--eval-env-kwargs", "initial_state:paper"])
+    plan = plan_run(args)
+    assert plan.env_kwargs["initial_state"] == {"paper": 0.7, "near_target": 0.3}
+    assert plan.eval_env_kwargs["initial_state"] == "paper" and plan.eval_env_kwargs["time_limit"] == 10
+    assert plan.setup["eval_env_kwargs"] == {"initial_state": "paper"}
+    plain = plan_run(parse_args(["--algo", "ppo", "--out", str(tmp_path / "p"), "--hyperparams",
+                                 _hp(tmp_path, "ppo")]))
+    assert plain.eval_env_kwargs == plain.env_kwargs and "eval_env_kwargs" not in plain.setup
