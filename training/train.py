@@ -49,7 +49,9 @@ criterion). The source must have the same algorithm, pure/residual kind, network
 normalization and action space, and the same observation space or that one with entries appended
 (``observation_extras``: the new inputs' first-layer weights start at zero and their statistics at
 mean 0, variance 1, so the widened agent starts as the source). ``--init-log-std X`` then overwrites the
-copied ``log_std`` (less exploration noise for fine-tuning). The card records both under
+copied ``log_std`` (less exploration noise for fine-tuning); a PPO run with ``use_sde`` (state-dependent
+exploration, one log_std per latent feature and action) may start from a source without it, its log_std
+then set by ``--init-log-std``. The card records both under
 ``init_from``. ``--critic-warmup N`` (with ``--init-from``) keeps the copied actor frozen
 for the first N steps while the critics (and SAC's entropy coefficient; PPO: the value net) learn:
 a fine-tune on a changed reward or episode end (e.g. ``hold_time``), or from a behaviour clone
@@ -634,6 +636,13 @@ def _copy_weights(init: dict[str, Any], model: Any, source: str, log_std: float 
                           f"from the env's (shape {model.observation_space.shape}) other than by entries appended at "
                           "its end")
     weights = src.policy.state_dict()
+    own = model.policy.state_dict()
+    if "log_std" in weights and "log_std" in own and weights["log_std"].shape != own["log_std"].shape:
+        # state-dependent exploration (use_sde): log_std is one per latent feature and action, not per action
+        if log_std is None:
+            raise ConfigError(f"--init-from {source!r}: its log_std has shape {tuple(weights['log_std'].shape)}, "
+                              f"this policy's {tuple(own['log_std'].shape)} (use_sde differs): pass --init-log-std")
+        weights = {**weights, "log_std": own["log_std"]}
     if added:  # the source's observation plus appended entries (observation_extras): the same policy at the start
         weights = _widened_inputs(weights, model.policy.state_dict(), src.observation_space.shape[0])
     try:
