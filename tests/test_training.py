@@ -303,6 +303,28 @@ def test_init_from_copies_weights_and_statistics(tmp_path):
               "--init-from", str(src), *FAST])
 
 
+def test_init_from_into_a_gsde_policy_copies_the_network_and_sets_its_log_std(tmp_path):
+    """A use_sde fine-tune of a source without it: the same network and mean action, its own log_std matrix."""
+    src = tmp_path / "src"
+    main(["--algo", "ppo", "--out", str(src), "--hyperparams", _hp(tmp_path, "ppo"), "--timesteps", "128",
+          "--eval-freq", "0", *FAST])
+    sde = _hp(tmp_path, "ppo", TINY["ppo"] + "  learning_rate: 0.0\n  use_sde: true\n  sde_sample_freq: -1\n")
+    run = ["--algo", "ppo", "--hyperparams", sde, "--eval-freq", "0", "--timesteps", "1", "--init-from", str(src),
+           *FAST]
+    with pytest.raises(ConfigError, match=r"use_sde differs\): pass --init-log-std"):
+        main([*run, "--out", str(tmp_path / "no_std")])
+    main([*run, "--out", str(tmp_path / "ft"), "--init-log-std", "-3"])
+    source, new = load_agent(src), load_agent(tmp_path / "ft")
+    assert new.model.use_sde and new.model.policy.log_std.shape == (16, 2)
+    old_params, new_params = source.model.policy.state_dict(), new.model.policy.state_dict()
+    for key in old_params:
+        expected = torch.full((16, 2), -3.0) if key == "log_std" else old_params[key]
+        torch.testing.assert_close(new_params[key], expected, msg=key)
+    obs = np.random.default_rng(0).standard_normal((5, source.model.observation_space.shape[0])).astype(np.float32)
+    np.testing.assert_array_equal(new.model.predict(obs, deterministic=True)[0],
+                                  source.model.predict(obs, deterministic=True)[0])
+
+
 def test_init_from_an_agent_without_the_observation_extras_starts_as_it(tmp_path):
     """The new inputs (observation_extras appended) get zero first-layer weights and fresh statistics."""
     src = tmp_path / "src"
