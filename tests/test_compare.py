@@ -214,10 +214,15 @@ def test_failures_say_where_the_runs_that_did_not_hold_ended():
         "t_reached": np.array([[10.0] * 3, [nan] * 3, [nan] * 3, [20.0] * 3, [nan] * 3]),
         "rate": np.array([[1, 1, nan], [1, 1e-4, 1e-4], [1, 1, 0.02], [1, 1, 1], [1, 5e-5, nan]]) * deg,
         "final_attitude_error": np.array([0.01, 2.0, 30.0, 1.0, 0.5]) * deg,
+        # run 1 creeps in (2.6 -> 2.0 deg over its run), run 4 has stopped (0.5 deg since the start)
+        "attitude_error": np.array([[5, 1, nan], [2.6, 2.3, 2.0], [40, 35, 30], [9, 1, 1], [0.5, 0.5, nan]]) * deg,
+        "final_action_abs": np.array([[0.0, 0.0], [0.03, 0.02], [1.0, 1.0], [0.1, 0.1], [0.0, 0.001]]),
     }
-    f = failures(out, hold_s=60.0)
+    f = failures(out, hold_s=60.0, period=200.0)  # 300 s back is 2 steps (1.5 rounds to 2)
     assert (f["parked"], f["moving"], f["left"]) == ([1, 4], [2], [3])
     np.testing.assert_allclose(f["parked_error_deg"], [0.5, 1.25, 2.0])
+    np.testing.assert_allclose(f["parked_creep_deg"], [0.0, 0.3, 0.6], atol=1e-6)  # run 4 back to its start
+    np.testing.assert_allclose(f["parked_action_abs"], [0.001, 0.0155, 0.03])
     # without a hold, the runs that reached count as successes
     f = failures(out, hold_s=0.0)
     assert (f["parked"], f["moving"], f["left"]) == ([1, 4], [2], [])

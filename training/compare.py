@@ -61,6 +61,8 @@ CRITERIA = (("paper (0.1 deg, 0.01 deg/s)", 0.1, 0.01), ("1 deg, 0.1 deg/s", 1.0
 _NOT_SETTINGS = ("render_mode", *WRAPPER_KEYWORDS, *HOLD_KEYWORDS)
 #: how long the comparison asks every policy to hold the paper's criterion after reaching it, s (--hold-time)
 DEFAULT_HOLD_S = 60.0
+#: how far back from its end a parked run's error is compared, s (creeping in, or stopped)
+CREEP_S = 300.0
 #: keywords that change only how a policy acts, sees and is rewarded, not the spacecraft, the starts or when an
 #: episode ends: an agent trained with other values (e.g. on UnderactuatedPointingPrecision-v0) runs on this
 #: comparison's starts through its own interface. The control period is one: the physics, the starts and the time
@@ -131,16 +133,19 @@ def summarize(out: dict[str, FloatArray], hold_s: float = 0.0, period: float = D
     s["effort_sq"] = float(out["effort_sq"].mean())
     s["peak_h"] = float(out["peak_wheel_momentum"].max())
     s["torque_limited"] = float(out["torque_limited_fraction"].mean())
-    s["failures"] = failures(out, hold_s)
+    s["failures"] = failures(out, hold_s, period)
     return s
 
 
-def failures(out: dict[str, FloatArray], hold_s: float = 0.0) -> dict[str, Any]:
+def failures(out: dict[str, FloatArray], hold_s: float = 0.0, period: float = DEFAULT_CONTROL_PERIOD
+             ) -> dict[str, Any]:
     """How the runs that did not succeed (held, with ``hold_s`` > 0; else reached) ended, by start index.
 
     ``parked``: never inside the paper's criterion and at rest outside it at the end (rate below the criterion's
-    rate), with their final attitude errors (deg: min, median, max); ``moving``: never inside and still turning
-    faster than that at the end; ``left``: inside at least once, and not held.
+    rate), with their final attitude errors (deg: min, median, max), how far that error fell over the last
+    :data:`CREEP_S` s (deg: min, median, max; > 0 is a run creeping in, not stopped) and their largest wheel's
+    mean |action| over the last 60 s (min, median, max); ``moving``: never inside and still turning faster than
+    that at the end; ``left``: inside at least once, and not held.
     """
     _, _, rate_deg = CRITERIA[0]
     first = out["t_reached"][:, 0]
@@ -152,8 +157,18 @@ def failures(out: dict[str, FloatArray], hold_s: float = 0.0) -> dict[str, Any]:
     parked = never & (np.degrees(rates) < rate_deg)
     groups = {"parked": parked, "moving": never & ~parked, "left": ~ok & np.isfinite(first)}
     att = np.degrees(out["final_attitude_error"][parked])
+    back = np.maximum(last - int(round(CREEP_S / period)), 0)
+    trace = out["attitude_error"]
+    rows = np.arange(len(trace))
+    creep = np.degrees(trace[rows, back].astype(np.float64) - trace[rows, last])[parked]
+    action = out["final_action_abs"].max(axis=1)[parked] if "final_action_abs" in out else np.zeros(0)
+
+    def spread(v: FloatArray) -> list[float] | None:
+        return [float(x) for x in np.percentile(v, [0, 50, 100])] if len(v) else None
+
     return {**{k: [int(i) for i in np.flatnonzero(v)] for k, v in groups.items()},
-            "parked_error_deg": [float(v) for v in np.percentile(att, [0, 50, 100])] if len(att) else None}
+            "parked_error_deg": spread(att), "parked_creep_deg": spread(creep), "parked_action_abs": spread(action)}
+
 
 
 def _failure_table(summaries: dict[str, dict[str, Any]]) -> str:
@@ -161,11 +176,13 @@ def _failure_table(summaries: dict[str, dict[str, Any]]) -> str:
     rows = []
     for name, s in summaries.items():
         f = s["failures"]
-        e = f["parked_error_deg"]
-        rows.append([name, len(f["parked"]), "-" if e is None else f"{e[0]:.3g} / {e[1]:.3g} / {e[2]:.3g}",
-                     len(f["moving"]), len(f["left"])])
+        cells = ["-" if f.get(k) is None else "{:.3g} / {:.3g} / {:.3g}".format(*f[k])
+                 for k in ("parked_error_deg", "parked_creep_deg", "parked_action_abs")]
+        rows.append([name, len(f["parked"]), *cells, len(f["moving"]), len(f["left"])])
     return markdown_table(["policy", "parked (at rest outside the criterion)", "parked: final attitude error (deg, "
-                           "min / median / max)", "still turning at the end", "reached, then left"], rows)
+                           "min / median / max)", f"parked: error fallen in the last {CREEP_S:g} s (deg)",
+                           "parked: mean abs(action) of the larger wheel, last 60 s", "still turning at the end",
+                           "reached, then left"], rows)
 
 
 def _table(summaries: dict[str, dict[str, Any]]) -> str:

@@ -20,9 +20,11 @@ from ssap_env.vector_env import UnderactuatedPointingVectorEnv
 
 _Q, _W, _H = STATE["attitude"], STATE["rates"], STATE["wheel_momentum"]  # slices of a state row
 
-__all__ = ["rollout_from_states"]
+__all__ = ["rollout_from_states", "FINAL_ACTION_S"]
 
 FloatArray = NDArray[np.float64]
+#: the stretch at each episode's end over which ``final_action_abs`` averages |action|, s
+FINAL_ACTION_S = 60.0
 
 
 def rollout_from_states(policy_factory: Callable[[UnderactuatedPointingVectorEnv], Any], x0: FloatArray, *,
@@ -41,8 +43,9 @@ def rollout_from_states(policy_factory: Callable[[UnderactuatedPointingVectorEnv
     Returns per-run arrays: ``t_f`` (s, NaN if the paper's criterion was not met),
     ``final_attitude_error`` and ``final_pointing_error`` (rad), ``effort_abs`` and
     ``effort_sq`` (integrals of |g| and |g|^2, N m s and N^2 m^2 s), ``peak_wheel_momentum``
-    (N m s), ``torque_limited_fraction``; and per-step traces ``attitude_error``,
-    ``pointing_error`` and ``rate`` (rad, rad/s; NaN after the episode ended), shape
+    (N m s), ``torque_limited_fraction``, ``final_action_abs`` (runs, 2: the mean |action| per wheel
+    over the episode's last :data:`FINAL_ACTION_S` s, in the env's action units); and per-step traces
+    ``attitude_error``, ``pointing_error`` and ``rate`` (rad, rad/s; NaN after the episode ended), shape
     (runs, steps + 1); ``t_reached`` (runs, len(criteria)): the first time each
     criterion held (s, 0 for the start, NaN if never), tested in float64 as the env
     tests its own.
@@ -57,8 +60,9 @@ def rollout_from_states(policy_factory: Callable[[UnderactuatedPointingVectorEnv
         "torque_limited_fraction": np.zeros(n), "attitude_error": np.full((n, steps + 1), np.nan, np.float32),
         "rate": np.full((n, steps + 1), np.nan, np.float32),
         "pointing_error": np.full((n, steps + 1), np.nan, np.float32),
-        "t_reached": np.full((n, len(criteria)), np.nan),
+        "t_reached": np.full((n, len(criteria)), np.nan), "final_action_abs": np.zeros((n, 2)),
     }
+    window = max(1, int(round(FINAL_ACTION_S / period)))
     limits = np.radians(np.asarray(criteria, dtype=np.float64).reshape(-1, 2))  # (criteria, [angle, rate])
 
     for lo in range(0, n, batch):
@@ -82,9 +86,11 @@ def rollout_from_states(policy_factory: Callable[[UnderactuatedPointingVectorEnv
                  np.linalg.norm(venv.states[:, _W], axis=1), limits, 0.0)
         peak = np.abs(xs[:, _H]).max(axis=1)
         limited = np.zeros(m)
+        recent = np.zeros((window, m, 2))  # |action| of the last `window` steps, a ring indexed by k % window
         for k in range(steps):
             actions, state = policy.predict(obs, state=state, episode_start=starts, deterministic=True)
             starts = np.zeros(m, dtype=bool)
+            recent[k % window] = np.abs(np.asarray(actions, dtype=np.float64).reshape(m, 2))
             obs, _, term, trunc, info = venv.step(actions)
             idx = np.flatnonzero(active)
             effort = info["effort_abs"]
@@ -106,6 +112,7 @@ def rollout_from_states(policy_factory: Callable[[UnderactuatedPointingVectorEnv
                 out["final_attitude_error"][lo + i] = att[i]
                 out["final_pointing_error"][lo + i] = pointing[i]
                 out["torque_limited_fraction"][lo + i] = limited[i] / (k + 1)
+                out["final_action_abs"][lo + i] = recent[:min(k + 1, window), i].mean(axis=0)
             active &= ~ended
             if progress is not None and ended.any():
                 progress(int(ended.sum()))
