@@ -173,6 +173,27 @@ def _compare(s: dict[str, Any]) -> str:
     return head + ".\n\n" + _md_table(header, rows)
 
 
+def _capture(s: dict[str, Any]) -> str:
+    """A comparison's held share and, for the runs that did not hold, how they ended (parked and creeping)."""
+    hold = s.get("hold_s", 0.0)
+    rows = []
+    for name, p in s["policies"].items():
+        f = p["failures"]
+        med = ["-" if f.get(k) is None else f"{f[k][1]:.3g}"
+               for k in ("parked_error_deg", "parked_creep_deg", "parked_action_abs")]
+        rows.append([name, _pct(p["held"] if hold else p[s["criteria"][0][0]]), f"{len(f['parked'])}", *med,
+                     f"{len(f['moving'])}", f"{len(f['left'])}"])
+    starts = ", ".join(f"{k}={v!r}" for k, v in s["env_kwargs"].items()) or "the env's own"
+    head = (f"{s['episodes']:,} starts (seed {s['seed']}, {s['env']}, {starts}), every policy on the same starts; "
+            + (f"held: the criterion held for {hold:g} s" if hold else "success: the first entry")
+            + ", with 95 % Wilson intervals. The others: *parked* (never inside, at rest outside the criterion at "
+            "the end; medians of their final attitude error, of how far it fell over their last 300 s, and of the "
+            "larger wheel's mean |action| over their last 60 s), still turning, or inside once and then left")
+    return head + ".\n\n" + _md_table(
+        ["policy", "held" if hold else "success", "parked", "parked: final error (deg)",
+         "parked: fallen in the last 300 s (deg)", "parked: final abs(action)", "still turning", "left"], rows)
+
+
 def _ceiling(s: dict[str, Any]) -> str:
     """The minimum-time bound beside the analytic law, the law's t_f by both definitions on the same starts."""
     ceil = s["ceiling"]
@@ -288,8 +309,16 @@ _COMPARE_REALISTIC = ("python -m training.compare --env UnderactuatedPointingRea
                       "training/agents/realistic/dr_hold_ppo training/agents/realistic/dr_wide_ppo --out "
                       "docs/results/compare_realistic")
 
+_CAPTURE = ("python -m training.compare{env} --episodes 200 --seed 12345 --env-kwargs initial_state:near_target "
+            "--allow-env-mismatch --policies analytic --agents training/agents/realistic/dr_hold_ppo "
+            "training/agents/realistic/dr_wide_ppo --out docs/results/{out}")
+
 BLOCKS: dict[str, Block] = {
     "compare-realistic": Block("compare_realistic/summary.json", _COMPARE_REALISTIC, _compare),
+    "capture-v0": Block("capture_v0/summary.json", _CAPTURE.format(env="", out="capture_v0"), _capture),
+    "capture-realistic": Block("capture_realistic/summary.json",
+                               _CAPTURE.format(env=" --env UnderactuatedPointingRealistic-v0", out="capture_realistic"),
+                               _capture),
     "robustness": Block("robustness/summary.json", _ROBUSTNESS, _robustness),
     "robustness-double": Block("robustness_double/summary.json", _ROBUSTNESS_DOUBLE, _robustness),
     "robustness-extras": Block("robustness_extras/summary.json", _ROBUSTNESS_EXTRAS, _robustness),
