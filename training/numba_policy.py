@@ -56,45 +56,63 @@ def fast_tanh(v: np.float32) -> np.float32:
     return x if abs(x) < f(0.0004) else p * x / q
 
 
+#: layout of mlp_forward's integer argument: the flags, then the layer widths (n_obs, hidden..., n_act)
+I_ACT, I_NORM, I_SQUASH, I_SIZES = 0, 1, 2, 3
+
+
 @kernel
-def mlp_forward(obs: NDArray[np.float32], norm: bool, mean: NDArray[np.float64], std: NDArray[np.float64],
-                clip_lo: float, clip_hi: float, weights: NDArray[np.float32], biases: NDArray[np.float32],
-                sizes: NDArray[np.int64], act: int, squash: bool, low: NDArray[np.float32],
-                span: NDArray[np.float32], a_lo: NDArray[np.float32], a_hi: NDArray[np.float32],
-                buf_a: NDArray[np.float32], buf_b: NDArray[np.float32], out: NDArray[np.float32]) -> None:
-    """One observation (n_obs,) to one action (out, (n_act,)), as the exported graph computes it.
+def mlp_forward(obs: NDArray[np.float32], weights: NDArray[np.float32], biases: NDArray[np.float32],
+                ints: NDArray[np.int64], norm: NDArray[np.float64], ends: NDArray[np.float32],
+                bufs: NDArray[np.float32], out: NDArray[np.float32]) -> None:
+    """Observations (batch, n_obs) to actions (out, (batch, n_act)), row by row, as the exported graph computes.
 
     ``weights[l, :n_in, :n_out]`` is layer l's W (x @ W), ``biases[l, :n_out]`` its bias, zero-padded to the
     widest layer (3-D rather than one flat array: with the row's stride known LLVM vectorizes the inner loop,
-    10x faster at 256 x 256); ``sizes`` the widths (n_obs, hidden..., n_act); ``act`` the hidden layers'
-    activation (:data:`ACTIVATIONS`); ``buf_a``, ``buf_b`` scratch of the widest layer.
+    10x faster at 256 x 256); ``ints``: the hidden layers' activation (:data:`ACTIVATIONS`), whether to
+    normalize and to squash, then the widths (:data:`I_SIZES` on); ``norm``: VecNormalize's mean and std
+    (n_obs each) and its clip range (2); ``ends`` (4, n_act): the squash's low and span, the clip's bounds;
+    ``bufs`` (2, widest): scratch. Few arguments, because each costs the call about 0.15 µs to unbox.
     """
-    n_obs = sizes[0]
-    for i in range(n_obs):
-        if norm:  # VecNormalize: float64 arithmetic on the float32 observation, clipped, then float32
-            v = (np.float64(obs[i]) - mean[i]) / std[i]
-            buf_a[i] = np.float32(min(max(v, clip_lo), clip_hi))
-        else:
-            buf_a[i] = obs[i]
-    cur, nxt = buf_a, buf_b
-    n_layers = sizes.shape[0] - 1
-    for layer in range(n_layers):
-        n, m = sizes[layer], sizes[layer + 1]
-        for j in range(m):
-            nxt[j] = biases[layer, j]
-        for i in range(n):  # a row of W at a time: contiguous, vectorized over j
-            xi = cur[i]
+    act, do_norm, squash = ints[I_ACT], ints[I_NORM] != 0, ints[I_SQUASH] != 0
+    n_layers = ints.shape[0] - I_SIZES - 1
+    n_obs, n_act = ints[I_SIZES], ints[I_SIZES + n_layers]
+    clip_lo, clip_hi = norm[2 * n_obs], norm[2 * n_obs + 1]
+    for row in range(obs.shape[0]):
+        cur, nxt = bufs[0], bufs[1]
+        for i in range(n_obs):
+            if do_norm:  # VecNormalize: float64 arithmetic on the float32 observation, clipped, then float32
+                v = (np.float64(obs[row, i]) - norm[i]) / norm[n_obs + i]
+                cur[i] = np.float32(min(max(v, clip_lo), clip_hi))
+            else:
+                cur[i] = obs[row, i]
+        for layer in range(n_layers):
+            n, m = ints[I_SIZES + layer], ints[I_SIZES + layer + 1]
             for j in range(m):
-                nxt[j] += xi * weights[layer, i, j]
-        if layer < n_layers - 1:
-            for j in range(m):
-                nxt[j] = fast_tanh(nxt[j]) if act == 1 else max(nxt[j], np.float32(0.0))
-        cur, nxt = nxt, cur
-    for j in range(sizes[n_layers]):
-        a = cur[j]
-        if squash:  # SB3's unscale_action: low + 0.5 (tanh(u) + 1) (high - low), in its float32 order
-            a = (fast_tanh(a) + np.float32(1.0)) * np.float32(0.5) * span[j] + low[j]
-        out[j] = min(max(a, a_lo[j]), a_hi[j])
+                nxt[j] = biases[layer, j]
+            # four rows of W at a time, vectorized over j: one load and store of nxt per four products (the
+            # loop is bound by memory operations, not arithmetic); left to right, the sums keep the row-by-row order
+            n4 = n - n % 8
+            for i in range(0, n4, 8):
+                x0, x1, x2, x3 = cur[i], cur[i + 1], cur[i + 2], cur[i + 3]
+                x4, x5, x6, x7 = cur[i + 4], cur[i + 5], cur[i + 6], cur[i + 7]
+                for j in range(m):
+                    nxt[j] = (nxt[j] + x0 * weights[layer, i, j] + x1 * weights[layer, i + 1, j]
+                              + x2 * weights[layer, i + 2, j] + x3 * weights[layer, i + 3, j]
+                              + x4 * weights[layer, i + 4, j] + x5 * weights[layer, i + 5, j]
+                              + x6 * weights[layer, i + 6, j] + x7 * weights[layer, i + 7, j])
+            for i in range(n4, n):
+                xi = cur[i]
+                for j in range(m):
+                    nxt[j] += xi * weights[layer, i, j]
+            if layer < n_layers - 1:
+                for j in range(m):
+                    nxt[j] = fast_tanh(nxt[j]) if act == 1 else max(nxt[j], np.float32(0.0))
+            cur, nxt = nxt, cur
+        for j in range(n_act):
+            a = cur[j]
+            if squash:  # SB3's unscale_action: low + 0.5 (tanh(u) + 1) (high - low), in its float32 order
+                a = (fast_tanh(a) + np.float32(1.0)) * np.float32(0.5) * ends[1, j] + ends[0, j]
+            out[row, j] = min(max(a, ends[2, j]), ends[3, j])
 
 
 class NumbaPolicy:
@@ -159,18 +177,15 @@ class NumbaPolicy:
         self.act = ACTIVATIONS[acts.pop()] if acts else 1
         self.low, self.span = np.asarray(low, np.float32).ravel(), np.asarray(span, np.float32).ravel()
         self.a_lo, self.a_hi = np.asarray(a_lo, np.float32).ravel(), np.asarray(a_hi, np.float32).ravel()
-        width = int(self.sizes.max())
-        self._a, self._b = np.zeros(width, np.float32), np.zeros(width, np.float32)
+        # mlp_forward's packed arguments (see its docstring)
+        self._ints = np.array([self.act, int(self.norm), int(self.squash), *sizes], dtype=np.int64)
+        self._norm = np.concatenate([self.mean, self.std, np.array(self.clip, dtype=np.float64)])
+        self._ends = np.stack([self.low, self.span, self.a_lo, self.a_hi]).astype(np.float32)
+        self._bufs = np.zeros((2, int(self.sizes.max())), np.float32)
 
     def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
         if obs.dtype != np.float32 or obs.ndim != 2 or obs.shape[1] != self.n_obs:
             raise ValueError(f"obs must be float32 of shape (batch, {self.n_obs}), got {obs.dtype} {obs.shape}")
         out = np.empty((obs.shape[0], int(self.sizes[-1])), dtype=np.float32)
-        for k in range(obs.shape[0]):
-            self._row(obs[k], out[k])
+        mlp_forward(obs, self.weights, self.biases, self._ints, self._norm, self._ends, self._bufs, out)
         return out
-
-    def _row(self, x: NDArray[np.float32], out: NDArray[Any]) -> None:
-        mlp_forward(x, self.norm, self.mean, self.std, self.clip[0], self.clip[1], self.weights, self.biases,
-                    self.sizes, self.act, self.squash, self.low, self.span, self.a_lo, self.a_hi, self._a, self._b,
-                    out)
