@@ -14,7 +14,6 @@ rounding, not bit for bit (``tests/test_export.py``: within 1e-5).
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
