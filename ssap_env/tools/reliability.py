@@ -18,8 +18,9 @@ Two measurements, printed as a table (the README's reliability section quotes it
   torque-speed limits, torque noise, one-wheel and per-wheel faults, sensor and command
   delays, sensor noise, external torques, gravity gradient; a third of the batches a mixture of
   two or three such sets, each episode drawing one), short episodes (autoresets)
-  and random actions in every action mode, observation layout and set of opt-in entries
-  (``observation_extras``): counts of non-finite values and observations outside the space.
+  and random actions in every action mode, observation layout, set of opt-in entries
+  (``observation_extras``) and start distribution (the paper's, rest, near-target with a random
+  range, or a mixture of the three): counts of non-finite values and observations outside the space.
 
 The property-based version of the fuzz (hypothesis, shrinking to a minimal failing
 example) is ``tests/test_fuzz.py``; this command gives the figures.
@@ -42,6 +43,7 @@ from ssap_env.layout import OBSERVATIONS
 from ssap_env.observation_extras import EXTRAS
 from ssap_env.params import SpacecraftParams
 from ssap_env.realism.knobs import FAULTS, KNOWLEDGE, RPM, SHARED_KNOBS, Realism
+from ssap_env.scenario import INITIAL_STATES
 from ssap_env.vector_env import UnderactuatedPointingVectorEnv
 
 __all__ = ["Episode", "FuzzReport", "fuzz", "long_horizon_drift", "main", "random_params", "run_episode",
@@ -234,9 +236,15 @@ def realism_fuzz(steps: int, *, seed: int = 0, copies: int = 100, batch_steps: i
         # the observation layouts and the opt-in entries too: all of them must stay inside the space
         observation = str(rng.choice(sorted(OBSERVATIONS)))
         extras = [name for name in EXTRAS.names if rng.random() < 0.5]
+        # and the start distributions: the paper's, rest, near-target ones, or a mixture of the three
+        weights = rng.random(len(INITIAL_STATES))
+        starts = [str(rng.choice(INITIAL_STATES)), {n: float(w) for n, w in zip(INITIAL_STATES, weights, strict=True)}]
+        initial_state = starts[int(rng.random() < 0.3)]
+        lo = float(rng.uniform(0.0, 10.0))
         env = UnderactuatedPointingVectorEnv(copies, params=params, action_mode=mode, time_limit=time_limit,
                                              target="random", realism=realism, observation=observation,
-                                             observation_extras=extras)
+                                             observation_extras=extras, initial_state=initial_state,
+                                             near_target_deg=(lo, lo + float(rng.uniform(0.0, 10.0))))
         space = env.single_observation_space
         low, high = space.low, space.high  # type: ignore[attr-defined]
         obs, _ = env.reset(seed=int(rng.integers(2**31)))
@@ -286,7 +294,8 @@ def main(argv: list[str] | None = None) -> None:
     if args.realism_fuzz_steps:
         r = realism_fuzz(args.realism_fuzz_steps, seed=args.seed)
         print(f"realism fuzz: {r.steps:,} env steps (vector env, random parameters and realism knobs per batch of "
-              f"100 copies: per-wheel friction and Stribeck, faults, delays, noise, disturbances; {r.episodes:,} "
+              f"100 copies: per-wheel friction and Stribeck, faults, delays, noise, disturbances, start "
+              f"distributions; {r.episodes:,} "
               f"episode ends; seed "
               f"{args.seed}, {r.wall_s:.0f} s): non-finite {r.nonfinite}, outside the observation space "
               f"{r.outside_space}")
