@@ -4,7 +4,8 @@
 # --env-kwargs action_mode:increment observation:precision shaping_weight:1.0 shaping_gamma:0.995 hold_time:60
 # hold_bonus:declared ...`. dr_hold_ppo's own run ended at its best (lr decayed linearly to 0), but every
 # fine-tune that restarted from it at lr 1e-4 (ppo_dr_hold.yml) drifted 6-10 points below its start within 6M
-# steps, whatever else changed. Here lr starts at 1e-5 and target_kl is 0.01. Otherwise ppo_dr_hold.yml.
+# steps, whatever else changed. Here lr starts at 1e-5 and target_kl is 0.01 (runs/dr_refine: it drifted too, after
+# 3M steps; docs/realism.md). Otherwise ppo_dr_hold.yml.
 UnderactuatedPointingRealistic-v0:
   n_envs: 64
   n_timesteps: !!float 10e6
