@@ -227,3 +227,27 @@ def test_failures_say_where_the_runs_that_did_not_hold_ended():
     f = failures(out, hold_s=0.0)
     assert (f["parked"], f["moving"], f["left"]) == ([1, 4], [2], [])
 
+
+
+def test_rollouts_record_the_mean_action_size_of_each_episodes_last_minute():
+    """final_action_abs: |action| per wheel averaged over the last FINAL_ACTION_S of each run, short runs whole."""
+    from baselines.policies.evaluation import FINAL_ACTION_S, rollout_from_states
+    from ssap_env.initial_states import paper_states
+
+    class Ramp:  # |a| = 0.01 k on step k (both wheels, opposite signs): the last minute's mean is known
+        def __init__(self, env):
+            self.k = 0
+
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            self.k += 1
+            return np.tile([0.01 * self.k, -0.01 * self.k], (len(obs), 1)), state
+
+    states = paper_states(np.random.default_rng(0), 2, (10.0, 6.3, 8.5), 0.85)
+    period, limit = 0.5, 100.0  # 200 steps; the last 60 s are steps 81-200
+    out = rollout_from_states(Ramp, states, env_kwargs={"control_period": period, "success_angle_deg": 1e-9},
+                              time_limit=limit)
+    window = int(FINAL_ACTION_S / period)
+    expected = 0.01 * np.mean(np.arange(200 - window + 1, 201))
+    np.testing.assert_allclose(out["final_action_abs"], expected, rtol=1e-12)
+    short = rollout_from_states(Ramp, states[:1], env_kwargs={"control_period": period}, time_limit=20.0)
+    np.testing.assert_allclose(short["final_action_abs"], 0.01 * np.mean(np.arange(1, 41)), rtol=1e-12)
