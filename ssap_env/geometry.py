@@ -32,6 +32,7 @@ from ssap_env.attitude import dcm_from_euler313, quat_from_dcm
 
 __all__ = [
     "FEASIBILITY_TOL",
+    "perpendicular",
     "Geometry",
     "sensor_angles",
     "sensor_axis",
@@ -269,7 +270,7 @@ def sample_admissible_targets(rng: np.random.Generator, sigma_b: ArrayLike, h_n:
     check_row_count(n)
     lam, _ = sensor_angles(sigma_b)
     a_max = np.pi / 2 - np.abs(float(np.asarray(lam).reshape(-1)[0]))
-    frame = target_frame(h_n, _perpendicular(h_n))
+    frame = target_frame(h_n, perpendicular(h_n))
     draws = rng.random((n, 2))
     s = (2.0 * draws[:, 0] - 1.0) * np.sin(a_max)
     beta = 2.0 * np.pi * draws[:, 1]
@@ -278,8 +279,8 @@ def sample_admissible_targets(rng: np.random.Generator, sigma_b: ArrayLike, h_n:
     return tau_i @ frame  # I -> N components: v_N = C_IN^T v_I
 
 
-def _perpendicular(v: ArrayLike) -> FloatArray:
-    """Some unit vector normal to v (used only to fix a frame about H)."""
+def perpendicular(v: ArrayLike) -> FloatArray:
+    """A unit vector normal to v (3,), from :func:`reference_axis`: to fix a frame about H, or about a target."""
     u = _unit(v, "h_n")
     ref = reference_axis(u.reshape(-1, 3)[0])
     p: FloatArray = ref - np.dot(u, ref) * u

@@ -16,7 +16,7 @@ from ssap_env.dynamics import STATE_SIZE
 from ssap_env.geometry import (
     check_row_count,
     feasibility_margin,
-    reference_axis,
+    perpendicular,
     rest_attitudes,
     sample_admissible_targets,
 )
@@ -103,9 +103,7 @@ def near_target_states(rng: np.random.Generator, n: int, sigma_b: ArrayLike, res
     taus = np.broadcast_to(np.asarray(target, dtype=np.float64), (n, 3))
     for i in range(n):
         tau = taus[i] / np.linalg.norm(taus[i])
-        ref = reference_axis(tau)
-        e1 = ref - np.dot(ref, tau) * tau
-        e1 /= np.linalg.norm(e1)
+        e1 = perpendicular(taus[i])
         e2 = np.cross(tau, e1)
         h_n = h0[i] * H_DIRECTION
         for _ in range(NEAR_TARGET_TRIES):

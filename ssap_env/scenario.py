@@ -60,6 +60,7 @@ DEFAULT_TIME_LIMIT = 1500.0
 PAPER_SENSOR_ELEVATION = math.pi / 9  # lambda, paper Section 4
 PAPER_TARGET_ELEVATION = math.pi / 6  # alpha, paper Section 4
 RESET_OPTION_KEYS = ("attitude", "rates", "wheel_momentum", "target")
+_STATE_OPTIONS = RESET_OPTION_KEYS[:3]  # the reset options that give (part of) the initial state
 RANDOMIZABLE = ("residual_momentum", "max_torque", "inertia")
 TARGETS = ("paper", "random")
 INITIAL_STATES = ("paper", "rest", "near_target")
@@ -294,7 +295,7 @@ class Scenario:
         """Initial state row (9,) of a "paper" or "rest" start: explicit parts from ``options``, the rest drawn."""
         j = np.array(params.inertia)
         h0 = params.residual_momentum
-        explicit = [k for k in ("attitude", "rates", "wheel_momentum") if k in options]
+        explicit = [k for k in _STATE_OPTIONS if k in options]
         if not explicit:
             if mode == "rest":
                 row: FloatArray = rest_states(rng, 1, self.sigma_b, h0)[0]
@@ -339,7 +340,7 @@ class Scenario:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed keys: {RESET_OPTION_KEYS}")
         params = self.draw_params(rng)
         mode = self.draw_start_mode(rng)
-        near = mode == "near_target" and not any(k in options for k in ("attitude", "rates", "wheel_momentum"))
+        near = mode == "near_target" and not any(k in options for k in _STATE_OPTIONS)
         if near:  # the start is drawn about the target, so the target comes first (H along N3, as for the others)
             tau = self.draw_target(rng, params.residual_momentum * H_DIRECTION, options)
             x = near_target_states(rng, 1, self.sigma_b, params.residual_momentum, tau,

@@ -39,7 +39,7 @@ from tqdm import tqdm
 
 from baselines.optimal.ceiling import SHIPPED, Bound, load_bound, ratios
 from baselines.policies import registered, resolve
-from baselines.policies.evaluation import rollout_from_states
+from baselines.policies.evaluation import FINAL_ACTION_S, rollout_from_states
 from baselines.reporting import markdown_table, wilson_interval
 from baselines.workers import add_workers_argument, check_workers, parallel_workers
 from ssap_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT, UnderactuatedPointingEnv
@@ -144,31 +144,31 @@ def failures(out: dict[str, FloatArray], hold_s: float = 0.0, period: float = DE
     ``parked``: never inside the paper's criterion and at rest outside it at the end (rate below the criterion's
     rate), with their final attitude errors (deg: min, median, max), how far that error fell over the last
     :data:`CREEP_S` s (deg: min, median, max; > 0 is a run creeping in, not stopped) and their largest wheel's
-    mean |action| over the last 60 s (min, median, max); ``moving``: never inside and still turning faster than
-    that at the end; ``left``: inside at least once, and not held.
+    mean |action| over the last ``FINAL_ACTION_S`` s (min, median, max; :mod:`baselines.policies.evaluation`);
+    ``moving``: never inside and still turning faster than that at the end; ``left``: inside at least once, and
+    not held.
     """
     _, _, rate_deg = CRITERIA[0]
     first = out["t_reached"][:, 0]
     ok = np.isfinite(out["t_f"]) if hold_s > 0 else np.isfinite(first)
     rate = out["rate"]  # NaN after each run's end: take its last step end
     last = np.where(np.isfinite(rate), np.arange(rate.shape[1]), 0).max(axis=1)
-    rates = rate[np.arange(len(rate)), last]
+    runs = np.arange(len(rate))
+    rates = rate[runs, last]
     never = ~ok & ~np.isfinite(first)
     parked = never & (np.degrees(rates) < rate_deg)
     groups = {"parked": parked, "moving": never & ~parked, "left": ~ok & np.isfinite(first)}
     att = np.degrees(out["final_attitude_error"][parked])
     back = np.maximum(last - int(round(CREEP_S / period)), 0)
     trace = out["attitude_error"]
-    rows = np.arange(len(trace))
-    creep = np.degrees(trace[rows, back].astype(np.float64) - trace[rows, last])[parked]
-    action = out["final_action_abs"].max(axis=1)[parked] if "final_action_abs" in out else np.zeros(0)
+    creep = np.degrees(trace[runs, back].astype(np.float64) - trace[runs, last])[parked]
+    action = out["final_action_abs"].max(axis=1)[parked]
 
     def spread(v: FloatArray) -> list[float] | None:
         return [float(x) for x in np.percentile(v, [0, 50, 100])] if len(v) else None
 
     return {**{k: [int(i) for i in np.flatnonzero(v)] for k, v in groups.items()},
             "parked_error_deg": spread(att), "parked_creep_deg": spread(creep), "parked_action_abs": spread(action)}
-
 
 
 def _failure_table(summaries: dict[str, dict[str, Any]]) -> str:
@@ -181,7 +181,8 @@ def _failure_table(summaries: dict[str, dict[str, Any]]) -> str:
         rows.append([name, len(f["parked"]), *cells, len(f["moving"]), len(f["left"])])
     return markdown_table(["policy", "parked (at rest outside the criterion)", "parked: final attitude error (deg, "
                            "min / median / max)", f"parked: error fallen in the last {CREEP_S:g} s (deg)",
-                           "parked: mean abs(action) of the larger wheel, last 60 s", "still turning at the end",
+                           f"parked: mean abs(action) of the larger wheel, last {FINAL_ACTION_S:g} s",
+                           "still turning at the end",
                            "reached, then left"], rows)
 
 

@@ -175,6 +175,9 @@ def _compare(s: dict[str, Any]) -> str:
 
 def _capture(s: dict[str, Any]) -> str:
     """A comparison's held share and, for the runs that did not hold, how they ended (parked and creeping)."""
+    from baselines.policies.evaluation import FINAL_ACTION_S
+    from training.compare import CREEP_S
+
     hold = s.get("hold_s", 0.0)
     rows = []
     for name, p in s["policies"].items():
@@ -187,11 +190,13 @@ def _capture(s: dict[str, Any]) -> str:
     head = (f"{s['episodes']:,} starts (seed {s['seed']}, {s['env']}, {starts}), every policy on the same starts; "
             + (f"held: the criterion held for {hold:g} s" if hold else "success: the first entry")
             + ", with 95 % Wilson intervals. The others: *parked* (never inside, at rest outside the criterion at "
-            "the end; medians of their final attitude error, of how far it fell over their last 300 s, and of the "
-            "larger wheel's mean |action| over their last 60 s), still turning, or inside once and then left")
+            f"the end; medians of their final attitude error, of how far it fell over their last {CREEP_S:g} s, and "
+            f"of the larger wheel's mean |action| over their last {FINAL_ACTION_S:g} s), still turning, or inside "
+            "once and then left")
     return head + ".\n\n" + _md_table(
         ["policy", "held" if hold else "success", "parked", "parked: final error (deg)",
-         "parked: fallen in the last 300 s (deg)", "parked: final abs(action)", "still turning", "left"], rows)
+         f"parked: fallen in the last {CREEP_S:g} s (deg)", "parked: final abs(action)", "still turning", "left"],
+        rows)
 
 
 def _ceiling(s: dict[str, Any]) -> str:

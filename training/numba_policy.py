@@ -128,23 +128,22 @@ class NumbaPolicy:
             raise UsageError(f"{path}: an empty graph")
         refuse = UsageError(f"{path}: the graph is not an MLP actor as python -m training.export writes it "
                             f"({kinds}); fly it with --runtime numpy or onnx")
-        self.norm = ops[:5] == _NORMALIZE
-        if self.norm:
-            self.mean = consts[nodes[1].input[1]].astype(np.float64).ravel()
-            self.std = consts[nodes[2].input[1]].astype(np.float64).ravel()
-            self.clip = (float(consts[nodes[3].input[1]]), float(consts[nodes[3].input[2]]))
+        norm = ops[:5] == _NORMALIZE
+        mean = std = np.zeros(self.n_obs)
+        clip = (-np.inf, np.inf)
+        if norm:
+            mean = consts[nodes[1].input[1]].astype(np.float64).ravel()
+            std = consts[nodes[2].input[1]].astype(np.float64).ravel()
+            clip = (float(consts[nodes[3].input[1]]), float(consts[nodes[3].input[2]]))
             nodes, ops = nodes[5:], ops[5:]
-        else:
-            self.mean = self.std = np.zeros(self.n_obs)
-            self.clip = (-np.inf, np.inf)
         if ops[-2:] != ["Max", "Min"]:
             raise refuse
         a_lo, a_hi = consts[nodes[-2].input[1]], consts[nodes[-1].input[1]]
         nodes, ops = nodes[:-2], ops[:-2]
-        self.squash = ops[-5:] == _SQUASH
-        n_act = a_lo.size
-        low, span = np.zeros(n_act, np.float32), np.ones(n_act, np.float32)
-        if self.squash:
+        squash = ops[-5:] == _SQUASH
+        self.n_act = a_lo.size
+        low, span = np.zeros(self.n_act, np.float32), np.ones(self.n_act, np.float32)
+        if squash:
             sq = nodes[-5:]
             if not (np.all(consts[sq[1].input[1]] == 1.0) and np.all(consts[sq[2].input[1]] == 0.5)):
                 raise refuse
@@ -172,19 +171,16 @@ class NumbaPolicy:
         for k, (w, b) in enumerate(layers):
             self.weights[k, :w.shape[0], :w.shape[1]] = w
             self.biases[k, :b.size] = b
-        self.sizes = np.array(sizes, dtype=np.int64)
-        self.act = ACTIVATIONS[acts.pop()] if acts else 1
-        self.low, self.span = np.asarray(low, np.float32).ravel(), np.asarray(span, np.float32).ravel()
-        self.a_lo, self.a_hi = np.asarray(a_lo, np.float32).ravel(), np.asarray(a_hi, np.float32).ravel()
         # mlp_forward's packed arguments (see its docstring)
-        self._ints = np.array([self.act, int(self.norm), int(self.squash), *sizes], dtype=np.int64)
-        self._norm = np.concatenate([self.mean, self.std, np.array(self.clip, dtype=np.float64)])
-        self._ends = np.stack([self.low, self.span, self.a_lo, self.a_hi]).astype(np.float32)
-        self._bufs = np.zeros((2, int(self.sizes.max())), np.float32)
+        act = ACTIVATIONS[acts.pop()] if acts else 1
+        self._ints = np.array([act, int(norm), int(squash), *sizes], dtype=np.int64)
+        self._norm = np.concatenate([mean, std, np.array(clip, dtype=np.float64)])
+        self._ends = np.stack([np.ravel(v) for v in (low, span, a_lo, a_hi)]).astype(np.float32)
+        self._bufs = np.zeros((2, width), np.float32)
 
     def __call__(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
         if obs.dtype != np.float32 or obs.ndim != 2 or obs.shape[1] != self.n_obs:
             raise ValueError(f"obs must be float32 of shape (batch, {self.n_obs}), got {obs.dtype} {obs.shape}")
-        out = np.empty((obs.shape[0], int(self.sizes[-1])), dtype=np.float32)
+        out = np.empty((obs.shape[0], self.n_act), dtype=np.float32)
         mlp_forward(obs, self.weights, self.biases, self._ints, self._norm, self._ends, self._bufs, out)
         return out

@@ -644,7 +644,7 @@ def _copy_weights(init: dict[str, Any], model: Any, source: str, log_std: float 
                               f"this policy's {tuple(own['log_std'].shape)} (use_sde differs): pass --init-log-std")
         weights = {**weights, "log_std": own["log_std"]}
     if added:  # the source's observation plus appended entries (observation_extras): the same policy at the start
-        weights = _widened_inputs(weights, model.policy.state_dict(), src.observation_space.shape[0])
+        weights = _widened_inputs(weights, own, src.observation_space.shape[0])
     try:
         model.policy.load_state_dict(weights)
     except RuntimeError as e:
