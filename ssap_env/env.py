@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 from ssap_env.dynamics import MODES
 from ssap_env.hold import advance_hold, check_hold_bonus, check_hold_time, pay_bonus_when_declared, start_hold
 from ssap_env.ideal_path import IdealPath
+from ssap_env.increment_shape import shape_increment
 from ssap_env.info import single_step_info
 from ssap_env.keywords import check_keywords, keyword_names
 from ssap_env.layout import OBS, OBS_SIZE, OBSERVATIONS, T_ATT, T_POINT, T_REWARD, T_SUCCESS, TERM_SIZE
@@ -60,6 +61,11 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     and the cube makes small actions fine (a = 0.1 moves a wheel by 4.5e-5 N m s at the
     defaults). A momentum command u converts exactly: a = cbrt((u - h) / (g_max (2 tau_h
     + dt))) clipped to [-1, 1] gives the same trajectory (the analytic policy does this).
+    ``increment_linear`` = c in [0, 1] (opt-in, increment mode only; default 0, the cube) moves a
+    wheel by ((1 - c) a^3 + c a) g_max (2 tau_h + dt) instead: the step keeps a slope c at a = 0,
+    where the cube's slope 3 a^2 vanishes and a policy's small outputs near the target barely move
+    the wheels (docs/realism.md, "Why they park"); a = +-1 is still full scale
+    (:mod:`ssap_env.increment_shape`).
 
     In both modes |g_i| <= g_max, and a wheel at |h_i| >= h_max is not driven further
     outward (``info["torque_limited"]``, ``info["momentum_limited"]``).
@@ -176,8 +182,8 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     must share ``sensor_delay_s``, ``command_delay_s`` and ``parameter_knowledge``.
 
     ## Arguments
-    ``params`` (:class:`SpacecraftParams`, or a mapping of its field overrides), ``action_mode``, ``control_period`` (s, a
-    multiple of the integration step), ``time_limit`` (s, >= ``control_period``; sets ``max_episode_steps``),
+    ``params`` (:class:`SpacecraftParams`, or a mapping of its field overrides), ``action_mode``, ``increment_linear``
+    (in [0, 1], increment mode only; see Action Space), ``control_period`` (s, a multiple of the integration step), ``time_limit`` (s, >= ``control_period``; sets ``max_episode_steps``),
     ``sensor_axis`` (body 3-vector, default elevation pi/9 over the wheel plane at
     azimuth 0), ``target``, ``initial_state``, ``randomize``, ``attitude_weight``,
     ``rate_weight``, ``effort_weight``, ``success_bonus``, ``time_penalty``, ``success_angle_deg``,
@@ -196,6 +202,8 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
     start distributions.
 
     ## Version History
+    * the keyword ``increment_linear`` (ssap_env > 0.1.0, opt-in): a linear share in the increment mode's
+      step; 0 (the default) is the cube, unchanged.
     * ``initial_state="near_target"``, the keyword ``near_target_deg`` and mixtures of start distributions
       (ssap_env > 0.1.0, opt-in): rest starts a few degrees from the target, for training the capture; the
       paper and rest starts draw exactly as before.
@@ -227,6 +235,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         *,
         params: SpacecraftParams | Mapping[str, Any] | None = None,
         action_mode: str = "momentum",
+        increment_linear: float = 0.0,
         control_period: float = DEFAULT_CONTROL_PERIOD,
         time_limit: float = DEFAULT_TIME_LIMIT,
         sensor_axis: Sequence[float] | None = None,
@@ -251,7 +260,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
         render_mode: str | None = None,
     ) -> None:
         self.scenario = Scenario(
-            params=SpacecraftParams.coerce(params), action_mode=action_mode,
+            params=SpacecraftParams.coerce(params), action_mode=action_mode, increment_linear=increment_linear,
             control_period=control_period, sensor_axis=sensor_axis, target=target, initial_state=initial_state,
             near_target_deg=near_target_deg,
             randomize=randomize, attitude_weight=attitude_weight, rate_weight=rate_weight,
@@ -339,7 +348,7 @@ class UnderactuatedPointingEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]
             raise TypeError(f"action must be a numeric array of shape (2,) in [-1, 1], got {action!r}") from None
         if a.shape != (2,):
             raise ValueError(f"action must have shape (2,) (one entry per wheel), got shape {a.shape}")
-        self._act[0] = a
+        self._act[0] = shape_increment(a, self.scenario.increment_linear)
         bad = self._path.step(self._x, self._act, self._mode, self._p, self._task, self.scenario.reward_config,
                               self._obs, self._terms, self._clip, [self.np_random])
         if bad >= 0:

@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from ssap_env.attitude import dcm_from_quat
 from ssap_env.dynamics import MODES, momentum_body
 from ssap_env.geometry import reference_axis, rest_attitudes, sample_admissible_targets, target_frame
+from ssap_env.increment_shape import check_increment_linear
 from ssap_env.initial_states import (
     H_DIRECTION,
     near_target_states,
@@ -95,6 +96,8 @@ class Scenario:
 
     params: SpacecraftParams = field(default_factory=SpacecraftParams)
     action_mode: str = "momentum"
+    #: the linear share c of an increment action's step, s(a) = (1 - c) a^3 + c a (ssap_env.increment_shape)
+    increment_linear: float = 0.0
     control_period: float = DEFAULT_CONTROL_PERIOD
     sensor_axis: Sequence[float] | None = None
     target: str | Sequence[float] = "paper"
@@ -134,6 +137,7 @@ class Scenario:
             raise TypeError(f"params must be a SpacecraftParams, got {type(self.params).__name__}")
         if self.action_mode not in MODES:
             raise ValueError(f"action_mode must be one of {sorted(MODES)}, got {self.action_mode!r}")
+        object.__setattr__(self, "increment_linear", check_increment_linear(self.increment_linear, self.action_mode))
         dt = self.params.integration_step
         period = _real("control_period", self.control_period, 0.0, 3600.0, low_open=True)
         n_sub = round(period / dt)

@@ -21,6 +21,7 @@ from ssap_env.dynamics import MODES, PARALLEL_MIN_ROWS
 from ssap_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT
 from ssap_env.hold import advance_hold, check_hold_bonus, check_hold_time, pay_bonus_when_declared, start_hold
 from ssap_env.ideal_path import IdealPath
+from ssap_env.increment_shape import shape_increment
 from ssap_env.info import derived_buffers, info_from_columns, step_info
 from ssap_env.keywords import check_keywords, keyword_names
 from ssap_env.layout import N_PARAMS, STATE_SIZE, T_REWARD, T_SUCCESS, TASK_SIZE, TERM_SIZE
@@ -229,11 +230,13 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
         terminated, truncated, ended = ends
         period = self.scenario.control_period
         # the step and its bookkeeping: one kernel on the ideal path, the step then finish_rows on the realistic one
+        given = a
+        a = shape_increment(a, self.scenario.increment_linear)  # a itself unless increment_linear > 0
         bad = self._path.step_finished(self._x, a, self._mode, self._p, self._task, self.scenario.reward_config,
                                        self._obs, self._terms, self._clip, self._rngs, ~self._needs_reset,
                                        self._steps, self.max_episode_steps, period, degrees, flags, effort, time, ends)
         if bad >= 0:
-            raise ValueError(f"actions must be finite (allowed range [-1, 1]); row {bad} is {a[bad].tolist()}")
+            raise ValueError(f"actions must be finite (allowed range [-1, 1]); row {bad} is {given[bad].tolist()}")
         if self.hold_time > 0:  # success only once the criterion has held for hold_time (ssap_env.hold)
             success = advance_hold(self._held, self._terms[:, T_SUCCESS] > 0, period, self.hold_time)
             if self.hold_bonus == "declared":  # before the rewards and info columns are read from the terms

@@ -216,6 +216,12 @@ CASES: tuple[Case, ...] = (
     Case("UnderactuatedPointingEnv(near_target_deg=(0.2, 120))",
          lambda _: UnderactuatedPointingEnv(near_target_deg=(0.2, 120)),
          ValueError, ("near_target_deg[1]", "120", "[0, 90]")),
+    Case("UnderactuatedPointingEnv(action_mode='increment', increment_linear=1.5)",
+         lambda _: UnderactuatedPointingEnv(action_mode="increment", increment_linear=1.5),
+         ValueError, ("increment_linear", "[0, 1]", "1.5")),
+    Case("UnderactuatedPointingEnv(increment_linear=0.1)  # the default momentum mode",
+         lambda _: UnderactuatedPointingEnv(increment_linear=0.1),
+         ValueError, ("increment_linear", "action_mode='increment' only", "'momentum'")),
     Case("UnderactuatedPointingEnv(near_target_deg=2.0)",
          lambda _: UnderactuatedPointingEnv(near_target_deg=2.0),  # type: ignore[arg-type]
          ValueError, ("near_target_deg", "(low, high)", "2.0")),

@@ -67,8 +67,9 @@ CREEP_S = 300.0
 #: episode ends: an agent trained with other values (e.g. on UnderactuatedPointingPrecision-v0) runs on this
 #: comparison's starts through its own interface. The control period is one: the physics, the starts and the time
 #: limit (s) are the same; each policy's t_f is the first of its own step ends inside the criterion
-INTERFACE_KEYS = ("action_mode", "control_period", "observation", "observation_extras", "shaping_weight",
-                  "shaping_gamma", "attitude_weight", "rate_weight", "effort_weight", "success_bonus", "time_penalty")
+INTERFACE_KEYS = ("action_mode", "increment_linear", "control_period", "observation", "observation_extras",
+                  "shaping_weight", "shaping_gamma", "attitude_weight", "rate_weight", "effort_weight", "success_bonus",
+                  "time_penalty")
 
 
 def initial_conditions(episodes: int, seed: int, env_kwargs: dict[str, Any]) -> tuple[FloatArray, FloatArray]:

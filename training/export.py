@@ -146,9 +146,14 @@ def _action(scenario: Any, env: Any) -> dict[str, Any]:
                       "h_{i} the wheel's momentum when the command is issued, then tracked as in momentum mode",
                       "N m s", p.max_torque * (2 * p.wheel_time_constant + scenario.control_period)),
     }
+    c = scenario.increment_linear
+    if c:  # the env keyword increment_linear: a linear share under the cube (ssap_env.increment_shape)
+        shaped = per_mode["increment"][0].replace("a_{i}^3", f"((1 - {c:g}) a_{{i}}^3 + {c:g} a_{{i}})")
+        per_mode["increment"] = (shaped, *per_mode["increment"][1:])
     meaning, unit, si = per_mode[mode]
     return {
-        "size": 2, "dtype": "float32", "low": low, "high": high, "mode": mode, "meaning": meaning.format(i="i"),
+        "size": 2, "dtype": "float32", "low": low, "high": high, "mode": mode, "increment_linear": c,
+        "meaning": meaning.format(i="i"),
         "clipping": "the env clips to [low, high]; the graph's output is already clipped",
         "components": [{"index": i, "wheel": f"e{i + 1}", "meaning": meaning.format(i=i + 1), "unit": unit,
                         "si_per_unit": si} for i in range(2)],

@@ -27,6 +27,7 @@ from baselines.montecarlo.law import ControllerParams, wheel_momentum_command
 from ssap_env.attitude import quat_error_angle, quat_from_dcm
 from ssap_env.dynamics import INCREMENT, MODES, MOMENTUM, limit_torque, servo_torque
 from ssap_env.geometry import rest_euler_angles, sensor_angles, target_elevation
+from ssap_env.increment_shape import increment_action
 from ssap_env.jit import kernel
 from ssap_env.layout import (
     O_CIB,
@@ -121,12 +122,17 @@ def _actions_kernel(obs: FloatArray, targets: FloatArray, consts: FloatArray, c:
 
 
 def analytic_actions(observations: Any, targets: FloatArray, consts: FloatArray, controller_row: FloatArray,
-                     action_mode: str) -> NDArray[np.float32]:
-    """Batched actions (N, 2) in [-1, 1] from observations (N, OBS_SIZE) and target angles (N, 2)."""
+                     action_mode: str, increment_linear: float = 0.0) -> NDArray[np.float32]:
+    """Batched actions (N, 2) in [-1, 1] from observations (N, OBS_SIZE) and target angles (N, 2).
+
+    ``increment_linear``: the env's linear share of an increment step (ssap_env.increment_shape).
+    """
     obs = np.ascontiguousarray(observations, dtype=np.float64)
     out = np.empty((obs.shape[0], 2))
     _actions_kernel(obs, np.ascontiguousarray(targets, dtype=np.float64), consts, controller_row,
                     MODES[action_mode], out)
+    if increment_linear:  # the kernel's cube action a0 moves a wheel by a0^3 of a full step: the same step here
+        out = increment_action(out * out * out, increment_linear)
     return out.astype(np.float32)
 
 
@@ -144,6 +150,8 @@ class AnalyticPolicy:
         p = sc.params
         self.controller = controller or ControllerParams()
         self.action_mode: str = sc.action_mode
+        #: the env's linear share of an increment step (ssap_env.increment_shape); 0 for the cube
+        self.increment_linear: float = sc.increment_linear
         self._c = self.controller.as_row()
         self.scales = sc.observation_scales
         #: the observation layout of the env it was built for (its standard entries are read)
@@ -186,6 +194,6 @@ class AnalyticPolicy:
             raise ValueError("observation must be finite")
         obs2 = obs[None] if single else obs
         targets, new_state = self._targets(obs2, state, episode_start)
-        actions = analytic_actions(obs2, targets, self._consts, self._c, self.action_mode)
+        actions = analytic_actions(obs2, targets, self._consts, self._c, self.action_mode, self.increment_linear)
         return (actions[0] if single else actions), new_state
 
