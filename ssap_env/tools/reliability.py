@@ -233,6 +233,8 @@ def realism_fuzz(steps: int, *, seed: int = 0, copies: int = 100, batch_steps: i
             realism = [realism, *(random_realism(rng, params, time_limit).replace(**shared)
                                   for _ in range(int(rng.integers(1, 3))))]
         mode = str(rng.choice(sorted(MODES)))
+        # the increment mode's step shapes too: the cube, or a linear share under it
+        linear = float(rng.uniform(0.0, 1.0)) if mode == "increment" and rng.random() < 0.5 else 0.0
         # the observation layouts and the opt-in entries too: all of them must stay inside the space
         observation = str(rng.choice(sorted(OBSERVATIONS)))
         extras = [name for name in EXTRAS.names if rng.random() < 0.5]
@@ -241,8 +243,8 @@ def realism_fuzz(steps: int, *, seed: int = 0, copies: int = 100, batch_steps: i
         starts = [str(rng.choice(INITIAL_STATES)), {n: float(w) for n, w in zip(INITIAL_STATES, weights, strict=True)}]
         initial_state = starts[int(rng.random() < 0.3)]
         lo = float(rng.uniform(0.0, 10.0))
-        env = UnderactuatedPointingVectorEnv(copies, params=params, action_mode=mode, time_limit=time_limit,
-                                             target="random", realism=realism, observation=observation,
+        env = UnderactuatedPointingVectorEnv(copies, params=params, action_mode=mode, increment_linear=linear,
+                                             time_limit=time_limit, target="random", realism=realism, observation=observation,
                                              observation_extras=extras, initial_state=initial_state,
                                              near_target_deg=(lo, lo + float(rng.uniform(0.0, 10.0))))
         space = env.single_observation_space
@@ -295,7 +297,7 @@ def main(argv: list[str] | None = None) -> None:
         r = realism_fuzz(args.realism_fuzz_steps, seed=args.seed)
         print(f"realism fuzz: {r.steps:,} env steps (vector env, random parameters and realism knobs per batch of "
               f"100 copies: per-wheel friction and Stribeck, faults, delays, noise, disturbances, start "
-              f"distributions; {r.episodes:,} "
+              f"distributions, increment step shapes; {r.episodes:,} "
               f"episode ends; seed "
               f"{args.seed}, {r.wall_s:.0f} s): non-finite {r.nonfinite}, outside the observation space "
               f"{r.outside_space}")
