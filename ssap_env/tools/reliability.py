@@ -244,8 +244,9 @@ def realism_fuzz(steps: int, *, seed: int = 0, copies: int = 100, batch_steps: i
         initial_state = starts[int(rng.random() < 0.3)]
         lo = float(rng.uniform(0.0, 10.0))
         env = UnderactuatedPointingVectorEnv(copies, params=params, action_mode=mode, increment_linear=linear,
-                                             time_limit=time_limit, target="random", realism=realism, observation=observation,
-                                             observation_extras=extras, initial_state=initial_state,
+                                             time_limit=time_limit, target="random", realism=realism,
+                                             observation=observation, observation_extras=extras,
+                                             initial_state=initial_state,
                                              near_target_deg=(lo, lo + float(rng.uniform(0.0, 10.0))))
         space = env.single_observation_space
         low, high = space.low, space.high  # type: ignore[attr-defined]
