@@ -229,6 +229,26 @@ def test_failures_say_where_the_runs_that_did_not_hold_ended():
 
 
 
+def test_failures_say_how_close_the_runs_that_left_came_to_holding():
+    """For the runs that reached the criterion and did not hold: the share of the last CREEP_S s inside, and
+    the longest stretch inside."""
+    import math
+
+    from training.compare import failures
+
+    deg, nan = math.pi / 180, np.nan
+    out = {  # two runs of six step ends, 100 s apart (300 s = 3 steps); both left
+        "t_f": np.array([nan, nan]), "t_reached": np.array([[100.0] * 3, [100.0] * 3]),
+        "attitude_error": np.array([[9, 0.05, 0.05, 0.5, 0.05, 0.05], [9, 0.05, 1, 1, 1, nan]]) * deg,
+        "rate": np.array([[1, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3], [1, 1e-3, 1, 1, 1, nan]]) * deg,
+        "final_attitude_error": np.array([0.05, 1.0]) * deg, "final_action_abs": np.zeros((2, 2)),
+    }
+    f = failures(out, hold_s=60.0, period=100.0)
+    assert f["left"] == [0, 1] and f["parked"] == []
+    np.testing.assert_allclose(f["left_inside_share"], [0.0, 1 / 3, 2 / 3])  # run 1: its last 3 step ends
+    np.testing.assert_allclose(f["left_longest_inside_s"], [100.0, 150.0, 200.0])
+
+
 def test_rollouts_record_the_mean_action_size_of_each_episodes_last_minute():
     """final_action_abs: |action| per wheel averaged over the last FINAL_ACTION_S of each run, short runs whole."""
     from baselines.policies.evaluation import FINAL_ACTION_S, rollout_from_states

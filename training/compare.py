@@ -147,7 +147,8 @@ def failures(out: dict[str, FloatArray], hold_s: float = 0.0, period: float = DE
     :data:`CREEP_S` s (deg: min, median, max; > 0 is a run creeping in, not stopped) and their largest wheel's
     mean |action| over the last ``FINAL_ACTION_S`` s (min, median, max; :mod:`baselines.policies.evaluation`);
     ``moving``: never inside and still turning faster than that at the end; ``left``: inside at least once, and
-    not held.
+    not held, with the share of their last :data:`CREEP_S` s spent inside the criterion and their longest stretch
+    inside (s; min, median, max): near the target but out of it too often to hold, or gone.
     """
     _, _, rate_deg = CRITERIA[0]
     first = out["t_reached"][:, 0]
@@ -164,12 +165,29 @@ def failures(out: dict[str, FloatArray], hold_s: float = 0.0, period: float = DE
     trace = out["attitude_error"]
     creep = np.degrees(trace[runs, back].astype(np.float64) - trace[runs, last])[parked]
     action = out["final_action_abs"].max(axis=1)[parked]
+    _, angle_deg, _ = CRITERIA[0]
+    left = np.flatnonzero(groups["left"])
+    inside = ((np.degrees(trace[left].astype(np.float64)) < angle_deg)
+              & (np.degrees(rate[left].astype(np.float64)) < rate_deg))  # NaN after the end: outside
+    window = int(round(CREEP_S / period))
+    tail = np.array([inside[j, max(last[i] - window + 1, 0):last[i] + 1].mean() for j, i in enumerate(left)])
+    longest = np.array([_longest_run(row) * period for row in inside])
 
     def spread(v: FloatArray) -> list[float] | None:
         return [float(x) for x in np.percentile(v, [0, 50, 100])] if len(v) else None
 
     return {**{k: [int(i) for i in np.flatnonzero(v)] for k, v in groups.items()},
-            "parked_error_deg": spread(att), "parked_creep_deg": spread(creep), "parked_action_abs": spread(action)}
+            "parked_error_deg": spread(att), "parked_creep_deg": spread(creep), "parked_action_abs": spread(action),
+            "left_inside_share": spread(tail), "left_longest_inside_s": spread(longest)}
+
+
+def _longest_run(flags: NDArray[np.bool_]) -> int:
+    """The length of the longest run of True in ``flags``."""
+    best = run = 0
+    for f in flags:
+        run = run + 1 if f else 0
+        best = max(best, run)
+    return best
 
 
 def _failure_table(summaries: dict[str, dict[str, Any]]) -> str:
@@ -178,13 +196,15 @@ def _failure_table(summaries: dict[str, dict[str, Any]]) -> str:
     for name, s in summaries.items():
         f = s["failures"]
         cells = ["-" if f.get(k) is None else "{:.3g} / {:.3g} / {:.3g}".format(*f[k])
-                 for k in ("parked_error_deg", "parked_creep_deg", "parked_action_abs")]
-        rows.append([name, len(f["parked"]), *cells, len(f["moving"]), len(f["left"])])
+                 for k in ("parked_error_deg", "parked_creep_deg", "parked_action_abs", "left_inside_share",
+                           "left_longest_inside_s")]
+        rows.append([name, len(f["parked"]), *cells[:3], len(f["moving"]), len(f["left"]), *cells[3:]])
     return markdown_table(["policy", "parked (at rest outside the criterion)", "parked: final attitude error (deg, "
                            "min / median / max)", f"parked: error fallen in the last {CREEP_S:g} s (deg)",
                            f"parked: mean abs(action) of the larger wheel, last {FINAL_ACTION_S:g} s",
                            "still turning at the end",
-                           "reached, then left"], rows)
+                           "reached, then left", f"left: share of the last {CREEP_S:g} s inside",
+                           "left: longest stretch inside (s)"], rows)
 
 
 def _table(summaries: dict[str, dict[str, Any]]) -> str:
