@@ -276,7 +276,8 @@ def sample_admissible_targets(rng: np.random.Generator, sigma_b: ArrayLike, h_n:
     beta = 2.0 * np.pi * draws[:, 1]
     c = np.sqrt(np.clip(1.0 - s * s, 0.0, None))
     tau_i = np.stack([c * np.cos(beta), c * np.sin(beta), s], axis=-1)
-    return tau_i @ frame  # I -> N components: v_N = C_IN^T v_I
+    tau_n: FloatArray = tau_i @ frame  # I -> N components: v_N = C_IN^T v_I
+    return tau_n
 
 
 def perpendicular(v: ArrayLike) -> FloatArray:

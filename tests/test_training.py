@@ -421,6 +421,42 @@ def test_ppo_critic_warmup_trains_only_the_value_net_and_freeze_stats_keeps_the_
               "--freeze-stats", *FAST])
 
 
+def test_freeze_stats_at_stops_the_statistics_after_n_steps_and_resumes_frozen(tmp_path):
+    """--freeze-stats-at N: the observation statistics count N steps (plus the first reset), then stop, also
+    from scratch; a resumed run stays frozen; the card says when they stopped."""
+    hp = _hp(tmp_path, "ppo")
+    n_envs = int(load_hyperparams(hp, ENV_ID)["n_envs"])
+    out = tmp_path / "f"
+    card = main(["--algo", "ppo", "--out", str(out), "--hyperparams", hp, "--timesteps", "512", "--eval-freq", "0",
+                 "--freeze-stats-at", "256", *FAST])
+    frozen_at = card["freeze_stats_at"]["frozen_at_step"]
+    assert card["freeze_stats_at"]["steps"] == 256 and 256 <= frozen_at < 256 + n_envs
+    assert "--freeze-stats-at 256" in card["command"]
+    stats = load_agent(out).vec_normalize
+    assert not stats.training
+    assert stats.obs_rms.count == pytest.approx(frozen_at + n_envs, abs=1e-3)  # + the first reset's observations
+    card = main(["--algo", "ppo", "--out", str(out), "--hyperparams", hp, "--timesteps", "768", "--eval-freq", "0",
+                 "--freeze-stats-at", "256", "--resume", *FAST])
+    assert load_agent(out).vec_normalize.obs_rms.count == pytest.approx(frozen_at + n_envs, abs=1e-3)
+    thawed = main(["--algo", "ppo", "--out", str(tmp_path / "t"), "--hyperparams", hp, "--timesteps", "512",
+                   "--eval-freq", "0", *FAST])
+    assert "freeze_stats_at" not in thawed
+    assert load_agent(tmp_path / "t").vec_normalize.obs_rms.count == pytest.approx(512 + n_envs, abs=n_envs)
+    with pytest.raises(ConfigError, match=r"--resume: freeze_stats_at differ"):
+        main(["--algo", "ppo", "--out", str(out), "--hyperparams", hp, "--timesteps", "1024", "--eval-freq", "0",
+              "--freeze-stats-at", "128", "--resume", *FAST])
+
+
+@pytest.mark.parametrize("extra, match", [
+    (["--freeze-stats-at", "-1"], r"--freeze-stats-at must be an integer >= 0 \(env steps\), got -1"),
+    (["--freeze-stats-at", "0", "--freeze-stats", "--init-from", "ppo"], r"--freeze-stats-at and --freeze-stats"),
+])
+def test_freeze_stats_at_rejects_bad_values(tmp_path, extra, match):
+    with pytest.raises(ConfigError, match=match):
+        main(["--algo", "ppo", "--out", str(tmp_path / "x"), "--hyperparams", _hp(tmp_path, "ppo"),
+              "--timesteps", "64", *extra, *FAST])
+
+
 @pytest.mark.parametrize("extra, match", [
     (["--init-from", "no/such/run"], r"--init-from 'no/such/run': no agent at"),
     (["--init-from", "sac"], r"--init-from 'sac': a SAC model, not PPO"),
@@ -442,8 +478,9 @@ def test_train_options_are_the_command_line() -> None:
     opts = TrainOptions(algo="sac", out=Path("runs/x"), env="UnderactuatedPointingPrecision-v0", seed=3,
                         timesteps=1000, env_kwargs=("rate_weight:2.0",), hyperparams=Path("h.yml"), resume=True,
                         residual=True, init_from="ppo", init_log_std=-1.0, critic_warmup=500, freeze_stats=True,
-                        eval_episodes=5, eval_freq=0, eval_seed=7, eval_env_kwargs=("initial_state:paper",),
-                        checkpoint_freq=100, torch_threads=2, device="cpu", progress_bar=False, verbose=1)
+                        freeze_stats_at=300, eval_episodes=5, eval_freq=0, eval_seed=7,
+                        eval_env_kwargs=("initial_state:paper",), checkpoint_freq=100, torch_threads=2, device="cpu",
+                        progress_bar=False, verbose=1)
     ns = vars(parse_args(opts.argv()))
     for f in dataclasses.fields(TrainOptions):
         want = getattr(opts, f.name)

@@ -217,6 +217,34 @@ class FrozenActor(BaseCallback):
             self._set(False)
 
 
+class FreezeStats(BaseCallback):
+    """The ``VecNormalize`` observation and reward statistics stop adapting once the model has taken ``steps``
+    env steps (``--freeze-stats-at``).
+
+    Why: a fine-tune at a small learning rate cannot follow statistics that keep moving under it (the policy's
+    inputs are rescaled while its weights barely change); freezing them late keeps what the policy was fitted
+    to. Checked at every env step; a run resumed past ``steps`` starts frozen (its checkpoint's statistics).
+    """
+
+    def __init__(self, steps: int) -> None:
+        super().__init__()
+        self.steps = int(steps)
+        self.frozen_at: int | None = None
+
+    def _freeze_if_due(self) -> None:
+        vec_normalize = self.model.get_vec_normalize_env()
+        if self.frozen_at is None and vec_normalize is not None and self.model.num_timesteps >= self.steps:
+            vec_normalize.training = False
+            self.frozen_at = int(self.model.num_timesteps)
+
+    def _on_training_start(self) -> None:
+        self._freeze_if_due()
+
+    def _on_step(self) -> bool:
+        self._freeze_if_due()
+        return True
+
+
 class TorchThreads(BaseCallback):
     """Keep torch at ``n_threads`` CPU threads during training.
 

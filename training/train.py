@@ -58,7 +58,9 @@ a fine-tune on a changed reward or episode end (e.g. ``hold_time``), or from a b
 whose PPO value net was never trained, then starts the actor's updates from critics that value
 the new task, not the old one (:class:`training.callbacks.FrozenActor`). ``--freeze-stats``
 keeps the copied observation statistics fixed (by default they keep adapting to the states the
-new run visits, which moves the actor's inputs under it).
+new run visits, which moves the actor's inputs under it). ``--freeze-stats-at N`` stops them
+adapting after N env steps, with or without ``--init-from`` (a from-scratch run whose statistics should
+settle first); the card records when they stopped (:class:`training.callbacks.FreezeStats`).
 
 New residual models start with a zeroed actor output (``training.residual.zero_init_actor``),
 i.e. exactly at the analytic policy. The closing throughput line reports training FPS
@@ -115,6 +117,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                         "value net, learn)")
     p.add_argument("--freeze-stats", action="store_true",
                    help="with --init-from: keep the copied VecNormalize statistics fixed (default: they adapt)")
+    p.add_argument("--freeze-stats-at", type=int, default=None, metavar="N",
+                   help="the VecNormalize statistics stop adapting after N env steps (with or without --init-from; "
+                        "--freeze-stats is N = 0 for copied statistics)")
     p.add_argument("--eval-episodes", type=int, default=None,
                    help="episodes per evaluation, fixed starts (default 100, fewer for short runs)")
     p.add_argument("--eval-freq", type=int, default=None,
@@ -155,6 +160,7 @@ class TrainOptions:
     init_log_std: float | None = None
     critic_warmup: int | None = None
     freeze_stats: bool = False
+    freeze_stats_at: int | None = None
     eval_episodes: int | None = None
     eval_freq: int | None = None
     eval_seed: int = DEFAULT_EVAL_SEED
@@ -170,7 +176,7 @@ class TrainOptions:
         out = ["--algo", self.algo, "--env", self.env, "--seed", str(self.seed), "--out", str(self.out)]
         for flag, value in (("--timesteps", self.timesteps), ("--hyperparams", self.hyperparams),
                             ("--init-from", self.init_from), ("--init-log-std", self.init_log_std),
-                            ("--critic-warmup", self.critic_warmup),
+                            ("--critic-warmup", self.critic_warmup), ("--freeze-stats-at", self.freeze_stats_at),
                             ("--eval-episodes", self.eval_episodes), ("--eval-freq", self.eval_freq),
                             ("--checkpoint-freq", self.checkpoint_freq)):
             if value is not None:
@@ -332,6 +338,8 @@ def plan_run(args: argparse.Namespace) -> Plan:
             setup["init_from"]["critic_warmup"] = args.critic_warmup
         if args.freeze_stats:  # absent otherwise, as above
             setup["init_from"]["freeze_stats"] = True
+    if args.freeze_stats_at is not None:  # absent otherwise, as above
+        setup["freeze_stats_at"] = args.freeze_stats_at
     setup = json.loads(json.dumps(setup, default=str))  # as it reads back from disk
     resume_from = None
     if args.resume:
@@ -356,6 +364,13 @@ def plan_run(args: argparse.Namespace) -> Plan:
         raise ConfigError("--freeze-stats needs --init-from (statistics to keep)")
     if args.freeze_stats and prep.normalize is None:
         raise ConfigError("--freeze-stats: the hyperparameters do not normalize (no statistics to keep)")
+    if args.freeze_stats_at is not None:
+        if args.freeze_stats:
+            raise ConfigError("--freeze-stats-at and --freeze-stats: give one (--freeze-stats is --freeze-stats-at 0)")
+        if args.freeze_stats_at < 0:
+            raise ConfigError(f"--freeze-stats-at must be an integer >= 0 (env steps), got {args.freeze_stats_at}")
+        if prep.normalize is None:
+            raise ConfigError("--freeze-stats-at: the hyperparameters do not normalize (no statistics to freeze)")
     if args.critic_warmup is not None:
         if args.init_from is None:
             raise ConfigError("--critic-warmup needs --init-from (a trained actor to keep frozen)")
@@ -450,6 +465,7 @@ def learn(plan: Plan, built: Built, args: argparse.Namespace, t_start: float) ->
     Returns the figures the card needs (final and best evaluation, throughput).
     """
     from training.callbacks import (
+        FreezeStats,
         FrozenActor,
         ResumableCheckpoint,
         ResumableEval,
@@ -472,6 +488,8 @@ def learn(plan: Plan, built: Built, args: argparse.Namespace, t_start: float) ->
     callbacks = [TorchThreads(args.torch_threads), eval_cb, ckpt_cb]
     if args.critic_warmup:
         callbacks.insert(0, FrozenActor(args.critic_warmup))
+    freeze_cb = None if args.freeze_stats_at is None else FreezeStats(args.freeze_stats_at)
+    callbacks += [] if freeze_cb is None else [freeze_cb]
     callbacks += [] if args.no_progress_bar else [progress_callback()]
 
     t_learn = time.perf_counter()
@@ -493,6 +511,8 @@ def learn(plan: Plan, built: Built, args: argparse.Namespace, t_start: float) ->
     return {"evaluation": evaluate(model, built.eval_env, plan.eval_episodes),
             "best_evaluation": eval_cb.best_figures(),
             "time_to_solve": eval_cb.time_to_solve,
+            # the step the statistics stopped adapting in this invocation (None: not yet, or already on resuming)
+            "stats_frozen_at": None if freeze_cb is None else freeze_cb.frozen_at,
             "throughput": _throughput(trained, learn_time, built.base.step_time, eval_cb.eval_time, built.env,
                                       plan.prep.residual is not None)}
 
@@ -523,6 +543,8 @@ def write_card(plan: Plan, built: Built, figures: dict[str, Any], args: argparse
         "wall_time_s": round(built.wall_before + time.perf_counter() - t_start, 2),
         "resumed_from": None if plan.resume_from is None else plan.resume_from[0].name,
         "init_from": built.init_from,
+        **({} if args.freeze_stats_at is None else {"freeze_stats_at": {
+            "steps": args.freeze_stats_at, "frozen_at_step": figures["stats_frozen_at"]}}),
         "hyperparams_file": _relative(plan.hp_path),
         "hyperparams": plan.entry,
         "normalize": plan.prep.normalize is not None,

@@ -62,7 +62,8 @@ def _gap_for(dh: FloatArray, g_max: float, tau_h: float, dt: float) -> FloatArra
         mid = 0.5 * (lo + hi)
         below = servo_step(mid, g_max, tau_h, dt) < target
         lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
-    return np.copysign(0.5 * (lo + hi), dh)
+    gap: FloatArray = np.copysign(0.5 * (lo + hi), dh)
+    return gap
 
 
 def relabel(label: Any, wheel_momentum: Any, action_mode: str, params: SpacecraftParams, dt: float) -> FloatArray:
