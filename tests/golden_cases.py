@@ -10,13 +10,17 @@ test pass: a difference is a bug in the kernel.
 There is one file per CPU class, because the reset path's numpy code (its float64 ufuncs and
 the BLAS behind it) picks its SIMD code by CPU:
 
-* ``golden.npz``: recorded on an AVX-512 machine;
-* ``golden_avx2.npz``: recorded on an AVX2 machine (AMD Zen 3), from the same commit fb4718d.
+* ``golden.npz``: recorded on an AVX-512 machine (not an AMD one: see the next file);
+* ``golden_avx2.npz``: recorded on an AVX2 machine (AMD Zen 3), from the same commit fb4718d;
+* ``golden_avx512_amd.npz``: recorded on an AMD EPYC with AVX-512 (numpy's features up to
+  AVX512_ICL, with AVX512_BF16), from the same commit fb4718d, on 2026-12-24.
 
 On the AVX2 machine, fb4718d reproduced every array of ``golden.npz`` except the rewards of
 three cases: momentum_randomized, torque_randomized_p05 and wheel_limit. There 96 to 227
-entries differ, by at most 4 ulp. The current code matches fb4718d on that machine bit for bit,
-apart from the deliberate torque_limited change that the test names.
+entries differ, by at most 4 ulp. On the AMD AVX-512 machine, fb4718d reproduced every array
+of ``golden.npz`` except wheel_limit's rewards: 109 entries, by at most 4 ulp (5.6e-17). On both,
+the current code matches fb4718d bit for bit, apart from the deliberate torque_limited change
+that the test names.
 
 Only public entry points are used (``gym.make``, ``gym.make_vec``, ``baselines.montecarlo.campaigns``),
 so the cases run unchanged on the old and the new code.
@@ -34,14 +38,29 @@ import numpy as np
 import ssap_env  # noqa: F401  (registers the ids)
 
 
+def _cpu_vendor() -> str:
+    """The CPU's vendor string (``/proc/cpuinfo``'s vendor_id, e.g. AuthenticAMD); "" where unknown."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("vendor_id"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return ""
+
+
 def cpu_class() -> str:
-    """``"avx512"`` or ``"avx2"``: the SIMD class numpy dispatches its float64 code to on this CPU."""
+    """``"avx512"``, ``"avx512_amd"`` or ``"avx2"``: the SIMD class numpy dispatches its float64 code to on
+    this CPU, with AMD's AVX-512 apart (its rewards differ from the other AVX-512 recording by a few ulp)."""
     from numpy._core._multiarray_umath import __cpu_features__
 
-    return "avx512" if __cpu_features__.get("AVX512F") else "avx2"
+    if not __cpu_features__.get("AVX512F"):
+        return "avx2"
+    return "avx512_amd" if _cpu_vendor() == "AuthenticAMD" else "avx512"
 
 
-GOLDEN = Path(__file__).parent / "data" / ("golden.npz" if cpu_class() == "avx512" else "golden_avx2.npz")
+GOLDEN = Path(__file__).parent / "data" / {"avx512": "golden.npz", "avx2": "golden_avx2.npz",
+                                           "avx512_amd": "golden_avx512_amd.npz"}[cpu_class()]
 #: copies in the vector cases: not a multiple of any SIMD block size, so the remainder block is covered
 NUM_ENVS = 37
 

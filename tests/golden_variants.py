@@ -4,8 +4,11 @@
 ``python tests/golden_variants.py --write`` records them into the file of this machine's CPU class (the reset
 path's numpy code picks its SIMD code by CPU, see golden_cases.py). ``golden_variants_avx2.npz`` was recorded on
 an AVX2 machine after commit 1646683, and every array equals what commit e2c3ef1 (before the realism package and
-the observation codes) computes on the same machine, checked when recording. No AVX-512 file yet: there the test
-is skipped with a line saying so. Never rewrite a file to make the test pass: a difference is a bug.
+the observation codes) computes on the same machine, checked when recording. ``golden_variants_avx512_amd.npz``
+is what commit 0194dd2 (the commit that recorded the AVX2 file) computes on the AMD AVX-512 machine of
+golden_cases.py, recorded on 2026-12-24: its arrays equal the AVX2 file's, every one. No file yet for the other
+AVX-512 class: there the test is skipped with a line saying so. Never rewrite a file to make the test pass: a
+difference is a bug.
 """
 
 from __future__ import annotations
