@@ -221,9 +221,10 @@ class FreezeStats(BaseCallback):
     """The ``VecNormalize`` observation and reward statistics stop adapting once the model has taken ``steps``
     env steps (``--freeze-stats-at``).
 
-    Why: a fine-tune at a small learning rate cannot follow statistics that keep moving under it (the policy's
-    inputs are rescaled while its weights barely change); freezing them late keeps what the policy was fitted
-    to. Checked at every env step; a run resumed past ``steps`` starts frozen (its checkpoint's statistics).
+    Why: the statistics rescale the policy's inputs as the visited states change; freezing them late keeps the
+    inputs the policy was fitted to, and tells whether their shift is what moves a run (docs/realism.md: for
+    the realistic variant's fine-tunes and from-scratch runs it was not). Checked at every env step; a run
+    resumed past ``steps`` starts frozen (its checkpoint's statistics).
     """
 
     def __init__(self, steps: int) -> None:

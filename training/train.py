@@ -119,7 +119,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                    help="with --init-from: keep the copied VecNormalize statistics fixed (default: they adapt)")
     p.add_argument("--freeze-stats-at", type=int, default=None, metavar="N",
                    help="the VecNormalize statistics stop adapting after N env steps (with or without --init-from; "
-                        "--freeze-stats is N = 0 for copied statistics)")
+                        "--freeze-stats keeps copied statistics fixed from the start)")
     p.add_argument("--eval-episodes", type=int, default=None,
                    help="episodes per evaluation, fixed starts (default 100, fewer for short runs)")
     p.add_argument("--eval-freq", type=int, default=None,
@@ -366,7 +366,8 @@ def plan_run(args: argparse.Namespace) -> Plan:
         raise ConfigError("--freeze-stats: the hyperparameters do not normalize (no statistics to keep)")
     if args.freeze_stats_at is not None:
         if args.freeze_stats:
-            raise ConfigError("--freeze-stats-at and --freeze-stats: give one (--freeze-stats is --freeze-stats-at 0)")
+            raise ConfigError("--freeze-stats-at and --freeze-stats: give one (--freeze-stats keeps copied statistics "
+                              "fixed from the start)")
         if args.freeze_stats_at < 0:
             raise ConfigError(f"--freeze-stats-at must be an integer >= 0 (env steps), got {args.freeze_stats_at}")
         if prep.normalize is None:
@@ -511,7 +512,8 @@ def learn(plan: Plan, built: Built, args: argparse.Namespace, t_start: float) ->
     return {"evaluation": evaluate(model, built.eval_env, plan.eval_episodes),
             "best_evaluation": eval_cb.best_figures(),
             "time_to_solve": eval_cb.time_to_solve,
-            # the step the statistics stopped adapting in this invocation (None: not yet, or already on resuming)
+            # the step the statistics stopped adapting in this invocation (None: not reached; a run resumed past
+            # --freeze-stats-at: the step it resumed from)
             "stats_frozen_at": None if freeze_cb is None else freeze_cb.frozen_at,
             "throughput": _throughput(trained, learn_time, built.base.step_time, eval_cb.eval_time, built.env,
                                       plan.prep.residual is not None)}
