@@ -309,3 +309,9 @@ class UnderactuatedPointingVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.f
     def states(self) -> NDArray[np.float64]:
         """Copy of the true states, (num_envs, 9)."""
         return self._x.copy()
+
+    @property
+    def parameter_rows(self) -> NDArray[np.float64]:
+        """Copy of each copy's drawn spacecraft parameters, (num_envs, len(PARAMS)) packed as
+        :data:`ssap_env.layout.PARAMS` (the true ones, whatever ``parameter_knowledge`` shows)."""
+        return self._p.copy()

@@ -37,6 +37,7 @@ CLIP_OBS, EPSILON = 10.0, 1e-8
 #: a label at least this far out is at the action bound (the env clips to [-1, 1])
 SATURATED = 0.999
 LOSSES = ("mse", "saturation", "asinh", "mse+asinh")
+LR_SCHEDULES = ("constant", "cosine")
 
 
 
@@ -63,6 +64,8 @@ class FitOptions:
         keep: "best" (the epoch with the lowest validation loss) or "last" (the last epoch).
         asinh_scale: the action scale of ``loss="asinh"`` (> 0).
         asinh_weight: the asinh term's weight in ``loss="mse+asinh"`` (>= 0).
+        lr_schedule: "constant" or "cosine" (the step size falls along a half cosine to 0 at the last
+            batch, so that the last epoch is not one noisy iterate of Adam at full step).
     """
 
     net_arch: tuple[int, ...] = (256, 256)
@@ -77,6 +80,7 @@ class FitOptions:
     keep: str = "best"
     asinh_scale: float = 1e-4
     asinh_weight: float = 0.05
+    lr_schedule: str = "constant"
 
     def __post_init__(self) -> None:
         if not self.net_arch or any(not isinstance(w, int) or w < 1 for w in self.net_arch):
@@ -98,6 +102,8 @@ class FitOptions:
             raise ValueError(f"asinh_scale must be > 0, got {self.asinh_scale!r}")
         if not (math.isfinite(self.asinh_weight) and self.asinh_weight >= 0):
             raise ValueError(f"asinh_weight must be >= 0, got {self.asinh_weight!r}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
 
 
 def action_loss(pred: Any, label: Any, loss: str, asinh_scale: float = 1e-4, asinh_weight: float = 0.05) -> Any:
@@ -156,10 +162,16 @@ def fit(obs: NDArray[np.float32], label: NDArray[np.float32], episode_of: NDArra
     history: list[dict[str, float]] = []
     best: tuple[float, dict[str, Any] | None, int] = (math.inf, None, -1)
     gen = torch.Generator().manual_seed(options.seed)
+    batches = options.epochs * math.ceil(len(xt) / options.batch_size)
+    done = 0
     for epoch in range(options.epochs):
         order = torch.randperm(len(xt), generator=gen)
         total = 0.0
         for k in range(0, len(order), options.batch_size):
+            if options.lr_schedule == "cosine":
+                for group in opt.param_groups:
+                    group["lr"] = 0.5 * options.learning_rate * (1.0 + math.cos(math.pi * done / batches))
+            done += 1
             idx = order[k:k + options.batch_size]
             loss = torch.mean(action_loss(forward(xt[idx]), yt[idx], options.loss, options.asinh_scale,
                                           options.asinh_weight))
@@ -186,8 +198,9 @@ def fit(obs: NDArray[np.float32], label: NDArray[np.float32], episode_of: NDArra
 
 
 def write_agent(out: Path, fitted: dict[str, Any], env_kwargs: dict[str, Any], options: FitOptions,
-                card_extra: dict[str, Any]) -> Path:
-    """The agent folder: the fitted actor inside a PPO model, its statistics and its card."""
+                card_extra: dict[str, Any], env_id: str = ENV_ID) -> Path:
+    """The agent folder: the fitted actor inside a PPO model, its statistics and its card (``env_id`` with
+    ``env_kwargs``: the env it was fitted for)."""
     import gymnasium as gym
     import torch
     from stable_baselines3 import PPO
@@ -197,7 +210,7 @@ def write_agent(out: Path, fitted: dict[str, Any], env_kwargs: dict[str, Any], o
     import ssap_env  # noqa: F401  (registers the ids)
 
     out.mkdir(parents=True, exist_ok=True)
-    venv = DummyVecEnv([lambda: gym.make(ENV_ID, **env_kwargs)])
+    venv = DummyVecEnv([lambda: gym.make(env_id, **env_kwargs)])
     norm = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=CLIP_OBS, epsilon=EPSILON)
     rms = norm.obs_rms
     assert isinstance(rms, RunningMeanStd)  # a Box observation: one set of statistics
@@ -217,7 +230,7 @@ def write_agent(out: Path, fitted: dict[str, Any], env_kwargs: dict[str, Any], o
     from training.train import _git_commit
 
     commit, dirty = _git_commit()
-    card = {"algo": "ppo", "residual": False, "residual_kwargs": None, "env_id": ENV_ID, "env_kwargs": env_kwargs,
+    card = {"algo": "ppo", "residual": False, "residual_kwargs": None, "env_id": env_id, "env_kwargs": env_kwargs,
             "normalize": True, "git_commit": commit, "git_dirty": dirty,
             "git_commit_read": "when the fit started", "policy_kwargs": {**policy_kwargs, "activation_fn": "tanh"},
             "imitation": {"fit": asdict(options), "best_epoch": fitted["best_epoch"],
@@ -243,6 +256,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--weight-decay", type=float, default=FitOptions.weight_decay)
     parser.add_argument("--asinh-scale", type=float, default=FitOptions.asinh_scale)
     parser.add_argument("--asinh-weight", type=float, default=FitOptions.asinh_weight)
+    parser.add_argument("--lr-schedule", choices=LR_SCHEDULES, default=FitOptions.lr_schedule)
     parser.add_argument("--keep", choices=("best", "last"), default=FitOptions.keep,
                         help="the epoch written: the lowest validation loss, or the last")
     parser.add_argument("--validate", type=int, default=0, metavar="N",
@@ -254,7 +268,8 @@ def main(argv: list[str] | None = None) -> int:
         options = FitOptions(net_arch=tuple(args.net_arch), epochs=args.epochs, batch_size=args.batch_size,
                              learning_rate=args.learning_rate, validation=args.validation, seed=args.seed,
                              loss=args.loss, weight_decay=args.weight_decay, keep=args.keep,
-                             asinh_scale=args.asinh_scale, asinh_weight=args.asinh_weight)
+                             asinh_scale=args.asinh_scale, asinh_weight=args.asinh_weight,
+                             lr_schedule=args.lr_schedule)
     except ValueError as e:
         parser.error(str(e))
     settings = []
