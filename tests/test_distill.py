@@ -70,6 +70,7 @@ def test_rounds_resume_extend_and_refuse_other_settings(tmp_path):
     assert [r["flown_by"] for r in summary["rounds"]] == ["law"]
     card = json.loads((out / "agent" / "card.json").read_text())
     assert card["env_id"] == "UnderactuatedPointing-v0" and card["distillation"]["round"] == 0
+    assert card["git_commit_read"] == "when this invocation of the distillation started"
     stamp = (out / "round_00.npz").stat().st_mtime_ns
     summary = distill(_tiny(rounds=2), out, log=lambda _: None)  # round 0 kept, round 1 flown by agent_00
     assert (out / "round_00.npz").stat().st_mtime_ns == stamp

@@ -113,6 +113,16 @@ def _training(card: dict[str, Any]) -> list[str]:
     lines.append(f"- Commit {commits}" + (f" ({card['git_commit_note']})" if card.get("git_commit_note") else "")
                  + ".")
     wall = float(card.get("wall_time_s") or 0)
+    d = card.get("distillation")
+    if d is not None:  # training.imitation.distill: DAgger rounds, no RL
+        fit = d["fit"]
+        labels = "privileged labels: the drawn parameters" if d["privileged"] else "labels from the observation"
+        lines.append(f"- DAgger from the analytic law ({labels}): "
+                     f"round {d['round']} of the distillation, fitted on the {card['data_steps']:,} labelled steps of "
+                     f"rounds 0..{d['round']} ({d['episodes']} starts each, seeds from {d['seed']}); network "
+                     f"{fit['net_arch']}, {fit['epochs']} epochs, {fit['loss']} loss, {fit['lr_schedule']} step "
+                     f"size from {fit['learning_rate']:g}; this round's flight and fit took {wall:,.0f} s.")
+        return lines
     lines.append(f"- Seed {card.get('seed')}, {steps:,} environment steps, wall time {wall:,.0f} s "
                  f"({wall / 60:.0f} min), hyperparameters `{card.get('hyperparams_file')}`"
                  f" (`{card.get('hyperparams', {}).get('policy_kwargs')}`).")

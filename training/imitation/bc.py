@@ -198,9 +198,11 @@ def fit(obs: NDArray[np.float32], label: NDArray[np.float32], episode_of: NDArra
 
 
 def write_agent(out: Path, fitted: dict[str, Any], env_kwargs: dict[str, Any], options: FitOptions,
-                card_extra: dict[str, Any], env_id: str = ENV_ID) -> Path:
+                card_extra: dict[str, Any], env_id: str = ENV_ID, commit: tuple[str | None, bool | None] | None = None
+                ) -> Path:
     """The agent folder: the fitted actor inside a PPO model, its statistics and its card (``env_id`` with
-    ``env_kwargs``: the env it was fitted for)."""
+    ``env_kwargs``: the env it was fitted for; ``commit``: (hash, dirty) read by the caller when its work
+    started, else now)."""
     import gymnasium as gym
     import torch
     from stable_baselines3 import PPO
@@ -229,9 +231,9 @@ def write_agent(out: Path, fitted: dict[str, Any], env_kwargs: dict[str, Any], o
     norm.save(str(out / "vecnormalize.pkl"))
     from training.train import _git_commit
 
-    commit, dirty = _git_commit()
+    commit_hash, dirty = commit if commit is not None else _git_commit()
     card = {"algo": "ppo", "residual": False, "residual_kwargs": None, "env_id": env_id, "env_kwargs": env_kwargs,
-            "normalize": True, "git_commit": commit, "git_dirty": dirty,
+            "normalize": True, "git_commit": commit_hash, "git_dirty": dirty,
             "git_commit_read": "when the fit started", "policy_kwargs": {**policy_kwargs, "activation_fn": "tanh"},
             "imitation": {"fit": asdict(options), "best_epoch": fitted["best_epoch"],
                           "train_samples": fitted["train_samples"],

@@ -202,7 +202,9 @@ def _load_data(out: Path, rounds: int, episodes: int) -> tuple[NDArray[np.float3
 def distill(options: DistillOptions, out: Path, log: Any = print) -> dict[str, Any]:
     """Run (or resume) the rounds into ``out``; the summary."""
     from training.loading import load_agent
+    from training.train import _git_commit
 
+    commit = _git_commit()  # the code this invocation runs (a file edited later does not change it)
     out.mkdir(parents=True, exist_ok=True)
     manifest = out / "distill.json"
     settings = options.as_json()
@@ -244,7 +246,9 @@ def distill(options: DistillOptions, out: Path, log: Any = print) -> dict[str, A
         command = " ".join(["python -m training.imitation.distill", *sys.argv[1:]])
         write_agent(agent_dir, fitted, options.full_env_kwargs, options.fit,
                     {"command": command, "distillation": {**settings, "round": r, "rounds_data": r + 1},
-                     "wall_time_s": fly_s + fit_s, "data_steps": int(len(obs))}, env_id=options.env_id)
+                     "wall_time_s": fly_s + fit_s, "data_steps": int(len(obs)),
+                     "git_commit_read": "when this invocation of the distillation started"},
+                    env_id=options.env_id, commit=commit)
         atomic_write_text(info_path, json.dumps(info, indent=1) + "\n")
         log(f"round {r}: {info['flown_by']} flew {options.episodes} starts, held {info['held']} "
             f"({100 * info['held_share']:.1f} %), {info['steps']:,} steps ({fly_s:.0f} s); fit on "
