@@ -94,3 +94,17 @@ def test_the_command_line_refuses_bad_input(capsys):
         main(["--out", "unused", "--rounds", "0"])
     assert e.value.code == 2
     assert "rounds must be an integer >= 1" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("unit", [False, True])
+def test_a_constant_input_keeps_unit_scale_when_asked(unit):
+    from training.imitation.bc import fit
+
+    rng = np.random.default_rng(0)
+    obs = np.column_stack([rng.normal(size=300), np.full(300, 0.37)]).astype(np.float32)
+    label = np.tanh(obs[:, :1]).repeat(2, axis=1)
+    fitted = fit(obs, label, np.arange(300) // 30,
+                 FitOptions(net_arch=(4,), epochs=1, unit_constant=unit, keep="last"))
+    assert fitted["constant_inputs"] == [1]
+    assert fitted["obs_var"][0] == pytest.approx(obs[:, 0].astype(np.float64).var())
+    assert (fitted["obs_var"][1] == 1.0) if unit else (fitted["obs_var"][1] < 1e-12)

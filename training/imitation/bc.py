@@ -66,6 +66,11 @@ class FitOptions:
         asinh_weight: the asinh term's weight in ``loss="mse+asinh"`` (>= 0).
         lr_schedule: "constant" or "cosine" (the step size falls along a half cosine to 0 at the last
             batch, so that the last epoch is not one noisy iterate of Adam at full step).
+        unit_constant: an observation entry that the data holds constant (the sensor axis; the nominal J,
+            |H| and g_max under ``parameter_knowledge="nominal"``) keeps scale 1 in the normalization instead
+            of 1 / sqrt(epsilon) = 1e4, so that a value the data never showed (the drifting true |H| that
+            ``parameter_knowledge="drawn"`` shows under an external torque) moves the network by its own
+            size, not by 1e4 times it (then clipped to +-10).
     """
 
     net_arch: tuple[int, ...] = (256, 256)
@@ -81,6 +86,7 @@ class FitOptions:
     asinh_scale: float = 1e-4
     asinh_weight: float = 0.05
     lr_schedule: str = "constant"
+    unit_constant: bool = False
 
     def __post_init__(self) -> None:
         if not self.net_arch or any(not isinstance(w, int) or w < 1 for w in self.net_arch):
@@ -102,6 +108,8 @@ class FitOptions:
             raise ValueError(f"asinh_scale must be > 0, got {self.asinh_scale!r}")
         if not (math.isfinite(self.asinh_weight) and self.asinh_weight >= 0):
             raise ValueError(f"asinh_weight must be >= 0, got {self.asinh_weight!r}")
+        if not isinstance(self.unit_constant, bool):
+            raise ValueError(f"unit_constant must be True or False, got {self.unit_constant!r}")
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
 
@@ -146,6 +154,9 @@ def fit(obs: NDArray[np.float32], label: NDArray[np.float32], episode_of: NDArra
     torch.set_num_threads(1)
     mean = obs.astype(np.float64).mean(axis=0)
     var = obs.astype(np.float64).var(axis=0)
+    constant = var <= (1e-6 * np.maximum(np.abs(mean), 1.0)) ** 2
+    if options.unit_constant:
+        var = np.where(constant, 1.0, var)
     x = np.clip((obs - mean) / np.sqrt(var + EPSILON), -CLIP_OBS, CLIP_OBS).astype(np.float32)
     episodes = np.unique(episode_of)
     rng = np.random.default_rng(options.seed)
@@ -193,6 +204,7 @@ def fit(obs: NDArray[np.float32], label: NDArray[np.float32], episode_of: NDArra
             best = (score, {k: v.detach().clone() for k, v in actor.state_dict().items()}, epoch + 1)
     assert best[1] is not None
     return {"state": best[1], "best_epoch": best[2], "obs_mean": mean, "obs_var": var, "history": history,
+            "constant_inputs": [int(i) for i in np.flatnonzero(constant)],
             "train_samples": int((~is_val).sum()), "validation_samples": int(is_val.sum()),
             "validation_episodes": len(held)}
 
@@ -236,6 +248,7 @@ def write_agent(out: Path, fitted: dict[str, Any], env_kwargs: dict[str, Any], o
             "normalize": True, "git_commit": commit_hash, "git_dirty": dirty,
             "git_commit_read": "when the fit started", "policy_kwargs": {**policy_kwargs, "activation_fn": "tanh"},
             "imitation": {"fit": asdict(options), "best_epoch": fitted["best_epoch"],
+                          "constant_inputs": fitted.get("constant_inputs", []),
                           "train_samples": fitted["train_samples"],
                           "validation_samples": fitted["validation_samples"],
                           "validation_episodes": fitted["validation_episodes"], "history": fitted["history"]},

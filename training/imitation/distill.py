@@ -328,6 +328,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--loss", choices=LOSSES, default=FitOptions.loss)
     parser.add_argument("--lr-schedule", choices=LR_SCHEDULES, default="cosine")
     parser.add_argument("--fit-seed", type=int, default=FitOptions.seed)
+    parser.add_argument("--scale-constant-inputs", dest="unit_constant", action="store_false",
+                        help="normalize entries the data holds constant by 1 / sqrt(epsilon) as VecNormalize "
+                             "does, not by 1 (FitOptions.unit_constant)")
     parser.add_argument("--torch-threads", type=int, default=1)
     args = parser.parse_args(argv)
     import torch
@@ -341,7 +344,7 @@ def main(argv: list[str] | None = None) -> int:
                                  fit=FitOptions(net_arch=tuple(args.net_arch), epochs=args.epochs,
                                                 batch_size=args.batch_size, learning_rate=args.learning_rate,
                                                 loss=args.loss, seed=args.fit_seed, keep="last",
-                                                lr_schedule=args.lr_schedule))
+                                                lr_schedule=args.lr_schedule, unit_constant=args.unit_constant))
         summary = distill(options, args.out)
     except ValueError as e:
         parser.error(str(e))
