@@ -96,6 +96,18 @@ def _flight(tmp: Path, *args: str) -> Any:
     return flight.run([*[str(tmp / a) if a in ("empty", "missing") else a for a in args], "--out", str(tmp / "fl")])
 
 
+def _distill_options(**kwargs: Any) -> Any:
+    from training.imitation.distill import DistillOptions
+
+    return DistillOptions(**kwargs)
+
+
+def _fit_options(**kwargs: Any) -> Any:
+    from training.imitation.bc import FitOptions
+
+    return FitOptions(**kwargs)
+
+
 def _train(tmp: Path, *args: str) -> Any:
     from training import train
 
@@ -354,6 +366,13 @@ CASES: tuple[Case, ...] = (
     Case("python -m training.compare --agents <agent with a truncated vecnormalize.pkl>",
          lambda tmp: _compare(tmp, "--agents", str(_damaged_agent(tmp, "vecnormalize.pkl", 0.5))),
          ValueError, ("vecnormalize.pkl", "normalization statistics", "corrupt")),
+    # --- distillation of the law (training.imitation.distill)
+    Case("DistillOptions(rounds=0)", lambda _: _distill_options(rounds=0), ValueError, ("rounds", "0", ">= 1")),
+    Case("DistillOptions(beta=1.5)", lambda _: _distill_options(beta=1.5), ValueError, ("beta", "1.5", "[0, 1]")),
+    Case("DistillOptions(seed=12000, episodes=200)", lambda _: _distill_options(seed=12000, episodes=200),
+         ValueError, ("seeds 12000..", "overlap", "12345..13344")),
+    Case("FitOptions(lr_schedule='step')", lambda _: _fit_options(lr_schedule="step"),
+         ValueError, ("lr_schedule", "'step'", "('constant', 'cosine')")),
     # --- export and flight loop (the CLIs print these as one "error:" line and exit 2)
     Case("python -m training.export nope --out DIR", lambda tmp: _export(tmp, "nope"),
          UsageError, ("AGENT", "'nope'", "allowed: all, hmax1/residual_ppo")),

@@ -301,18 +301,19 @@ def _robustness(s: dict[str, Any]) -> str:
 
 
 _ROBUSTNESS_DOUBLE = ("python -m training.robustness --episodes 24 --workers 1 --levels double --hold-time 60 --agents "
-                      "training/agents/realistic/dr_hold_ppo training/agents/realistic/dr_wide_ppo --out "
-                      "docs/results/robustness_double")
+                      "training/agents/realistic/dr_hold_ppo training/agents/realistic/dr_wide_ppo "
+                      "training/agents/realistic/dagger_law --out docs/results/robustness_double")
 _ROBUSTNESS = ("python -m training.robustness --episodes 24 --workers 1 --hold-time 60 --agents "
                "training/agents/precision_ppo training/agents/residual_ppo training/agents/realistic/dr_precision_ppo "
-               "training/agents/realistic/dr_hold_ppo --out docs/results/robustness")
+               "training/agents/realistic/dr_hold_ppo training/agents/realistic/dagger_law --out "
+               "docs/results/robustness")
 _ROBUSTNESS_EXTRAS = ("python -m training.robustness --episodes 24 --workers 1 --levels double --hold-time 60 --knobs "
                       "'gyro ARW (rad/s/sqrt(Hz))' 'friction Coulomb (N m)' --agents runs/dr_hold60_ls3 "
                       "runs/dr_hold60_ls3_rate_estimate runs/dr_hold60_ls3_both --out docs/results/robustness_extras")
 _COMPARE_REALISTIC = ("python -m training.compare --env UnderactuatedPointingRealistic-v0 --episodes 1000 --seed 12345 "
                       "--allow-env-mismatch --policies analytic --agents training/agents/realistic/dr_precision_ppo "
-                      "training/agents/realistic/dr_hold_ppo training/agents/realistic/dr_wide_ppo --out "
-                      "docs/results/compare_realistic")
+                      "training/agents/realistic/dr_hold_ppo training/agents/realistic/dr_wide_ppo "
+                      "training/agents/realistic/dagger_law --out docs/results/compare_realistic")
 
 _CAPTURE = ("python -m training.compare{env} --episodes 200 --seed 12345 --env-kwargs initial_state:near_target "
             "--allow-env-mismatch --policies analytic --agents training/agents/realistic/dr_hold_ppo "
