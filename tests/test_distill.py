@@ -71,12 +71,18 @@ def test_rounds_resume_extend_and_refuse_other_settings(tmp_path):
     card = json.loads((out / "agent" / "card.json").read_text())
     assert card["env_id"] == "UnderactuatedPointing-v0" and card["distillation"]["round"] == 0
     assert card["git_commit_read"] == "when this invocation of the distillation started"
+    assert [v["from_round"] for v in card["invocations"]] == [0]
     stamp = (out / "round_00.npz").stat().st_mtime_ns
     summary = distill(_tiny(rounds=2), out, log=lambda _: None)  # round 0 kept, round 1 flown by agent_00
     assert (out / "round_00.npz").stat().st_mtime_ns == stamp
     assert [r["flown_by"] for r in summary["rounds"]] == ["law", "agent_00"]
     assert summary["rounds"][1]["data_steps"] == summary["rounds"][0]["steps"] + summary["rounds"][1]["steps"]
     assert (out / "check_01.json").exists() and summary["check"]["agent"] == "agent_01"
+    runs = json.loads((out / "invocations.json").read_text())
+    assert [v["from_round"] for v in runs] == [0, 1]  # the second invocation began at round 1
+    assert [v["from_round"] for v in json.loads((out / "agent_01" / "card.json").read_text())["invocations"]] == [0, 1]
+    distill(_tiny(rounds=2), out, log=lambda _: None)  # nothing left to fit: no new invocation recorded
+    assert len(json.loads((out / "invocations.json").read_text())) == 2
     shares = summary["held_share_by_agent"]
     assert set(shares) == {"agent_00", "agent_01"}
     best = max(shares.values())

@@ -10,16 +10,16 @@ the law labels every state it visits; each round refits the network on all round
 (:func:`training.imitation.bc.fit`). The agent it writes is a plain PPO ``MlpPolicy`` (the network alone:
 no law, no solver at run time), so it loads, compares, exports and fine-tunes like any trained agent.
 
-Every start of round r is ``env.reset(seed=seed + r * episodes + i)``, flown deterministically in the
-native vector env (``--n-envs`` copies; a copy that ends is reset with the next start). Output ``DIR``:
-``distill.json`` (the settings; a rerun with other settings is refused), per round ``round_RR.npz`` (``obs``,
-``label``, ``episode``) and ``round_RR.json`` (who flew, success, held time, wall times), the agent of
-each round ``agent_RR/`` (fitted on rounds 0..RR), ``check_RR.json`` (the last agent flown on the next
-round's starts) and ``agent/`` (the agent that held most on the starts flown after its fit: agent_RR's
-are round RR + 1's), then ``summary.json``
-and ``report.md``. A rerun resumes after the last finished round; one with more ``--rounds`` goes on.
-Seeds overlapping the comparison's held-out starts (``training.compare --seed 12345``, 1,000 starts) are
-refused.
+Every start of round r is ``env.reset(seed=seed + r * episodes + i)``, flown deterministically in the native
+vector env (``--n-envs`` copies; a copy that ends is reset with the next start). Output ``DIR``:
+``distill.json`` (the settings; a rerun with other settings is refused), ``invocations.json`` (each invocation
+that fitted a round: its first round, commit and command; a card lists those up to its round), per round
+``round_RR.npz`` (``obs``, ``label``, ``episode``) and ``round_RR.json`` (who flew, success, held time, wall
+times), the agent of each round ``agent_RR/`` (fitted on rounds 0..RR), ``check_RR.json`` (the last agent
+flown on the next round's starts) and ``agent/`` (the agent that held most on the starts flown after its fit:
+agent_RR's are round RR + 1's), then ``summary.json`` and ``report.md``. A rerun resumes after the last
+finished round; one with more ``--rounds`` goes on. Seeds overlapping the comparison's held-out starts
+(``training.compare --seed 12345``, 1,000 starts) are refused.
 """
 
 from __future__ import annotations
@@ -214,6 +214,17 @@ def distill(options: DistillOptions, out: Path, log: Any = print) -> dict[str, A
         if {**old, "rounds": None} != {**settings, "rounds": None}:
             raise ValueError(f"{out} holds a distillation with other settings ({manifest}); choose another --out")
     atomic_write_text(manifest, json.dumps(settings, indent=1) + "\n")
+    # every invocation that fits a round, with its commit: an agent's card lists those up to its round
+    log_path = out / "invocations.json"
+    invocations: list[dict[str, Any]] = json.loads(log_path.read_text()) if log_path.exists() else []
+    first_new = next((r for r in range(options.rounds) if not (_round_path(out, r, ".json").exists()
+                                                                and (out / f"agent_{r:02d}" / "card.json").exists())),
+                     None)
+    command = " ".join(["python -m training.imitation.distill", *sys.argv[1:]])
+    if first_new is not None:
+        invocations.append({"from_round": first_new, "git_commit": commit[0], "git_dirty": commit[1],
+                            "command": command})
+        atomic_write_text(log_path, json.dumps(invocations, indent=1) + "\n")
     rounds: list[dict[str, Any]] = []
     for r in range(options.rounds):
         agent_dir = out / f"agent_{r:02d}"
@@ -243,9 +254,9 @@ def distill(options: DistillOptions, out: Path, log: Any = print) -> dict[str, A
                 "t_held_s_median": float(np.median(flown["time_s"][held])) if held.any() else math.nan,
                 "fly_wall_s": fly_s, "fit_wall_s": fit_s, "best_epoch": fitted["best_epoch"],
                 "validation_mse": fitted["history"][fitted["best_epoch"] - 1]["validation_mse"]}
-        command = " ".join(["python -m training.imitation.distill", *sys.argv[1:]])
         write_agent(agent_dir, fitted, options.full_env_kwargs, options.fit,
                     {"command": command, "distillation": {**settings, "round": r, "rounds_data": r + 1},
+                     "invocations": [v for v in invocations if v["from_round"] <= r],
                      "wall_time_s": fly_s + fit_s, "data_steps": int(len(obs)),
                      "git_commit_read": "when this invocation of the distillation started"},
                     env_id=options.env_id, commit=commit)
