@@ -107,6 +107,10 @@ class DistillOptions:
     def as_json(self) -> dict[str, Any]:
         return {**asdict(self), "fit": {**asdict(self.fit), "net_arch": list(self.fit.net_arch)}}
 
+    def round_seeds(self, r: int) -> list[int]:
+        """The seeds of round ``r``'s starts (round ``rounds`` is the last agent's check)."""
+        return [self.seed + r * self.episodes + i for i in range(self.episodes)]
+
 
 def privileged_observations(obs: NDArray[np.float32], parameter_rows: NDArray[np.float64],
                             nominal: Any) -> NDArray[np.float32]:
@@ -149,9 +153,9 @@ def fly(options: DistillOptions, seeds: list[int], learner: Any = None, beta: fl
     law_steps = np.zeros(len(seeds), dtype=np.int64)
     active = np.ones(n, dtype=bool)
     nominal = venv.scenario.params
+    drawn = venv.parameter_rows  # they change only at a reset
     while active.any():
-        label, _ = law.predict(privileged_observations(obs, venv.parameter_rows, nominal) if options.privileged
-                               else obs)
+        label, _ = law.predict(privileged_observations(obs, drawn, nominal) if options.privileged else obs)
         act = np.flatnonzero(active)
         obs_rows.append(obs[act].copy())
         label_rows.append(label[act])
@@ -178,6 +182,7 @@ def fly(options: DistillOptions, seeds: list[int], learner: Any = None, beta: fl
             if any(s is not None for s in nxt):
                 mask = np.array([s is not None for s in nxt])
                 obs, _ = venv.reset(seed=nxt, options={"reset_mask": mask})
+                drawn = venv.parameter_rows
     venv.close()
     return {"obs": np.concatenate(obs_rows).astype(np.float32), "label": np.concatenate(label_rows),
             "episode": np.concatenate(episode_rows), "success": success, "steps": steps,
@@ -186,6 +191,11 @@ def fly(options: DistillOptions, seeds: list[int], learner: Any = None, beta: fl
 
 def _round_path(out: Path, r: int, suffix: str) -> Path:
     return out / f"round_{r:02d}{suffix}"
+
+
+def _finished(out: Path, r: int) -> bool:
+    """Whether round ``r`` has its record and its agent (a rerun skips it)."""
+    return _round_path(out, r, ".json").exists() and (out / f"agent_{r:02d}" / "card.json").exists()
 
 
 def _load_data(out: Path, rounds: int, episodes: int) -> tuple[NDArray[np.float32], NDArray[np.float32],
@@ -217,9 +227,7 @@ def distill(options: DistillOptions, out: Path, log: Any = print) -> dict[str, A
     # every invocation that fits a round, with its commit: an agent's card lists those up to its round
     log_path = out / "invocations.json"
     invocations: list[dict[str, Any]] = json.loads(log_path.read_text()) if log_path.exists() else []
-    first_new = next((r for r in range(options.rounds) if not (_round_path(out, r, ".json").exists()
-                                                                and (out / f"agent_{r:02d}" / "card.json").exists())),
-                     None)
+    first_new = next((r for r in range(options.rounds) if not _finished(out, r)), None)
     command = " ".join(["python -m training.imitation.distill", *sys.argv[1:]])
     if first_new is not None:
         invocations.append({"from_round": first_new, "git_commit": commit[0], "git_dirty": commit[1],
@@ -229,14 +237,15 @@ def distill(options: DistillOptions, out: Path, log: Any = print) -> dict[str, A
     for r in range(options.rounds):
         agent_dir = out / f"agent_{r:02d}"
         info_path = _round_path(out, r, ".json")
-        if info_path.exists() and (agent_dir / "card.json").exists():
+        if _finished(out, r):
             rounds.append(json.loads(info_path.read_text()))
             continue
-        seeds = [options.seed + r * options.episodes + i for i in range(options.episodes)]
+        seeds = options.round_seeds(r)
         t0 = time.perf_counter()
         learner = None if r == 0 else load_agent(out / f"agent_{r - 1:02d}")
         flown = fly(options, seeds, learner, options.beta, np.random.default_rng([options.seed, r]))
         fly_s = time.perf_counter() - t0
+
         def save(tmp: str, d: dict[str, Any] = flown) -> None:
             with open(tmp, "wb") as f:  # an open file: np.savez would append ".npz" to the temporary name
                 np.savez_compressed(f, obs=d["obs"], label=d["label"], episode=d["episode"])
@@ -272,7 +281,7 @@ def distill(options: DistillOptions, out: Path, log: Any = print) -> dict[str, A
         check = json.loads(check_path.read_text())
     else:
         r = options.rounds
-        seeds = [options.seed + r * options.episodes + i for i in range(options.episodes)]
+        seeds = options.round_seeds(r)
         t0 = time.perf_counter()
         flown = fly(options, seeds, load_agent(out / f"agent_{r - 1:02d}"), options.beta,
                     np.random.default_rng([options.seed, r]))
