@@ -108,6 +108,12 @@ def _fit_options(**kwargs: Any) -> Any:
     return FitOptions(**kwargs)
 
 
+def _collect_options(**kwargs: Any) -> Any:
+    from training.imitation.collect import CollectOptions
+
+    return CollectOptions(episodes=10, seed=100000, **kwargs)
+
+
 def _train(tmp: Path, *args: str) -> Any:
     from training import train
 
@@ -373,6 +379,13 @@ CASES: tuple[Case, ...] = (
          ValueError, ("seeds 12000..", "overlap", "12345..13344")),
     Case("FitOptions(lr_schedule='step')", lambda _: _fit_options(lr_schedule="step"),
          ValueError, ("lr_schedule", "'step'", "('constant', 'cosine')")),
+    Case("FitOptions(switch_ramp=0.5)", lambda _: _fit_options(switch_ramp=0.5),
+         ValueError, ("switch_ramp", "0.5", "cap >= 1")),
+    Case("CollectOptions(perturb_every=1)", lambda _: _collect_options(perturb_every=1),
+         ValueError, ("perturb_every", "1", "integer >= 2")),
+    Case("CollectOptions(perturb_every=10, perturb_std=-1)",
+         lambda _: _collect_options(perturb_every=10, perturb_std=-1.0),
+         ValueError, ("perturb_std", "-1.0", "> 0")),
     # --- export and flight loop (the CLIs print these as one "error:" line and exit 2)
     Case("python -m training.export nope --out DIR", lambda tmp: _export(tmp, "nope"),
          UsageError, ("AGENT", "'nope'", "allowed: all, hmax1/residual_ppo")),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -131,11 +132,37 @@ def test_dagger_labels_every_kth_learner_step_and_moves_the_experts_clock(agent,
         CollectOptions(episodes=1, seed=900, label_every=0)
 
 
+def test_pushes_fly_a_noisy_action_every_kth_step_and_label_the_experts(tmp_path):
+    options = CollectOptions(episodes=2, seed=910, time_limit_s=5.0, perturb_every=7, perturb_std=0.3)
+    collect(options, tmp_path, make_expert=FakeExpert)
+    for path in sorted((tmp_path / "episodes").glob("*.npz")):
+        with np.load(path) as z:
+            np.testing.assert_allclose(z["label"], _expert(z["obs"]), atol=1e-6)  # the expert's, pushed or not
+            pushed = np.flatnonzero(np.any(z["flown"] != z["label"], axis=1))
+            np.testing.assert_array_equal(pushed, np.arange(7, 50, 7))  # every 7th step but the first
+            assert np.all(np.abs(z["flown"]) <= 1) and 0.05 < np.std(z["flown"][pushed] - z["label"][pushed]) < 1
+    # a collection from before the option resumes under it: its key at the default matches
+    old = json.loads((tmp_path / "collect.json").read_text())
+    unpushed = tmp_path / "old"
+    collect(CollectOptions(episodes=1, seed=910, time_limit_s=5.0), unpushed, make_expert=FakeExpert)
+    manifest = json.loads((unpushed / "collect.json").read_text())
+    del manifest["perturb_every"], manifest["perturb_std"]
+    (unpushed / "collect.json").write_text(json.dumps(manifest))
+    assert collect(CollectOptions(episodes=2, seed=910, time_limit_s=5.0), unpushed, make_expert=FakeExpert)["ran"] == 1
+    with pytest.raises(ValueError, match="other settings"):
+        collect(CollectOptions(episodes=2, seed=910, time_limit_s=5.0, perturb_every=3), tmp_path / "old",
+                make_expert=FakeExpert)
+    assert old["perturb_every"] == 7
+
+
 @pytest.mark.parametrize("args, match", [
     (["--beta", "2"], "beta must be in"),
     (["--seed", "13000"], "overlaps the comparison's held-out starts"),
     (["--env-kwargs", "action_mode:momentum"], "action_mode='torque'"),
     (["--workers", "0"], "--workers must be between"),
+    (["--perturb-every", "1"], "perturb_every must be 0 (off) or an integer >= 2"),
+    (["--perturb-every", "5", "--perturb-std", "0"], "perturb_std must be a finite standard deviation > 0"),
+    (["--perturb-every", "5", "--learner", "x"], "perturb_every needs the expert to fly"),
 ])
 def test_bad_collections_name_the_parameter(tmp_path, capsys, args, match):
     base = {"--episodes": "2", "--seed": "500", "--out": str(tmp_path)}
@@ -210,6 +237,24 @@ def test_a_saturation_fit_learns_bang_bang_labels_after_the_clip():
     assert {"train_loss", "validation_mse", "validation_loss", "validation_clipped_mse"} <= set(last)
 
 
+def test_switch_ramp_labels_are_lines_through_zero_at_each_switch():
+    from training.imitation.bc import switch_ramp_labels
+
+    # wheel 1: +1 x5, -1 x3, a small hold torque; wheel 2: -1 x2, 0.3 (a switch inside a step), +1 x6
+    label = np.array([[1, -1], [1, -1], [1, 0.3], [1, 1], [1, 1], [-1, 1], [-1, 1], [-1, 1], [1e-5, 1],
+                      [1, 1], [1, -1], [-1, -1]], dtype=np.float32)
+    episode_of = np.array([0] * 9 + [1] * 3)
+    got = switch_ramp_labels(label, episode_of, cap=4.0)
+    # an episode's first and last steps are no switch: a run that touches them ramps only at its inner end
+    np.testing.assert_array_equal(got[:, 0], np.float32([4, 4, 4, 3, 1, -1, -3, -1, 1e-5, 3, 1, -1]))
+    np.testing.assert_array_equal(got[:, 1], np.float32([-3, -1, 0.3, 1, 3, 4, 4, 4, 4, 1, -1, -3]))
+    np.testing.assert_array_equal(np.clip(got, -1, 1), label)  # what the env flies is the label
+    np.testing.assert_array_equal(switch_ramp_labels(label[:1], episode_of[:1], 4.0), [[4, -4]])  # spans it
+    for bad in (0.5, -1.0, math.inf, True):
+        with pytest.raises(ValueError, match="switch_ramp must be 0"):
+            FitOptions(switch_ramp=bad)
+
+
 def test_a_pipeline_record_from_before_the_loss_option_resumes(tmp_path):
     from training.imitation.pipeline import PipelineOptions, _options_dict, run_pipeline
 
@@ -273,3 +318,35 @@ def test_bc_takes_collections_that_differ_only_in_their_hold(tmp_path, capsys):
     with pytest.raises(SystemExit):
         bc_main([str(tmp_path / "a"), str(tmp_path / "c"), "--out", str(tmp_path / "agent2"), *fit_args])
     assert "different env keywords" in capsys.readouterr().err
+
+
+def test_an_ensemble_is_one_network_that_averages_its_members(agent, tmp_path):
+    """Merged fits (hidden layers side by side, the output averaged) act as the mean of the members' outputs."""
+    import torch
+
+    from training.imitation.bc import _actor
+    from training.imitation.ensemble import main as ensemble_main
+    from training.imitation.ensemble import merge_actors
+    from training.loading import load_agent
+
+    torch.manual_seed(3)
+    members = [_actor(38, (8, 5, 4)) for _ in range(3)]
+    merged = _actor(38, (24, 15, 12))
+    merged.load_state_dict(merge_actors([m.state_dict() for m in members]))
+    x = torch.randn(64, 38)
+    with torch.no_grad():
+        want = torch.stack([m["action_net"](m["policy_net"](x)) for m in members]).mean(dim=0)
+        torch.testing.assert_close(merged["action_net"](merged["policy_net"](x)), want, rtol=1e-5, atol=1e-6)
+    with pytest.raises(ValueError, match="at least 2 members"):
+        merge_actors([members[0].state_dict()])
+    with pytest.raises(ValueError, match="differ in their layers"):
+        merge_actors([members[0].state_dict(), _actor(38, (8,)).state_dict()])
+    # the CLI: two agent folders of the same fit -> one agent that acts as each of them (obs clipped alike)
+    folder, _, d = agent
+    assert ensemble_main([str(folder), str(folder), "--out", str(tmp_path / "ens")]) == 0
+    one, both = load_agent(folder), load_agent(tmp_path / "ens")
+    np.testing.assert_allclose(both.predict(d["obs"][:20])[0], one.predict(d["obs"][:20])[0], atol=1e-5)
+    card = json.loads((tmp_path / "ens" / "card.json").read_text())
+    assert card["ensemble"]["members"] == [str(folder)] * 2 and card["policy_kwargs"]["net_arch"]["pi"] == [64, 64]
+    with pytest.raises(SystemExit):
+        ensemble_main([str(folder), "--out", str(tmp_path / "e1")])

@@ -10,6 +10,8 @@ take it like any trained agent; it runs no solver and no analytic law (fixed cos
   visits (DAgger), one ``.npz`` shard per episode (resumable, spread over processes);
   ``python -m training.imitation.collect``;
 * :mod:`.bc`: fit the network to the labelled states, write the agent; ``python -m training.imitation.bc``;
+* :mod:`.ensemble`: fits of the same data merged into one network that averages them (exact);
+  ``python -m training.imitation.ensemble AGENT AGENT ... --out DIR``;
 * :mod:`.pipeline`: expert data, cloning, DAgger rounds and a validation of every agent, each stage resumable,
   with its wall time in ``pipeline.json``; ``python -m training.imitation.pipeline --out DIR``.
 

@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from ssap_env.files import atomic_write_text
 from training.imitation.collect import ENV_ID, load_episodes
 
-__all__ = ["FitOptions", "fit", "write_agent", "main"]
+__all__ = ["FitOptions", "fit", "switch_ramp_labels", "write_agent", "main"]
 
 #: VecNormalize's defaults (clip and epsilon), which the saved statistics are used with
 CLIP_OBS, EPSILON = 10.0, 1e-8
@@ -71,6 +71,10 @@ class FitOptions:
             of 1 / sqrt(epsilon) = 1e4, so that a value the data never showed (the drifting true |H| that
             ``parameter_knowledge="drawn"`` shows under an external torque) moves the network by its own
             size, not by 1e4 times it (then clipped to +-10).
+        switch_ramp: 0 (the labels as flown), or the cap C >= 1 of the switch-ramp targets
+            (:func:`switch_ramp_labels`): a saturated label n steps inside its run of one sign becomes
+            sign * min(2 n + 1, C), so that a bang-bang switch is a ramp through zero between two steps
+            instead of a jump from one bound to the other; the env's clipping gives back the labels as flown.
     """
 
     net_arch: tuple[int, ...] = (256, 256)
@@ -87,6 +91,7 @@ class FitOptions:
     asinh_weight: float = 0.05
     lr_schedule: str = "constant"
     unit_constant: bool = False
+    switch_ramp: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.net_arch or any(not isinstance(w, int) or w < 1 for w in self.net_arch):
@@ -112,6 +117,39 @@ class FitOptions:
             raise ValueError(f"unit_constant must be True or False, got {self.unit_constant!r}")
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
+        if not (isinstance(self.switch_ramp, (int, float)) and not isinstance(self.switch_ramp, bool)
+                and (self.switch_ramp == 0 or 1 <= self.switch_ramp < math.inf)):
+            raise ValueError(f"switch_ramp must be 0 (off) or a finite cap >= 1, got {self.switch_ramp!r}")
+
+
+def switch_ramp_labels(label: NDArray[np.float32], episode_of: NDArray[np.int64], cap: float) -> NDArray[np.float32]:
+    """Targets that are continuous across a bang-bang switch (``FitOptions.switch_ramp``).
+
+    Per episode (rows of one ``episode_of`` value, in time order) and per wheel, each run of consecutive
+    labels at the same bound (``abs(label) >= SATURATED``) becomes ``sign * min(2 n + 1, cap)``, n the
+    steps to the run's nearer end inside the episode (a run that spans it stays at ``cap``): the steps at
+    a run's ends keep +-1, so ``clip(target, -1, 1)`` is the label, and a switch from +1 to -1 reads
+    ..., 3, 1, -1, -3, ...: a line through zero at the switch instead of a step. A network fitted to a
+    step blurs it on both sides, so it switches early or late by the blur's width; fitted to the line,
+    its zero sits where the expert switched. Other labels (the capture's and the hold's small torques)
+    are unchanged.
+    """
+    out = label.astype(np.float32).copy()
+    n_rows = len(label)
+    cut = np.flatnonzero(np.diff(episode_of)) + 1
+    for start, stop in zip(np.r_[0, cut], np.r_[cut, n_rows], strict=True):
+        for i in range(label.shape[1]):
+            u = label[start:stop, i]
+            side = np.where(u >= SATURATED, 1, np.where(u <= -SATURATED, -1, 0))
+            edges = np.flatnonzero(np.diff(side)) + 1
+            for a, b in zip(np.r_[0, edges], np.r_[edges, len(u)], strict=True):
+                if side[a] == 0:
+                    continue
+                # an episode's first and last steps are not switches: only a run's inner ends count
+                k = np.arange(b - a, dtype=np.float64)
+                n = np.minimum(k if a > 0 else np.inf, k[::-1] if b < len(u) else np.inf)
+                out[start + a:start + b, i] = side[a] * np.minimum(2 * n + 1, cap)
+    return out
 
 
 def action_loss(pred: Any, label: Any, loss: str, asinh_scale: float = 1e-4, asinh_weight: float = 0.05) -> Any:
@@ -162,6 +200,8 @@ def fit(obs: NDArray[np.float32], label: NDArray[np.float32], episode_of: NDArra
     rng = np.random.default_rng(options.seed)
     held = rng.choice(episodes, size=int(round(options.validation * len(episodes))), replace=False)
     is_val = np.isin(episode_of, held)
+    if options.switch_ramp:
+        label = switch_ramp_labels(label, episode_of, options.switch_ramp)
     xt, yt = torch.from_numpy(x[~is_val]), torch.from_numpy(label[~is_val])
     xv, yv = torch.from_numpy(x[is_val]), torch.from_numpy(label[is_val])
     actor = _actor(obs.shape[1], options.net_arch)
@@ -196,7 +236,8 @@ def fit(obs: NDArray[np.float32], label: NDArray[np.float32], episode_of: NDArra
             val_loss = (float(torch.mean(action_loss(pv, yv, options.loss, options.asinh_scale,
                                                      options.asinh_weight))) if len(xv) else math.nan)
             # what the env flies: the output clipped to the bounds
-            val_clipped = float(torch.mean((torch.clamp(pv, -1.0, 1.0) - yv) ** 2)) if len(xv) else math.nan
+            val_clipped = (float(torch.mean((torch.clamp(pv, -1.0, 1.0) - torch.clamp(yv, -1.0, 1.0)) ** 2))
+                           if len(xv) else math.nan)
         history.append({"epoch": epoch + 1, "train_loss": total / max(len(xt), 1), "validation_mse": val,
                         "validation_loss": val_loss, "validation_clipped_mse": val_clipped})
         score = val_loss if len(xv) else history[-1]["train_loss"]
@@ -272,6 +313,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--asinh-scale", type=float, default=FitOptions.asinh_scale)
     parser.add_argument("--asinh-weight", type=float, default=FitOptions.asinh_weight)
     parser.add_argument("--lr-schedule", choices=LR_SCHEDULES, default=FitOptions.lr_schedule)
+    parser.add_argument("--switch-ramp", type=float, default=FitOptions.switch_ramp, metavar="CAP",
+                        help="0: fit the labels as flown; CAP >= 1: bang-bang runs as ramps through zero at "
+                             "each switch, capped at +-CAP (clipped back to the labels by the env)")
     parser.add_argument("--keep", choices=("best", "last"), default=FitOptions.keep,
                         help="the epoch written: the lowest validation loss, or the last")
     parser.add_argument("--validate", type=int, default=0, metavar="N",
@@ -284,7 +328,7 @@ def main(argv: list[str] | None = None) -> int:
                              learning_rate=args.learning_rate, validation=args.validation, seed=args.seed,
                              loss=args.loss, weight_decay=args.weight_decay, keep=args.keep,
                              asinh_scale=args.asinh_scale, asinh_weight=args.asinh_weight,
-                             lr_schedule=args.lr_schedule)
+                             lr_schedule=args.lr_schedule, switch_ramp=args.switch_ramp)
     except ValueError as e:
         parser.error(str(e))
     settings = []

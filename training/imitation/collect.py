@@ -12,7 +12,9 @@ the learner flies (its clock still advances) while it still tracks a plan: a re-
 K > 1 spreads the same expert time over K times more states and episodes; after its hand-over to the LQR
 (the final capture) every step is labelled, at no cost. ``--capture-deg D`` labels with the expert's own LQR
 (its hand-over law) whenever the attitude error is below D deg, instead of its minimum-time re-plans, whose
-bang-bang answers near the target a network at 0.1 s cannot follow (:class:`CaptureExpert`).
+bang-bang answers near the target a network at 0.1 s cannot follow (:class:`CaptureExpert`). ``--perturb-every
+K`` (no learner) pushes the expert every K-th step with noise it did not choose and records its own action there,
+so that its answers from states beside its trajectories (one re-plan per push) are in the data.
 
 Output ``DIR``: ``collect.json`` (the settings; a rerun with other settings is refused),
 ``episodes/episode_NNNNNNN.npz`` (per start index: ``obs`` float32 (T, n), ``label`` and ``flown``
@@ -66,6 +68,12 @@ class CollectOptions:
             the others are not recorded (>= 1; 1: every step).
         capture_deg: with a learner, label with the expert's LQR inside this attitude error, deg (> 0), or
             None (the tracking expert as it is).
+        perturb_every: without a learner, every ``perturb_every``-th step (>= 2; 0: never) flies the expert's
+            action plus Gaussian noise of ``perturb_std`` (clipped to the bounds) while the label stays the
+            expert's: the expert then answers from the state it was pushed to (a re-plan, or its LQR after the
+            hand-over), so the data holds the optimal answers around its own trajectories (DART-style noise,
+            one re-plan per push instead of one per learner step).
+        perturb_std: the push's standard deviation, in units of g_max (> 0).
     """
 
     episodes: int
@@ -76,6 +84,8 @@ class CollectOptions:
     beta: float = 0.0
     label_every: int = 1
     capture_deg: float | None = None
+    perturb_every: int = 0
+    perturb_std: float = 0.5
 
     def __post_init__(self) -> None:
         if isinstance(self.episodes, bool) or not isinstance(self.episodes, int) or self.episodes < 1:
@@ -91,6 +101,15 @@ class CollectOptions:
             raise ValueError(f"label_every must be an integer >= 1, got {self.label_every!r}")
         if self.capture_deg is not None and not (math.isfinite(self.capture_deg) and self.capture_deg > 0):
             raise ValueError(f"capture_deg must be a finite angle > 0 deg or None, got {self.capture_deg!r}")
+        if (isinstance(self.perturb_every, bool) or not isinstance(self.perturb_every, int)
+                or not (self.perturb_every == 0 or self.perturb_every >= 2)):
+            raise ValueError(f"perturb_every must be 0 (off) or an integer >= 2, got {self.perturb_every!r}")
+        if self.perturb_every and self.learner is not None:
+            raise ValueError("perturb_every needs the expert to fly: it cannot be combined with a learner")
+        if not (isinstance(self.perturb_std, (int, float)) and math.isfinite(self.perturb_std)
+                and self.perturb_std > 0):
+            raise ValueError(f"perturb_std must be a finite standard deviation > 0 (of g_max), got "
+                             f"{self.perturb_std!r}")
         if self.env_kwargs.get("action_mode", "momentum") != "torque":
             raise ValueError("env_kwargs must have action_mode='torque' (the expert's interface), got "
                              f"{self.env_kwargs.get('action_mode', 'momentum')!r}")
@@ -192,6 +211,9 @@ def run_episode(index: int, options: CollectOptions, make_expert: Expert = _trac
             label = np.asarray(label, dtype=np.float32).reshape(2)
             if expert_flies:
                 flown = label
+                if options.perturb_every and step > 0 and step % options.perturb_every == 0:
+                    push = options.perturb_std * rng.standard_normal(2)
+                    flown = np.clip(label + push, -1.0, 1.0).astype(np.float32)
             else:
                 assert learner is not None
                 flown = np.asarray(learner.predict(obs)[0], dtype=np.float32).reshape(2)
@@ -262,7 +284,10 @@ def collect(options: CollectOptions, out: Path, *, workers: int = 1, make_expert
     if manifest.exists():
         old = json.loads(manifest.read_text())
         mine = {k: v for k, v in old.items() if k in settings and k != "episodes"}
-        if mine != {k: v for k, v in settings.items() if k != "episodes"}:
+        # a key a collection from before it was added does not hold matches at its default
+        defaults = asdict(CollectOptions(episodes=1, seed=0))
+        ours = {k: v for k, v in settings.items() if k != "episodes" and (k in old or v != defaults.get(k))}
+        if mine != ours:
             raise ValueError(f"{out} holds a collection with other settings ({manifest}: {mine}); "
                              "use another --out")
     atomic_write_text(manifest, json.dumps(settings, indent=1) + "\n")
@@ -344,6 +369,11 @@ def main(argv: list[str] | None = None) -> int:
                         "step the learner flies (default 1: every step)")
     parser.add_argument("--capture-deg", type=float, default=None, help="with --learner: label with the "
                         "expert's LQR inside this attitude error, deg (default: the tracking expert as it is)")
+    parser.add_argument("--perturb-every", type=int, default=0, metavar="K",
+                        help="without --learner: every K-th step (K >= 2) flies the expert's action plus noise "
+                             "(label: the expert's), so that it answers from pushed states (default 0: never)")
+    parser.add_argument("--perturb-std", type=float, default=0.5, help="the push's standard deviation, of g_max "
+                        "(> 0; default 0.5)")
     parser.add_argument("--time-limit", type=float, default=300.0, help="episode time limit, s (> 0)")
     parser.add_argument("--env-kwargs", nargs="*", default=None, metavar="KEY:VALUE",
                         help=f"keywords of {ENV_ID} over the defaults {DEFAULT_ENV_KWARGS}")
@@ -357,7 +387,8 @@ def main(argv: list[str] | None = None) -> int:
         env_kwargs = {**DEFAULT_ENV_KWARGS, **parse_env_kwargs(args.env_kwargs)}
         options = CollectOptions(episodes=args.episodes, seed=args.seed, env_kwargs=env_kwargs,
                                  time_limit_s=args.time_limit, learner=args.learner, beta=args.beta,
-                                 label_every=args.label_every, capture_deg=args.capture_deg)
+                                 label_every=args.label_every, capture_deg=args.capture_deg,
+                                 perturb_every=args.perturb_every, perturb_std=args.perturb_std)
     except (ConfigError, ValueError) as e:
         parser.error(str(e))
     if options.overlaps_held_out() and not args.allow_held_out:
