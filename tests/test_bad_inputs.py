@@ -386,6 +386,9 @@ CASES: tuple[Case, ...] = (
     Case("CollectOptions(perturb_every=10, perturb_std=-1)",
          lambda _: _collect_options(perturb_every=10, perturb_std=-1.0),
          ValueError, ("perturb_std", "-1.0", "> 0")),
+    Case("CollectOptions(perturb_every=10, perturb_phase='slew')",
+         lambda _: _collect_options(perturb_every=10, perturb_phase="slew"),
+         ValueError, ("perturb_phase", "'slew'", "('all', 'capture')")),
     # --- export and flight loop (the CLIs print these as one "error:" line and exit 2)
     Case("python -m training.export nope --out DIR", lambda tmp: _export(tmp, "nope"),
          UsageError, ("AGENT", "'nope'", "allowed: all, hmax1/residual_ppo")),

@@ -155,6 +155,32 @@ def test_pushes_fly_a_noisy_action_every_kth_step_and_label_the_experts(tmp_path
     assert old["perturb_every"] == 7
 
 
+class HandingOverExpert(FakeExpert):
+    """The fake expert, with the tracking expert's hand-over to its LQR after its 20th call."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.stats = {"handover_time": math.nan}
+
+    def predict(self, obs):
+        if self.calls == 20:
+            self.stats["handover_time"] = 2.0
+        return super().predict(obs)
+
+
+def test_capture_pushes_start_at_the_experts_handover(tmp_path):
+    options = CollectOptions(episodes=1, seed=920, time_limit_s=5.0, perturb_every=4, perturb_phase="capture")
+    collect(options, tmp_path, make_expert=HandingOverExpert)
+    with np.load(tmp_path / "episodes" / "episode_0000000.npz") as z:
+        pushed = np.flatnonzero(np.any(z["flown"] != z["label"], axis=1))
+    np.testing.assert_array_equal(pushed, np.arange(24, 50, 4))  # seen handed over from step 21 on
+    collect(options, tmp_path / "never", make_expert=FakeExpert)  # an expert that never hands over: no push
+    with np.load(tmp_path / "never" / "episodes" / "episode_0000000.npz") as z:
+        np.testing.assert_array_equal(z["flown"], z["label"])
+    with pytest.raises(ValueError, match="perturb_phase must be one of"):
+        CollectOptions(episodes=1, seed=920, perturb_every=4, perturb_phase="slew")
+
+
 @pytest.mark.parametrize("args, match", [
     (["--beta", "2"], "beta must be in"),
     (["--seed", "13000"], "overlaps the comparison's held-out starts"),
@@ -350,3 +376,16 @@ def test_an_ensemble_is_one_network_that_averages_its_members(agent, tmp_path):
     assert card["ensemble"]["members"] == [str(folder)] * 2 and card["policy_kwargs"]["net_arch"]["pi"] == [64, 64]
     with pytest.raises(SystemExit):
         ensemble_main([str(folder), "--out", str(tmp_path / "e1")])
+
+
+def test_a_teacher_labels_the_states_with_its_own_clipped_actions(agent, tmp_path):
+    from training.imitation.bc import teacher_labels
+    from training.loading import load_agent
+
+    folder, _, d = agent
+    got = teacher_labels(folder, d["obs"], {**DEFAULT_ENV_KWARGS, "hold_time": 60.0}, batch=7)  # the hold may differ
+    np.testing.assert_allclose(got, np.clip(load_agent(folder).predict(d["obs"])[0], -1, 1), atol=1e-6)  # batches
+    with pytest.raises(ValueError, match="acts in"):
+        teacher_labels(folder, d["obs"], {**DEFAULT_ENV_KWARGS, "control_period": 0.5})
+    with pytest.raises(FileNotFoundError, match="no card.json"):
+        teacher_labels(tmp_path, d["obs"], DEFAULT_ENV_KWARGS)

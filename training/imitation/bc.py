@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from ssap_env.files import atomic_write_text
 from training.imitation.collect import ENV_ID, load_episodes
 
-__all__ = ["FitOptions", "fit", "switch_ramp_labels", "write_agent", "main"]
+__all__ = ["FitOptions", "fit", "switch_ramp_labels", "teacher_labels", "write_agent", "main"]
 
 #: VecNormalize's defaults (clip and epsilon), which the saved statistics are used with
 CLIP_OBS, EPSILON = 10.0, 1e-8
@@ -150,6 +150,26 @@ def switch_ramp_labels(label: NDArray[np.float32], episode_of: NDArray[np.int64]
                 n = np.minimum(k if a > 0 else np.inf, k[::-1] if b < len(u) else np.inf)
                 out[start + a:start + b, i] = side[a] * np.minimum(2 * n + 1, cap)
     return out
+
+
+def teacher_labels(teacher: Path, obs: NDArray[np.float32], env_kwargs: dict[str, Any],
+                   batch: int = 50_000) -> NDArray[np.float32]:
+    """The deterministic actions (clipped to the bounds, as flown) of the agent ``teacher`` on ``obs``."""
+    from training.loading import HOLD_KEYWORDS, load_agent
+
+    card = Path(teacher) / "card.json"
+    if not card.is_file():
+        raise FileNotFoundError(f"{teacher}: no card.json (expected an agent folder)")
+    theirs = json.loads(card.read_text()).get("env_kwargs", {})
+
+    def interface(kw: dict[str, Any]) -> dict[str, Any]:
+        return {k: v for k, v in kw.items() if k not in HOLD_KEYWORDS}
+
+    if interface(theirs) != interface(env_kwargs):
+        raise ValueError(f"{teacher} acts in {theirs}, the collections were flown in {env_kwargs}")
+    agent = load_agent(teacher)
+    out = [np.asarray(agent.predict(obs[i:i + batch])[0], dtype=np.float32) for i in range(0, len(obs), batch)]
+    return np.clip(np.concatenate(out), -1.0, 1.0)
 
 
 def action_loss(pred: Any, label: Any, loss: str, asinh_scale: float = 1e-4, asinh_weight: float = 0.05) -> Any:
@@ -318,6 +338,9 @@ def main(argv: list[str] | None = None) -> int:
                              "each switch, capped at +-CAP (clipped back to the labels by the env)")
     parser.add_argument("--keep", choices=("best", "last"), default=FitOptions.keep,
                         help="the epoch written: the lowest validation loss, or the last")
+    parser.add_argument("--teacher", type=Path, default=None, metavar="AGENT",
+                        help="fit the teacher agent's actions on the collections' states instead of the expert's "
+                             "labels (distillation, e.g. of a training.imitation.ensemble); same env keywords")
     parser.add_argument("--validate", type=int, default=0, metavar="N",
                         help="then fly the agent on N validation starts (training.imitation.pipeline.validate, "
                              "seeds from --validation-seed) and record success and t_f in its card")
@@ -346,13 +369,19 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"the collections were flown with different env keywords: {sorted(kwargs)}")
     t0 = time.perf_counter()
     data = load_episodes(list(args.data))
+    if args.teacher is not None:
+        try:
+            data["label"] = teacher_labels(args.teacher, data["obs"], settings[0]["env_kwargs"])
+        except (FileNotFoundError, ValueError) as e:
+            parser.error(f"--teacher: {e}")
     episode_of = np.concatenate([np.full(e["steps"], k) for k, e in enumerate(data["episodes"])])
     fitted = fit(data["obs"], data["label"], episode_of, options)
     command = " ".join(["python -m training.imitation.bc", *(sys.argv[1:] if argv is None else argv)])
     extra = {"command": command, "wall_time_s": time.perf_counter() - t0,
              "data": [{"folder": str(f), **{k: s[k] for k in ("seed", "episodes", "learner", "beta")}}
                       for f, s in zip(args.data, settings, strict=True)],
-             "data_steps": int(len(data["obs"])), "data_episodes": len(data["episodes"])}
+             "data_steps": int(len(data["obs"])), "data_episodes": len(data["episodes"]),
+             "teacher": None if args.teacher is None else str(args.teacher)}
     write_agent(args.out, fitted, settings[0]["env_kwargs"], options, extra)
     last = fitted["history"][fitted["best_epoch"] - 1]
     print(f"{args.out}: epoch {fitted['best_epoch']} of {options.epochs}, train {options.loss} "

@@ -42,7 +42,8 @@ from numpy.typing import NDArray
 
 from ssap_env.files import atomic_write, atomic_write_text
 
-__all__ = ["CollectOptions", "DEFAULT_ENV_KWARGS", "HELD_OUT", "collect", "run_episode", "load_episodes", "main"]
+__all__ = ["CollectOptions", "DEFAULT_ENV_KWARGS", "HELD_OUT", "PERTURB_PHASES", "collect", "run_episode",
+           "load_episodes", "main"]
 
 ENV_ID = "UnderactuatedPointing-v0"
 #: the learner's interface: torque at 0.1 s (the expert's), the precision entries, a 30 s hold
@@ -50,6 +51,8 @@ DEFAULT_ENV_KWARGS: dict[str, Any] = {"action_mode": "torque", "control_period":
                                       "hold_time": 30.0}
 #: the comparison's held-out starts (``training.compare --episodes 1000 --seed 12345``): (first seed, count)
 HELD_OUT = (12345, 1000)
+#: when ``--perturb-every`` pushes: from the start, or once the expert has handed over to its LQR
+PERTURB_PHASES = ("all", "capture")
 
 
 @dataclass(frozen=True)
@@ -74,6 +77,9 @@ class CollectOptions:
             hand-over), so the data holds the optimal answers around its own trajectories (DART-style noise,
             one re-plan per push instead of one per learner step).
         perturb_std: the push's standard deviation, in units of g_max (> 0).
+        perturb_phase: ``"all"`` (pushes from the first step on) or ``"capture"`` (only once the expert has
+            handed over to its LQR: its answers there are the hold law's, free, and a push in its last plan
+            seconds is not met by a re-plan but flown open loop).
     """
 
     episodes: int
@@ -86,6 +92,7 @@ class CollectOptions:
     capture_deg: float | None = None
     perturb_every: int = 0
     perturb_std: float = 0.5
+    perturb_phase: str = "all"
 
     def __post_init__(self) -> None:
         if isinstance(self.episodes, bool) or not isinstance(self.episodes, int) or self.episodes < 1:
@@ -110,6 +117,8 @@ class CollectOptions:
                 and self.perturb_std > 0):
             raise ValueError(f"perturb_std must be a finite standard deviation > 0 (of g_max), got "
                              f"{self.perturb_std!r}")
+        if self.perturb_phase not in PERTURB_PHASES:
+            raise ValueError(f"perturb_phase must be one of {PERTURB_PHASES}, got {self.perturb_phase!r}")
         if self.env_kwargs.get("action_mode", "momentum") != "torque":
             raise ValueError("env_kwargs must have action_mode='torque' (the expert's interface), got "
                              f"{self.env_kwargs.get('action_mode', 'momentum')!r}")
@@ -211,7 +220,8 @@ def run_episode(index: int, options: CollectOptions, make_expert: Expert = _trac
             label = np.asarray(label, dtype=np.float32).reshape(2)
             if expert_flies:
                 flown = label
-                if options.perturb_every and step > 0 and step % options.perturb_every == 0:
+                if (options.perturb_every and step > 0 and step % options.perturb_every == 0
+                        and (options.perturb_phase == "all" or cheap)):
                     push = options.perturb_std * rng.standard_normal(2)
                     flown = np.clip(label + push, -1.0, 1.0).astype(np.float32)
             else:
@@ -374,6 +384,8 @@ def main(argv: list[str] | None = None) -> int:
                              "(label: the expert's), so that it answers from pushed states (default 0: never)")
     parser.add_argument("--perturb-std", type=float, default=0.5, help="the push's standard deviation, of g_max "
                         "(> 0; default 0.5)")
+    parser.add_argument("--perturb-phase", choices=PERTURB_PHASES, default="all",
+                        help="with --perturb-every: push from the start, or only once the expert's LQR holds")
     parser.add_argument("--time-limit", type=float, default=300.0, help="episode time limit, s (> 0)")
     parser.add_argument("--env-kwargs", nargs="*", default=None, metavar="KEY:VALUE",
                         help=f"keywords of {ENV_ID} over the defaults {DEFAULT_ENV_KWARGS}")
@@ -388,7 +400,8 @@ def main(argv: list[str] | None = None) -> int:
         options = CollectOptions(episodes=args.episodes, seed=args.seed, env_kwargs=env_kwargs,
                                  time_limit_s=args.time_limit, learner=args.learner, beta=args.beta,
                                  label_every=args.label_every, capture_deg=args.capture_deg,
-                                 perturb_every=args.perturb_every, perturb_std=args.perturb_std)
+                                 perturb_every=args.perturb_every, perturb_std=args.perturb_std,
+                                 perturb_phase=args.perturb_phase)
     except (ConfigError, ValueError) as e:
         parser.error(str(e))
     if options.overlaps_held_out() and not args.allow_held_out:
