@@ -389,3 +389,26 @@ def test_a_teacher_labels_the_states_with_its_own_clipped_actions(agent, tmp_pat
         teacher_labels(folder, d["obs"], {**DEFAULT_ENV_KWARGS, "control_period": 0.5})
     with pytest.raises(FileNotFoundError, match="no card.json"):
         teacher_labels(tmp_path, d["obs"], DEFAULT_ENV_KWARGS)
+
+
+def test_capture_weights_read_the_angle_from_the_precision_observation():
+    import gymnasium as gym
+
+    import ssap_env  # noqa: F401
+    from training.imitation.bc import capture_angle_rad
+
+    env = gym.make("UnderactuatedPointing-v0", **DEFAULT_ENV_KWARGS)
+    obs, info = env.reset(seed=5)
+    rows, want = [obs], [info.get("attitude_error")]
+    for _ in range(3):
+        obs, _, _, _, info = env.step(np.array([1.0, -0.5], dtype=np.float32))
+        rows.append(obs)
+        want.append(info["attitude_error"])
+    got = capture_angle_rad(np.stack(rows).astype(np.float32))
+    np.testing.assert_allclose(got[1:], want[1:], rtol=1e-5)  # the env's angle to the nearer rest attitude, rad
+    with pytest.raises(ValueError, match="precision observation"):
+        capture_angle_rad(np.zeros((2, 30), np.float32))
+    for kwargs, match in (({"capture_weight": 0.0}, "capture_weight must be"),
+                          ({"capture_deg": 0.05}, r"capture_deg must be an angle in \(0.1, 180\]")):
+        with pytest.raises(ValueError, match=match):
+            FitOptions(**kwargs)

@@ -32,6 +32,8 @@ from training.imitation.collect import ENV_ID, load_episodes
 
 __all__ = ["FitOptions", "fit", "switch_ramp_labels", "teacher_labels", "write_agent", "main"]
 
+#: the inner edge of the band ``FitOptions.capture_weight`` weights: the paper's attitude criterion, deg
+CAPTURE_INNER_DEG = 0.1
 #: VecNormalize's defaults (clip and epsilon), which the saved statistics are used with
 CLIP_OBS, EPSILON = 10.0, 1e-8
 #: a label at least this far out is at the action bound (the env clips to [-1, 1])
@@ -75,6 +77,11 @@ class FitOptions:
             (:func:`switch_ramp_labels`): a saturated label n steps inside its run of one sign becomes
             sign * min(2 n + 1, C), so that a bang-bang switch is a ramp through zero between two steps
             instead of a jump from one bound to the other; the env's clipping gives back the labels as flown.
+        capture_weight: the training loss's weight (> 0; 1: none) of the capture's states, between the paper's
+            0.1 deg and ``capture_deg`` from the nearer rest attitude (read from the precision observation's error
+            vector), against 1 elsewhere: the expert passes them at speed (3 % of its steps, where 48 % hold inside
+            0.1 deg), so that an unweighted loss leaves the network no feedback law there.
+        capture_deg: the capture's radius for ``capture_weight``, deg (> 0).
     """
 
     net_arch: tuple[int, ...] = (256, 256)
@@ -92,6 +99,8 @@ class FitOptions:
     lr_schedule: str = "constant"
     unit_constant: bool = False
     switch_ramp: float = 0.0
+    capture_weight: float = 1.0
+    capture_deg: float = 2.0
 
     def __post_init__(self) -> None:
         if not self.net_arch or any(not isinstance(w, int) or w < 1 for w in self.net_arch):
@@ -117,6 +126,13 @@ class FitOptions:
             raise ValueError(f"unit_constant must be True or False, got {self.unit_constant!r}")
         if self.lr_schedule not in LR_SCHEDULES:
             raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
+        if not (isinstance(self.capture_weight, (int, float)) and not isinstance(self.capture_weight, bool)
+                and math.isfinite(self.capture_weight) and self.capture_weight > 0):
+            raise ValueError(f"capture_weight must be a finite weight > 0, got {self.capture_weight!r}")
+        if not (isinstance(self.capture_deg, (int, float)) and math.isfinite(self.capture_deg)
+                and CAPTURE_INNER_DEG < self.capture_deg <= 180):
+            raise ValueError(f"capture_deg must be an angle in ({CAPTURE_INNER_DEG}, 180] deg, got "
+                             f"{self.capture_deg!r}")
         if not (isinstance(self.switch_ramp, (int, float)) and not isinstance(self.switch_ramp, bool)
                 and (self.switch_ramp == 0 or 1 <= self.switch_ramp < math.inf)):
             raise ValueError(f"switch_ramp must be 0 (off) or a finite cap >= 1, got {self.switch_ramp!r}")
@@ -149,6 +165,20 @@ def switch_ramp_labels(label: NDArray[np.float32], episode_of: NDArray[np.int64]
                 k = np.arange(b - a, dtype=np.float64)
                 n = np.minimum(k if a > 0 else np.inf, k[::-1] if b < len(u) else np.inf)
                 out[start + a:start + b, i] = side[a] * np.minimum(2 * n + 1, cap)
+    return out
+
+
+def capture_angle_rad(obs: NDArray[np.float32]) -> NDArray[np.float64]:
+    """Per row of precision observations, the angle to the nearer rest attitude, rad (its error vector, decoded)."""
+    from ssap_env.layout import O_EVEC, OBS_PRECISION_SIZE, PRECISION_ANGLE_FLOOR
+
+    if obs.shape[1] != OBS_PRECISION_SIZE:
+        raise ValueError(f"capture_weight needs the precision observation ({OBS_PRECISION_SIZE} entries), got "
+                         f"{obs.shape[1]}")
+    y = obs[:, O_EVEC:O_EVEC + 3].astype(np.float64)
+    # inverse of symlog(x; floor, pi): |x| = floor ((1 + pi / floor)^|y| - 1)
+    x = PRECISION_ANGLE_FLOOR * np.expm1(np.abs(y) * np.log1p(math.pi / PRECISION_ANGLE_FLOOR))
+    out: NDArray[np.float64] = np.linalg.norm(x, axis=1)
     return out
 
 
@@ -223,6 +253,12 @@ def fit(obs: NDArray[np.float32], label: NDArray[np.float32], episode_of: NDArra
     if options.switch_ramp:
         label = switch_ramp_labels(label, episode_of, options.switch_ramp)
     xt, yt = torch.from_numpy(x[~is_val]), torch.from_numpy(label[~is_val])
+    weight = np.ones(len(obs), dtype=np.float32)
+    if options.capture_weight != 1.0:
+        angle = capture_angle_rad(obs)
+        weight[(angle >= math.radians(CAPTURE_INNER_DEG)) & (angle < math.radians(options.capture_deg))] = \
+            options.capture_weight
+    wt = torch.from_numpy(weight[~is_val])
     xv, yv = torch.from_numpy(x[is_val]), torch.from_numpy(label[is_val])
     actor = _actor(obs.shape[1], options.net_arch)
     opt = torch.optim.Adam(actor.parameters(), lr=options.learning_rate, weight_decay=options.weight_decay)
@@ -244,8 +280,9 @@ def fit(obs: NDArray[np.float32], label: NDArray[np.float32], episode_of: NDArra
                     group["lr"] = 0.5 * options.learning_rate * (1.0 + math.cos(math.pi * done / batches))
             done += 1
             idx = order[k:k + options.batch_size]
-            loss = torch.mean(action_loss(forward(xt[idx]), yt[idx], options.loss, options.asinh_scale,
-                                          options.asinh_weight))
+            per_step = action_loss(forward(xt[idx]), yt[idx], options.loss, options.asinh_scale,
+                                   options.asinh_weight).mean(dim=1)
+            loss = torch.sum(wt[idx] * per_step) / torch.sum(wt[idx])
             opt.zero_grad()
             loss.backward()  # type: ignore[no-untyped-call]
             opt.step()
@@ -336,6 +373,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--switch-ramp", type=float, default=FitOptions.switch_ramp, metavar="CAP",
                         help="0: fit the labels as flown; CAP >= 1: bang-bang runs as ramps through zero at "
                              "each switch, capped at +-CAP (clipped back to the labels by the env)")
+    parser.add_argument("--capture-weight", type=float, default=FitOptions.capture_weight, metavar="W",
+                        help="loss weight of the states between 0.1 deg and --capture-deg from the rest attitude "
+                             "(default 1: none)")
+    parser.add_argument("--capture-deg", type=float, default=FitOptions.capture_deg)
     parser.add_argument("--keep", choices=("best", "last"), default=FitOptions.keep,
                         help="the epoch written: the lowest validation loss, or the last")
     parser.add_argument("--teacher", type=Path, default=None, metavar="AGENT",
@@ -351,7 +392,8 @@ def main(argv: list[str] | None = None) -> int:
                              learning_rate=args.learning_rate, validation=args.validation, seed=args.seed,
                              loss=args.loss, weight_decay=args.weight_decay, keep=args.keep,
                              asinh_scale=args.asinh_scale, asinh_weight=args.asinh_weight,
-                             lr_schedule=args.lr_schedule, switch_ramp=args.switch_ramp)
+                             lr_schedule=args.lr_schedule, switch_ramp=args.switch_ramp,
+                             capture_weight=args.capture_weight, capture_deg=args.capture_deg)
     except ValueError as e:
         parser.error(str(e))
     settings = []
