@@ -381,6 +381,8 @@ CASES: tuple[Case, ...] = (
          ValueError, ("lr_schedule", "'step'", "('constant', 'cosine')")),
     Case("FitOptions(switch_ramp=0.5)", lambda _: _fit_options(switch_ramp=0.5),
          ValueError, ("switch_ramp", "0.5", "cap >= 1")),
+    Case("FitOptions(capture_weight=0)", lambda _: _fit_options(capture_weight=0.0),
+         ValueError, ("capture_weight", "0.0", "> 0")),
     Case("CollectOptions(perturb_every=1)", lambda _: _collect_options(perturb_every=1),
          ValueError, ("perturb_every", "1", "integer >= 2")),
     Case("CollectOptions(perturb_every=10, perturb_std=-1)",
