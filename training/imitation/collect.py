@@ -69,8 +69,9 @@ class CollectOptions:
         label_every: with a learner, the expert labels every ``label_every``-th step the learner flies while
             it tracks a plan (and every step it flies itself, and every step after its hand-over to the LQR);
             the others are not recorded (>= 1; 1: every step).
-        capture_deg: with a learner, label with the expert's LQR inside this attitude error, deg (> 0), or
-            None (the tracking expert as it is).
+        capture_deg: the expert's LQR labels (and, without a learner, flies) every state inside this attitude
+            error, deg (> 0), or None (the tracking expert as it is): without a learner the data's capture is
+            then the LQR's from capture_deg on, one law wherever the learner will meet it.
         perturb_every: without a learner, every ``perturb_every``-th step (>= 2; 0: never) flies the expert's
             action plus Gaussian noise of ``perturb_std`` (clipped to the bounds) while the label stays the
             expert's: the expert then answers from the state it was pushed to (a re-plan, or its LQR after the
@@ -377,8 +378,9 @@ def main(argv: list[str] | None = None) -> int:
                         "expert flies, in [0, 1]")
     parser.add_argument("--label-every", type=int, default=1, help="with --learner: the expert labels every K-th "
                         "step the learner flies (default 1: every step)")
-    parser.add_argument("--capture-deg", type=float, default=None, help="with --learner: label with the "
-                        "expert's LQR inside this attitude error, deg (default: the tracking expert as it is)")
+    parser.add_argument("--capture-deg", type=float, default=None, help="the expert's LQR labels (and, "
+                        "without --learner, flies) inside this attitude error, deg (default: the tracking expert "
+                        "as it is)")
     parser.add_argument("--perturb-every", type=int, default=0, metavar="K",
                         help="without --learner: every K-th step (K >= 2) flies the expert's action plus noise "
                              "(label: the expert's), so that it answers from pushed states (default 0: never)")
