@@ -412,3 +412,46 @@ def test_capture_weights_read_the_angle_from_the_precision_observation():
                           ({"capture_deg": 0.05}, r"capture_deg must be an angle in \(0.1, 180\]")):
         with pytest.raises(ValueError, match=match):
             FitOptions(**kwargs)
+
+
+def test_the_capture_network_learns_only_the_lqr_rows_and_the_gate_picks_it_inside(tmp_path, agent):
+    from training.imitation.gated import GatedPolicy, capture_rows
+    from training.imitation.gated import main as gated_main
+
+    flown = CollectOptions(episodes=2, seed=930, time_limit_s=5.0, capture_deg=180.0)
+    collect(flown, tmp_path / "flown", make_expert=FakeExpert)
+    pushed = CollectOptions(episodes=1, seed=940, time_limit_s=5.0, perturb_every=4, perturb_phase="capture")
+    collect(pushed, tmp_path / "pushed", make_expert=HandingOverExpert)
+    collect(CollectOptions(episodes=1, seed=950, time_limit_s=5.0), tmp_path / "plain", make_expert=FakeExpert)
+    rows = capture_rows([tmp_path / "flown", tmp_path / "pushed"], 180.0)
+    # every row of the LQR-flown collection, the pushed one's from its first push (step 24) on
+    assert len(rows["obs"]) == 2 * 50 + (50 - 24) and sorted(set(rows["episode_of"].tolist())) == [0, 1, 2]
+    with np.load(tmp_path / "pushed" / "episodes" / "episode_0000000.npz") as z:
+        np.testing.assert_array_equal(rows["obs"][100:], z["obs"][24:])
+    with pytest.raises(ValueError, match="not the LQR's"):
+        capture_rows([tmp_path / "plain"], 1.0)
+    with pytest.raises(ValueError, match="not the LQR's"):
+        capture_rows([tmp_path / "flown"], 200.0)  # flown with a smaller angle than asked for
+
+    class Const:
+        def __init__(self, value):
+            self.value = value
+
+        def predict(self, obs):
+            return np.full(2, self.value, np.float32), None
+
+    gate = GatedPolicy(Const(1.0), Const(-1.0), capture_deg=5.0)
+    d = load_episodes([tmp_path / "flown"])
+    from training.imitation.bc import capture_angle_rad
+
+    angles = np.degrees(capture_angle_rad(d["obs"]))
+    for o, a in zip(d["obs"][:20], angles[:20], strict=True):
+        assert gate.predict(o)[0][0] == (-1.0 if a < 5.0 else 1.0)
+    folder, _, _ = agent
+    out = tmp_path / "gated"
+    assert gated_main([str(tmp_path / "flown"), "--slew", str(folder), "--capture-deg", "180", "--out", str(out),
+                       "--epochs", "1", "--net-arch", "8"]) == 0
+    record = json.loads((out / "gated.json").read_text())
+    assert record["capture_rows"] == 100 and (out / "capture" / "model.zip").is_file()
+    with pytest.raises(SystemExit):
+        gated_main([str(tmp_path / "plain"), "--slew", str(folder), "--capture-deg", "1", "--out", str(out)])

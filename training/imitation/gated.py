@@ -1,0 +1,179 @@
+"""Two networks and a gate: ``python -m training.imitation.gated DATA ... --slew AGENT --capture-deg D --out DIR``.
+
+A fitted network learns the slew's bang-bang switches and fails the capture: the expert passes the last
+degree in about a second, so the data holds no feedback law between its final pass and its hold, and the
+network parks short of the target and drifts out (training/README.md, "Where the capture fails"). Here a
+second network is fitted only on the states inside ``D`` deg of the nearer rest attitude whose labels are
+the expert's LQR (collections flown with ``--capture-deg`` >= D, whose expert flies its LQR inside that
+angle, and the LQR-held part of ``--perturb-phase capture`` collections), with its own input statistics.
+The gate reads the angle from the precision observation's error vector: the capture network inside D,
+the slew network outside. Per step: the angle and one network call; no solver, no law.
+
+The capture network is written to ``DIR/capture`` (a PPO agent folder as ``training.imitation.bc`` writes);
+``DIR/gated.json`` names both networks and D. ``--validate N`` flies the pair on the validation starts;
+``--held-out N`` on the comparison's first N starts (seed 12345, the paper's criterion held 60 s, 1500 s,
+t_f / t_opt at the first entry against the shipped minimum-time bound). ``training.compare`` and the export
+take single agents and not yet this pair.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ssap_env.files import atomic_write_text
+from training.imitation.bc import FitOptions, capture_angle_rad, fit, write_agent
+
+__all__ = ["capture_rows", "GatedPolicy", "held_out", "main"]
+
+#: the shipped minimum-time bound of the comparison's first 200 starts (seed 12345)
+BOUND = Path(__file__).resolve().parents[2] / "baselines" / "optimal" / "data" / "optimal_s12345_n200.json"
+
+
+def capture_rows(folders: list[Path], capture_deg: float) -> dict[str, Any]:
+    """The rows of ``folders`` inside ``capture_deg`` whose labels are the expert's LQR: ``obs``, ``label``,
+    ``episode_of``. A collection qualifies if its expert flew with ``capture_deg`` >= this one (every row inside
+    is the LQR's) or pushed in the capture phase (its rows from the first push on)."""
+    obs, label, episode_of = [], [], []
+    k = 0
+    for folder in folders:
+        manifest = Path(folder) / "collect.json"
+        if not manifest.is_file():
+            raise FileNotFoundError(f"{folder}: no collect.json (not a python -m training.imitation.collect folder)")
+        s = json.loads(manifest.read_text())
+        own = s.get("capture_deg")
+        flown_lqr = s.get("learner") is None and own is not None and own >= capture_deg
+        pushed = s.get("learner") is None and s.get("perturb_every", 0) > 0 and s.get("perturb_phase") == "capture"
+        if not (flown_lqr or pushed):
+            raise ValueError(f"{folder}: its labels inside {capture_deg:g} deg are not the LQR's (collect with "
+                             f"--capture-deg >= {capture_deg:g}, or --perturb-every K --perturb-phase capture)")
+        for path in sorted((Path(folder) / "episodes").glob("episode_*.npz")):
+            with np.load(path) as z:
+                o, lab, flown = z["obs"], z["label"], z["flown"]
+            keep = capture_angle_rad(o) < math.radians(capture_deg)
+            if not flown_lqr:  # the pushes start once the LQR holds: the rows before are the tracking expert's
+                first = np.flatnonzero(np.any(flown != lab, axis=1))
+                keep &= np.arange(len(o)) >= (first[0] if len(first) else len(o))
+            obs.append(o[keep])
+            label.append(lab[keep])
+            episode_of.append(np.full(int(keep.sum()), k))
+            k += 1
+    if not obs or not sum(len(o) for o in obs):
+        raise ValueError(f"no rows inside {capture_deg:g} deg in {[str(f) for f in folders]}")
+    return {"obs": np.concatenate(obs), "label": np.concatenate(label), "episode_of": np.concatenate(episode_of)}
+
+
+class GatedPolicy:
+    """The capture agent inside ``capture_deg`` of the nearer rest attitude, the slew agent outside."""
+
+    def __init__(self, slew: Any, capture: Any, capture_deg: float) -> None:
+        self.slew, self.capture, self.capture_rad = slew, capture, math.radians(capture_deg)
+
+    def predict(self, observation: Any) -> tuple[NDArray[np.float32], None]:
+        obs = np.asarray(observation, dtype=np.float32)
+        inside = capture_angle_rad(obs.reshape(1, -1))[0] < self.capture_rad
+        return np.asarray((self.capture if inside else self.slew).predict(obs)[0], dtype=np.float32), None
+
+
+def held_out(policy: GatedPolicy, env_kwargs: dict[str, Any], episodes: int) -> dict[str, Any]:
+    """The comparison's first ``episodes`` starts (seed 12345): first entry into the paper's criterion, the
+    criterion then held 60 s (flying on up to 60 s past the 1500 s limit), t_f / t_opt at the first entry."""
+    import gymnasium as gym
+
+    import ssap_env  # noqa: F401  (registers the ids)
+    from training.imitation.collect import ENV_ID
+
+    bound = json.loads(BOUND.read_text())["starts"]
+    if not 1 <= episodes <= len(bound):
+        raise ValueError(f"held-out episodes must be in [1, {len(bound)}] (the shipped bound), got {episodes}")
+    period = float(env_kwargs["control_period"])
+    env = gym.make(ENV_ID, max_episode_steps=int(math.ceil(1560.0 / period - 1e-9)),
+                   **{**env_kwargs, "hold_time": 60.0})
+    entry, held, ratio = [], [], []
+    for i in range(episodes):
+        obs, info = env.reset(seed=12345 + i)
+        first, done = math.nan, False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
+            if math.isnan(first) and info["in_criterion"] and info["time"] <= 1500.0 + 1e-9:
+                first = float(info["time"])
+            done = bool(terminated or truncated)
+        entry.append(first)
+        held.append(bool(info["is_success"]))
+        ratio.append(first / float(bound[i]["t_criterion_s"]))
+    r = np.array(ratio)
+    ok = np.isfinite(r)
+    return {"episodes": episodes, "first_entry": float(ok.mean()), "held_60s": float(np.mean(held)),
+            "t_f_s_median": float(np.nanmedian(entry)) if ok.any() else math.nan,
+            "t_f_over_t_opt": {q: float(np.percentile(r[ok], p)) if ok.any() else math.nan
+                               for q, p in (("median", 50), ("p90", 90), ("worst", 100))}}
+
+
+def main(argv: list[str] | None = None) -> int:
+    from training.loading import load_agent
+
+    parser = argparse.ArgumentParser(prog="python -m training.imitation.gated", description=__doc__.splitlines()[0])
+    parser.add_argument("data", nargs="+", type=Path, help="collections whose labels inside D are the LQR's")
+    parser.add_argument("--slew", type=Path, required=True, help="the agent outside D (training.imitation.bc)")
+    parser.add_argument("--capture-deg", type=float, required=True, help="the gate's angle D, deg (> 0)")
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--epochs", type=int, default=20)
+    parser.add_argument("--net-arch", type=int, nargs="+", default=[256, 256])
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--validate", type=int, default=0, metavar="N", help="fly the pair on N validation starts")
+    parser.add_argument("--held-out", type=int, default=0, metavar="N",
+                        help="fly the pair on the comparison's first N starts (<= 200)")
+    args = parser.parse_args(argv)
+    if not (math.isfinite(args.capture_deg) and args.capture_deg > 0):
+        parser.error(f"--capture-deg must be a finite angle > 0 deg, got {args.capture_deg}")
+    if not (args.slew / "card.json").is_file():
+        parser.error(f"--slew: {args.slew} has no card.json (expected an agent folder)")
+    slew_card = json.loads((args.slew / "card.json").read_text())
+    try:
+        options = FitOptions(net_arch=tuple(args.net_arch), epochs=args.epochs, keep="last", seed=args.seed)
+        rows = capture_rows(list(args.data), args.capture_deg)
+    except (FileNotFoundError, ValueError) as e:
+        parser.error(str(e))
+    t0 = time.perf_counter()
+    fitted = fit(rows["obs"], rows["label"], rows["episode_of"], options)
+    command = " ".join(["python -m training.imitation.gated", *(sys.argv[1:] if argv is None else argv)])
+    write_agent(args.out / "capture", fitted, slew_card["env_kwargs"], options,
+                {"command": command, "wall_time_s": time.perf_counter() - t0, "capture_deg": args.capture_deg,
+                 "data": [str(d) for d in args.data], "data_steps": int(len(rows["obs"]))})
+    last = fitted["history"][-1]
+    print(f"{args.out}/capture: {len(rows['obs']):,} rows inside {args.capture_deg:g} deg, validation MSE "
+          f"{last['validation_mse']:.3g}")
+    policy = GatedPolicy(load_agent(args.slew), load_agent(args.out / "capture"), args.capture_deg)
+    record: dict[str, Any] = {"command": command, "slew": str(args.slew), "capture": str(args.out / "capture"),
+                              "capture_deg": args.capture_deg, "fit": asdict(options), "capture_rows": len(rows["obs"])}
+    if args.validate > 0:
+        from training.imitation.pipeline import PipelineOptions, _fly
+
+        period = float(slew_card["env_kwargs"]["control_period"])
+        env = load_agent(args.slew).make_env(max_episode_steps=int(math.ceil(300.0 / period - 1e-9)))
+        record["validation"] = _fly(env, lambda o: policy.predict(o)[0], None,
+                                    PipelineOptions(validation_episodes=args.validate))
+        v = record["validation"]
+        print(f"{args.out}: validation on {v['episodes']} starts: {100 * v['success']:.1f} % success, t_f median "
+              f"{v['t_f_s_median']:.1f} s, 5 deg {v['t_5deg_s']:.1f} s, 1 deg {v['t_1deg_s']:.1f} s, entry "
+              f"{v['t_entry_s']:.1f} s ({100 * v['entered_entry']:.0f} % entered)")
+    if args.held_out > 0:
+        record["held_out"] = h = held_out(policy, slew_card["env_kwargs"], args.held_out)
+        print(f"{args.out}: first {h['episodes']} held-out starts: first entry {100 * h['first_entry']:.1f} %, held "
+              f"60 s {100 * h['held_60s']:.1f} %, t_f / t_opt median {h['t_f_over_t_opt']['median']:.2f}, p90 "
+              f"{h['t_f_over_t_opt']['p90']:.2f}, worst {h['t_f_over_t_opt']['worst']:.2f}")
+    atomic_write_text(args.out / "gated.json", json.dumps(record, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
