@@ -141,6 +141,7 @@ def test_pushes_fly_a_noisy_action_every_kth_step_and_label_the_experts(tmp_path
             pushed = np.flatnonzero(np.any(z["flown"] != z["label"], axis=1))
             np.testing.assert_array_equal(pushed, np.arange(7, 50, 7))  # every 7th step but the first
             assert np.all(np.abs(z["flown"]) <= 1) and 0.05 < np.std(z["flown"][pushed] - z["label"][pushed]) < 1
+    assert "pushed every 7 steps (std 0.3 g_max, all phase)" in (tmp_path / "report.md").read_text()
     # a collection from before the option resumes under it: its key at the default matches
     old = json.loads((tmp_path / "collect.json").read_text())
     unpushed = tmp_path / "old"

@@ -357,6 +357,11 @@ def summarize(out: Path, options: CollectOptions) -> dict[str, Any]:
 def report(summary: dict[str, Any]) -> str:
     s = summary["settings"]
     who = f"learner `{s['learner']}` (beta {s['beta']:g})" if s["learner"] else "the tracking expert"
+    if s.get("capture_deg") is not None:
+        who += f" (its LQR inside {s['capture_deg']:g} deg)"
+    if s.get("perturb_every"):
+        who += (f", pushed every {s['perturb_every']} steps (std {s['perturb_std']:g} g_max, "
+                f"{s.get('perturb_phase', 'all')} phase)")
     return (f"# Imitation data\n\n{summary['episodes']} episodes (seeds {s['seed']}-{s['seed'] + s['episodes'] - 1}, "
             f"{s['env_id']}, {s['env_kwargs']}), flown by {who}, labelled by the tracking expert: "
             f"{summary['steps']:,} labelled steps; success {100 * summary['success']:.1f} %, t_f median "
