@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from ssap_env.files import atomic_write_text
 from training.imitation.collect import ENV_ID, load_episodes
 
-__all__ = ["FitOptions", "fit", "switch_ramp_labels", "teacher_labels", "write_agent", "main"]
+__all__ = ["FitOptions", "fit", "switch_ramp_labels", "teacher_labels", "validate_into_card", "write_agent", "main"]
 
 #: the inner edge of the band ``FitOptions.capture_weight`` weights: the paper's attitude criterion, deg
 CAPTURE_INNER_DEG = 0.1
@@ -431,16 +431,21 @@ def main(argv: list[str] | None = None) -> int:
           f"(clipped) {last['validation_clipped_mse']:.4g}, {len(data['obs']):,} samples, "
           f"{extra['wall_time_s']:.0f} s")
     if args.validate > 0:
-        from training.imitation.pipeline import PipelineOptions, validate
-
-        v = validate(args.out, PipelineOptions(validation_episodes=args.validate,
-                                               validation_seed=args.validation_seed))
-        card = json.loads((args.out / "card.json").read_text())
-        card["imitation"]["validation"] = {**v, "seed": args.validation_seed}
-        atomic_write_text(args.out / "card.json", json.dumps(card, indent=1) + "\n")
-        print(f"{args.out}: validation on {v['episodes']} starts from seed {args.validation_seed}: "
-              f"{100 * v['success']:.1f} % success, t_f median {v['t_f_s_median']:.1f} s ({v['wall_s']:.0f} s)")
+        validate_into_card(args.out, args.validate, args.validation_seed)
     return 0
+
+
+def validate_into_card(agent: Path, episodes: int, seed: int) -> dict[str, Any]:
+    """Fly ``agent`` on ``episodes`` validation starts from ``seed``, record the figures in its card, print them."""
+    from training.imitation.pipeline import PipelineOptions, validate
+
+    v = validate(agent, PipelineOptions(validation_episodes=episodes, validation_seed=seed))
+    card = json.loads((agent / "card.json").read_text())
+    card["imitation"]["validation"] = {**v, "seed": seed}
+    atomic_write_text(agent / "card.json", json.dumps(card, indent=1) + "\n")
+    print(f"{agent}: validation on {v['episodes']} starts from seed {seed}: "
+          f"{100 * v['success']:.1f} % success, t_f median {v['t_f_s_median']:.1f} s ({v['wall_s']:.0f} s)")
+    return v
 
 
 if __name__ == "__main__":

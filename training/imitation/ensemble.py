@@ -121,14 +121,9 @@ def main(argv: list[str] | None = None) -> int:
     atomic_write_text(args.out / "card.json", json.dumps(card, indent=1) + "\n")
     print(f"{args.out}: {len(args.members)} members, hidden widths {card['imitation']['fit']['net_arch']}")
     if args.validate > 0:
-        from training.imitation.pipeline import PipelineOptions, validate
+        from training.imitation.bc import validate_into_card
 
-        v = validate(args.out, PipelineOptions(validation_episodes=args.validate,
-                                               validation_seed=args.validation_seed))
-        card["imitation"]["validation"] = {**v, "seed": args.validation_seed}
-        atomic_write_text(args.out / "card.json", json.dumps(card, indent=1) + "\n")
-        print(f"{args.out}: validation on {v['episodes']} starts from seed {args.validation_seed}: "
-              f"{100 * v['success']:.1f} % success, t_f median {v['t_f_s_median']:.1f} s ({v['wall_s']:.0f} s)")
+        validate_into_card(args.out, args.validate, args.validation_seed)
     return 0
 
 

@@ -158,10 +158,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.validate > 0:
         from training.imitation.pipeline import PipelineOptions, _fly
 
+        validation = PipelineOptions(validation_episodes=args.validate)
         period = float(slew_card["env_kwargs"]["control_period"])
-        env = load_agent(args.slew).make_env(max_episode_steps=int(math.ceil(300.0 / period - 1e-9)))
-        record["validation"] = _fly(env, lambda o: policy.predict(o)[0], None,
-                                    PipelineOptions(validation_episodes=args.validate))
+        env = load_agent(args.slew).make_env(
+            max_episode_steps=int(math.ceil(validation.time_limit_s / period - 1e-9)))
+        record["validation"] = _fly(env, lambda o: policy.predict(o)[0], None, validation)
         v = record["validation"]
         print(f"{args.out}: validation on {v['episodes']} starts: {100 * v['success']:.1f} % success, t_f median "
               f"{v['t_f_s_median']:.1f} s, 5 deg {v['t_5deg_s']:.1f} s, 1 deg {v['t_1deg_s']:.1f} s, entry "
