@@ -416,7 +416,7 @@ def test_capture_weights_read_the_angle_from_the_precision_observation():
 
 
 def test_the_capture_network_learns_only_the_lqr_rows_and_the_gate_picks_it_inside(tmp_path, agent):
-    from training.imitation.gated import GatedPolicy, capture_rows
+    from training.imitation.gated import GatedAgent, capture_rows
     from training.imitation.gated import main as gated_main
 
     flown = CollectOptions(episodes=2, seed=930, time_limit_s=5.0, capture_deg=180.0)
@@ -438,21 +438,42 @@ def test_the_capture_network_learns_only_the_lqr_rows_and_the_gate_picks_it_insi
         def __init__(self, value):
             self.value = value
 
-        def predict(self, obs):
-            return np.full(2, self.value, np.float32), None
+        def predict(self, obs, deterministic=True):
+            return np.full((len(obs), 2), self.value, np.float32), None
 
-    gate = GatedPolicy(Const(1.0), Const(-1.0), capture_deg=5.0)
+    gate = GatedAgent(Const(1.0), Const(-1.0), capture_deg=130.0)
     d = load_episodes([tmp_path / "flown"])
     from training.imitation.bc import capture_angle_rad
 
     angles = np.degrees(capture_angle_rad(d["obs"]))
-    for o, a in zip(d["obs"][:20], angles[:20], strict=True):
-        assert gate.predict(o)[0][0] == (-1.0 if a < 5.0 else 1.0)
+    assert (angles < 130.0).any() and (angles >= 130.0).any()  # both sides of the gate
+    for o, a in zip(d["obs"], angles, strict=True):
+        assert gate.predict(o)[0][0] == (-1.0 if a < 130.0 else 1.0)
+    batch, _ = gate.predict(d["obs"])  # a batch splits row by row
+    np.testing.assert_array_equal(batch[:, 1], np.where(angles < 130.0, -1.0, 1.0))
+    for bad in (0.0, -1.0, 181.0, math.nan):
+        with pytest.raises(ValueError, match=r"capture_deg must be an angle in \(0, 180\]"):
+            GatedAgent(Const(1.0), Const(-1.0), capture_deg=bad)
     folder, _, _ = agent
     out = tmp_path / "gated"
     assert gated_main([str(tmp_path / "flown"), "--slew", str(folder), "--capture-deg", "180", "--out", str(out),
                        "--epochs", "1", "--net-arch", "8"]) == 0
-    record = json.loads((out / "gated.json").read_text())
-    assert record["capture_rows"] == 100 and (out / "capture" / "model.zip").is_file()
+    record = json.loads((out / "card.json").read_text())
+    assert record["policy"] == "gated" and record["capture_fit"]["rows"] == 100
+    assert (out / "capture" / "model.zip").is_file() and (out / "slew" / "model.zip").is_file()
+    assert record["data"]["capture"][0]["episodes"] == 2 and record["git_commit"]
+    from training.loading import load_agent
+
+    pair = load_agent(out)  # self-contained: the slew network was copied in
+    assert isinstance(pair, GatedAgent) and pair.capture_deg == 180.0 and pair.env_kwargs == record["env_kwargs"]
+    slew = load_agent(folder)
+    np.testing.assert_array_equal(pair.predict(d["obs"][:5])[0], pair.capture.predict(d["obs"][:5])[0])
+    far = d["obs"][:1].copy()
+    from ssap_env.layout import O_EVEC
+
+    far[0, O_EVEC:O_EVEC + 3] = 1.0  # pi rad on each axis: outside any gate
+    np.testing.assert_array_equal(pair.predict(far)[0], slew.predict(far)[0])
+    with pytest.raises(SystemExit):  # --out must not hold --slew (it is copied into --out)
+        gated_main([str(tmp_path / "flown"), "--slew", str(folder), "--capture-deg", "1", "--out", str(folder.parent)])
     with pytest.raises(SystemExit):
         gated_main([str(tmp_path / "plain"), "--slew", str(folder), "--capture-deg", "1", "--out", str(out)])

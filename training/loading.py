@@ -124,6 +124,8 @@ def _resolve(path_or_name: str | Path) -> Path:
 def load_agent(path_or_name: str | Path, device: str = "cpu", algo: str | None = None) -> Agent:
     """Load a run folder written by :mod:`training.train` (or its ``best/``), or a shipped agent by name.
 
+    A folder whose card says ``"policy": "gated"`` loads as a
+    :class:`training.imitation.gated.GatedAgent` (a capture and a slew network, each such a folder).
     The folder holds ``model.zip`` (or ``best_model.zip``), ``card.json`` and, when the
     agent was trained with normalization, ``vecnormalize.pkl``. A bare SB3 model (a
     ``.zip`` file or a folder without ``card.json``) loads with ``algo`` (``"ppo"`` or
@@ -132,6 +134,12 @@ def load_agent(path_or_name: str | Path, device: str = "cpu", algo: str | None =
     you trust.
     """
     folder = _resolve(path_or_name)
+    if folder.is_dir() and (folder / "card.json").is_file():
+        card = json.loads((folder / "card.json").read_text())
+        if card.get("policy") == "gated":  # two networks and a gate (training.imitation.gated)
+            from training.imitation.gated import load_gated
+
+            return load_gated(folder, card)  # type: ignore[return-value]
     if folder.is_file():  # a model zip: take its folder's card and statistics
         model_path, folder = folder, folder.parent
     else:

@@ -9,11 +9,13 @@ angle, and the LQR-held part of ``--perturb-phase capture`` collections), with i
 The gate reads the angle from the precision observation's error vector: the capture network inside D,
 the slew network outside. Per step: the angle and one network call; no solver, no law.
 
-The capture network is written to ``DIR/capture`` (a PPO agent folder as ``training.imitation.bc`` writes);
-``DIR/gated.json`` names both networks and D. ``--validate N`` flies the pair on the validation starts;
-``--held-out N`` on the comparison's first N starts (seed 12345, the paper's criterion held 60 s, 1500 s,
-t_f / t_opt at the first entry against the shipped minimum-time bound). ``training.compare`` and the export
-take single agents and not yet this pair.
+``DIR`` is one self-contained agent: ``DIR/capture`` (the capture network, a PPO agent folder as
+``training.imitation.bc`` writes), ``DIR/slew`` (a copy of ``--slew``) and ``DIR/card.json`` (``"policy":
+"gated"``, D, the commit, the data and each stage's time), so ``training.loading.load_agent(DIR)`` returns a
+:class:`GatedAgent` that ``training.compare``, ``training.robustness`` and ``training.export`` take like any
+agent. ``--validate N`` flies the pair on the validation starts; ``--held-out N`` on the comparison's first N
+starts (seed 12345, the paper's criterion held 60 s, 1500 s, t_f / t_opt at the first entry against the
+shipped minimum-time bound).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shutil
 import sys
 import time
 from dataclasses import asdict
@@ -33,8 +36,10 @@ from numpy.typing import NDArray
 from ssap_env.files import atomic_write_text
 from training.imitation.bc import FitOptions, capture_angle_rad, fit, write_agent
 
-__all__ = ["capture_rows", "GatedPolicy", "held_out", "main"]
+__all__ = ["POLICY", "capture_rows", "GatedAgent", "load_gated", "held_out", "main"]
 
+#: ``card.json``'s ``policy`` entry of a gated agent folder
+POLICY = "gated"
 #: the shipped minimum-time bound of the comparison's first 200 starts (seed 12345)
 BOUND = Path(__file__).resolve().parents[2] / "baselines" / "optimal" / "data" / "optimal_s12345_n200.json"
 
@@ -72,19 +77,63 @@ def capture_rows(folders: list[Path], capture_deg: float) -> dict[str, Any]:
     return {"obs": np.concatenate(obs), "label": np.concatenate(label), "episode_of": np.concatenate(episode_of)}
 
 
-class GatedPolicy:
-    """The capture agent inside ``capture_deg`` of the nearer rest attitude, the slew agent outside."""
+class GatedAgent:
+    """The capture agent inside ``capture_deg`` of the nearer rest attitude, the slew agent outside, behind the
+    interface of :class:`training.loading.Agent` (``predict``, ``make_env``, ``card``, ``env_id``,
+    ``env_kwargs``, ``folder``). Both parts are pure networks; the pair keeps no state."""
 
-    def __init__(self, slew: Any, capture: Any, capture_deg: float) -> None:
-        self.slew, self.capture, self.capture_rad = slew, capture, math.radians(capture_deg)
+    def __init__(self, slew: Any, capture: Any, capture_deg: float, card: dict[str, Any] | None = None,
+                 folder: Path | None = None) -> None:
+        if not (math.isfinite(capture_deg) and 0 < capture_deg <= 180):
+            raise ValueError(f"capture_deg must be an angle in (0, 180] deg, got {capture_deg!r}")
+        self.slew, self.capture, self.capture_deg = slew, capture, float(capture_deg)
+        self.capture_rad = math.radians(capture_deg)
+        self.card: dict[str, Any] = card if card is not None else {
+            "policy": POLICY, "env_id": getattr(slew, "env_id", None), "env_kwargs": getattr(slew, "env_kwargs", {}),
+            "capture_deg": capture_deg}
+        self.env_id: str = self.card.get("env_id") or "UnderactuatedPointing-v0"
+        self.env_kwargs: dict[str, Any] = dict(self.card.get("env_kwargs") or {})
+        self.folder = folder
 
-    def predict(self, observation: Any) -> tuple[NDArray[np.float32], None]:
+    def inside(self, obs: NDArray[np.float32]) -> NDArray[np.bool_]:
+        """Per row of precision observations (batch, n_obs): whether the capture network acts."""
+        out: NDArray[np.bool_] = capture_angle_rad(obs) < self.capture_rad
+        return out
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None,
+                deterministic: bool = True) -> tuple[NDArray[np.float32], Any]:
+        """Actions for a raw observation (n_obs,) or a batch (N, n_obs); ``state`` is passed through."""
         obs = np.asarray(observation, dtype=np.float32)
-        inside = capture_angle_rad(obs.reshape(1, -1))[0] < self.capture_rad
-        return np.asarray((self.capture if inside else self.slew).predict(obs)[0], dtype=np.float32), None
+        rows = obs.reshape(-1, obs.shape[-1])
+        inside = self.inside(rows)
+        out = np.empty((len(rows), 2), dtype=np.float32)
+        for mask, agent in ((inside, self.capture), (~inside, self.slew)):
+            if mask.any():
+                out[mask] = np.asarray(agent.predict(rows[mask], deterministic=True)[0], dtype=np.float32)
+        return (out[0] if obs.ndim == 1 else out), state
+
+    def make_env(self, **overrides: Any) -> Any:
+        """The slew network's env (the pair's): ``gym.make`` of its keywords, then ``overrides``."""
+        return self.slew.make_env(**overrides)
 
 
-def held_out(policy: GatedPolicy, env_kwargs: dict[str, Any], episodes: int) -> dict[str, Any]:
+def load_gated(folder: Path, card: dict[str, Any]) -> GatedAgent:
+    """The gated agent in ``folder`` (its ``card.json`` already read as ``card``): ``slew/`` and ``capture/``."""
+    from training.loading import load_agent
+
+    parts = []
+    for part in ("slew", "capture"):
+        where = Path(folder) / str(card.get(part, part))
+        if not (where / "card.json").is_file():
+            raise FileNotFoundError(f"{folder}: the gated agent's {part} network is missing ({where} has no card.json)")
+        parts.append(load_agent(where))
+    d = card.get("capture_deg")
+    if not isinstance(d, (int, float)) or not (math.isfinite(d) and 0 < d <= 180):
+        raise ValueError(f"{Path(folder) / 'card.json'}: capture_deg must be an angle in (0, 180] deg, got {d!r}")
+    return GatedAgent(parts[0], parts[1], float(d), card, Path(folder))
+
+
+def held_out(policy: GatedAgent, env_kwargs: dict[str, Any], episodes: int) -> dict[str, Any]:
     """The comparison's first ``episodes`` starts (seed 12345): first entry into the paper's criterion, the
     criterion then held 60 s (flying on up to 60 s past the 1500 s limit), t_f / t_opt at the first entry."""
     import gymnasium as gym
@@ -124,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m training.imitation.gated", description=__doc__.splitlines()[0])
     parser.add_argument("data", nargs="+", type=Path, help="collections whose labels inside D are the LQR's")
     parser.add_argument("--slew", type=Path, required=True, help="the agent outside D (training.imitation.bc)")
-    parser.add_argument("--capture-deg", type=float, required=True, help="the gate's angle D, deg (> 0)")
+    parser.add_argument("--capture-deg", type=float, required=True, help="the gate's angle D, deg, in (0, 180]")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--epochs", type=int, default=20)
     parser.add_argument("--net-arch", type=int, nargs="+", default=[256, 256])
@@ -133,8 +182,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--held-out", type=int, default=0, metavar="N",
                         help="fly the pair on the comparison's first N starts (<= 200)")
     args = parser.parse_args(argv)
-    if not (math.isfinite(args.capture_deg) and args.capture_deg > 0):
-        parser.error(f"--capture-deg must be a finite angle > 0 deg, got {args.capture_deg}")
+    if not (math.isfinite(args.capture_deg) and 0 < args.capture_deg <= 180):
+        parser.error(f"--capture-deg must be an angle in (0, 180] deg, got {args.capture_deg}")
     if not (args.slew / "card.json").is_file():
         parser.error(f"--slew: {args.slew} has no card.json (expected an agent folder)")
     slew_card = json.loads((args.slew / "card.json").read_text())
@@ -143,37 +192,95 @@ def main(argv: list[str] | None = None) -> int:
         rows = capture_rows(list(args.data), args.capture_deg)
     except (FileNotFoundError, ValueError) as e:
         parser.error(str(e))
+    from training.train import _git_commit
+
+    commit = _git_commit()  # read when the work starts: the card names the code the pair was fitted with
+    if args.out.resolve() == args.slew.resolve() or args.out.resolve() in args.slew.resolve().parents:
+        parser.error(f"--out {args.out} must not hold --slew {args.slew} (the slew network is copied into it)")
     t0 = time.perf_counter()
     fitted = fit(rows["obs"], rows["label"], rows["episode_of"], options)
+    fit_s = time.perf_counter() - t0
     command = " ".join(["python -m training.imitation.gated", *(sys.argv[1:] if argv is None else argv)])
     write_agent(args.out / "capture", fitted, slew_card["env_kwargs"], options,
-                {"command": command, "wall_time_s": time.perf_counter() - t0, "capture_deg": args.capture_deg,
-                 "data": [str(d) for d in args.data], "data_steps": int(len(rows["obs"]))})
+                {"command": command, "wall_time_s": fit_s, "capture_deg": args.capture_deg,
+                 "data": [str(d) for d in args.data], "data_steps": int(len(rows["obs"]))}, commit=commit)
+    if (args.out / "slew").exists():
+        shutil.rmtree(args.out / "slew")
+    shutil.copytree(args.slew, args.out / "slew")
     last = fitted["history"][-1]
     print(f"{args.out}/capture: {len(rows['obs']):,} rows inside {args.capture_deg:g} deg, validation MSE "
           f"{last['validation_mse']:.3g}")
-    policy = GatedPolicy(load_agent(args.slew), load_agent(args.out / "capture"), args.capture_deg)
-    record: dict[str, Any] = {"command": command, "slew": str(args.slew), "capture": str(args.out / "capture"),
-                              "capture_deg": args.capture_deg, "fit": asdict(options), "capture_rows": len(rows["obs"])}
+    policy = GatedAgent(load_agent(args.out / "slew"), load_agent(args.out / "capture"), args.capture_deg)
+    card: dict[str, Any] = {
+        "policy": POLICY, "algo": "ppo", "residual": False,
+        "env_id": slew_card.get("env_id", "UnderactuatedPointing-v0"),
+        "env_kwargs": slew_card["env_kwargs"], "normalize": True, "capture_deg": args.capture_deg,
+        "slew": "slew", "capture": "capture", "git_commit": commit[0], "git_dirty": commit[1],
+        "git_commit_read": "when the capture fit started", "command": command,
+        "slew_from": {"folder": str(args.slew), "command": slew_card.get("command"),
+                      "git_commit": slew_card.get("git_commit"), "git_dirty": slew_card.get("git_dirty"),
+                      "fit_wall_time_s": slew_card.get("wall_time_s"), "data_steps": slew_card.get("data_steps"),
+                      "data_episodes": slew_card.get("data_episodes")},
+        "capture_fit": {"fit": asdict(options), "rows": int(len(rows["obs"])), "wall_time_s": fit_s,
+                        "validation_mse": last["validation_mse"]},
+        "data": {"slew": [data_stage(Path(d["folder"])) for d in slew_card.get("data") or []],
+                 "capture": [data_stage(Path(d)) for d in args.data]},
+    }
     if args.validate > 0:
         from training.imitation.pipeline import PipelineOptions, _fly
 
         validation = PipelineOptions(validation_episodes=args.validate)
         period = float(slew_card["env_kwargs"]["control_period"])
-        env = load_agent(args.slew).make_env(
-            max_episode_steps=int(math.ceil(validation.time_limit_s / period - 1e-9)))
-        record["validation"] = _fly(env, lambda o: policy.predict(o)[0], None, validation)
-        v = record["validation"]
+        env = policy.make_env(max_episode_steps=int(math.ceil(validation.time_limit_s / period - 1e-9)))
+        card["validation"] = _fly(env, lambda o: policy.predict(o)[0], None, validation)
+        v = card["validation"]
         print(f"{args.out}: validation on {v['episodes']} starts: {100 * v['success']:.1f} % success, t_f median "
               f"{v['t_f_s_median']:.1f} s, 5 deg {v['t_5deg_s']:.1f} s, 1 deg {v['t_1deg_s']:.1f} s, entry "
               f"{v['t_entry_s']:.1f} s ({100 * v['entered_entry']:.0f} % entered)")
     if args.held_out > 0:
-        record["held_out"] = h = held_out(policy, slew_card["env_kwargs"], args.held_out)
+        card["held_out"] = h = held_out(policy, slew_card["env_kwargs"], args.held_out)
         print(f"{args.out}: first {h['episodes']} held-out starts: first entry {100 * h['first_entry']:.1f} %, held "
               f"60 s {100 * h['held_60s']:.1f} %, t_f / t_opt median {h['t_f_over_t_opt']['median']:.2f}, p90 "
               f"{h['t_f_over_t_opt']['p90']:.2f}, worst {h['t_f_over_t_opt']['worst']:.2f}")
-    atomic_write_text(args.out / "gated.json", json.dumps(record, indent=1) + "\n")
+    card["wall_time_s"] = time.perf_counter() - t0
+    atomic_write_text(args.out / "card.json", json.dumps(card, indent=1) + "\n")
     return 0
+
+
+def collect_command(settings: dict[str, Any], folder: Path) -> str:
+    """The ``training.imitation.collect`` command of a collection's settings (its ``collect.json``)."""
+    from training.imitation.collect import DEFAULT_ENV_KWARGS
+
+    d = settings
+    words = ["python -m training.imitation.collect", f"--episodes {d['episodes']}", f"--seed {d['seed']}",
+             f"--out {folder}"]
+    if d.get("learner") is not None:
+        words += [f"--learner {d['learner']}", f"--beta {d.get('beta', 0.0):g}",
+                  f"--label-every {d.get('label_every', 1)}"]
+    if d.get("capture_deg") is not None:
+        words.append(f"--capture-deg {d['capture_deg']:g}")
+    if d.get("perturb_every"):
+        words += [f"--perturb-every {d['perturb_every']}", f"--perturb-std {d['perturb_std']:g}",
+                  f"--perturb-phase {d['perturb_phase']}"]
+    if d.get("time_limit_s", 300.0) != 300.0:
+        words.append(f"--time-limit {d['time_limit_s']:g}")
+    kw = d.get("env_kwargs") or {}
+    if kw != DEFAULT_ENV_KWARGS:
+        words.append("--env-kwargs " + " ".join(f"{k}:{json.dumps(v)}" for k, v in kw.items()
+                                                if DEFAULT_ENV_KWARGS.get(k) != v))
+    return " ".join(words)
+
+
+def data_stage(folder: Path) -> dict[str, Any]:
+    """What a collection holds and what it cost (its ``summary.json``), for the card."""
+    summary = Path(folder) / "summary.json"
+    s = json.loads(summary.read_text()) if summary.is_file() else {}
+    settings = s.get("settings") or {}
+    return {"folder": str(folder), "command": collect_command(settings, folder) if settings else None,
+            "episodes": s.get("episodes"), "steps": s.get("steps"),
+            "seed": settings.get("seed"), "capture_deg": settings.get("capture_deg"),
+            "perturb_every": settings.get("perturb_every", 0), "wall_time_s": s.get("wall_time_s"),
+            "workers": s.get("workers"), "ran": s.get("ran")}
 
 
 if __name__ == "__main__":
