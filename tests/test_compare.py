@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from training.compare import main
-from training.loading import AGENTS_DIR
+from training.loading import AGENTS_DIR, shipped_folders
 
 ROOT = Path(__file__).resolve().parent.parent
 
-SHIPPED = sorted(p.name for p in AGENTS_DIR.iterdir() if (p / "card.json").exists()) if AGENTS_DIR.exists() else []
+SHIPPED = [p.name for p in shipped_folders(top_level_only=True)]
 
 
 def _table(capsys) -> str:
@@ -112,7 +112,7 @@ def test_shipped_cards_name_the_commit_training_started_from_or_say_it_is_unknow
     import json
     import re
 
-    cards = sorted(AGENTS_DIR.glob("*/card.json")) + sorted(AGENTS_DIR.glob("*/*/card.json"))
+    cards = [p / "card.json" for p in shipped_folders()]
     assert cards
     for path in cards:
         card = json.loads(path.read_text())
@@ -121,6 +121,12 @@ def test_shipped_cards_name_the_commit_training_started_from_or_say_it_is_unknow
             continue
         assert re.fullmatch(r"[0-9a-f]{40}", card["git_commit"]), path
         assert card["git_dirty"] is False or "git_dirty_note" in card, path
+        if card.get("policy") == "gated":  # training.imitation.gated: two fits, each of its own commit
+            assert card["git_commit_read"] == "when the capture fit started", path
+            slew = json.loads((path.parent / card["slew"] / "card.json").read_text())
+            assert re.fullmatch(r"[0-9a-f]{40}", slew["git_commit"]) and slew["git_dirty"] is False, path
+            assert card["slew_from"]["git_commit"] == slew["git_commit"], path
+            continue
         if "distillation" in card:  # training.imitation.distill: rounds, not steps
             assert card["git_commit_read"] == "when this invocation of the distillation started", path
             first = (card.get("invocations") or [{"from_round": 0, "git_commit": card["git_commit"]}])[0]
@@ -145,7 +151,7 @@ def test_shipped_cards_name_a_commit_that_precedes_the_agent():
     if _git("rev-parse", "--is-inside-work-tree").stdout.strip() != "true":
         pytest.skip("not a git clone")
     table = (ROOT / "docs" / "results.md").read_text()
-    for path in sorted(AGENTS_DIR.glob("*/card.json")) + sorted(AGENTS_DIR.glob("*/*/card.json")):
+    for path in [p / "card.json" for p in shipped_folders()]:
         card = json.loads(path.read_text())
         name = str(path.parent.relative_to(AGENTS_DIR))
         commit = card["git_commit"]

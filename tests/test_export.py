@@ -301,3 +301,58 @@ def test_shipped_agents_are_the_card_folders() -> None:
 def test_every_observation_field_has_a_unit() -> None:
     for layout in OBSERVATIONS.values():
         assert set(layout.names) <= set(export._UNITS), set(layout.names) - set(export._UNITS)
+
+
+# ----------------------------------------------------------------------------- a gated pair (training.imitation.gated)
+
+
+def _pair(root: Path, capture_deg: float) -> Path:
+    """A gated agent folder from two shipped agents of the same observation (the test needs the format, not skill)."""
+    import shutil
+
+    from training.loading import AGENTS_DIR
+
+    pair = root / "pair"
+    for part, name in (("slew", "precision_ppo"), ("capture", "precision_sac")):
+        shutil.copytree(AGENTS_DIR / name, pair / part)
+    slew = json.loads((pair / "slew" / "card.json").read_text())
+    card = {"policy": "gated", "algo": "ppo", "residual": False, "env_id": slew["env_id"],
+            "env_kwargs": slew["env_kwargs"], "capture_deg": capture_deg, "slew": "slew", "capture": "capture",
+            "git_commit": slew["git_commit"], "command": "a test pair"}
+    (pair / "card.json").write_text(json.dumps(card))
+    return pair
+
+
+def test_a_gated_pair_exports_both_networks_and_flies_as_the_pair(tmp_path: Path) -> None:
+    """Two files and the gate in interface.json; every runtime picks the network the pair picks, at batch 1 and in a
+    batch that straddles the gate, and flies to the pair's t_f; a changed capture.onnx is refused."""
+    import torch
+
+    torch.set_num_threads(1)
+    pair = _pair(tmp_path, capture_deg=90.0)  # starts lie on both sides of 90 deg
+    out = tmp_path / "exported"
+    i = export.export_agent(str(pair), out, check_observations=300)
+    assert i["gate"]["capture_deg"] == 90.0 and i["gate"]["index"] == [30, 32]
+    assert i["network"]["check"]["max_abs_diff_vs_sb3"] <= 1e-5 and (out / "capture.onnx").is_file()
+    assert i["gate"]["network"]["sha256"] != i["network"]["sha256"]
+    assert "Gated pair" in (out / "interface.md").read_text()
+    agent = load_agent(pair)
+    obs = flight.record_observations(agent, 300, seed=3)
+    inside = agent.inside(obs)
+    assert inside.any() and (~inside).any()
+    theirs, _ = agent.predict(obs)
+    np.testing.assert_array_equal(theirs[inside], agent.capture.predict(obs[inside])[0])
+    for runtime in flight.RUNTIMES:
+        controller = flight.OnnxController(out, runtime=runtime)
+        starts = np.ones(len(obs), dtype=bool)
+        batch = controller.act(obs, starts)
+        single = np.concatenate([controller.act(o[None], starts[:1]) for o in obs])
+        assert np.max(np.abs(batch - theirs)) <= 1e-5 and np.max(np.abs(single - theirs)) <= 1e-5, runtime
+    seeds = list(range(12345, 12350))
+    controller = flight.OnnxController(out, runtime="numba")
+    got = flight.run_episodes(controller.act, i["env_id"], i["env_kwargs"], seeds)
+    want = flight.run_episodes(flight.SB3Controller(agent).act, i["env_id"], i["env_kwargs"], seeds, parallel=5)
+    assert _tf_equal(got["t_f"], want["t_f"]) and np.isfinite(got["t_f"]).any()
+    (out / "capture.onnx").write_bytes((out / "capture.onnx").read_bytes() + b"\0")
+    with pytest.raises(export.UsageError, match="capture.onnx has sha256"):
+        flight.OnnxController(out)

@@ -75,7 +75,8 @@ def _front_matter(name: str, card: dict[str, Any], summary: dict[str, Any]) -> s
     algo = str(card.get("algo", "")).lower()
     tags = ["reinforcement-learning", "deep-reinforcement-learning", _LIBRARY, "gymnasium", "spacecraft",
             "attitude-control", "underactuated", env_id, algo, *(["residual-rl"] if card.get("residual") else []),
-            *(["imitation-learning", "dagger"] if card.get("distillation") else [])]
+            *(["imitation-learning", "dagger"] if card.get("distillation") else []),
+            *(["imitation-learning", "behaviour-cloning"] if card.get("policy") == "gated" else [])]
     lines = ["---", f"library_name: {_LIBRARY}", "tags:", *[f"- {t}" for t in tags], "model-index:",
              f"- name: {algo.upper()}-{env_id} ({name})", "  results:", "  - task:",
              "      type: reinforcement-learning", "      name: reinforcement-learning", "    dataset:",
@@ -97,6 +98,10 @@ def _interface(card: dict[str, Any], name: str) -> list[str]:
              f"- Observation: {o['size']} float32, the {o['layout']} layout ("
              + ", ".join(f"`{f['name']}`" for f in o["fields"]) + "; units and scaling in `interface.json`).",
              f"- Action: 2 float32 in [-1, 1], {a['mode']} mode: {a['meaning']}."]
+    g = i.get("gate")
+    if g is not None:
+        lines.append(f"- Gate: the env takes `{g['env_action']}`, {g['theta']}, capture_deg = {g['capture_deg']:g}: "
+                     "one network call per step, no state, no solver, no law.")
     r = i["residual"]
     if r is not None:
         lines.append(f"- Residual: the env takes `{r['env_action']}`, `a_analytic` the paper's law "
@@ -105,7 +110,45 @@ def _interface(card: dict[str, Any], name: str) -> list[str]:
     return lines
 
 
+def _training_gated(card: dict[str, Any]) -> list[str]:
+    """How a gated pair was made (training.imitation.gated): the collections, the two fits, their times."""
+    data = card["data"]
+    stages = [*data["slew"], *[d for d in data["capture"] if d["folder"] not in {e["folder"] for e in data["slew"]}]]
+    slew, fit = card["slew_from"], card["capture_fit"]
+    lines = ["```", *[str(d["command"]) + (f" --workers {d['workers']}" if (d.get("workers") or 1) > 1 else "")
+                      for d in stages],
+             str(slew["command"]), str(card["command"]), "```", ""]
+    commits = {str(card["git_commit"])} | {str(slew["git_commit"])}
+    dirty = bool(card.get("git_dirty")) or bool(slew.get("git_dirty"))
+    lines.append(f"- Commit {', '.join(f'`{c}`' for c in sorted(commits))}" + (" (dirty)" if dirty else "")
+                 + " (the fits; the collections' code is the same expert, `baselines.policies.tracking`).")
+    for d in stages:
+        role = ("both networks" if d in data["slew"] and d["folder"] in {e["folder"] for e in data["capture"]}
+                else "the slew network" if d in data["slew"] else "the capture network")
+        lines.append(f"- Data for {role}: `{d['folder']}`, {d['episodes']:,} expert episodes from seed {d['seed']}, "
+                     f"{d['steps']:,} labelled 0.1 s steps, {float(d['wall_time_s']):,.0f} s on {d['workers']} "
+                     "worker(s)" + (f" (the expert's LQR inside {d['capture_deg']:g} deg)" if d.get("capture_deg")
+                                    else "") + (" (pushes in the capture phase)" if d.get("perturb_every") else "")
+                     + ".")
+    lines.append(f"- Slew network: behaviour cloning on {slew['data_steps']:,} steps of {slew['data_episodes']:,} "
+                 f"episodes, {float(slew['fit_wall_time_s']):,.0f} s.")
+    lines.append(f"- Capture network: {fit['rows']:,} rows inside {card['capture_deg']:g} deg, network "
+                 f"{fit['fit']['net_arch']}, {fit['fit']['epochs']} epochs, {float(fit['wall_time_s']):,.0f} s; "
+                 f"the capture fit and its evaluations {float(card['wall_time_s']):,.0f} s.")
+    total = sum(float(d["wall_time_s"]) for d in stages) + float(slew["fit_wall_time_s"]) + float(card["wall_time_s"])
+    lines.append(f"- The whole pipeline: {total:,.0f} s ({total / 3600:.2f} h) of wall time on this 2-core machine "
+                 "(the collections as run, resumable; no RL stage).")
+    h = card.get("held_out")
+    if h:
+        r = h["t_f_over_t_opt"]
+        lines.append(f"- The fit's own check, the comparison's first {h['episodes']} starts (60 s hold): held on "
+                     f"{100 * h['held_60s']:.1f} %, t_f / t_opt median {r['median']:.2f}, p90 {r['p90']:.2f}.")
+    return lines
+
+
 def _training(card: dict[str, Any]) -> list[str]:
+    if card.get("policy") == "gated":
+        return _training_gated(card)
     invocations = card.get("invocations") or [{"command": card.get("command"), "git_commit": card.get("git_commit"),
                                                "git_dirty": card.get("git_dirty")}]
     lines = ["```", *[str(v["command"]) for v in invocations], "```", ""]
@@ -201,7 +244,12 @@ def _limits(name: str, card: dict[str, Any], summary: dict[str, Any]) -> list[st
     if card.get("residual"):
         out.append("Needs the analytic law at run time (the network only corrects it), and its state: the gate's "
                    "latch per episode.")
-    if card.get("distillation") and kw.get("hold_time"):
+    if card.get("policy") == "gated":
+        out.append("Imitation, no reward: behaviour cloning of the tracking expert (IPOPT re-planning) outside the "
+                   "gate and of its LQR inside; the capture is as slow as that LQR (training/README.md, \"A capture "
+                   "network behind a gate\"), so it flies far from the minimum time. Trained on the nominal "
+                   "spacecraft only.")
+    elif card.get("distillation") and kw.get("hold_time"):
         out.append(f"Imitation, no reward: the rounds' episodes ended once the criterion had held for "
                    f"{kw['hold_time']:g} s, so the data holds the capture and the stay; the comparison's hold column "
                    "measures it.")
@@ -214,7 +262,7 @@ def _limits(name: str, card: dict[str, Any], summary: dict[str, Any]) -> list[st
     return [f"- {line}" for line in out]
 
 
-def _loading(name: str, residual: bool) -> list[str]:
+def _loading(name: str, residual: bool, gated: bool = False) -> list[str]:
     return ["SB3 (unpickles `model.zip` and `vecnormalize.pkl`: only from a source you trust):", "", "```python",
             "from training.loading import load_agent", "", f'agent = load_agent("{name}")',
             "env = agent.make_env()", "obs, _ = env.reset(seed=0)", "action, state = agent.predict(obs)", "```", "",
@@ -225,7 +273,9 @@ def _loading(name: str, residual: bool) -> list[str]:
             f'session = ort.InferenceSession("exported/{name}/policy.onnx")',
             'action = session.run(["action"], {"obs": obs[None].astype(np.float32)})[0][0]',
             *(["# a residual agent: this is the correction; add the analytic part as interface.json says "
-               "(training.flight.OnnxController does)"] if residual else []), "```", "",
+               "(training.flight.OnnxController does)"] if residual else []),
+            *(["# a gated pair: this is the slew network; inside the gate (interface.json's gate) run "
+               "capture.onnx instead (training.flight.OnnxController does)"] if gated else []), "```", "",
             "`exported/" + name + "/interface.json` says what the file expects (observation fields, units, scaling),"
             " what it returns and, for a residual agent, how to add the analytic part; docs/export.md explains it."]
 
@@ -255,15 +305,26 @@ def render_card(name: str, card: dict[str, Any], summary: dict[str, Any]) -> str
             f"wheels (ssap); {kind}. Files: `model.zip` (the SB3 model), "
             + ("`vecnormalize.pkl` (observation normalization), " if card.get("normalize") else "")
             + "`card.json` (the training run's record, from which this page is generated).")
+    gated = card.get("policy") == "gated"
+    if gated:
+        what = (f"Two networks cloned from the minimum-time tracking expert (`training.imitation.gated`), each in "
+                f"{_LIBRARY}'s PPO format, on `{env_id}` with the precision observation, single-axis pointing of a "
+                "spacecraft with two reaction wheels (ssap): `slew/` flies the maneuver, `capture/` (fitted on the "
+                f"expert's LQR inside {card['capture_deg']:g} deg) the final capture and the hold, and a gate on the "
+                "attitude error picks one per step. A pure policy: no solver, no analytic law, no LQR inside it. "
+                "Files: `slew/` and `capture/` (each `model.zip`, `vecnormalize.pkl`, `card.json`), `card.json` (the "
+                "pair's record, from which this page is generated).")
+    title = ("behaviour cloning of the minimum-time expert, gated" if gated
+             else "DAgger from the law" if card.get("distillation") else algo)
     parts = [_front_matter(name, card, summary), "",
              f"<!-- generated by `python -m training.cards` from card.json and {source}; do not edit -->", "",
-             f"# `{name}`: {'DAgger from the law' if card.get('distillation') else algo} on `{env_id}`", "", what, "",
+             f"# `{name}`: {title} on `{env_id}`", "", what, "",
              "## Interface", "", *_interface(card, name), "",
              "## Training", "", *_training(card), "",
              "## Results against the analytic law and the bound", "", *_results(name, card, summary, source, command),
              "",
              "## Known limits", "", *_limits(name, card, summary), "",
-             "## How to load it", "", *_loading(name, bool(card.get("residual"))), ""]
+             "## How to load it", "", *_loading(name, bool(card.get("residual")), gated), ""]
     return "\n".join(parts)
 
 

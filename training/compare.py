@@ -45,7 +45,7 @@ from baselines.workers import add_workers_argument, check_workers, parallel_work
 from ssap_env.env import DEFAULT_CONTROL_PERIOD, DEFAULT_TIME_LIMIT, UnderactuatedPointingEnv
 from ssap_env.files import atomic_write_text
 from ssap_env.params import SpacecraftParams
-from training.loading import AGENTS_DIR, HOLD_KEYWORDS, WRAPPER_KEYWORDS
+from training.loading import AGENTS_DIR, HOLD_KEYWORDS, WRAPPER_KEYWORDS, shipped_folders
 
 __all__ = ["main", "initial_conditions", "summarize", "env_settings", "policy_entries", "run_entries", "Entry",
            "CRITERIA"]
@@ -498,7 +498,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--env-kwargs time_limit:{env_kwargs['time_limit']} differs from --time-limit "
                      f"{args.time_limit:g}: give the time limit with --time-limit only")
     env_kwargs.pop("time_limit", None)  # rollout_from_states sets the episode length from --time-limit
-    agent_paths = sorted(p for p in AGENTS_DIR.iterdir() if (p / "card.json").exists()) \
+    agent_paths = shipped_folders(top_level_only=True) \
         if args.agents is None and AGENTS_DIR.exists() else list(args.agents or [])
     here = env_settings(args.env, {**env_kwargs, "time_limit": args.time_limit})
     try:

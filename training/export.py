@@ -15,6 +15,9 @@ folder, or ``all``: every shipped agent, each into ``DIR/<name>``):
   which stays **outside** the network: the env takes
   ``clip(a_analytic + s(obs) * a_network, -1, 1)`` (:mod:`training.residual`).
 * ``interface.md``: the same as a short Markdown page.
+* for a gated pair (:mod:`training.imitation.gated`): ``policy.onnx`` is the slew network and
+  ``capture.onnx`` the capture network (each with its own statistics folded in); ``interface.json``'s
+  ``gate`` says how to pick one per step from the observation's error vector.
 
 Nothing is pickled. The graph is built from the SB3 policy's weights with ``onnx.helper`` rather
 than traced by ``torch.onnx.export``: torch's TorchScript exporter is deprecated and its
@@ -75,10 +78,9 @@ def require(module: str) -> Any:
 
 def shipped_agents() -> list[str]:
     """Names of the shipped agents (folders of training/agents with a card.json, one level down too)."""
-    from training.loading import AGENTS_DIR
+    from training.loading import AGENTS_DIR, shipped_folders
 
-    cards = [*AGENTS_DIR.glob("*/card.json"), *AGENTS_DIR.glob("*/*/card.json")]
-    return sorted(str(p.parent.relative_to(AGENTS_DIR)) for p in cards)
+    return sorted(str(p.relative_to(AGENTS_DIR)) for p in shipped_folders())
 
 
 # ----------------------------------------------------------------------------- the interface
@@ -186,6 +188,21 @@ def interface_for(card: dict[str, Any], name: str) -> dict[str, Any]:
             "how": "training.flight.OnnxController adds it as training.loading.Agent.predict does "
                    "(training.residual.residual_action and update_latch)",
         }
+    gate_section: dict[str, Any] | None = None
+    if card.get("policy") == "gated":
+        from ssap_env.layout import PRECISION_ANGLE_FLOOR
+
+        field = next(f for f in _observation_fields(scenario) if f["name"] == "error_vector")
+        d = float(card["capture_deg"])
+        gate_section = {
+            "capture_deg": d, "capture_rad": math.radians(d), "field": "error_vector", "index": field["index"],
+            "theta": f"theta = |x| (rad), x_k = {PRECISION_ANGLE_FLOOR:g} * expm1(|y_k| * log1p(pi / "
+                     f"{PRECISION_ANGLE_FLOOR:g})) for y = obs[{field['index'][0]}:{field['index'][1] + 1}] (the "
+                     "error vector to the nearer rest attitude, decoded from its symlog scaling)",
+            "env_action": "capture.onnx(obs) if theta < capture_rad else policy.onnx(obs)",
+            "how": "training.flight.OnnxController evaluates the gate, then one network, as "
+                   "training.imitation.gated.GatedAgent.predict does; no state",
+        }
     return {
         "schema": SCHEMA,
         "agent": name,
@@ -202,6 +219,7 @@ def interface_for(card: dict[str, Any], name: str) -> dict[str, Any]:
                         "fields": _observation_fields(scenario)},
         "action": _action(scenario, env),
         "residual": residual,
+        "gate": gate_section,
     }
 
 
@@ -342,7 +360,7 @@ def export_agent(name_or_path: str, out: Path, check_observations: int = 1000, s
     onnx = require("onnx")
     require("onnxruntime")
     t0 = time.perf_counter()
-    agent = load_agent(name_or_path)
+    agent: Any = load_agent(name_or_path)  # an SB3 Agent or a GatedAgent
     folder = Path(agent.folder) if agent.folder is not None else Path(name_or_path)
     try:
         name = str(folder.resolve().relative_to(AGENTS_DIR.resolve()))
@@ -350,21 +368,51 @@ def export_agent(name_or_path: str, out: Path, check_observations: int = 1000, s
         name = folder.name
     interface = interface_for(agent.card, name)
     env = make_env(interface["env_id"], interface["env_kwargs"])
-    model = build_graph(agent.model, agent.vec_normalize, interface["observation"]["size"], env.action_space.low,
-                        env.action_space.high)
+    gated = interface["gate"] is not None  # two networks and a gate (training.imitation.gated)
+    parts = [("policy.onnx", agent.slew if gated else agent), *([("capture.onnx", agent.capture)] if gated else [])]
     out.mkdir(parents=True, exist_ok=True)
-    onnx_path = out / "policy.onnx"
-    onnx.save_model(model, str(onnx_path))
+    for file, part in parts:
+        onnx.save_model(build_graph(part.model, part.vec_normalize, interface["observation"]["size"],
+                                    env.action_space.low, env.action_space.high), str(out / file))
     obs = _check_observations(agent, check_observations, seed) if check_observations > 0 else None
     worst = math.nan
     if obs is not None:
-        got = session(onnx_path).run([OUTPUT], {INPUT: obs})[0]
-        worst = float(np.max(np.abs(got - network_actions(agent, obs))))
+        runs = {file: session(out / file) for file, _ in parts}
+        got = runs["policy.onnx"].run([OUTPUT], {INPUT: obs})[0]
+        if gated:  # the action the pair gives: the capture network's inside the gate
+            inside = agent.inside(obs)
+            if inside.any():
+                got[inside] = runs["capture.onnx"].run([OUTPUT], {INPUT: obs[inside]})[0]
+        theirs = agent.predict(obs)[0] if gated else network_actions(agent, obs)
+        worst = float(np.max(np.abs(got - theirs)))
         if not worst <= 1e-5:
             raise AssertionError(f"{name}: ONNX Runtime's actions differ from the SB3 agent's by {worst:.3g} > 1e-5")
-    vn = agent.vec_normalize
-    interface["network"] = {
-        "file": "policy.onnx", "sha256": _sha256(onnx_path), "opset": OPSET,
+    check = {"observations": check_observations, "seed": seed, "max_abs_diff_vs_sb3": worst,
+             "what": "closed-loop observations of the SB3 agent; SB3 model.predict(deterministic=True) on "
+                     "VecNormalize.normalize_obs against ONNX Runtime on the raw observation"
+                     + (" (the pair's action: each network where the gate hands it the state)" if gated else "")}
+    sections = [_network_section(part, out / file, interface, check) for file, part in parts]
+    interface["network"] = sections[0]
+    if gated:
+        interface["network"]["output_is"] = "the env action outside the gate (the slew network)"
+        interface["gate"]["network"] = {**sections[1], "output_is": "the env action inside the gate (the capture "
+                                                                    "network)"}
+    interface["export_s"] = round(time.perf_counter() - t0, 2)
+    import onnxruntime
+
+    interface["versions"] = {"onnx": onnx.__version__, "onnxruntime": onnxruntime.__version__,
+                             **{k: v for k, v in (agent.card.get("versions") or {}).items()
+                                if k in ("stable_baselines3", "torch")}}
+    (out / "interface.json").write_text(json.dumps(interface, indent=2) + "\n")
+    (out / "interface.md").write_text(interface_markdown(interface))
+    return interface
+
+
+def _network_section(part: Any, path: Path, interface: dict[str, Any], check: dict[str, Any]) -> dict[str, Any]:
+    """interface.json's description of one exported network file."""
+    vn = part.vec_normalize
+    return {
+        "file": path.name, "sha256": _sha256(path), "opset": OPSET,
         "input": {"name": INPUT, "shape": ["batch", interface["observation"]["size"]], "dtype": "float32"},
         "output": {"name": OUTPUT, "shape": ["batch", 2], "dtype": "float32"},
         "folded": [
@@ -379,19 +427,8 @@ def export_agent(name_or_path: str, out: Path, check_observations: int = 1000, s
             "clip": float(vn.clip_obs)},
         "output_is": "the env action" if interface["residual"] is None else
                      "the residual correction a_network (add the analytic part: see residual)",
-        "check": {"observations": check_observations, "seed": seed, "max_abs_diff_vs_sb3": worst,
-                  "what": "closed-loop observations of the SB3 agent; SB3 model.predict(deterministic=True) on "
-                          "VecNormalize.normalize_obs against ONNX Runtime on the raw observation"},
+        "check": check,
     }
-    interface["export_s"] = round(time.perf_counter() - t0, 2)
-    import onnxruntime
-
-    interface["versions"] = {"onnx": onnx.__version__, "onnxruntime": onnxruntime.__version__,
-                             **{k: v for k, v in (agent.card.get("versions") or {}).items()
-                                if k in ("stable_baselines3", "torch")}}
-    (out / "interface.json").write_text(json.dumps(interface, indent=2) + "\n")
-    (out / "interface.md").write_text(interface_markdown(interface))
-    return interface
 
 
 def interface_markdown(i: dict[str, Any]) -> str:
@@ -422,6 +459,13 @@ def interface_markdown(i: dict[str, Any]) -> str:
               f"Action ({a['mode']} mode, float32 in [{min(a['low']):g}, {max(a['high']):g}], a_i for wheel e_i, "
               f"i = 1, 2): {a['meaning']} ({a['components'][0]['si_per_unit']:.4g} {a['components'][0]['unit']} per "
               "unit).", ""]
+    g = i.get("gate")
+    if g is not None:
+        sha = g.get("network", {}).get("sha256")
+        lines += ["**Gated pair**: two networks, `policy.onnx` (the slew) and `capture.onnx` (the capture"
+                  + (f", sha256 `{sha}`" if sha else "") + f"; same input and output); the env takes "
+                  f"`{g['env_action']}`, {g['theta']}, capture_deg = {g['capture_deg']:g}. One network call per "
+                  "step; no state.", ""]
     if i["residual"] is not None:
         r = i["residual"]
         lines += [f"**Residual agent**: the network gives a correction; the env takes `{r['env_action']}` with "

@@ -35,6 +35,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from training.export import INPUT, OUTPUT, SCHEMA, UsageError, make_env, require, session
+from training.imitation.bc import capture_angle_rad
+from training.imitation.gated import gate_angle_rad
 from training.loading import WRAPPER_KEYWORDS
 
 __all__ = ["OnnxController", "SB3Controller", "run_episodes", "record_observations", "fly", "main"]
@@ -67,10 +69,15 @@ def load_interface(folder: Path) -> dict[str, Any]:
     if interface.get("schema") != SCHEMA:
         raise UsageError(f"DIR: {folder / 'interface.json'} has schema {interface.get('schema')!r}, "
                          f"expected {SCHEMA!r}")
-    sha = _sha256(folder / "policy.onnx")
-    if sha != interface["network"]["sha256"]:
-        raise UsageError(f"DIR: {folder / 'policy.onnx'} has sha256 {sha}, but interface.json says "
-                         f"{interface['network']['sha256']}: the files do not belong together")
+    gate = interface.get("gate")
+    for section in [interface["network"], *([gate["network"]] if gate is not None else [])]:
+        path = folder / section["file"]
+        if not path.is_file():
+            raise UsageError(f"DIR: {str(folder)!r} has no {section['file']} (interface.json names it)")
+        sha = _sha256(path)
+        if sha != section["sha256"]:
+            raise UsageError(f"DIR: {path} has sha256 {sha}, but interface.json says {section['sha256']}: the "
+                             "files do not belong together")
     return interface
 
 
@@ -89,18 +96,10 @@ class OnnxController:
             raise UsageError(f"--runtime must be one of {list(RUNTIMES)}, got {runtime!r}")
         self.interface = load_interface(folder)
         self.runtime = runtime
-        self._network: Callable[[NDArray[np.float32]], NDArray[np.float32]]
-        if runtime == "numpy":
-            from training.numpy_policy import NumpyPolicy
-
-            self._network = NumpyPolicy(folder / "policy.onnx")
-        elif runtime == "numba":
-            from training.numba_policy import NumbaPolicy
-
-            self._network = NumbaPolicy(folder / "policy.onnx")
-        else:
-            onnx_session = session(folder / "policy.onnx")
-            self._network = lambda obs: onnx_session.run([OUTPUT], {INPUT: obs})[0]
+        self._network = self._load(folder / "policy.onnx", runtime)
+        gate = self.interface.get("gate")
+        self._capture = None if gate is None else self._load(folder / gate["network"]["file"], runtime)
+        self._gate_rad = math.nan if gate is None else float(gate["capture_rad"])
         self.onnx_ns: list[int] = []
         self.step_ns: list[int] = []
         r = self.interface["residual"]
@@ -123,10 +122,34 @@ class OnnxController:
         self.step_ns.clear()
         self._state, self._latched = None, np.zeros(0, dtype=bool)
 
+    @staticmethod
+    def _load(path: Path, runtime: str) -> Callable[[NDArray[np.float32]], NDArray[np.float32]]:
+        if runtime == "numpy":
+            from training.numpy_policy import NumpyPolicy
+
+            return NumpyPolicy(path)
+        if runtime == "numba":
+            from training.numba_policy import NumbaPolicy
+
+            return NumbaPolicy(path)
+        onnx_session = session(path)
+        return lambda obs: onnx_session.run([OUTPUT], {INPUT: obs})[0]
+
     def network(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
-        """The network call alone (ONNX Runtime or NumPy), timed."""
+        """The network call alone (ONNX Runtime, NumPy or compiled), timed; for a gated pair the gate and the
+        network it picks (both, on their rows, when a batch straddles the gate)."""
         t0 = time.perf_counter_ns()
-        out: NDArray[np.float32] = self._network(obs)
+        out: NDArray[np.float32]
+        if self._capture is None:
+            out = self._network(obs)
+        elif len(obs) == 1:
+            out = (self._capture if gate_angle_rad(obs[0]) < self._gate_rad else self._network)(obs)
+        else:
+            inside = capture_angle_rad(obs) < self._gate_rad
+            out = np.empty((len(obs), 2), dtype=np.float32)
+            for mask, net in ((inside, self._capture), (~inside, self._network)):
+                if mask.any():
+                    out[mask] = net(np.ascontiguousarray(obs[mask]))
         self.onnx_ns.append(time.perf_counter_ns() - t0)
         return out
 

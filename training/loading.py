@@ -25,7 +25,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["AGENTS_DIR", "Agent", "load_agent", "WRAPPER_KEYWORDS", "HOLD_KEYWORDS"]
+__all__ = ["AGENTS_DIR", "Agent", "load_agent", "shipped_folders", "WRAPPER_KEYWORDS", "HOLD_KEYWORDS"]
 
 #: Where shipped agents live, one folder per name (package data: in a clone, an editable or a regular install).
 AGENTS_DIR = Path(str(files("training") / "agents"))
@@ -107,6 +107,23 @@ class Agent:
         return gym.make(self.env_id, max_episode_steps=max_steps, **kwargs)
 
 
+def _is_gated(folder: Path) -> bool:
+    card = folder / "card.json"
+    return card.is_file() and json.loads(card.read_text()).get("policy") == "gated"
+
+
+def shipped_folders(top_level_only: bool = False) -> list[Path]:
+    """The shipped agents' folders: those of training/agents with a card.json, also one level down
+    (hmax1/residual_ppo) unless ``top_level_only``; a gated agent's two networks are parts of it, not agents."""
+    if not AGENTS_DIR.is_dir():
+        return []
+    top = sorted(p.parent for p in AGENTS_DIR.glob("*/card.json"))
+    if top_level_only:
+        return top
+    down = sorted(p.parent for p in AGENTS_DIR.glob("*/*/card.json") if not _is_gated(p.parent.parent))
+    return top + down
+
+
 def _resolve(path_or_name: str | Path) -> Path:
     path = Path(path_or_name)
     if path.exists():
@@ -114,9 +131,7 @@ def _resolve(path_or_name: str | Path) -> Path:
     shipped = AGENTS_DIR / str(path_or_name)
     if shipped.exists():
         return shipped
-    # shipped agents are the folders with a card, also one level down (hmax1/residual_ppo)
-    names = sorted(str(p.parent.relative_to(AGENTS_DIR)) for p in AGENTS_DIR.glob("*/card.json")) + sorted(
-        str(p.parent.relative_to(AGENTS_DIR)) for p in AGENTS_DIR.glob("*/*/card.json")) if AGENTS_DIR.is_dir() else []
+    names = [str(p.relative_to(AGENTS_DIR)) for p in shipped_folders()]
     raise FileNotFoundError(f"no agent at {path_or_name!r}: not a path, and not a shipped agent "
                             f"(available in {AGENTS_DIR}: {', '.join(names) or 'none'})")
 

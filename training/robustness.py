@@ -37,7 +37,7 @@ from training.compare import (
     run_entries,
     summarize,
 )
-from training.loading import AGENTS_DIR
+from training.loading import AGENTS_DIR, shipped_folders
 
 __all__ = ["LEVELS", "LEVELS_DOUBLE", "main"]
 
@@ -176,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
     check_workers(parser, args)
     t0 = time.perf_counter()
     agents = list(args.agents) if args.agents is not None else (
-        sorted(p for p in AGENTS_DIR.iterdir() if (p / "card.json").exists()) if AGENTS_DIR.exists() else [])
+        shipped_folders(top_level_only=True) if AGENTS_DIR.exists() else [])
     # agents of other interfaces (Precision-v0) run through their own: the same starts, physics and realism
     from baselines.policies import resolve
 

@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 from ssap_env.files import atomic_write_text
 from training.imitation.bc import FitOptions, capture_angle_rad, fit, write_agent
 
-__all__ = ["POLICY", "capture_rows", "GatedAgent", "load_gated", "held_out", "main"]
+__all__ = ["POLICY", "capture_rows", "gate_angle_rad", "GatedAgent", "load_gated", "held_out", "main"]
 
 #: ``card.json``'s ``policy`` entry of a gated agent folder
 POLICY = "gated"
@@ -75,6 +75,16 @@ def capture_rows(folders: list[Path], capture_deg: float) -> dict[str, Any]:
     if not obs or not sum(len(o) for o in obs):
         raise ValueError(f"no rows inside {capture_deg:g} deg in {[str(f) for f in folders]}")
     return {"obs": np.concatenate(obs), "label": np.concatenate(label), "episode_of": np.concatenate(episode_of)}
+
+
+def gate_angle_rad(row: NDArray[np.float32]) -> float:
+    """The gate's angle for one precision observation (n_obs,), rad: :func:`capture_angle_rad` in Python's
+    ``math`` (about a microsecond, where NumPy's ufuncs cost several at batch 1)."""
+    from ssap_env.layout import O_EVEC, PRECISION_ANGLE_FLOOR
+
+    log_ratio = math.log1p(math.pi / PRECISION_ANGLE_FLOOR)
+    a, b, c = (PRECISION_ANGLE_FLOOR * math.expm1(abs(v) * log_ratio) for v in row[O_EVEC:O_EVEC + 3].tolist())
+    return math.sqrt(a * a + b * b + c * c)
 
 
 class GatedAgent:
