@@ -247,8 +247,8 @@ def _limits(name: str, card: dict[str, Any], summary: dict[str, Any]) -> list[st
     if card.get("policy") == "gated":
         out.append("Imitation, no reward: behaviour cloning of the tracking expert (IPOPT re-planning) outside the "
                    "gate and of its LQR inside; the capture is as slow as that LQR (training/README.md, \"A capture "
-                   "network behind a gate\"), so it flies far from the minimum time. Trained on the nominal "
-                   "spacecraft only.")
+                   "network behind a gate\"): the pair is reliable, not fast (t_f / t_opt in the table above). "
+                   "Under realism and at another wheel capacity: training/README.md, \"Shipped: imitation_gated\".")
     elif card.get("distillation") and kw.get("hold_time"):
         out.append(f"Imitation, no reward: the rounds' episodes ended once the criterion had held for "
                    f"{kw['hold_time']:g} s, so the data holds the capture and the stay; the comparison's hold column "

@@ -239,7 +239,7 @@ def _flight(s: dict[str, Any]) -> str:
 
 _FLOWN = ("exported/ppo exported/sac exported/precision_ppo exported/precision_sac exported/residual_ppo "
           "exported/hmax1/residual_ppo exported/realistic/dr_precision_ppo exported/realistic/dr_hold_ppo "
-          "exported/realistic/dr_wide_ppo --episodes 20")
+          "exported/realistic/dr_wide_ppo exported/imitation_gated --episodes 20")
 _FLIGHT = (f"python -m training.export all --out exported && python -m training.flight {_FLOWN} "
            "--out docs/results/flight")
 _FLIGHT_NUMPY = f"python -m training.flight {_FLOWN} --runtime numpy --out docs/results/flight_numpy"
@@ -258,8 +258,13 @@ def _headline(s: dict[str, Any]) -> str:
             f"minimum time at the median; the residual agent (PPO on top of the analytic law) keeps "
             f"{100 * pol['residual_ppo'][paper][0]:.1f} % and is {law / res:.2f}x faster than the law at the median "
             f"({res:.1f} s against {law:.1f} s), which is slowed by its own saturation management; the pure agents on "
-            "v0's own interface learn the slew but not the final precision. Success is the first step end inside "
-            "the criterion")
+            "v0's own interface learn the slew but not the final precision")
+    if "imitation_gated" in pol:  # issue 23: no solver, no law: two cloned networks behind a gate
+        g, gc = pol["imitation_gated"], ceil.get("imitation_gated") or {}
+        text += (f"; the imitation pair `imitation_gated` (two networks cloned from the minimum-time tracking expert, "
+                 f"no solver or law inside) meets it on {100 * g[paper][0]:.1f} %"
+                 + (f" at {gc['median']:.2f}x the bound (median; the target is 1.15x)" if gc.get("starts") else ""))
+    text += ". Success is the first step end inside the criterion"
     if s.get("hold_s"):
         held = {n: 100 * p["held"][0] for n, p in pol.items() if p[paper][0] > 0.5}
         worst = min(held, key=held.__getitem__)

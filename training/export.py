@@ -369,6 +369,9 @@ def export_agent(name_or_path: str, out: Path, check_observations: int = 1000, s
     interface = interface_for(agent.card, name)
     env = make_env(interface["env_id"], interface["env_kwargs"])
     gated = interface["gate"] is not None  # two networks and a gate (training.imitation.gated)
+    if gated and not hasattr(agent.capture, "model"):
+        raise UsageError(f"{name}: its capture part is itself a gated pair (--inner); the export takes two networks "
+                         "and one gate")
     parts = [("policy.onnx", agent.slew if gated else agent), *([("capture.onnx", agent.capture)] if gated else [])]
     out.mkdir(parents=True, exist_ok=True)
     for file, part in parts:

@@ -409,6 +409,9 @@ def main(argv: list[str] | None = None) -> int:
               for s in settings}
     if len(kwargs) != 1:
         parser.error(f"the collections were flown with different env keywords: {sorted(kwargs)}")
+    from training.train import _git_commit
+
+    commit = _git_commit()  # the card's "when the fit started": read before the fit, not when it is written
     t0 = time.perf_counter()
     data = load_episodes(list(args.data))
     if args.teacher is not None:
@@ -424,7 +427,7 @@ def main(argv: list[str] | None = None) -> int:
                       for f, s in zip(args.data, settings, strict=True)],
              "data_steps": int(len(data["obs"])), "data_episodes": len(data["episodes"]),
              "teacher": None if args.teacher is None else str(args.teacher)}
-    write_agent(args.out, fitted, settings[0]["env_kwargs"], options, extra)
+    write_agent(args.out, fitted, settings[0]["env_kwargs"], options, extra, commit=commit)
     last = fitted["history"][fitted["best_epoch"] - 1]
     print(f"{args.out}: epoch {fitted['best_epoch']} of {options.epochs}, train {options.loss} "
           f"{last['train_loss']:.4g}, validation {options.loss} {last['validation_loss']:.4g}, validation MSE "

@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 
 from ssap_env.files import atomic_write_text
 from training.imitation.bc import FitOptions, capture_angle_rad, fit, write_agent
+from training.imitation.collect import ENV_ID
 
 __all__ = ["POLICY", "capture_rows", "gate_angle_rad", "GatedAgent", "load_gated", "held_out", "main"]
 
@@ -44,10 +45,18 @@ POLICY = "gated"
 BOUND = Path(__file__).resolve().parents[2] / "baselines" / "optimal" / "data" / "optimal_s12345_n200.json"
 
 
-def capture_rows(folders: list[Path], capture_deg: float) -> dict[str, Any]:
+#: what the capture network learns inside D: the expert's LQR only, or also the expert's own flight (its plan's
+#: last seconds, then its LQR from the plan's end on)
+CAPTURE_LABELS = ("lqr", "expert")
+
+
+def capture_rows(folders: list[Path], capture_deg: float, labels: str = "lqr") -> dict[str, Any]:
     """The rows of ``folders`` inside ``capture_deg`` whose labels are the expert's LQR: ``obs``, ``label``,
     ``episode_of``. A collection qualifies if its expert flew with ``capture_deg`` >= this one (every row inside
-    is the LQR's) or pushed in the capture phase (its rows from the first push on)."""
+    is the LQR's) or pushed in the capture phase (its rows from the first push on). With ``labels="expert"``
+    a plain expert collection qualifies too (every row inside, as the expert flew it)."""
+    if labels not in CAPTURE_LABELS:
+        raise ValueError(f"labels must be one of {list(CAPTURE_LABELS)}, got {labels!r}")
     obs, label, episode_of = [], [], []
     k = 0
     for folder in folders:
@@ -58,9 +67,13 @@ def capture_rows(folders: list[Path], capture_deg: float) -> dict[str, Any]:
         own = s.get("capture_deg")
         flown_lqr = s.get("learner") is None and own is not None and own >= capture_deg
         pushed = s.get("learner") is None and s.get("perturb_every", 0) > 0 and s.get("perturb_phase") == "capture"
+        plain = labels == "expert" and s.get("learner") is None and not s.get("perturb_every", 0)
+        flown_lqr = flown_lqr or plain  # every row inside D, with the label the expert flew
         if not (flown_lqr or pushed):
             raise ValueError(f"{folder}: its labels inside {capture_deg:g} deg are not the LQR's (collect with "
-                             f"--capture-deg >= {capture_deg:g}, or --perturb-every K --perturb-phase capture)")
+                             f"--capture-deg >= {capture_deg:g}, or --perturb-every K --perturb-phase capture"
+                             + (", or use --capture-labels expert for the expert's own flight)" if labels == "lqr"
+                                else "; a DAgger collection or pushes outside the capture do not qualify)"))
         for path in sorted((Path(folder) / "episodes").glob("episode_*.npz")):
             with np.load(path) as z:
                 o, lab, flown = z["obs"], z["label"], z["flown"]
@@ -149,7 +162,6 @@ def held_out(policy: GatedAgent, env_kwargs: dict[str, Any], episodes: int) -> d
     import gymnasium as gym
 
     import ssap_env  # noqa: F401  (registers the ids)
-    from training.imitation.collect import ENV_ID
 
     bound = json.loads(BOUND.read_text())["starts"]
     if not 1 <= episodes <= len(bound):
@@ -184,6 +196,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("data", nargs="+", type=Path, help="collections whose labels inside D are the LQR's")
     parser.add_argument("--slew", type=Path, required=True, help="the agent outside D (training.imitation.bc)")
     parser.add_argument("--capture-deg", type=float, required=True, help="the gate's angle D, deg, in (0, 180]")
+    parser.add_argument("--capture-labels", choices=CAPTURE_LABELS, default="lqr",
+                        help="lqr: the capture network learns the expert's LQR inside D (collections flown with "
+                             "--capture-deg >= D, capture pushes); expert: also the expert's own flight inside D "
+                             "(plain expert collections: its plan's last seconds, then its LQR)")
+    parser.add_argument("--inner", type=Path, default=None, metavar="AGENT",
+                        help="a third network inside --inner-deg: the capture agent becomes a gated pair of the "
+                             "fitted network (outside) and a copy of AGENT (inside)")
+    parser.add_argument("--inner-deg", type=float, default=None, help="the inner gate's angle, deg, in (0, D)")
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--epochs", type=int, default=20)
     parser.add_argument("--net-arch", type=int, nargs="+", default=[256, 256])
@@ -196,10 +216,18 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--capture-deg must be an angle in (0, 180] deg, got {args.capture_deg}")
     if not (args.slew / "card.json").is_file():
         parser.error(f"--slew: {args.slew} has no card.json (expected an agent folder)")
+    if (args.inner is None) != (args.inner_deg is None):
+        parser.error("--inner and --inner-deg go together")
+    if args.inner is not None:
+        if not (math.isfinite(args.inner_deg) and 0 < args.inner_deg < args.capture_deg):
+            parser.error(f"--inner-deg must be an angle in (0, --capture-deg = {args.capture_deg:g}) deg, got "
+                         f"{args.inner_deg}")
+        if not (args.inner / "card.json").is_file():
+            parser.error(f"--inner: {args.inner} has no card.json (expected an agent folder)")
     slew_card = json.loads((args.slew / "card.json").read_text())
     try:
         options = FitOptions(net_arch=tuple(args.net_arch), epochs=args.epochs, keep="last", seed=args.seed)
-        rows = capture_rows(list(args.data), args.capture_deg)
+        rows = capture_rows(list(args.data), args.capture_deg, args.capture_labels)
     except (FileNotFoundError, ValueError) as e:
         parser.error(str(e))
     from training.train import _git_commit
@@ -214,18 +242,30 @@ def main(argv: list[str] | None = None) -> int:
     write_agent(args.out / "capture", fitted, slew_card["env_kwargs"], options,
                 {"command": command, "wall_time_s": fit_s, "capture_deg": args.capture_deg,
                  "data": [str(d) for d in args.data], "data_steps": int(len(rows["obs"]))}, commit=commit)
-    if (args.out / "slew").exists():
-        shutil.rmtree(args.out / "slew")
+    for part in ("slew", "inner"):
+        if (args.out / part).exists():
+            shutil.rmtree(args.out / part)
     shutil.copytree(args.slew, args.out / "slew")
+    capture_part = "capture"
+    if args.inner is not None:  # the fitted network outside --inner-deg, a copy of --inner inside
+        shutil.copytree(args.inner, args.out / "inner" / "hold")
+        shutil.move(str(args.out / "capture"), str(args.out / "inner" / "fast"))
+        atomic_write_text(args.out / "inner" / "card.json", json.dumps(
+            {"policy": POLICY, "algo": "ppo", "residual": False, "env_id": slew_card.get("env_id", ENV_ID),
+             "env_kwargs": slew_card["env_kwargs"], "normalize": True, "capture_deg": args.inner_deg,
+             "slew": "fast", "capture": "hold", "git_commit": commit[0], "git_dirty": commit[1],
+             "inner_from": str(args.inner), "command": command}, indent=1) + "\n")
+        capture_part = "inner"
     last = fitted["history"][-1]
     print(f"{args.out}/capture: {len(rows['obs']):,} rows inside {args.capture_deg:g} deg, validation MSE "
           f"{last['validation_mse']:.3g}")
-    policy = GatedAgent(load_agent(args.out / "slew"), load_agent(args.out / "capture"), args.capture_deg)
+    policy = GatedAgent(load_agent(args.out / "slew"), load_agent(args.out / capture_part), args.capture_deg)
     card: dict[str, Any] = {
         "policy": POLICY, "algo": "ppo", "residual": False,
         "env_id": slew_card.get("env_id", "UnderactuatedPointing-v0"),
         "env_kwargs": slew_card["env_kwargs"], "normalize": True, "capture_deg": args.capture_deg,
-        "slew": "slew", "capture": "capture", "git_commit": commit[0], "git_dirty": commit[1],
+        "slew": "slew", "capture": capture_part, "git_commit": commit[0], "git_dirty": commit[1],
+        "capture_labels": args.capture_labels, "inner_deg": args.inner_deg,
         "git_commit_read": "when the capture fit started", "command": command,
         "slew_from": {"folder": str(args.slew), "command": slew_card.get("command"),
                       "git_commit": slew_card.get("git_commit"), "git_dirty": slew_card.get("git_dirty"),

@@ -195,6 +195,9 @@ def run_pipeline(out: Path, options: PipelineOptions, *, workers: int = 1, make_
         agent = out / "agents" / f"bc{k}"
         if not _stage_done(agent):
             log(f"bc{k}: fit on {', '.join(f.name for f in data_folders)}")
+            from training.train import _git_commit
+
+            commit = _git_commit()  # read before the fit (the card's "when the fit started")
             t0 = time.perf_counter()
             data = load_episodes(data_folders)
             episode_of = np.concatenate([np.full(e["steps"], j) for j, e in enumerate(data["episodes"])])
@@ -202,7 +205,8 @@ def run_pipeline(out: Path, options: PipelineOptions, *, workers: int = 1, make_
             write_agent(agent, fitted, dict(DEFAULT_ENV_KWARGS), options.fit,
                         {"command": "python -m training.imitation.pipeline " + " ".join(sys.argv[1:]),
                          "data": [str(f.relative_to(out)) for f in data_folders],
-                         "data_steps": int(len(data["obs"])), "data_episodes": len(data["episodes"])})
+                         "data_steps": int(len(data["obs"])), "data_episodes": len(data["episodes"])},
+                        commit=commit)
             stages[f"bc{k}"] = {"kind": "fit", "samples": int(len(data["obs"])), "best_epoch": fitted["best_epoch"],
                                 "validation_mse": fitted["history"][fitted["best_epoch"] - 1]["validation_mse"],
                                 "wall_time_s": time.perf_counter() - t0}
