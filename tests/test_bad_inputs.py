@@ -114,6 +114,18 @@ def _collect_options(**kwargs: Any) -> Any:
     return CollectOptions(episodes=10, seed=100000, **kwargs)
 
 
+def _gated(capture_deg: float) -> Any:
+    from training.imitation.gated import GatedAgent
+
+    return GatedAgent(None, None, capture_deg=capture_deg)
+
+
+def _capture_rows(tmp: Path, labels: str) -> Any:
+    from training.imitation.gated import capture_rows
+
+    return capture_rows([tmp], 3.0, labels=labels)
+
+
 def _train(tmp: Path, *args: str) -> Any:
     from training import train
 
@@ -391,6 +403,10 @@ CASES: tuple[Case, ...] = (
     Case("CollectOptions(perturb_every=10, perturb_phase='slew')",
          lambda _: _collect_options(perturb_every=10, perturb_phase="slew"),
          ValueError, ("perturb_phase", "'slew'", "('all', 'capture')")),
+    Case("GatedAgent(slew, capture, capture_deg=0)", lambda _: _gated(0.0),
+         ValueError, ("capture_deg", "0", "(0, 180] deg")),
+    Case("capture_rows(folders, 3, labels='plan')", lambda tmp: _capture_rows(tmp, "plan"),
+         ValueError, ("labels", "'plan'", "['lqr', 'expert']")),
     # --- export and flight loop (the CLIs print these as one "error:" line and exit 2)
     Case("python -m training.export nope --out DIR", lambda tmp: _export(tmp, "nope"),
          UsageError, ("AGENT", "'nope'", "allowed: all, hmax1/residual_ppo")),

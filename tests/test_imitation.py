@@ -475,5 +475,21 @@ def test_the_capture_network_learns_only_the_lqr_rows_and_the_gate_picks_it_insi
     np.testing.assert_array_equal(pair.predict(far)[0], slew.predict(far)[0])
     with pytest.raises(SystemExit):  # --out must not hold --slew (it is copied into --out)
         gated_main([str(tmp_path / "flown"), "--slew", str(folder), "--capture-deg", "1", "--out", str(folder.parent)])
+    # the expert's own labels: a plain collection qualifies, every row inside D as flown
+    assert len(capture_rows([tmp_path / "plain"], 180.0, labels="expert")["obs"]) == 50
+    # a third network inside --inner-deg: the capture part is itself a gated pair, its inside a copy of --inner
+    nested = tmp_path / "nested"
+    assert gated_main([str(tmp_path / "plain"), "--capture-labels", "expert", "--slew", str(folder), "--capture-deg",
+                       "180", "--inner", str(out / "capture"), "--inner-deg", "130", "--out", str(nested),
+                       "--epochs", "1", "--net-arch", "8"]) == 0
+    three = load_agent(nested)
+    assert isinstance(three.capture, GatedAgent) and three.capture.capture_deg == 130.0
+    np.testing.assert_array_equal(three.predict(d["obs"])[0], three.capture.predict(d["obs"])[0])  # all inside 180
+    inner = np.degrees(capture_angle_rad(d["obs"])) < 130.0
+    np.testing.assert_array_equal(three.predict(d["obs"][inner])[0], pair.capture.predict(d["obs"][inner])[0])
+    for bad in (["--inner", str(out / "capture")], ["--inner", str(out / "capture"), "--inner-deg", "180"]):
+        with pytest.raises(SystemExit):
+            gated_main([str(tmp_path / "plain"), "--capture-labels", "expert", "--slew", str(folder), "--capture-deg",
+                        "180", *bad, "--out", str(tmp_path / "bad")])
     with pytest.raises(SystemExit):
         gated_main([str(tmp_path / "plain"), "--slew", str(folder), "--capture-deg", "1", "--out", str(out)])

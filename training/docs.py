@@ -31,7 +31,7 @@ __all__ = ["BLOCKS", "ROOT", "render_page", "main"]
 ROOT = Path(__file__).resolve().parent.parent
 RESULTS = ROOT / "docs" / "results"
 PAGES = ("README.md", "docs/speed.md", "docs/results.md", "docs/reliability.md", "docs/export.md",
-         "docs/optimal.md", "docs/realism.md")
+         "docs/optimal.md", "docs/realism.md", "training/README.md")
 _BLOCK = re.compile(r"(<!-- generated: (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- end generated: (?P=name) -->)", re.S)
 
 
@@ -315,6 +315,14 @@ _ROBUSTNESS = ("python -m training.robustness --episodes 24 --workers 1 --hold-t
 _ROBUSTNESS_EXTRAS = ("python -m training.robustness --episodes 24 --workers 1 --levels double --hold-time 60 --knobs "
                       "'gyro ARW (rad/s/sqrt(Hz))' 'friction Coulomb (N m)' --agents runs/dr_hold60_ls3 "
                       "runs/dr_hold60_ls3_rate_estimate runs/dr_hold60_ls3_both --out docs/results/robustness_extras")
+_COMPARE_REALISTIC_GATED = ("python -m training.compare --env UnderactuatedPointingRealistic-v0 --episodes 1000 "
+                            "--seed 12345 --allow-env-mismatch --policies analytic --agents "
+                            "training/agents/imitation_gated --quiet --out docs/results/compare_realistic_gated")
+_COMPARE_HMAX1_GATED = ("python -m training.compare --episodes 1000 --seed 12345 --env-kwargs "
+                        "'params:dict(max_wheel_momentum=1.0)' --optimal s12345_n200_hmax1 --allow-env-mismatch "
+                        "--agents training/agents/imitation_gated --quiet --out docs/results/compare_hmax1_gated")
+_ROBUSTNESS_GATED = ("python -m training.robustness --episodes 24 --workers 1 --hold-time 60 --agents "
+                     "training/agents/imitation_gated --out docs/results/robustness_gated")
 _COMPARE_REALISTIC = ("python -m training.compare --env UnderactuatedPointingRealistic-v0 --episodes 1000 --seed 12345 "
                       "--allow-env-mismatch --policies analytic --agents training/agents/realistic/dr_precision_ppo "
                       "training/agents/realistic/dr_hold_ppo training/agents/realistic/dr_wide_ppo "
@@ -355,6 +363,10 @@ BLOCKS: dict[str, Block] = {
     "flight": Block("flight/summary.json", _FLIGHT, _flight),
     "flight-numpy": Block("flight_numpy/summary.json", _FLIGHT_NUMPY, _flight),
     "flight-numba": Block("flight_numba/summary.json", _FLIGHT_NUMBA, _flight),
+    # issue 23's shipped imitation pair under realism and at another wheel capacity (reports, no target)
+    "compare-realistic-gated": Block("compare_realistic_gated/summary.json", _COMPARE_REALISTIC_GATED, _compare),
+    "compare-hmax1-gated": Block("compare_hmax1_gated/summary.json", _COMPARE_HMAX1_GATED, _compare),
+    "robustness-gated": Block("robustness_gated/summary.json", _ROBUSTNESS_GATED, _robustness),
     "compare": Block("compare/summary.json",
                      "python -m training.compare --episodes 1000 --seed 12345 --out docs/results/compare", _compare),
 }
