@@ -493,3 +493,36 @@ def test_the_capture_network_learns_only_the_lqr_rows_and_the_gate_picks_it_insi
                         "180", *bad, "--out", str(tmp_path / "bad")])
     with pytest.raises(SystemExit):
         gated_main([str(tmp_path / "plain"), "--slew", str(folder), "--capture-deg", "1", "--out", str(out)])
+
+
+def test_the_shipped_data_sample_is_the_env_flown_with_its_actions():
+    """training/imitation/sample: replaying each episode's flown actions from its seed gives back its observations,
+    and the capture-expert sample's rows inside 3 deg are the ones a capture network learns from."""
+    from pathlib import Path
+
+    import gymnasium as gym
+
+    import ssap_env  # noqa: F401  (registers the ids)
+    from training.imitation.collect import ENV_ID
+    from training.imitation.gated import capture_rows
+
+    sample = Path(__file__).resolve().parents[1] / "training" / "imitation" / "sample"
+    for name in ("expert", "expert_c3"):
+        settings = json.loads((sample / name / "collect.json").read_text())
+        data = load_episodes([sample / name])
+        assert len(data["episodes"]) == settings["episodes"] == 3
+        env = gym.make(ENV_ID, **settings["env_kwargs"])
+        for path in sorted((sample / name / "episodes").glob("episode_*.npz")):
+            with np.load(path) as z:
+                obs, flown, index, success = z["obs"], z["flown"], int(z["index"]), bool(z["success"])
+            first, _ = env.reset(seed=settings["seed"] + index)
+            np.testing.assert_array_equal(first, obs[0])
+            for k in range(len(obs) - 1):
+                o, _, terminated, truncated, info = env.step(flown[k])
+                np.testing.assert_allclose(o, obs[k + 1], rtol=0, atol=1e-5)
+                assert not (terminated or truncated)
+            assert success and bool(env.step(flown[-1])[4]["is_success"])  # the last action ends the episode
+    rows = capture_rows([sample / "expert_c3"], 3.0)
+    assert 0 < len(rows["obs"]) < len(load_episodes([sample / "expert_c3"])["obs"])
+    with pytest.raises(ValueError, match="not the LQR's"):
+        capture_rows([sample / "expert"], 3.0)

@@ -143,6 +143,9 @@ def _training_gated(card: dict[str, Any]) -> list[str]:
         r = h["t_f_over_t_opt"]
         lines.append(f"- The fit's own check, the comparison's first {h['episodes']} starts (60 s hold): held on "
                      f"{100 * h['held_60s']:.1f} %, t_f / t_opt median {r['median']:.2f}, p90 {r['p90']:.2f}.")
+        if h["held_60s"] >= 0.99:
+            lines.append(f"- Time to solve (the first evaluation at >= 99 % success): this check, at the pipeline's "
+                         f"end, {total:,.0f} s.")
     return lines
 
 
