@@ -54,7 +54,8 @@ def capture_rows(folders: list[Path], capture_deg: float, labels: str = "lqr") -
     """The rows of ``folders`` inside ``capture_deg`` whose labels are the expert's LQR: ``obs``, ``label``,
     ``episode_of``. A collection qualifies if its expert flew with ``capture_deg`` >= this one (every row inside
     is the LQR's) or pushed in the capture phase (its rows from the first push on). With ``labels="expert"``
-    a plain expert collection qualifies too (every row inside, as the expert flew it)."""
+    any other collection the expert flew qualifies too, pushed everywhere or not (every row inside, with the
+    expert's label: its plan, its re-plan after a push, or its LQR)."""
     if labels not in CAPTURE_LABELS:
         raise ValueError(f"labels must be one of {list(CAPTURE_LABELS)}, got {labels!r}")
     obs, label, episode_of = [], [], []
@@ -67,7 +68,8 @@ def capture_rows(folders: list[Path], capture_deg: float, labels: str = "lqr") -
         own = s.get("capture_deg")
         flown_lqr = s.get("learner") is None and own is not None and own >= capture_deg
         pushed = s.get("learner") is None and s.get("perturb_every", 0) > 0 and s.get("perturb_phase") == "capture"
-        plain = labels == "expert" and s.get("learner") is None and not s.get("perturb_every", 0)
+        # the expert's own flight, pushed or not, except the capture pushes (their LQR part is taken as above)
+        plain = labels == "expert" and s.get("learner") is None and not pushed
         flown_lqr = flown_lqr or plain  # every row inside D, with the label the expert flew
         if not (flown_lqr or pushed):
             raise ValueError(f"{folder}: its labels inside {capture_deg:g} deg are not the LQR's (collect with "
