@@ -356,3 +356,42 @@ def test_a_gated_pair_exports_both_networks_and_flies_as_the_pair(tmp_path: Path
     (out / "capture.onnx").write_bytes((out / "capture.onnx").read_bytes() + b"\0")
     with pytest.raises(export.UsageError, match="capture.onnx has sha256"):
         flight.OnnxController(out)
+
+
+def test_three_gated_networks_export_and_fly_as_the_agent(tmp_path: Path) -> None:
+    """A capture part that is itself gated (training.imitation.gated --inner): hold.onnx inside the inner gate,
+    capture.onnx between the gates, policy.onnx outside; every runtime picks what the agent picks."""
+    import shutil
+
+    import torch
+
+    from training.loading import AGENTS_DIR
+
+    torch.set_num_threads(1)
+    pair = _pair(tmp_path, capture_deg=90.0)
+    inner = pair / "inner"
+    shutil.move(str(pair / "capture"), str(inner / "fast"))
+    shutil.copytree(AGENTS_DIR / "precision_ppo", inner / "hold")
+    card = json.loads((pair / "card.json").read_text())
+    (inner / "card.json").write_text(json.dumps({**card, "capture_deg": 45.0, "slew": "fast", "capture": "hold"}))
+    (pair / "card.json").write_text(json.dumps({**card, "capture": "inner", "inner_deg": 45.0}))
+    out = tmp_path / "exported"
+    i = export.export_agent(str(pair), out, check_observations=300)
+    assert i["gate"]["inner"]["capture_deg"] == 45.0 and (out / "hold.onnx").is_file()
+    assert i["network"]["check"]["max_abs_diff_vs_sb3"] <= 1e-5 and "hold.onnx" in i["gate"]["env_action"]
+    agent = load_agent(pair)
+    obs = flight.record_observations(agent, 300, seed=3)
+    from training.imitation.bc import capture_angle_rad
+
+    theta = np.degrees(capture_angle_rad(obs))
+    assert (theta < 45).any() and ((theta >= 45) & (theta < 90)).any() and (theta >= 90).any()
+    theirs, _ = agent.predict(obs)
+    for runtime in flight.RUNTIMES:
+        controller = flight.OnnxController(out, runtime=runtime)
+        starts = np.ones(len(obs), dtype=bool)
+        batch = controller.act(obs, starts)
+        single = np.concatenate([controller.act(o[None], starts[:1]) for o in obs])
+        assert np.max(np.abs(batch - theirs)) <= 1e-5 and np.max(np.abs(single - theirs)) <= 1e-5, runtime
+    (out / "hold.onnx").write_bytes((out / "hold.onnx").read_bytes() + b"\0")
+    with pytest.raises(export.UsageError, match="hold.onnx has sha256"):
+        flight.OnnxController(out)

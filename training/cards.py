@@ -113,18 +113,26 @@ def _interface(card: dict[str, Any], name: str) -> list[str]:
 def _training_gated(card: dict[str, Any]) -> list[str]:
     """How a gated pair was made (training.imitation.gated): the collections, the two fits, their times."""
     data = card["data"]
-    stages = [*data["slew"], *[d for d in data["capture"] if d["folder"] not in {e["folder"] for e in data["slew"]}]]
+    inner = card.get("inner_from")
+    stages: list[dict[str, Any]] = []
+    for d in [*data["slew"], *data["capture"], *(inner["data"] if inner else [])]:
+        if d["folder"] not in {e["folder"] for e in stages}:
+            stages.append(d)
     slew, fit = card["slew_from"], card["capture_fit"]
     lines = ["```", *[str(d["command"]) + (f" --workers {d['workers']}" if (d.get("workers") or 1) > 1 else "")
                       for d in stages],
-             str(slew["command"]), str(card["command"]), "```", ""]
+             str(slew["command"]), *([str(inner["command"])] if inner else []), str(card["command"]), "```", ""]
     commits = {str(card["git_commit"])} | {str(slew["git_commit"])}
     dirty = bool(card.get("git_dirty")) or bool(slew.get("git_dirty"))
     lines.append(f"- Commit {', '.join(f'`{c}`' for c in sorted(commits))}" + (" (dirty)" if dirty else "")
                  + " (the fits; the collections' code is the same expert, `baselines.policies.tracking`).")
+    def users(d: dict[str, Any]) -> str:
+        parts = (("slew", data["slew"]), ("capture", data["capture"]), ("hold", inner["data"] if inner else []))
+        who = [name for name, ds in parts if d["folder"] in {e["folder"] for e in ds}]
+        return " and ".join(who) + (" networks" if len(who) > 1 else " network")
+
     for d in stages:
-        role = ("both networks" if d in data["slew"] and d["folder"] in {e["folder"] for e in data["capture"]}
-                else "the slew network" if d in data["slew"] else "the capture network")
+        role = f"the {users(d)}"
         lines.append(f"- Data for {role}: `{d['folder']}`, {d['episodes']:,} expert episodes from seed {d['seed']}, "
                      f"{d['steps']:,} labelled 0.1 s steps, {float(d['wall_time_s']):,.0f} s on {d['workers']} "
                      "worker(s)" + (f" (the expert's LQR inside {d['capture_deg']:g} deg)" if d.get("capture_deg")
@@ -132,10 +140,16 @@ def _training_gated(card: dict[str, Any]) -> list[str]:
                      + ".")
     lines.append(f"- Slew network: behaviour cloning on {slew['data_steps']:,} steps of {slew['data_episodes']:,} "
                  f"episodes, {float(slew['fit_wall_time_s']):,.0f} s.")
-    lines.append(f"- Capture network: {fit['rows']:,} rows inside {card['capture_deg']:g} deg, network "
+    if inner:
+        lines.append(f"- Hold network, inside {card['inner_deg']:g} deg: a copy of `{inner['folder']}` (fitted in "
+                     f"{float(inner['fit_wall_time_s']):,.0f} s at `{inner['git_commit']}`).")
+    lines.append(f"- Capture network: {fit['rows']:,} rows inside {card['capture_deg']:g} deg "
+                 + ("(labels: the expert's own flight)" if card.get("capture_labels") == "expert"
+                    else "(labels: the expert's LQR)") + ", network "
                  f"{fit['fit']['net_arch']}, {fit['fit']['epochs']} epochs, {float(fit['wall_time_s']):,.0f} s; "
                  f"the capture fit and its evaluations {float(card['wall_time_s']):,.0f} s.")
-    total = sum(float(d["wall_time_s"]) for d in stages) + float(slew["fit_wall_time_s"]) + float(card["wall_time_s"])
+    total = (sum(float(d["wall_time_s"]) for d in stages) + float(slew["fit_wall_time_s"]) + float(card["wall_time_s"])
+             + (float(inner["fit_wall_time_s"]) if inner else 0.0))
     lines.append(f"- The whole pipeline: {total:,.0f} s ({total / 3600:.2f} h) of wall time on this 2-core machine "
                  "(the collections as run, resumable; no RL stage).")
     h = card.get("held_out")

@@ -202,7 +202,13 @@ def interface_for(card: dict[str, Any], name: str) -> dict[str, Any]:
             "env_action": "capture.onnx(obs) if theta < capture_rad else policy.onnx(obs)",
             "how": "training.flight.OnnxController evaluates the gate, then one network, as "
                    "training.imitation.gated.GatedAgent.predict does; no state",
+            "inner": None,
         }
+        if card.get("inner_deg") is not None:  # a third network inside the capture's own gate (gated --inner)
+            d2 = float(card["inner_deg"])
+            gate_section["inner"] = {"capture_deg": d2, "capture_rad": math.radians(d2)}
+            gate_section["env_action"] = ("hold.onnx(obs) if theta < inner.capture_rad else capture.onnx(obs) if "
+                                          "theta < capture_rad else policy.onnx(obs)")
     return {
         "schema": SCHEMA,
         "agent": name,
@@ -369,10 +375,16 @@ def export_agent(name_or_path: str, out: Path, check_observations: int = 1000, s
     interface = interface_for(agent.card, name)
     env = make_env(interface["env_id"], interface["env_kwargs"])
     gated = interface["gate"] is not None  # two networks and a gate (training.imitation.gated)
-    if gated and not hasattr(agent.capture, "model"):
-        raise UsageError(f"{name}: its capture part is itself a gated pair (--inner); the export takes two networks "
-                         "and one gate")
-    parts = [("policy.onnx", agent.slew if gated else agent), *([("capture.onnx", agent.capture)] if gated else [])]
+    nested = gated and interface["gate"]["inner"] is not None  # and a third inside the inner gate (--inner)
+    if gated and hasattr(agent.capture, "model") == nested:
+        raise UsageError(f"{name}: its card and its capture part disagree on the inner gate (inner_deg "
+                         f"{agent.card.get('inner_deg')!r}); refit it with python -m training.imitation.gated")
+    if nested and not (hasattr(agent.capture.slew, "model") and hasattr(agent.capture.capture, "model")):
+        raise UsageError(f"{name}: the export takes at most three networks and two gates")
+    parts = [("policy.onnx", agent.slew if gated else agent)]
+    if gated:
+        parts += ([("capture.onnx", agent.capture.slew), ("hold.onnx", agent.capture.capture)] if nested
+                  else [("capture.onnx", agent.capture)])
     out.mkdir(parents=True, exist_ok=True)
     for file, part in parts:
         onnx.save_model(build_graph(part.model, part.vec_normalize, interface["observation"]["size"],
@@ -382,10 +394,14 @@ def export_agent(name_or_path: str, out: Path, check_observations: int = 1000, s
     if obs is not None:
         runs = {file: session(out / file) for file, _ in parts}
         got = runs["policy.onnx"].run([OUTPUT], {INPUT: obs})[0]
-        if gated:  # the action the pair gives: the capture network's inside the gate
+        if gated:  # the action the pair gives: the capture network's inside the gate (the hold's inside the inner)
             inside = agent.inside(obs)
             if inside.any():
                 got[inside] = runs["capture.onnx"].run([OUTPUT], {INPUT: obs[inside]})[0]
+            if nested:
+                held = agent.capture.inside(obs) & inside
+                if held.any():
+                    got[held] = runs["hold.onnx"].run([OUTPUT], {INPUT: obs[held]})[0]
         theirs = agent.predict(obs)[0] if gated else network_actions(agent, obs)
         worst = float(np.max(np.abs(got - theirs)))
         if not worst <= 1e-5:
@@ -400,6 +416,9 @@ def export_agent(name_or_path: str, out: Path, check_observations: int = 1000, s
         interface["network"]["output_is"] = "the env action outside the gate (the slew network)"
         interface["gate"]["network"] = {**sections[1], "output_is": "the env action inside the gate (the capture "
                                                                     "network)"}
+        if nested:
+            interface["gate"]["inner"]["network"] = {**sections[2], "output_is": "the env action inside the inner "
+                                                                                 "gate (the hold network)"}
     interface["export_s"] = round(time.perf_counter() - t0, 2)
     import onnxruntime
 
@@ -465,7 +484,9 @@ def interface_markdown(i: dict[str, Any]) -> str:
     g = i.get("gate")
     if g is not None:
         sha = g.get("network", {}).get("sha256")
-        lines += ["**Gated pair**: two networks, `policy.onnx` (the slew) and `capture.onnx` (the capture"
+        lines += [("**Gated networks**: three, `policy.onnx` (the slew), `hold.onnx` (inside the inner gate) and "
+                   if g.get("inner") else "**Gated pair**: two networks, `policy.onnx` (the slew) and ")
+                  + "`capture.onnx` (the capture"
                   + (f", sha256 `{sha}`" if sha else "") + f"; same input and output); the env takes "
                   f"`{g['env_action']}`, {g['theta']}, capture_deg = {g['capture_deg']:g}. One network call per "
                   "step; no state.", ""]

@@ -70,7 +70,9 @@ def load_interface(folder: Path) -> dict[str, Any]:
         raise UsageError(f"DIR: {folder / 'interface.json'} has schema {interface.get('schema')!r}, "
                          f"expected {SCHEMA!r}")
     gate = interface.get("gate")
-    for section in [interface["network"], *([gate["network"]] if gate is not None else [])]:
+    inner = None if gate is None else gate.get("inner")
+    for section in [interface["network"], *([gate["network"]] if gate is not None else []),
+                    *([inner["network"]] if inner is not None else [])]:
         path = folder / section["file"]
         if not path.is_file():
             raise UsageError(f"DIR: {str(folder)!r} has no {section['file']} (interface.json names it)")
@@ -100,6 +102,9 @@ class OnnxController:
         gate = self.interface.get("gate")
         self._capture = None if gate is None else self._load(folder / gate["network"]["file"], runtime)
         self._gate_rad = math.nan if gate is None else float(gate["capture_rad"])
+        inner = None if gate is None else gate.get("inner")
+        self._hold = None if inner is None else self._load(folder / inner["network"]["file"], runtime)
+        self._inner_rad = -math.inf if inner is None else float(inner["capture_rad"])
         self.onnx_ns: list[int] = []
         self.step_ns: list[int] = []
         r = self.interface["residual"]
@@ -143,13 +148,18 @@ class OnnxController:
         if self._capture is None:
             out = self._network(obs)
         elif len(obs) == 1:
-            out = (self._capture if gate_angle_rad(obs[0]) < self._gate_rad else self._network)(obs)
+            theta = gate_angle_rad(obs[0])
+            net = self._network if theta >= self._gate_rad else self._capture
+            out = (self._hold if self._hold is not None and theta < self._inner_rad else net)(obs)
         else:
-            inside = capture_angle_rad(obs) < self._gate_rad
+            theta_all = capture_angle_rad(obs)
+            held = theta_all < self._inner_rad
+            inside = (theta_all < self._gate_rad) & ~held
             out = np.empty((len(obs), 2), dtype=np.float32)
-            for mask, net in ((inside, self._capture), (~inside, self._network)):
+            for mask, network in ((held, self._hold), (inside, self._capture), (~(held | inside), self._network)):
                 if mask.any():
-                    out[mask] = net(np.ascontiguousarray(obs[mask]))
+                    assert network is not None
+                    out[mask] = network(np.ascontiguousarray(obs[mask]))
         self.onnx_ns.append(time.perf_counter_ns() - t0)
         return out
 

@@ -268,6 +268,7 @@ def main(argv: list[str] | None = None) -> int:
         "env_kwargs": slew_card["env_kwargs"], "normalize": True, "capture_deg": args.capture_deg,
         "slew": "slew", "capture": capture_part, "git_commit": commit[0], "git_dirty": commit[1],
         "capture_labels": args.capture_labels, "inner_deg": args.inner_deg,
+        "inner_from": None if args.inner is None else inner_record(args.inner),
         "git_commit_read": "when the capture fit started", "command": command,
         "slew_from": {"folder": str(args.slew), "command": slew_card.get("command"),
                       "git_commit": slew_card.get("git_commit"), "git_dirty": slew_card.get("git_dirty"),
@@ -297,6 +298,14 @@ def main(argv: list[str] | None = None) -> int:
     card["wall_time_s"] = time.perf_counter() - t0
     atomic_write_text(args.out / "card.json", json.dumps(card, indent=1) + "\n")
     return 0
+
+
+def inner_record(folder: Path) -> dict[str, Any]:
+    """Where a copied hold network came from: its folder, command, commit, fit time and data (for the card)."""
+    card = json.loads((Path(folder) / "card.json").read_text())
+    return {"folder": str(folder), "command": card.get("command"), "git_commit": card.get("git_commit"),
+            "git_dirty": card.get("git_dirty"), "fit_wall_time_s": card.get("wall_time_s"),
+            "data": [data_stage(Path(d)) for d in card.get("data") or [] if isinstance(d, str)]}
 
 
 def collect_command(settings: dict[str, Any], folder: Path) -> str:
