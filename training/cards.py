@@ -132,12 +132,15 @@ def _training_gated(card: dict[str, Any]) -> list[str]:
         return " and ".join(who) + (" networks" if len(who) > 1 else " network")
 
     for d in stages:
-        role = f"the {users(d)}"
-        lines.append(f"- Data for {role}: `{d['folder']}`, {d['episodes']:,} expert episodes from seed {d['seed']}, "
-                     f"{d['steps']:,} labelled 0.1 s steps, {float(d['wall_time_s']):,.0f} s on {d['workers']} "
-                     "worker(s)" + (f" (the expert's LQR inside {d['capture_deg']:g} deg)" if d.get("capture_deg")
-                                    else "") + (" (pushes in the capture phase)" if d.get("perturb_every") else "")
-                     + ".")
+        resumed = (d.get("ran") or 0) < d["episodes"]
+        took = (f"its last run {d['ran']} of them in {float(d['wall_time_s']):,.0f} s (resumed; the earlier runs not "
+                "timed)" if resumed else f"{float(d['wall_time_s']):,.0f} s")
+        how = f" (the expert's LQR inside {d['capture_deg']:g} deg)" if d.get("capture_deg") else ""
+        if d.get("perturb_every"):
+            how += (" (pushes in the capture phase)" if "--perturb-phase capture" in str(d.get("command"))
+                    else " (pushes in every phase)")
+        lines.append(f"- Data for the {users(d)}: `{d['folder']}`, {d['episodes']:,} expert episodes from seed "
+                     f"{d['seed']}, {d['steps']:,} labelled 0.1 s steps, {took} on {d['workers']} worker(s){how}.")
     lines.append(f"- Slew network: behaviour cloning on {slew['data_steps']:,} steps of {slew['data_episodes']:,} "
                  f"episodes, {float(slew['fit_wall_time_s']):,.0f} s.")
     if inner:
@@ -150,8 +153,9 @@ def _training_gated(card: dict[str, Any]) -> list[str]:
                  f"the capture fit and its evaluations {float(card['wall_time_s']):,.0f} s.")
     total = (sum(float(d["wall_time_s"]) for d in stages) + float(slew["fit_wall_time_s"]) + float(card["wall_time_s"])
              + (float(inner["fit_wall_time_s"]) if inner else 0.0))
-    lines.append(f"- The whole pipeline: {total:,.0f} s ({total / 3600:.2f} h) of wall time on this 2-core machine "
-                 "(the collections as run, resumable; no RL stage).")
+    partial = any((d.get("ran") or 0) < d["episodes"] for d in stages)
+    lines.append(f"- The whole pipeline: {'at least ' if partial else ''}{total:,.0f} s ({total / 3600:.2f} h) of wall "
+                 "time on this 2-core machine (the collections as run, resumable; no RL stage).")
     h = card.get("held_out")
     if h:
         r = h["t_f_over_t_opt"]
@@ -159,7 +163,7 @@ def _training_gated(card: dict[str, Any]) -> list[str]:
                      f"{100 * h['held_60s']:.1f} %, t_f / t_opt median {r['median']:.2f}, p90 {r['p90']:.2f}.")
         if h["held_60s"] >= 0.99:
             lines.append(f"- Time to solve (the first evaluation at >= 99 % success): this check, at the pipeline's "
-                         f"end, {total:,.0f} s.")
+                         f"end, {'at least ' if partial else ''}{total:,.0f} s.")
     return lines
 
 
@@ -301,6 +305,19 @@ def summary_for(name: str, card: dict[str, Any], summary: dict[str, Any]) -> tup
     """The comparison that scores agent ``name``: v0's (``summary``), or for an agent trained on the realistic
     variant the comparison on that variant when it ran the agent; with the summary's file and command."""
     short = name.rsplit("/", 1)[-1]
+    own = RESULTS / f"compare_{short}" / "summary.json"  # an agent outside the default comparison, on its starts
+    if short not in summary["policies"] and own.exists():
+        mine = json.loads(own.read_text())
+        if short in mine["policies"]:
+            from training.docs import BLOCKS
+
+            command = next((b.command for b in BLOCKS.values() if b.source == f"compare_{short}/summary.json"),
+                           "python -m training.compare")
+            view = {**mine, "policies": {**mine["policies"], name: mine["policies"][short]},
+                    "ceiling": {**(mine.get("ceiling") or {}), "policies": {
+                        **((mine.get("ceiling") or {}).get("policies") or {}),
+                        name: ((mine.get("ceiling") or {}).get("policies") or {}).get(short)}}}
+            return view, str(own.relative_to(ROOT)), command
     if card.get("env_id") == REALISTIC_ENV and COMPARE_REALISTIC.exists():
         real = json.loads(COMPARE_REALISTIC.read_text())
         if short in real["policies"]:

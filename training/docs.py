@@ -323,6 +323,34 @@ _COMPARE_HMAX1_GATED = ("python -m training.compare --episodes 1000 --seed 12345
                         "--agents training/agents/imitation_gated --quiet --out docs/results/compare_hmax1_gated")
 _ROBUSTNESS_GATED = ("python -m training.robustness --episodes 24 --workers 1 --hold-time 60 --agents "
                      "training/agents/imitation_gated --out docs/results/robustness_gated")
+_G3 = "training/agents/imitation/gated3"
+_COMPARE_GATED3 = (f"python -m training.compare --episodes 1000 --seed 12345 --agents {_G3} --quiet "
+                   "--out docs/results/compare_gated3")
+_COMPARE_REALISTIC_GATED3 = ("python -m training.compare --env UnderactuatedPointingRealistic-v0 --episodes 1000 "
+                             f"--seed 12345 --allow-env-mismatch --policies analytic --agents {_G3} --quiet "
+                             "--workers 1 --out docs/results/compare_realistic_gated3")
+_COMPARE_HMAX1_GATED3 = ("python -m training.compare --episodes 1000 --seed 12345 --env-kwargs "
+                         "'params:dict(max_wheel_momentum=1.0)' --optimal s12345_n200_hmax1 --allow-env-mismatch "
+                         f"--agents {_G3} --quiet --workers 1 --out docs/results/compare_hmax1_gated3")
+_ROBUSTNESS_GATED3 = (f"python -m training.robustness --episodes 24 --workers 1 --hold-time 60 --agents {_G3} "
+                      "--out docs/results/robustness_gated3")
+_FLIGHT_GATED3 = ("python -m training.export imitation/gated3 --out exported/imitation/gated3 && python -m "
+                  "training.flight exported/imitation/gated3 --episodes 20 --runtime numba --out "
+                  "docs/results/flight_gated3")
+
+
+def _headline_gated3(s: dict[str, Any]) -> str:
+    """The README's sentence on the three-network imitation agent, from its comparison on the same starts."""
+    paper = s["criteria"][0][0]
+    name = next(n for n in s["policies"] if n != "analytic")
+    p, c = s["policies"][name], ((s.get("ceiling") or {}).get("policies") or {}).get(name) or {}
+    return (f"Three networks cloned from the minimum-time expert behind two gates (`imitation/{name}`: no solver, "
+            f"no law, no LQR inside; issue 23's target is 1.15x), on the same {s['episodes']:,} starts: "
+            f"{100 * p[paper][0]:.1f} % success, {100 * p['held'][0]:.1f} % held {s['hold_s']:g} s, t_f median "
+            f"{p['t_f'][2]:.1f} s, {c['median']:.2f}x the bound at the median ({c['p90']:.2f}x p90, "
+            f"{c['starts']} starts).")
+
+
 _COMPARE_REALISTIC = ("python -m training.compare --env UnderactuatedPointingRealistic-v0 --episodes 1000 --seed 12345 "
                       "--allow-env-mismatch --policies analytic --agents training/agents/realistic/dr_precision_ppo "
                       "training/agents/realistic/dr_hold_ppo training/agents/realistic/dr_wide_ppo "
@@ -367,6 +395,12 @@ BLOCKS: dict[str, Block] = {
     "compare-realistic-gated": Block("compare_realistic_gated/summary.json", _COMPARE_REALISTIC_GATED, _compare),
     "compare-hmax1-gated": Block("compare_hmax1_gated/summary.json", _COMPARE_HMAX1_GATED, _compare),
     "robustness-gated": Block("robustness_gated/summary.json", _ROBUSTNESS_GATED, _robustness),
+    "headline-gated3": Block("compare_gated3/summary.json", _COMPARE_GATED3, _headline_gated3),
+    "compare-gated3": Block("compare_gated3/summary.json", _COMPARE_GATED3, _compare),
+    "compare-realistic-gated3": Block("compare_realistic_gated3/summary.json", _COMPARE_REALISTIC_GATED3, _compare),
+    "compare-hmax1-gated3": Block("compare_hmax1_gated3/summary.json", _COMPARE_HMAX1_GATED3, _compare),
+    "robustness-gated3": Block("robustness_gated3/summary.json", _ROBUSTNESS_GATED3, _robustness),
+    "flight-gated3": Block("flight_gated3/summary.json", _FLIGHT_GATED3, _flight),
     "compare": Block("compare/summary.json",
                      "python -m training.compare --episodes 1000 --seed 12345 --out docs/results/compare", _compare),
 }
