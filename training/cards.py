@@ -265,7 +265,13 @@ def _limits(name: str, card: dict[str, Any], summary: dict[str, Any]) -> list[st
     if card.get("residual"):
         out.append("Needs the analytic law at run time (the network only corrects it), and its state: the gate's "
                    "latch per episode.")
-    if card.get("policy") == "gated":
+    if card.get("policy") == "gated" and card.get("capture_labels") == "expert":
+        out.append("Imitation, no reward: behaviour cloning of the tracking expert's own flights (pushed ones "
+                   "included) outside the inner gate and of its LQR inside; the fast capture is close to bang-bang "
+                   "and breaks under sensor or command delays the LQR-taught `imitation_gated` survives "
+                   "(training/README.md, \"Three networks\"). Under realism and at another wheel capacity: the same "
+                   "section.")
+    elif card.get("policy") == "gated":
         out.append("Imitation, no reward: behaviour cloning of the tracking expert (IPOPT re-planning) outside the "
                    "gate and of its LQR inside; the capture is as slow as that LQR (training/README.md, \"A capture "
                    "network behind a gate\"): the pair is reliable, not fast (t_f / t_opt in the table above). "
