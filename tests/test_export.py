@@ -323,6 +323,16 @@ def _pair(root: Path, capture_deg: float) -> Path:
     return pair
 
 
+def _every_runtime_acts_as(out: Path, obs: Any, theirs: Any) -> None:
+    """Each runtime of the exported folder gives the agent's actions, in a batch and one row at a time."""
+    for runtime in flight.RUNTIMES:
+        controller = flight.OnnxController(out, runtime=runtime)
+        starts = np.ones(len(obs), dtype=bool)
+        batch = controller.act(obs, starts)
+        single = np.concatenate([controller.act(o[None], starts[:1]) for o in obs])
+        assert np.max(np.abs(batch - theirs)) <= 1e-5 and np.max(np.abs(single - theirs)) <= 1e-5, runtime
+
+
 def test_a_gated_pair_exports_both_networks_and_flies_as_the_pair(tmp_path: Path) -> None:
     """Two files and the gate in interface.json; every runtime picks the network the pair picks, at batch 1 and in a
     batch that straddles the gate, and flies to the pair's t_f; a changed capture.onnx is refused."""
@@ -342,12 +352,7 @@ def test_a_gated_pair_exports_both_networks_and_flies_as_the_pair(tmp_path: Path
     assert inside.any() and (~inside).any()
     theirs, _ = agent.predict(obs)
     np.testing.assert_array_equal(theirs[inside], agent.capture.predict(obs[inside])[0])
-    for runtime in flight.RUNTIMES:
-        controller = flight.OnnxController(out, runtime=runtime)
-        starts = np.ones(len(obs), dtype=bool)
-        batch = controller.act(obs, starts)
-        single = np.concatenate([controller.act(o[None], starts[:1]) for o in obs])
-        assert np.max(np.abs(batch - theirs)) <= 1e-5 and np.max(np.abs(single - theirs)) <= 1e-5, runtime
+    _every_runtime_acts_as(out, obs, theirs)
     seeds = list(range(12345, 12350))
     controller = flight.OnnxController(out, runtime="numba")
     got = flight.run_episodes(controller.act, i["env_id"], i["env_kwargs"], seeds)
@@ -386,12 +391,7 @@ def test_three_gated_networks_export_and_fly_as_the_agent(tmp_path: Path) -> Non
     theta = np.degrees(capture_angle_rad(obs))
     assert (theta < 45).any() and ((theta >= 45) & (theta < 90)).any() and (theta >= 90).any()
     theirs, _ = agent.predict(obs)
-    for runtime in flight.RUNTIMES:
-        controller = flight.OnnxController(out, runtime=runtime)
-        starts = np.ones(len(obs), dtype=bool)
-        batch = controller.act(obs, starts)
-        single = np.concatenate([controller.act(o[None], starts[:1]) for o in obs])
-        assert np.max(np.abs(batch - theirs)) <= 1e-5 and np.max(np.abs(single - theirs)) <= 1e-5, runtime
+    _every_runtime_acts_as(out, obs, theirs)
     (out / "hold.onnx").write_bytes((out / "hold.onnx").read_bytes() + b"\0")
     with pytest.raises(export.UsageError, match="hold.onnx has sha256"):
         flight.OnnxController(out)

@@ -307,11 +307,22 @@ def _loading(name: str, residual: bool, gated: bool = False) -> list[str]:
             " what it returns and, for a residual agent, how to add the analytic part; docs/export.md explains it."]
 
 
+def _as_named(summary: dict[str, Any], short: str, name: str) -> dict[str, Any]:
+    """``summary`` with the comparison's row ``short`` (the folder name it ran under) also filed as ``name``,
+    its bound's row too when it has one."""
+    view = {**summary, "policies": {**summary["policies"], name: summary["policies"][short]}}
+    ceiling = (summary.get("ceiling") or {}).get("policies") or {}
+    if short in ceiling:
+        view["ceiling"] = {**summary["ceiling"], "policies": {**ceiling, name: ceiling[short]}}
+    return view
+
+
 def summary_for(name: str, card: dict[str, Any], summary: dict[str, Any]) -> tuple[dict[str, Any], str, str]:
-    """The comparison that scores agent ``name``: v0's (``summary``), or for an agent trained on the realistic
-    variant the comparison on that variant when it ran the agent; with the summary's file and command."""
+    """The comparison that scores agent ``name``: v0's (``summary``), or for an agent outside it its own
+    (``docs/results/compare_<folder>/``), or for an agent trained on the realistic variant the comparison on
+    that variant when it ran the agent; with the summary's file and command."""
     short = name.rsplit("/", 1)[-1]
-    own = RESULTS / f"compare_{short}" / "summary.json"  # an agent outside the default comparison, on its starts
+    own = RESULTS / f"compare_{short}" / "summary.json"
     if short not in summary["policies"] and own.exists():
         mine = json.loads(own.read_text())
         if short in mine["policies"]:
@@ -319,16 +330,11 @@ def summary_for(name: str, card: dict[str, Any], summary: dict[str, Any]) -> tup
 
             command = next((b.command for b in BLOCKS.values() if b.source == f"compare_{short}/summary.json"),
                            "python -m training.compare")
-            view = {**mine, "policies": {**mine["policies"], name: mine["policies"][short]},
-                    "ceiling": {**(mine.get("ceiling") or {}), "policies": {
-                        **((mine.get("ceiling") or {}).get("policies") or {}),
-                        name: ((mine.get("ceiling") or {}).get("policies") or {}).get(short)}}}
-            return view, str(own.relative_to(ROOT)), command
+            return _as_named(mine, short, name), str(own.relative_to(ROOT)), command
     if card.get("env_id") == REALISTIC_ENV and COMPARE_REALISTIC.exists():
         real = json.loads(COMPARE_REALISTIC.read_text())
         if short in real["policies"]:
-            view = {**real, "policies": {**real["policies"], name: real["policies"][short]}}
-            return view, str(COMPARE_REALISTIC.relative_to(ROOT)), COMPARE_REALISTIC_COMMAND
+            return _as_named(real, short, name), str(COMPARE_REALISTIC.relative_to(ROOT)), COMPARE_REALISTIC_COMMAND
     return summary, str(COMPARE.relative_to(ROOT)), COMPARE_COMMAND
 
 

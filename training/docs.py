@@ -315,25 +315,28 @@ _ROBUSTNESS = ("python -m training.robustness --episodes 24 --workers 1 --hold-t
 _ROBUSTNESS_EXTRAS = ("python -m training.robustness --episodes 24 --workers 1 --levels double --hold-time 60 --knobs "
                       "'gyro ARW (rad/s/sqrt(Hz))' 'friction Coulomb (N m)' --agents runs/dr_hold60_ls3 "
                       "runs/dr_hold60_ls3_rate_estimate runs/dr_hold60_ls3_both --out docs/results/robustness_extras")
-_COMPARE_REALISTIC_GATED = ("python -m training.compare --env UnderactuatedPointingRealistic-v0 --episodes 1000 "
-                            "--seed 12345 --allow-env-mismatch --policies analytic --agents "
-                            "training/agents/imitation_gated --quiet --out docs/results/compare_realistic_gated")
-_COMPARE_HMAX1_GATED = ("python -m training.compare --episodes 1000 --seed 12345 --env-kwargs "
-                        "'params:dict(max_wheel_momentum=1.0)' --optimal s12345_n200_hmax1 --allow-env-mismatch "
-                        "--agents training/agents/imitation_gated --quiet --out docs/results/compare_hmax1_gated")
-_ROBUSTNESS_GATED = ("python -m training.robustness --episodes 24 --workers 1 --hold-time 60 --agents "
-                     "training/agents/imitation_gated --out docs/results/robustness_gated")
+
+
+def _gated_reports(agent: str, out: str, workers: str = "") -> tuple[str, str, str]:
+    """The commands of a gated agent's reports (no target): the realistic variant, h_max = 1 N m s against its
+    bound, each knob alone; ``workers``: the comparisons' ``--workers`` option as run, or none."""
+    w = f" --workers {workers}" if workers else ""
+    return ("python -m training.compare --env UnderactuatedPointingRealistic-v0 --episodes 1000 --seed 12345 "
+            f"--allow-env-mismatch --policies analytic --agents {agent} --quiet{w} "
+            f"--out docs/results/compare_realistic_{out}",
+            "python -m training.compare --episodes 1000 --seed 12345 --env-kwargs "
+            "'params:dict(max_wheel_momentum=1.0)' --optimal s12345_n200_hmax1 --allow-env-mismatch "
+            f"--agents {agent} --quiet{w} --out docs/results/compare_hmax1_{out}",
+            f"python -m training.robustness --episodes 24 --workers 1 --hold-time 60 --agents {agent} "
+            f"--out docs/results/robustness_{out}")
+
+
+_COMPARE_REALISTIC_GATED, _COMPARE_HMAX1_GATED, _ROBUSTNESS_GATED = _gated_reports(
+    "training/agents/imitation_gated", "gated")
 _G3 = "training/agents/imitation/gated3"
 _COMPARE_GATED3 = (f"python -m training.compare --episodes 1000 --seed 12345 --agents {_G3} --quiet "
                    "--out docs/results/compare_gated3")
-_COMPARE_REALISTIC_GATED3 = ("python -m training.compare --env UnderactuatedPointingRealistic-v0 --episodes 1000 "
-                             f"--seed 12345 --allow-env-mismatch --policies analytic --agents {_G3} --quiet "
-                             "--workers 1 --out docs/results/compare_realistic_gated3")
-_COMPARE_HMAX1_GATED3 = ("python -m training.compare --episodes 1000 --seed 12345 --env-kwargs "
-                         "'params:dict(max_wheel_momentum=1.0)' --optimal s12345_n200_hmax1 --allow-env-mismatch "
-                         f"--agents {_G3} --quiet --workers 1 --out docs/results/compare_hmax1_gated3")
-_ROBUSTNESS_GATED3 = (f"python -m training.robustness --episodes 24 --workers 1 --hold-time 60 --agents {_G3} "
-                      "--out docs/results/robustness_gated3")
+_COMPARE_REALISTIC_GATED3, _COMPARE_HMAX1_GATED3, _ROBUSTNESS_GATED3 = _gated_reports(_G3, "gated3", workers="1")
 _FLIGHT_GATED3 = ("python -m training.export imitation/gated3 --out exported/imitation/gated3 && python -m "
                   "training.flight exported/imitation/gated3 --episodes 20 --runtime numba --out "
                   "docs/results/flight_gated3")

@@ -248,28 +248,27 @@ def main(argv: list[str] | None = None) -> int:
         if (args.out / part).exists():
             shutil.rmtree(args.out / part)
     shutil.copytree(args.slew, args.out / "slew")
+    # what every gated card says: the env its networks fly, the code and command that made it
+    base = {"policy": POLICY, "algo": "ppo", "residual": False, "env_id": slew_card.get("env_id", ENV_ID),
+            "env_kwargs": slew_card["env_kwargs"], "normalize": True, "git_commit": commit[0], "git_dirty": commit[1],
+            "command": command}
     capture_part = "capture"
     if args.inner is not None:  # the fitted network outside --inner-deg, a copy of --inner inside
         shutil.copytree(args.inner, args.out / "inner" / "hold")
         shutil.move(str(args.out / "capture"), str(args.out / "inner" / "fast"))
         atomic_write_text(args.out / "inner" / "card.json", json.dumps(
-            {"policy": POLICY, "algo": "ppo", "residual": False, "env_id": slew_card.get("env_id", ENV_ID),
-             "env_kwargs": slew_card["env_kwargs"], "normalize": True, "capture_deg": args.inner_deg,
-             "slew": "fast", "capture": "hold", "git_commit": commit[0], "git_dirty": commit[1],
-             "inner_from": str(args.inner), "command": command}, indent=1) + "\n")
+            {**base, "capture_deg": args.inner_deg, "slew": "fast", "capture": "hold",
+             "inner_from": str(args.inner)}, indent=1) + "\n")
         capture_part = "inner"
     last = fitted["history"][-1]
     print(f"{args.out}/capture: {len(rows['obs']):,} rows inside {args.capture_deg:g} deg, validation MSE "
           f"{last['validation_mse']:.3g}")
     policy = GatedAgent(load_agent(args.out / "slew"), load_agent(args.out / capture_part), args.capture_deg)
     card: dict[str, Any] = {
-        "policy": POLICY, "algo": "ppo", "residual": False,
-        "env_id": slew_card.get("env_id", "UnderactuatedPointing-v0"),
-        "env_kwargs": slew_card["env_kwargs"], "normalize": True, "capture_deg": args.capture_deg,
-        "slew": "slew", "capture": capture_part, "git_commit": commit[0], "git_dirty": commit[1],
+        **base, "capture_deg": args.capture_deg, "slew": "slew", "capture": capture_part,
         "capture_labels": args.capture_labels, "inner_deg": args.inner_deg,
         "inner_from": None if args.inner is None else inner_record(args.inner),
-        "git_commit_read": "when the capture fit started", "command": command,
+        "git_commit_read": "when the capture fit started",
         "slew_from": {"folder": str(args.slew), "command": slew_card.get("command"),
                       "git_commit": slew_card.get("git_commit"), "git_dirty": slew_card.get("git_dirty"),
                       "fit_wall_time_s": slew_card.get("wall_time_s"), "data_steps": slew_card.get("data_steps"),
