@@ -301,8 +301,9 @@ def _loading(name: str, residual: bool, gated: bool = False) -> list[str]:
             'action = session.run(["action"], {"obs": obs[None].astype(np.float32)})[0][0]',
             *(["# a residual agent: this is the correction; add the analytic part as interface.json says "
                "(training.flight.OnnxController does)"] if residual else []),
-            *(["# a gated pair: this is the slew network; inside the gate (interface.json's gate) run "
-               "capture.onnx instead (training.flight.OnnxController does)"] if gated else []), "```", "",
+            *(["# gated networks: this is the slew network; inside the gates (interface.json's gate) run "
+               "capture.onnx (and hold.onnx) instead (training.flight.OnnxController does)"] if gated else []),
+            "```", "",
             "`exported/" + name + "/interface.json` says what the file expects (observation fields, units, scaling),"
             " what it returns and, for a residual agent, how to add the analytic part; docs/export.md explains it."]
 
@@ -352,7 +353,16 @@ def render_card(name: str, card: dict[str, Any], summary: dict[str, Any]) -> str
             + ("`vecnormalize.pkl` (observation normalization), " if card.get("normalize") else "")
             + "`card.json` (the training run's record, from which this page is generated).")
     gated = card.get("policy") == "gated"
-    if gated:
+    if gated and card.get("inner_deg") is not None:
+        what = (f"Three networks cloned from the minimum-time tracking expert (`training.imitation.gated`), each in "
+                f"{_LIBRARY}'s PPO format, on `{env_id}` with the precision observation, single-axis pointing of a "
+                "spacecraft with two reaction wheels (ssap): `slew/` flies the maneuver, `inner/fast/` (fitted on the "
+                f"expert's own flights inside {card['capture_deg']:g} deg) the capture, `inner/hold/` (fitted on its "
+                f"LQR) the hold inside {card['inner_deg']:g} deg, and two gates on the attitude error pick one per "
+                "step. A pure policy: no solver, no analytic law, no LQR inside it. Files: the three network folders "
+                "(each `model.zip`, `vecnormalize.pkl`, `card.json`), `card.json` (the agent's record, from which "
+                "this page is generated).")
+    elif gated:
         what = (f"Two networks cloned from the minimum-time tracking expert (`training.imitation.gated`), each in "
                 f"{_LIBRARY}'s PPO format, on `{env_id}` with the precision observation, single-axis pointing of a "
                 "spacecraft with two reaction wheels (ssap): `slew/` flies the maneuver, `capture/` (fitted on the "
