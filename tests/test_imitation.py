@@ -132,6 +132,61 @@ def test_dagger_labels_every_kth_learner_step_and_moves_the_experts_clock(agent,
         CollectOptions(episodes=1, seed=900, label_every=0)
 
 
+def test_a_label_band_labels_only_the_learners_states_inside_it(agent, tmp_path):
+    from training.imitation.bc import capture_angle_rad
+    from training.imitation.gated import capture_rows
+
+    folder, _, _ = agent
+    plain = CollectOptions(episodes=1, seed=910, time_limit_s=5.0, learner=str(folder))
+    collect(plain, tmp_path / "all", make_expert=FakeExpert)
+    with np.load(tmp_path / "all" / "episodes" / "episode_0000000.npz") as z:
+        every = np.degrees(capture_angle_rad(z["obs"]))
+    lo, hi = np.percentile(every, [25, 75])  # the learner's own angles: half its steps inside
+    banded = CollectOptions(episodes=1, seed=910, time_limit_s=5.0, learner=str(folder), label_band_deg=(lo, hi))
+    collect(banded, tmp_path / "band", make_expert=FakeExpert)
+    with np.load(tmp_path / "band" / "episodes" / "episode_0000000.npz") as z:
+        got = np.degrees(capture_angle_rad(z["obs"]))
+        np.testing.assert_allclose(z["label"], _expert(z["obs"]), atol=1e-6)
+    # the same flight (the learner flies, deterministic), only the steps in [lo, hi) recorded
+    inside = (every >= lo - 1e-9) & (every < hi)
+    assert len(got) == inside.sum() and 0 < len(got) < len(every)
+    assert np.all((got >= lo - 1e-4) & (got < hi + 1e-4))
+    assert json.loads((tmp_path / "band" / "collect.json").read_text())["label_band_deg"] == [lo, hi]
+    collect(banded, tmp_path / "band", make_expert=FakeExpert)  # resumes: the settings read back equal
+    # a capture network may learn the band's labels as the expert's, not as the LQR's
+    assert len(capture_rows([tmp_path / "band"], 180.0, labels="expert")["obs"]) == len(got)
+    with pytest.raises(ValueError, match="not the LQR's"):
+        capture_rows([tmp_path / "band"], 180.0)
+    with pytest.raises(ValueError, match="without --label-band"):
+        capture_rows([tmp_path / "all"], 180.0, labels="expert")
+    for kwargs, match in (({"label_band_deg": (3.0, 1.0)}, r"0 <= LO < HI <= 180"),
+                          ({"label_band_deg": (0.0, 200.0)}, r"0 <= LO < HI <= 180"),
+                          ({"label_band_deg": (0.0, math.nan)}, r"0 <= LO < HI <= 180"),
+                          ({"label_band_deg": (0.1, 3.0), "learner": None}, "needs a learner"),
+                          ({"label_band_deg": (0.1, 3.0), "capture_deg": 3.0}, "cannot be combined with")):
+        with pytest.raises(ValueError, match=match):
+            CollectOptions(**{"episodes": 1, "seed": 910, "learner": str(folder), **kwargs})
+
+
+def test_the_replan_expert_answers_with_a_fresh_plan_where_the_tracking_expert_would_hold():
+    import gymnasium as gym
+
+    import ssap_env  # noqa: F401
+    from training.imitation.collect import ReplanExpert
+
+    env = gym.make("UnderactuatedPointing-v0", **DEFAULT_ENV_KWARGS)
+    obs, _ = env.reset(seed=920)
+    expert = ReplanExpert(env)
+    first, _ = expert.predict(obs[:30])
+    assert expert.tracking._plan is not None and np.max(np.abs(first)) > 0.999  # minimum time: at a bound
+    for _ in range(int(expert.tracking._plan.solve.t / 0.1) + 5):  # its clock past the plan's end
+        expert.skip_step()
+    again, _ = expert.predict(obs[:30])
+    # the tracking expert would now fly its LQR; this one planned again from the same state
+    assert expert.stats["fresh_plans"] == 1 and expert.tracking._gain is None
+    np.testing.assert_allclose(again, first, atol=1e-3)
+
+
 def test_pushes_fly_a_noisy_action_every_kth_step_and_label_the_experts(tmp_path):
     options = CollectOptions(episodes=2, seed=910, time_limit_s=5.0, perturb_every=7, perturb_std=0.3)
     collect(options, tmp_path, make_expert=FakeExpert)
@@ -413,6 +468,26 @@ def test_capture_weights_read_the_angle_from_the_precision_observation():
                           ({"capture_deg": 0.05}, r"capture_deg must be an angle in \(0.1, 180\]")):
         with pytest.raises(ValueError, match=match):
             FitOptions(**kwargs)
+
+
+def test_a_slew_fit_outside_an_angle_sees_only_those_rows_with_their_statistics(data):
+    out, _ = data
+    d = load_episodes([out])
+    d["episode_of"] = np.concatenate([np.full(e["steps"], k) for k, e in enumerate(d["episodes"])])
+    from training.imitation.bc import capture_angle_rad
+
+    angles = np.degrees(capture_angle_rad(d["obs"]))
+    cut = float(np.median(angles))  # half the rows on each side
+    opts = FitOptions(epochs=1, net_arch=(8,), validation=0.0, outside_deg=cut)
+    fitted = fit(d["obs"], d["label"], d["episode_of"], opts)
+    far = d["obs"][angles >= cut]
+    assert fitted["train_samples"] == len(far) < len(d["obs"])
+    np.testing.assert_allclose(fitted["obs_mean"], far.astype(np.float64).mean(axis=0))
+    with pytest.raises(ValueError, match="no row of the data is that far"):
+        fit(d["obs"], d["label"], d["episode_of"], FitOptions(epochs=1, net_arch=(8,), outside_deg=179.9))
+    for bad in (-1.0, 180.0, math.nan, True):
+        with pytest.raises(ValueError, match=r"outside_deg must be 0 \(every row\) or an angle in \(0, 180\)"):
+            FitOptions(outside_deg=bad)
 
 
 def test_the_capture_network_learns_only_the_lqr_rows_and_the_gate_picks_it_inside(tmp_path, agent):

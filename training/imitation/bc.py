@@ -82,6 +82,11 @@ class FitOptions:
             vector), against 1 elsewhere: the expert passes them at speed (3 % of its steps, where 48 % hold inside
             0.1 deg), so that an unweighted loss leaves the network no feedback law there.
         capture_deg: the capture's radius for ``capture_weight``, deg (> 0).
+        outside_deg: 0 (every row), or fit only the rows at least this far from the nearer rest attitude, deg
+            (> 0): the slew network of a gated agent (:mod:`training.imitation.gated`), which never flies inside
+            its gate, then spends none of its width on the capture's and the hold's small torques, and its
+            output scale (with ``switch_ramp``) need not suit them. The switch ramps are computed on the whole
+            episodes first, so a run's ends are where the expert switched.
     """
 
     net_arch: tuple[int, ...] = (256, 256)
@@ -101,6 +106,7 @@ class FitOptions:
     switch_ramp: float = 0.0
     capture_weight: float = 1.0
     capture_deg: float = 2.0
+    outside_deg: float = 0.0
 
     def __post_init__(self) -> None:
         if not self.net_arch or any(not isinstance(w, int) or w < 1 for w in self.net_arch):
@@ -136,6 +142,10 @@ class FitOptions:
         if not (isinstance(self.switch_ramp, (int, float)) and not isinstance(self.switch_ramp, bool)
                 and (self.switch_ramp == 0 or 1 <= self.switch_ramp < math.inf)):
             raise ValueError(f"switch_ramp must be 0 (off) or a finite cap >= 1, got {self.switch_ramp!r}")
+        if not (isinstance(self.outside_deg, (int, float)) and not isinstance(self.outside_deg, bool)
+                and math.isfinite(self.outside_deg) and 0 <= self.outside_deg < 180):
+            raise ValueError(f"outside_deg must be 0 (every row) or an angle in (0, 180) deg, got "
+                             f"{self.outside_deg!r}")
 
 
 def switch_ramp_labels(label: NDArray[np.float32], episode_of: NDArray[np.int64], cap: float) -> NDArray[np.float32]:
@@ -240,6 +250,13 @@ def fit(obs: NDArray[np.float32], label: NDArray[np.float32], episode_of: NDArra
 
     torch.manual_seed(options.seed)
     torch.set_num_threads(1)
+    if options.switch_ramp:
+        label = switch_ramp_labels(label, episode_of, options.switch_ramp)
+    if options.outside_deg:
+        keep = capture_angle_rad(obs) >= math.radians(options.outside_deg)
+        if not keep.any():
+            raise ValueError(f"outside_deg={options.outside_deg}: no row of the data is that far from rest")
+        obs, label, episode_of = obs[keep], label[keep], episode_of[keep]
     mean = obs.astype(np.float64).mean(axis=0)
     var = obs.astype(np.float64).var(axis=0)
     constant = var <= (1e-6 * np.maximum(np.abs(mean), 1.0)) ** 2
@@ -250,8 +267,6 @@ def fit(obs: NDArray[np.float32], label: NDArray[np.float32], episode_of: NDArra
     rng = np.random.default_rng(options.seed)
     held = rng.choice(episodes, size=int(round(options.validation * len(episodes))), replace=False)
     is_val = np.isin(episode_of, held)
-    if options.switch_ramp:
-        label = switch_ramp_labels(label, episode_of, options.switch_ramp)
     xt, yt = torch.from_numpy(x[~is_val]), torch.from_numpy(label[~is_val])
     weight = np.ones(len(obs), dtype=np.float32)
     if options.capture_weight != 1.0:
@@ -377,6 +392,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="loss weight of the states between 0.1 deg and --capture-deg from the rest attitude "
                              "(default 1: none)")
     parser.add_argument("--capture-deg", type=float, default=FitOptions.capture_deg)
+    parser.add_argument("--outside-deg", type=float, default=FitOptions.outside_deg, metavar="DEG",
+                        help="fit only the rows at least DEG from rest (a gated agent's slew network; default 0: all)")
     parser.add_argument("--keep", choices=("best", "last"), default=FitOptions.keep,
                         help="the epoch written: the lowest validation loss, or the last")
     parser.add_argument("--teacher", type=Path, default=None, metavar="AGENT",
@@ -393,7 +410,8 @@ def main(argv: list[str] | None = None) -> int:
                              loss=args.loss, weight_decay=args.weight_decay, keep=args.keep,
                              asinh_scale=args.asinh_scale, asinh_weight=args.asinh_weight,
                              lr_schedule=args.lr_schedule, switch_ramp=args.switch_ramp,
-                             capture_weight=args.capture_weight, capture_deg=args.capture_deg)
+                             capture_weight=args.capture_weight, capture_deg=args.capture_deg,
+                             outside_deg=args.outside_deg)
     except ValueError as e:
         parser.error(str(e))
     settings = []

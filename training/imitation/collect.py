@@ -14,7 +14,11 @@ K > 1 spreads the same expert time over K times more states and episodes; after 
 (its hand-over law) whenever the attitude error is below D deg, instead of its minimum-time re-plans, whose
 bang-bang answers near the target a network at 0.1 s cannot follow (:class:`CaptureExpert`). ``--perturb-every
 K`` (no learner) pushes the expert every K-th step with noise it did not choose and records its own action there,
-so that its answers from states beside its trajectories (one re-plan per push) are in the data.
+so that its answers from states beside its trajectories (one re-plan per push) are in the data. ``--label-band LO
+HI`` (with a learner) asks the expert only while the attitude error is in [LO, HI) deg, and there always for the
+minimum-time answer from the learner's own state (:class:`ReplanExpert`: a warm re-plan at every label, a fresh
+plan when the last one has run out): DAgger labels for a capture network, where the tracking expert itself would
+fly a stale plan open loop or its LQR.
 
 Output ``DIR``: ``collect.json`` (the settings; a rerun with other settings is refused),
 ``episodes/episode_NNNNNNN.npz`` (per start index: ``obs`` float32 (T, n), ``label`` and ``flown``
@@ -81,6 +85,9 @@ class CollectOptions:
         perturb_phase: ``"all"`` (pushes from the first step on) or ``"capture"`` (only once the expert has
             handed over to its LQR: its answers there are the hold law's, free, and a push in its last plan
             seconds is not met by a re-plan but flown open loop).
+        label_band_deg: with a learner, (LO, HI): the expert labels only the steps whose attitude error is in
+            [LO, HI) deg (every ``label_every``-th of them), each with its minimum-time answer from that state
+            (:class:`ReplanExpert`), 0 <= LO < HI <= 180; None: the tracking expert as it is.
     """
 
     episodes: int
@@ -94,6 +101,7 @@ class CollectOptions:
     perturb_every: int = 0
     perturb_std: float = 0.5
     perturb_phase: str = "all"
+    label_band_deg: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.episodes, bool) or not isinstance(self.episodes, int) or self.episodes < 1:
@@ -120,6 +128,19 @@ class CollectOptions:
                              f"{self.perturb_std!r}")
         if self.perturb_phase not in PERTURB_PHASES:
             raise ValueError(f"perturb_phase must be one of {PERTURB_PHASES}, got {self.perturb_phase!r}")
+        if self.label_band_deg is not None:
+            band = self.label_band_deg
+            if not (isinstance(band, (tuple, list)) and len(band) == 2
+                    and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                            for v in band) and 0 <= band[0] < band[1] <= 180):
+                raise ValueError(f"label_band_deg must be two angles (LO, HI) with 0 <= LO < HI <= 180 deg, got "
+                                 f"{band!r}")
+            if self.learner is None:
+                raise ValueError("label_band_deg labels the learner's states: it needs a learner")
+            if self.capture_deg is not None:
+                raise ValueError("label_band_deg asks for minimum-time labels: it cannot be combined with "
+                                 "capture_deg (the LQR's)")
+            object.__setattr__(self, "label_band_deg", (float(band[0]), float(band[1])))
         if self.env_kwargs.get("action_mode", "momentum") != "torque":
             raise ValueError("env_kwargs must have action_mode='torque' (the expert's interface), got "
                              f"{self.env_kwargs.get('action_mode', 'momentum')!r}")
@@ -136,6 +157,51 @@ def _tracking_expert(env: Any) -> Any:
     from baselines.policies.tracking import TrackingPolicy
 
     return TrackingPolicy(env)
+
+
+class ReplanExpert:
+    """The tracking expert answering each state it is asked about with the minimum-time control from there: it
+    re-plans (warm, from its last plan) at every label however close the state is to its plan and however little
+    plan time is left, and plans afresh (both rest attitudes) when it has no plan or its last one has run out,
+    where the tracking expert would hand over to its LQR. Its clock runs on between labels."""
+
+    def __init__(self, env: Any) -> None:
+        from baselines.policies.tracking import TrackingOptions, TrackingPolicy
+
+        # any deviation re-plans: a learner's state is never on the expert's plan
+        self.tracking = TrackingPolicy(env, TrackingOptions(replan_angle_deg=1e-9, replan_rate_deg_s=1e-9,
+                                                            min_replan_horizon=0.0))
+        self.fresh = 0
+
+    @property
+    def stats(self) -> dict[str, Any]:
+        return {**self.tracking.stats, "fresh_plans": self.fresh}
+
+    def reset(self) -> None:
+        self.tracking.reset()
+        self.fresh = 0
+
+    def skip_step(self) -> None:
+        self.tracking._time += self.tracking.period
+
+    def cheap(self, obs: Any) -> bool:
+        return False  # every label is a solve
+
+    def _restart(self) -> None:
+        replans = self.tracking.stats["replans"]
+        self.tracking.reset()
+        self.tracking.stats["replans"] = replans
+        self.fresh += 1
+
+    def predict(self, obs: Any) -> tuple[NDArray[np.float32], None]:
+        t = self.tracking
+        if t._gain is not None:  # the last plan ran out and the LQR took over: plan again from here
+            self._restart()
+        action, _ = t.predict(obs)
+        if t._gain is not None:  # this plan ran out now
+            self._restart()
+            action, _ = t.predict(obs)
+        return np.asarray(action, dtype=np.float32), None
 
 
 class CaptureExpert:
@@ -194,6 +260,8 @@ def run_episode(index: int, options: CollectOptions, make_expert: Expert = _trac
                    **options.env_kwargs)
     if options.capture_deg is not None and make_expert is _tracking_expert:
         expert: Any = CaptureExpert(env, options.capture_deg)
+    elif options.label_band_deg is not None and make_expert is _tracking_expert:
+        expert = ReplanExpert(env)
     else:
         expert = make_expert(env)
     learner = None
@@ -214,7 +282,7 @@ def run_episode(index: int, options: CollectOptions, make_expert: Expert = _trac
         # after the tracking expert's hand-over to its LQR (stats["handover_time"] set) a label costs nothing
         cheap = (expert.cheap(obs[:OBS_SIZE]) if hasattr(expert, "cheap")
                  else math.isfinite(getattr(expert, "stats", {}).get("handover_time", math.nan)))
-        if expert_flies or cheap or step % options.label_every == 0:
+        if expert_flies or cheap or (step % options.label_every == 0 and _in_band(obs, options.label_band_deg)):
             t0 = time.perf_counter()
             label, _ = expert.predict(obs[:OBS_SIZE])  # every layout starts with the standard entries
             expert_wall += time.perf_counter() - t0
@@ -245,6 +313,16 @@ def run_episode(index: int, options: CollectOptions, make_expert: Expert = _trac
             "flown": np.stack(rows["flown"]), "success": success,
             "t_f_s": float(info["time"]) if success else math.nan, "expert_wall_s": expert_wall,
             "wall_s": time.perf_counter() - start, "replans": int(stats.get("replans", 0))}
+
+
+def _in_band(obs: Any, band: tuple[float, float] | None) -> bool:
+    """Whether the attitude error (the standard entries' angle to the nearer rest attitude) is in [LO, HI) deg."""
+    if band is None:
+        return True
+    from ssap_env.layout import OBS
+
+    err = math.degrees(float(np.asarray(obs).reshape(-1)[OBS["attitude_error"]][0]) * math.pi)
+    return band[0] <= err < band[1]
 
 
 def _skip_step(expert: Any) -> None:
@@ -290,13 +368,13 @@ def collect(options: CollectOptions, out: Path, *, workers: int = 1, make_expert
     ``make_expert`` (in this process, ``workers`` ignored) replaces the tracking expert: tests use a cheap one.
     """
     out.mkdir(parents=True, exist_ok=True)
-    settings = {"env_id": ENV_ID, **asdict(options)}
+    settings = json.loads(json.dumps({"env_id": ENV_ID, **asdict(options)}))  # as collect.json holds them
     manifest = out / "collect.json"
     if manifest.exists():
         old = json.loads(manifest.read_text())
         mine = {k: v for k, v in old.items() if k in settings and k != "episodes"}
         # a key a collection from before it was added does not hold matches at its default
-        defaults = asdict(CollectOptions(episodes=1, seed=0))
+        defaults = json.loads(json.dumps(asdict(CollectOptions(episodes=1, seed=0))))
         ours = {k: v for k, v in settings.items() if k != "episodes" and (k in old or v != defaults.get(k))}
         if mine != ours:
             raise ValueError(f"{out} holds a collection with other settings ({manifest}: {mine}); "
@@ -359,6 +437,8 @@ def report(summary: dict[str, Any]) -> str:
     who = f"learner `{s['learner']}` (beta {s['beta']:g})" if s["learner"] else "the tracking expert"
     if s.get("capture_deg") is not None:
         who += f" (its LQR inside {s['capture_deg']:g} deg)"
+    if s.get("label_band_deg") is not None:
+        who += f" (labels inside [{s['label_band_deg'][0]:g}, {s['label_band_deg'][1]:g}) deg only, re-planned)"
     if s.get("perturb_every"):
         who += (f", pushed every {s['perturb_every']} steps (std {s['perturb_std']:g} g_max, "
                 f"{s.get('perturb_phase', 'all')} phase)")
@@ -393,6 +473,9 @@ def main(argv: list[str] | None = None) -> int:
                         "(> 0; default 0.5)")
     parser.add_argument("--perturb-phase", choices=PERTURB_PHASES, default="all",
                         help="with --perturb-every: push from the start, or only once the expert's LQR holds")
+    parser.add_argument("--label-band", type=float, nargs=2, default=None, metavar=("LO", "HI"),
+                        help="with --learner: label only inside [LO, HI) deg of attitude error, each label the "
+                             "expert's minimum-time answer from the learner's state (a capture network's DAgger)")
     parser.add_argument("--time-limit", type=float, default=300.0, help="episode time limit, s (> 0)")
     parser.add_argument("--env-kwargs", nargs="*", default=None, metavar="KEY:VALUE",
                         help=f"keywords of {ENV_ID} over the defaults {DEFAULT_ENV_KWARGS}")
@@ -408,7 +491,8 @@ def main(argv: list[str] | None = None) -> int:
                                  time_limit_s=args.time_limit, learner=args.learner, beta=args.beta,
                                  label_every=args.label_every, capture_deg=args.capture_deg,
                                  perturb_every=args.perturb_every, perturb_std=args.perturb_std,
-                                 perturb_phase=args.perturb_phase)
+                                 perturb_phase=args.perturb_phase,
+                                 label_band_deg=None if args.label_band is None else tuple(args.label_band))
     except (ConfigError, ValueError) as e:
         parser.error(str(e))
     if options.overlaps_held_out() and not args.allow_held_out:

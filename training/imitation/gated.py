@@ -55,7 +55,8 @@ def capture_rows(folders: list[Path], capture_deg: float, labels: str = "lqr") -
     ``episode_of``. A collection qualifies if its expert flew with ``capture_deg`` >= this one (every row inside
     is the LQR's) or pushed in the capture phase (its rows from the first push on). With ``labels="expert"``
     any other collection the expert flew qualifies too, pushed everywhere or not (every row inside, with the
-    expert's label: its plan, its re-plan after a push, or its LQR)."""
+    expert's label: its plan, its re-plan after a push, or its LQR), and a learner's flight labelled in a band
+    (``collect --label-band``: the expert's minimum-time answers from the learner's states)."""
     if labels not in CAPTURE_LABELS:
         raise ValueError(f"labels must be one of {list(CAPTURE_LABELS)}, got {labels!r}")
     obs, label, episode_of = [], [], []
@@ -68,14 +69,17 @@ def capture_rows(folders: list[Path], capture_deg: float, labels: str = "lqr") -
         own = s.get("capture_deg")
         flown_lqr = s.get("learner") is None and own is not None and own >= capture_deg
         pushed = s.get("learner") is None and s.get("perturb_every", 0) > 0 and s.get("perturb_phase") == "capture"
-        # the expert's own flight, pushed or not, except the capture pushes (their LQR part is taken as above)
-        plain = labels == "expert" and s.get("learner") is None and not pushed
+        # the expert's own flight, pushed or not, except the capture pushes (their LQR part is taken as above);
+        # or a learner's flight labelled in a band with the expert's minimum-time answers (collect --label-band)
+        banded = s.get("learner") is not None and s.get("label_band_deg") is not None
+        plain = labels == "expert" and (s.get("learner") is None and not pushed or banded)
         flown_lqr = flown_lqr or plain  # every row inside D, with the label the expert flew
         if not (flown_lqr or pushed):
             raise ValueError(f"{folder}: its labels inside {capture_deg:g} deg are not the LQR's (collect with "
                              f"--capture-deg >= {capture_deg:g}, or --perturb-every K --perturb-phase capture"
                              + (", or use --capture-labels expert for the expert's own flight)" if labels == "lqr"
-                                else "; a DAgger collection or pushes outside the capture do not qualify)"))
+                                else "; a DAgger collection without --label-band or pushes outside the capture do "
+                                     "not qualify)"))
         for path in sorted((Path(folder) / "episodes").glob("episode_*.npz")):
             with np.load(path) as z:
                 o, lab, flown = z["obs"], z["label"], z["flown"]
@@ -317,6 +321,8 @@ def collect_command(settings: dict[str, Any], folder: Path) -> str:
     if d.get("learner") is not None:
         words += [f"--learner {d['learner']}", f"--beta {d.get('beta', 0.0):g}",
                   f"--label-every {d.get('label_every', 1)}"]
+        if d.get("label_band_deg") is not None:
+            words.append(f"--label-band {d['label_band_deg'][0]:g} {d['label_band_deg'][1]:g}")
     if d.get("capture_deg") is not None:
         words.append(f"--capture-deg {d['capture_deg']:g}")
     if d.get("perturb_every"):
