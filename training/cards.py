@@ -110,6 +110,11 @@ def _interface(card: dict[str, Any], name: str) -> list[str]:
     return lines
 
 
+def _dagger(card: dict[str, Any]) -> bool:
+    """Whether a gated agent's capture network learned from a learner-flown (DAgger) collection too."""
+    return any(d.get("learner") for d in (card.get("data") or {}).get("capture", []))
+
+
 def _training_gated(card: dict[str, Any]) -> list[str]:
     """How a gated pair was made (training.imitation.gated): the collections, the two fits, their times."""
     data = card["data"]
@@ -119,10 +124,18 @@ def _training_gated(card: dict[str, Any]) -> list[str]:
         if d["folder"] not in {e["folder"] for e in stages}:
             stages.append(d)
     slew, fit = card["slew_from"], card["capture_fit"]
-    lines = ["```", *[str(d["command"]) + (f" --workers {d['workers']}" if (d.get("workers") or 1) > 1 else "")
-                      for d in stages],
-             str(slew["command"]), *([str(inner["command"])] if inner else []), str(card["command"]), "```", ""]
-    commits = {str(card["git_commit"])} | {str(slew["git_commit"])}
+    def run(d: dict[str, Any]) -> list[str]:
+        # a DAgger collection's learner is built first (from the slew network and a capture fit of its own)
+        first = [str(d["learner_command"])] if d.get("learner_command") else []
+        return [*first, str(d["command"]) + (f" --workers {d['workers']}" if (d.get("workers") or 1) > 1 else "")]
+
+    plain = [d for d in stages if not d.get("learner")]
+    dagger = [d for d in stages if d.get("learner")]
+    lines = ["```", *[c for d in plain for c in run(d)], str(slew["command"]),
+             *([str(inner["command"])] if inner else []), *[c for d in dagger for c in run(d)], str(card["command"]),
+             "```", ""]
+    commits = ({str(card["git_commit"])} | {str(slew["git_commit"])}
+               | {str(d["learner_git_commit"]) for d in stages if d.get("learner_git_commit")})
     dirty = bool(card.get("git_dirty")) or bool(slew.get("git_dirty"))
     lines.append(f"- Commit {', '.join(f'`{c}`' for c in sorted(commits))}" + (" (dirty)" if dirty else "")
                  + " (the fits; the collections' code is the same expert, `baselines.policies.tracking`).")
@@ -139,6 +152,15 @@ def _training_gated(card: dict[str, Any]) -> list[str]:
         if d.get("perturb_every"):
             how += (" (pushes in the capture phase)" if "--perturb-phase capture" in str(d.get("command"))
                     else " (pushes in every phase)")
+        if d.get("learner"):
+            band = d.get("label_band_deg")
+            where = f" inside [{band[0]:g}, {band[1]:g}) deg" if band else ""
+            lines.append(f"- Data for the {users(d)} (DAgger): `{d['folder']}`, {d['episodes']:,} episodes from seed "
+                         f"{d['seed']} flown by `{d['learner']}`, the expert's minimum-time answers from its states"
+                         f"{where}: {d['steps']:,} labels, {took} on {d['workers']} worker(s)"
+                         + (f"; the learner's capture fit and its evaluations {float(d['learner_wall_time_s']):,.0f} s"
+                            if d.get("learner_wall_time_s") is not None else "") + ".")
+            continue
         lines.append(f"- Data for the {users(d)}: `{d['folder']}`, {d['episodes']:,} expert episodes from seed "
                      f"{d['seed']}, {d['steps']:,} labelled 0.1 s steps, {took} on {d['workers']} worker(s){how}.")
     lines.append(f"- Slew network: behaviour cloning on {slew['data_steps']:,} steps of {slew['data_episodes']:,} "
@@ -151,7 +173,8 @@ def _training_gated(card: dict[str, Any]) -> list[str]:
                     else "(labels: the expert's LQR)") + ", network "
                  f"{fit['fit']['net_arch']}, {fit['fit']['epochs']} epochs, {float(fit['wall_time_s']):,.0f} s; "
                  f"the capture fit and its evaluations {float(card['wall_time_s']):,.0f} s.")
-    total = (sum(float(d["wall_time_s"]) for d in stages) + float(slew["fit_wall_time_s"]) + float(card["wall_time_s"])
+    total = (sum(float(d["wall_time_s"]) + float(d.get("learner_wall_time_s") or 0.0) for d in stages)
+             + float(slew["fit_wall_time_s"]) + float(card["wall_time_s"])
              + (float(inner["fit_wall_time_s"]) if inner else 0.0))
     partial = any((d.get("ran") or 0) < d["episodes"] for d in stages)
     lines.append(f"- The whole pipeline: {'at least ' if partial else ''}{total:,.0f} s ({total / 3600:.2f} h) of wall "
@@ -267,7 +290,8 @@ def _limits(name: str, card: dict[str, Any], summary: dict[str, Any]) -> list[st
                    "latch per episode.")
     if card.get("policy") == "gated" and card.get("capture_labels") == "expert":
         out.append("Imitation, no reward: behaviour cloning of the tracking expert's own flights (pushed ones "
-                   "included) outside the inner gate and of its LQR inside; the fast capture is close to bang-bang "
+                   "included" + (", and its re-plans from the agent's own states, DAgger" if _dagger(card) else "")
+                   + ") outside the inner gate and of its LQR inside; the fast capture is close to bang-bang "
                    "and breaks under sensor or command delays the LQR-taught `imitation_gated` survives "
                    "(training/README.md, \"Three networks\"). Under realism and at another wheel capacity: the same "
                    "section.")
@@ -357,7 +381,9 @@ def render_card(name: str, card: dict[str, Any], summary: dict[str, Any]) -> str
         what = (f"Three networks cloned from the minimum-time tracking expert (`training.imitation.gated`), each in "
                 f"{_LIBRARY}'s PPO format, on `{env_id}` with the precision observation, single-axis pointing of a "
                 "spacecraft with two reaction wheels (ssap): `slew/` flies the maneuver, `inner/fast/` (fitted on the "
-                f"expert's own flights inside {card['capture_deg']:g} deg) the capture, `inner/hold/` (fitted on its "
+                f"expert's own flights inside {card['capture_deg']:g} deg"
+                + (", and on its minimum-time answers from the states a first version of the agent flew to: DAgger"
+                   if _dagger(card) else "") + ") the capture, `inner/hold/` (fitted on its "
                 f"LQR) the hold inside {card['inner_deg']:g} deg, and two gates on the attitude error pick one per "
                 "step. A pure policy: no solver, no analytic law, no LQR inside it. Files: the three network folders "
                 "(each `model.zip`, `vecnormalize.pkl`, `card.json`), `card.json` (the agent's record, from which "

@@ -342,11 +342,21 @@ def data_stage(folder: Path) -> dict[str, Any]:
     summary = Path(folder) / "summary.json"
     s = json.loads(summary.read_text()) if summary.is_file() else {}
     settings = s.get("settings") or {}
-    return {"folder": str(folder), "command": collect_command(settings, folder) if settings else None,
-            "episodes": s.get("episodes"), "steps": s.get("steps"),
-            "seed": settings.get("seed"), "capture_deg": settings.get("capture_deg"),
-            "perturb_every": settings.get("perturb_every", 0), "wall_time_s": s.get("wall_time_s"),
-            "workers": s.get("workers"), "ran": s.get("ran")}
+    out = {"folder": str(folder), "command": collect_command(settings, folder) if settings else None,
+           "episodes": s.get("episodes"), "steps": s.get("steps"),
+           "seed": settings.get("seed"), "capture_deg": settings.get("capture_deg"),
+           "perturb_every": settings.get("perturb_every", 0), "wall_time_s": s.get("wall_time_s"),
+           "workers": s.get("workers"), "ran": s.get("ran")}
+    if settings.get("learner") is not None:
+        # a DAgger collection: who flew it and how that agent was made (a stage of the pipeline too)
+        out.update(learner=settings["learner"], label_band_deg=settings.get("label_band_deg"),
+                   label_every=settings.get("label_every", 1))
+        learner_card = Path(settings["learner"]) / "card.json"
+        if learner_card.is_file():
+            lc = json.loads(learner_card.read_text())
+            out.update(learner_command=lc.get("command"), learner_wall_time_s=lc.get("wall_time_s"),
+                       learner_git_commit=lc.get("git_commit"))
+    return out
 
 
 if __name__ == "__main__":
