@@ -484,7 +484,8 @@ def test_a_slew_fit_outside_an_angle_sees_only_those_rows_with_their_statistics(
     assert fitted["train_samples"] == len(far) < len(d["obs"])
     np.testing.assert_allclose(fitted["obs_mean"], far.astype(np.float64).mean(axis=0))
     with pytest.raises(ValueError, match="no row of the data is that far"):
-        fit(d["obs"], d["label"], d["episode_of"], FitOptions(epochs=1, net_arch=(8,), outside_deg=179.9))
+        fit(d["obs"], d["label"], d["episode_of"], FitOptions(epochs=1, net_arch=(8,),
+                                                             outside_deg=float(angles.max()) + 1e-3))
     for bad in (-1.0, 180.0, math.nan, True):
         with pytest.raises(ValueError, match=r"outside_deg must be 0 \(every row\) or an angle in \(0, 180\)"):
             FitOptions(outside_deg=bad)
@@ -601,3 +602,42 @@ def test_the_shipped_data_sample_is_the_env_flown_with_its_actions():
     assert 0 < len(rows["obs"]) < len(load_episodes([sample / "expert_c3"])["obs"])
     with pytest.raises(ValueError, match="not the LQR's"):
         capture_rows([sample / "expert"], 3.0)
+
+
+def test_phases_split_a_flight_at_its_milestones(tmp_path, capsys):
+    from training.imitation.phases import fly_phases, main, summarize
+
+    class Straight:
+        """A stand-in agent whose env reports a falling attitude error: 10 deg - 1 deg per step, then inside."""
+        env_kwargs = {"control_period": 0.5}
+
+        def make_env(self, max_episode_steps):
+            class Env:
+                def reset(self, seed):
+                    self.k = 0
+                    return None, {}
+
+                def step(self, action):
+                    self.k += 1
+                    err = max(10.0 - self.k, 0.05)
+                    return None, 0.0, False, False, {"attitude_error_deg": err, "time": 0.5 * self.k,
+                                                     "in_criterion": err < 0.1}
+
+                def close(self):
+                    pass
+            return Env()
+
+        def predict(self, obs):
+            return np.zeros(2), None
+
+    rows = fly_phases(Straight(), [{"t_criterion_s": 4.0}], 1, gate_deg=3.0, inner_deg=0.15)
+    # errors 9, 8, ..., 1, 0.05 at t = 0.5, 1.0, ...: below 5 deg at step 6, below 3 at step 8, below 0.15 at 10
+    assert rows == [{"start": 0, "t_opt_s": 4.0, "t_5deg_s": 3.0, "t_gate_s": 4.0, "t_inner_s": 5.0,
+                     "t_entry_s": 5.0, "gate_entries": 1}]
+    s = summarize(rows)
+    assert s["over_t_opt"]["gate"]["median"] == 1.0 and s["phase_s"]["gate->inner"]["median"] == 1.0
+    for bad, match in ((["--episodes", "0"], "--episodes must be in"), (["--gate-deg", "0"], "--gate-deg must be"),
+                       (["--inner-deg", "nan"], "--inner-deg must be")):
+        with pytest.raises(SystemExit):
+            main(["imitation/gated3", "--out", str(tmp_path), *bad])
+        assert match in capsys.readouterr().err

@@ -110,6 +110,10 @@ def _interface(card: dict[str, Any], name: str) -> list[str]:
     return lines
 
 
+#: training/README.md's section on the gated agent refitted with DAgger labels in the capture band
+_SECTION_DAGGER = "A slew network for its gate, DAgger in the capture band"
+
+
 def _dagger(card: dict[str, Any]) -> bool:
     """Whether a gated agent's capture network learned from a learner-flown (DAgger) collection too."""
     return any(d.get("learner") for d in (card.get("data") or {}).get("capture", []))
@@ -163,11 +167,18 @@ def _training_gated(card: dict[str, Any]) -> list[str]:
             continue
         lines.append(f"- Data for the {users(d)}: `{d['folder']}`, {d['episodes']:,} expert episodes from seed "
                      f"{d['seed']}, {d['steps']:,} labelled 0.1 s steps, {took} on {d['workers']} worker(s){how}.")
-    lines.append(f"- Slew network: behaviour cloning on {slew['data_steps']:,} steps of {slew['data_episodes']:,} "
-                 f"episodes, {float(slew['fit_wall_time_s']):,.0f} s.")
+    own = (card.get("slew_fit") or {}).get("fit") or {}
+    rows = ""
+    if own.get("outside_deg"):
+        n = int(card["slew_fit"]["train_samples"]) + int(card["slew_fit"]["validation_samples"])
+        rows = f" (the {n:,} at least {own['outside_deg']:g} deg from rest)"
+    ramp = f", switch-ramp targets (cap {own['switch_ramp']:g})" if own.get("switch_ramp") else ""
+    lines.append(f"- Slew network: behaviour cloning on {slew['data_steps']:,} steps{rows} of "
+                 f"{slew['data_episodes']:,} episodes{ramp}, {float(slew['fit_wall_time_s']):,.0f} s.")
     if inner:
         lines.append(f"- Hold network, inside {card['inner_deg']:g} deg: a copy of `{inner['folder']}` (fitted in "
-                     f"{float(inner['fit_wall_time_s']):,.0f} s at `{inner['git_commit']}`).")
+                     f"{float(inner['fit_wall_time_s']):,.0f} s at `{inner['git_commit']}`; the `--slew` of its "
+                     "command only flies that fit's own checks, it is not part of this agent).")
     lines.append(f"- Capture network: {fit['rows']:,} rows inside {card['capture_deg']:g} deg "
                  + ("(labels: the expert's own flight)" if card.get("capture_labels") == "expert"
                     else "(labels: the expert's LQR)") + ", network "
@@ -289,11 +300,12 @@ def _limits(name: str, card: dict[str, Any], summary: dict[str, Any]) -> list[st
         out.append("Needs the analytic law at run time (the network only corrects it), and its state: the gate's "
                    "latch per episode.")
     if card.get("policy") == "gated" and card.get("capture_labels") == "expert":
+        section = _SECTION_DAGGER if _dagger(card) else "Three networks"
         out.append("Imitation, no reward: behaviour cloning of the tracking expert's own flights (pushed ones "
                    "included" + (", and its re-plans from the agent's own states, DAgger" if _dagger(card) else "")
                    + ") outside the inner gate and of its LQR inside; the fast capture is close to bang-bang "
                    "and breaks under sensor or command delays the LQR-taught `imitation_gated` survives "
-                   "(training/README.md, \"Three networks\"). Under realism and at another wheel capacity: the same "
+                   f"(training/README.md, \"{section}\"). Under realism and at another wheel capacity: the same "
                    "section.")
     elif card.get("policy") == "gated":
         out.append("Imitation, no reward: behaviour cloning of the tracking expert (IPOPT re-planning) outside the "
@@ -419,6 +431,9 @@ def cards() -> dict[Path, str]:
     out = {}
     for name in shipped_agents():
         card = json.loads((AGENTS_DIR / name / "card.json").read_text())
+        if card.get("policy") == "gated":  # the slew network's own fit record: which rows it learned
+            slew_card = AGENTS_DIR / name / str(card["slew"]) / "card.json"
+            card["slew_fit"] = json.loads(slew_card.read_text()).get("imitation") if slew_card.is_file() else None
         out[AGENTS_DIR / name / "README.md"] = render_card(name, card, summary)
     return out
 

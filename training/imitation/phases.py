@@ -1,0 +1,130 @@
+"""Where a policy loses its time against the bound: ``python -m training.imitation.phases AGENT --out DIR``.
+
+Flies ``AGENT`` (an agent folder or shipped name) on the comparison's first ``--episodes`` held-out starts
+(``env.reset(seed=12345 + i)``, the starts the shipped bound ``baselines/optimal/data/optimal_s12345_n200.json``
+was solved for) in its own interface and records, per start, the first time the attitude error is below 5 deg,
+below the gate (``--gate-deg``, 3 deg: a gated agent's hand-over to its capture network), below the inner gate
+(``--inner-deg``, 0.15 deg) and the first entry into the paper's criterion, each against the start's t_opt, and how
+many times the state crossed into the gate. Medians and p90 of each phase go to ``DIR/summary.json`` and
+``DIR/report.md``. The phases are milestones of the attitude error alone (no rate condition), so that the split
+says which network of a gated agent spends the time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ssap_env.files import atomic_write_text
+
+__all__ = ["fly_phases", "summarize", "main"]
+
+#: the comparison's held-out starts' first seed
+SEED = 12345
+
+
+def fly_phases(agent: Any, bound: list[dict[str, Any]], episodes: int, gate_deg: float = 3.0,
+               inner_deg: float = 0.15, time_limit_s: float = 1500.0) -> list[dict[str, Any]]:
+    """Per start ``i < episodes``: t_opt and the first times below 5 deg, ``gate_deg``, ``inner_deg`` and the entry
+    (s, NaN if never), and the number of entries into ``gate_deg``."""
+    period = float(agent.env_kwargs.get("control_period", 0.5))
+    env = agent.make_env(max_episode_steps=int(math.ceil(time_limit_s / period - 1e-9)))
+    rows = []
+    for i in range(episodes):
+        obs, info = env.reset(seed=SEED + i)
+        first = {"5deg": math.nan, "gate": math.nan, "inner": math.nan, "entry": math.nan}
+        crossings, inside, done = 0, False, False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(agent.predict(obs)[0])
+            done = bool(terminated or truncated)
+            err, t = float(info["attitude_error_deg"]), float(info["time"])
+            for name, angle in (("5deg", 5.0), ("gate", gate_deg), ("inner", inner_deg)):
+                if err < angle and math.isnan(first[name]):
+                    first[name] = t
+            crossings += int(err < gate_deg and not inside)
+            inside = err < gate_deg
+            if info["in_criterion"]:
+                first["entry"] = t
+                break
+        rows.append({"start": i, "t_opt_s": float(bound[i]["t_criterion_s"]),
+                     **{f"t_{k}_s": v for k, v in first.items()}, "gate_entries": crossings})
+    env.close()
+    return rows
+
+
+def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Medians and p90 of each milestone over t_opt and of each phase's duration (s), over the starts that got there."""
+    def stat(x: Any) -> dict[str, float]:
+        x = np.asarray(x, dtype=float)
+        x = x[np.isfinite(x)]
+        return ({"median": float(np.median(x)), "p90": float(np.percentile(x, 90)), "n": int(len(x))} if len(x)
+                else {"median": math.nan, "p90": math.nan, "n": 0})
+
+    col = {k: np.array([r[k] for r in rows], dtype=float) for k in rows[0] if k != "start"}
+    t_opt = col["t_opt_s"]
+    return {"episodes": len(rows),
+            "over_t_opt": {k: stat(col[f"t_{k}_s"] / t_opt) for k in ("5deg", "gate", "inner", "entry")},
+            "phase_s": {"start->gate": stat(col["t_gate_s"]), "gate->inner": stat(col["t_inner_s"] - col["t_gate_s"]),
+                        "inner->entry": stat(col["t_entry_s"] - col["t_inner_s"]),
+                        "t_opt": stat(t_opt)},
+            "starts_entering_the_gate_more_than_once": int(np.sum(col["gate_entries"] > 1)),
+            "starts": rows}
+
+
+def report(s: dict[str, Any], agent: str) -> str:
+    o, p = s["over_t_opt"], s["phase_s"]
+    lines = [f"# Phases of `{agent}`", "",
+             f"The comparison's first {s['episodes']} held-out starts (seed {SEED}); milestones of the attitude error "
+             f"(gate {s['gate_deg']:g} deg, inner gate {s['inner_deg']:g} deg), first times, medians (p90) over the "
+             "starts that got there.", "",
+             "| milestone | t / t_opt median | p90 |", "|---|---|---|",
+             *[f"| {k} | {o[k]['median']:.2f} | {o[k]['p90']:.2f} |" for k in ("5deg", "gate", "inner", "entry")], "",
+             "| phase | median (s) | p90 (s) |", "|---|---|---|",
+             *[f"| {k} | {v['median']:.1f} | {v['p90']:.1f} |" for k, v in p.items()], "",
+             f"Starts entering the gate more than once: {s['starts_entering_the_gate_more_than_once']} of "
+             f"{s['episodes']}.", ""]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m training.imitation.phases", description=__doc__.splitlines()[0])
+    parser.add_argument("agent", help="agent folder or shipped name")
+    parser.add_argument("--episodes", type=int, default=50, help="held-out starts, 1 to the bound's 200 (default 50)")
+    parser.add_argument("--gate-deg", type=float, default=3.0, help="the gate's angle, deg (default 3)")
+    parser.add_argument("--inner-deg", type=float, default=0.15, help="the inner gate's angle, deg (default 0.15)")
+    parser.add_argument("--out", type=Path, required=True, help="report folder")
+    args = parser.parse_args(argv)
+    from training.imitation.gated import BOUND
+    from training.loading import load_agent
+
+    bound = json.loads(BOUND.read_text())["starts"]
+    if not 1 <= args.episodes <= len(bound):
+        parser.error(f"--episodes must be in [1, {len(bound)}] (the starts the shipped bound holds), got "
+                     f"{args.episodes}")
+    for name in ("gate_deg", "inner_deg"):
+        v = getattr(args, name)
+        if not (math.isfinite(v) and 0 < v < 180):
+            parser.error(f"--{name.replace('_', '-')} must be an angle in (0, 180) deg, got {v}")
+    try:
+        agent = load_agent(args.agent)
+    except (FileNotFoundError, ValueError) as e:
+        parser.error(str(e))
+    s = summarize(fly_phases(agent, bound, args.episodes, args.gate_deg, args.inner_deg))
+    s.update(agent=args.agent, gate_deg=args.gate_deg, inner_deg=args.inner_deg,
+             command="python -m training.imitation.phases " + " ".join(sys.argv[1:] if argv is None else argv))
+    args.out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(args.out / "summary.json", json.dumps(s, indent=1) + "\n")
+    text = report(s, args.agent)
+    atomic_write_text(args.out / "report.md", text)
+    print(text, end="")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
