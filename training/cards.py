@@ -152,10 +152,6 @@ def _training_gated(card: dict[str, Any]) -> list[str]:
         resumed = (d.get("ran") or 0) < d["episodes"]
         took = (f"its last run {d['ran']} of them in {float(d['wall_time_s']):,.0f} s (resumed; the earlier runs not "
                 "timed)" if resumed else f"{float(d['wall_time_s']):,.0f} s")
-        how = f" (the expert's LQR inside {d['capture_deg']:g} deg)" if d.get("capture_deg") else ""
-        if d.get("perturb_every"):
-            how += (" (pushes in the capture phase)" if "--perturb-phase capture" in str(d.get("command"))
-                    else " (pushes in every phase)")
         if d.get("learner"):
             band = d.get("label_band_deg")
             where = f" inside [{band[0]:g}, {band[1]:g}) deg" if band else ""
@@ -165,6 +161,10 @@ def _training_gated(card: dict[str, Any]) -> list[str]:
                          + (f"; the learner's capture fit and its evaluations {float(d['learner_wall_time_s']):,.0f} s"
                             if d.get("learner_wall_time_s") is not None else "") + ".")
             continue
+        how = f" (the expert's LQR inside {d['capture_deg']:g} deg)" if d.get("capture_deg") else ""
+        if d.get("perturb_every"):
+            how += (" (pushes in the capture phase)" if "--perturb-phase capture" in str(d.get("command"))
+                    else " (pushes in every phase)")
         lines.append(f"- Data for the {users(d)}: `{d['folder']}`, {d['episodes']:,} expert episodes from seed "
                      f"{d['seed']}, {d['steps']:,} labelled 0.1 s steps, {took} on {d['workers']} worker(s){how}.")
     own = (card.get("slew_fit") or {}).get("fit") or {}

@@ -225,10 +225,8 @@ class CaptureExpert:
         self.tracking._time += self.tracking.period
 
     def _captured(self, obs: Any) -> bool:
-        from ssap_env.layout import OBS
-
-        err = float(np.asarray(obs).reshape(-1)[OBS["attitude_error"]][0]) * math.pi
-        return err < self.capture_rad and hasattr(self.tracking, "_geo")  # _geo: after the first plan
+        # _geo: set by the first plan
+        return _attitude_error_rad(obs) < self.capture_rad and hasattr(self.tracking, "_geo")
 
     def cheap(self, obs: Any) -> bool:
         """Whether this step's label costs no solve (the LQR's)."""
@@ -315,14 +313,16 @@ def run_episode(index: int, options: CollectOptions, make_expert: Expert = _trac
             "wall_s": time.perf_counter() - start, "replans": int(stats.get("replans", 0))}
 
 
-def _in_band(obs: Any, band: tuple[float, float] | None) -> bool:
-    """Whether the attitude error (the standard entries' angle to the nearer rest attitude) is in [LO, HI) deg."""
-    if band is None:
-        return True
+def _attitude_error_rad(obs: Any) -> float:
+    """The attitude error to the nearer rest attitude, rad, from the standard entries every layout starts with."""
     from ssap_env.layout import OBS
 
-    err = math.degrees(float(np.asarray(obs).reshape(-1)[OBS["attitude_error"]][0]) * math.pi)
-    return band[0] <= err < band[1]
+    return float(np.asarray(obs).reshape(-1)[OBS["attitude_error"]][0]) * math.pi
+
+
+def _in_band(obs: Any, band: tuple[float, float] | None) -> bool:
+    """Whether the attitude error is in [LO, HI) deg (always, without a band)."""
+    return band is None or band[0] <= math.degrees(_attitude_error_rad(obs)) < band[1]
 
 
 def _skip_step(expert: Any) -> None:

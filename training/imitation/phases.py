@@ -22,11 +22,12 @@ from typing import Any
 import numpy as np
 
 from ssap_env.files import atomic_write_text
+from training.imitation.collect import HELD_OUT
 
 __all__ = ["fly_phases", "summarize", "main"]
 
 #: the comparison's held-out starts' first seed
-SEED = 12345
+SEED = HELD_OUT[0]
 
 
 def fly_phases(agent: Any, bound: list[dict[str, Any]], episodes: int, gate_deg: float = 3.0,
