@@ -146,6 +146,13 @@ def test_study_resumes_from_its_records_and_summarizes(tmp_path, capsys) -> None
     assert summary["wins"] == {} and summary["rest_pairs_won"] == 0 and summary["rest_pairs"] == 2
     assert sum(summary["statuses"]["random"].values()) == 4 and summary["criterion_slower_than_rest"]["wide"] == []
     assert "criterion-set margin" in (out / "report.md").read_text()
+    # its times as an optimal-results file, which the comparison's bound loader reads (the study's starts only)
+    from baselines.optimal.ceiling import load_bound
+    from training.compare import initial_conditions
+
+    states, _ = initial_conditions(2, 12345, {})
+    wide = load_bound(out, states)
+    assert wide.key == "t_criterion_s" and wide.t[0] == rec["t_criterion_s"] and np.isnan(wide.t[1])
     with pytest.raises(SystemExit):  # another setting in the same folder is refused
         _run(out, "--bound", "s12345_n200_hmax1")
     assert "other spacecraft parameters" in capsys.readouterr().err

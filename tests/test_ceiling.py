@@ -43,6 +43,31 @@ def test_bound_matches_the_starts_and_flags_violations(tmp_path):
     assert r["bound_s"][0] == pytest.approx(45.0) and r["bound_s"][3] == 50.0
 
 
+def test_a_faster_known_optimum_moves_the_violation_not_the_ratio(tmp_path):
+    states, _ = initial_conditions(3, 12345, {})
+    bound, wide = np.array([50.0, 60.0, 70.0]), np.array([50.0, 48.0, math.nan])
+    r = ratios(np.array([49.0, 55.0, 80.0]), bound, wide)
+    # start 0 beats every known time: an error; start 1 only the bound's, which a wider multistart beat
+    assert r["violations"] == [0] and r["below_bound"] == [1]
+    assert r["best_known_ratio"] == [pytest.approx(55.0 / 48.0)]
+    assert r["median"] == pytest.approx(49.0 / 50.0) and r["worst"] == pytest.approx(80.0 / 70.0)  # vs the bound
+
+
+def test_the_shipped_bound_knows_the_wide_multistarts_faster_optima():
+    from baselines.optimal.ceiling import WIDE
+
+    states, _ = initial_conditions(60, 12345, {})
+    b = load_bound("s12345_n200", states)
+    assert "s12345_n200" in WIDE and b.best_known is not None and "multistart" in b.best_known_source
+    faster = np.flatnonzero(b.best_known < b.t * (1 - 1e-6))
+    # docs/optimal.md: the wide multistart found faster optima (by more than 1e-6) on starts 13, 18 and 24
+    assert faster.tolist() == [13, 18, 24] and b.best_known[24] == pytest.approx(43.80, abs=0.01)
+    np.testing.assert_array_equal(b.best_known[50:], b.t[50:])  # the study covers the first 50 starts
+    from ssap_env.params import SpacecraftParams
+
+    assert load_bound("s12345_n200_hmax1", states, SpacecraftParams(max_wheel_momentum=1.0)).best_known is None
+
+
 def test_criterion_time_is_preferred_and_other_seeds_are_refused(tmp_path):
     states, _ = initial_conditions(3, 12345, {})
     _write(tmp_path / "results.json", states, [30.0, 31.0, 32.0], key="t_criterion_s")

@@ -252,18 +252,28 @@ def _filled(trace: FloatArray) -> FloatArray:
 
 def _ceiling_table(outs: dict[str, dict[str, FloatArray]], bound: Bound) -> tuple[str, dict[str, Any]]:
     """t_f / t_opt per policy (Markdown) and the figures (JSON-ready); violations are errors."""
-    rows, figures = [], {}
+    rows, figures, notes = [], {}, []
     for name, out in outs.items():
-        r = ratios(out["t_reached"][:, 0], bound.t)
+        r = ratios(out["t_reached"][:, 0], bound.t, bound.best_known)
         figures[name] = r
         bad = r["violations"]
         rows.append([name, r["starts"], f"{r['median']:.2f}", f"{r['p90']:.2f}", f"{r['worst']:.2f}",
                      f"ERROR: faster than the best-known bound on starts {bad[:10]}: investigate" if bad else "none"])
+        if r["below_bound"]:
+            pairs = ", ".join(f"{i} ({q:.3f})" for i, q in zip(r["below_bound"], r["best_known_ratio"], strict=True))
+            notes.append(f"{name}: t_f below the bound but not below the wide multistart's faster optimum on "
+                         f"start(s) {pairs} (t_f / that optimum)")
     t = bound.t[np.isfinite(bound.t)]
     header = ["policy", "starts with both", "t_f / t_opt median", "p90", "worst",
               "faster than the best-known bound"]
     text = (f"Minimum-time bound: {len(t)} of {len(bound.t)} starts solved ({bound.key}), median "
             f"{np.median(t) if len(t) else math.nan:.1f} s; from {bound.source}.\n\n" + markdown_table(header, rows))
+    if bound.best_known is not None:
+        faster = np.flatnonzero(bound.best_known < bound.t * (1 - 1e-9))
+        text += (f"\n\nBest-known time per start: the bound's, or where faster the wide multistart's "
+                 f"({bound.best_known_source}; faster on start(s) {faster.tolist()}); t_f / t_opt stays against "
+                 "the bound. A t_f below the best-known time is the error.")
+        text += "".join(f"\n- {n}" for n in notes)
     return text, figures
 
 
@@ -555,7 +565,9 @@ def main(argv: list[str] | None = None) -> int:
     summary = {"episodes": args.episodes, "seed": args.seed, "env": args.env, "env_kwargs": env_kwargs,
                "time_limit_s": args.time_limit, "hold_s": args.hold_time, "criteria": CRITERIA, "policies": summaries,
                "interfaces": interfaces,
-               "ceiling": None if bound is None else {"key": bound.key, "source": bound.source, "policies": ceiling}}
+               "ceiling": None if bound is None else {"key": bound.key, "source": bound.source,
+                                                      "best_known_source": bound.best_known_source,
+                                                      "policies": ceiling}}
     atomic_write_text(args.out / "summary.json", json.dumps(summary, indent=2, default=float) + "\n")
     print(f"report: {args.out / 'report.md'} (and summary.json)")
     if ceiling and any(r["violations"] for r in ceiling.values()):

@@ -6,16 +6,18 @@ the paper's criterion (``t_criterion_s``). These are the best local optima IPOPT
 multistart (the analytic law's trajectory and three other guesses, both rest attitudes): an
 upper bound on the true minimum time, not a proof of it (``python -m baselines.optimal.multistart``
 measures how far from global it may be). A policy's t_f (the first step end
-inside the criterion) below it is reported by :func:`ratios` as a violation: faster than the
-best-known bound, to be investigated (a bug in the policy's evaluation, or an optimum the
-multistart missed).
+inside the criterion) below the best time known for its start is reported by :func:`ratios` as a
+violation, to be investigated (a bug in the policy's evaluation, or an optimum every multistart
+missed). The best known time is the bound's, or, for a shipped bound with a wide-multistart study
+beside it (:data:`WIDE`), the faster of the two; t_f / bound stays against the shipped bound (the
+published ratios), and a t_f between the two is reported, not an error.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +26,7 @@ from numpy.typing import NDArray
 
 from ssap_env.params import SpacecraftParams
 
-__all__ = ["Bound", "load_bound", "ratios", "SHIPPED", "shipped_bound"]
+__all__ = ["Bound", "load_bound", "ratios", "SHIPPED", "WIDE", "shipped_bound"]
 
 FloatArray = NDArray[np.float64]
 #: what a policy's t_f is compared with, best first: the time to meet the criterion, else to rest
@@ -35,6 +37,9 @@ BOUND_KEYS = ("t_criterion_s", "t_opt_s")
 #: comparison's first 200 starts of seed 12345 (``python -m baselines.optimal --starts 200 --seed 12345``),
 #: at the default wheel limit and at h_max = 1 N m s (``--max-wheel-momentum 1.0``)
 SHIPPED = {"s12345_n200": "optimal_s12345_n200.json", "s12345_n200_hmax1": "optimal_s12345_n200_hmax1.json"}
+#: per shipped bound, the wide multistart's times of its first starts (``python -m baselines.optimal.multistart``
+#: writes ``DIR/results.json``; copied from ``docs/results/bound_multistart``): where a faster optimum is known
+WIDE = {"s12345_n200": "wide_s12345_n50.json"}
 
 
 def shipped_bound(name: str = "s12345_n200") -> Path:
@@ -54,6 +59,9 @@ class Bound:
     t: FloatArray
     key: str  # which of BOUND_KEYS
     source: str  # the file and the command that made it
+    #: per start, the fastest time known (s): ``t``, or the wide multistart's where that is faster
+    best_known: FloatArray | None = None
+    best_known_source: str | None = None  # the wide study's file and command, if one is used
 
 
 def load_bound(path: Path | str, states: FloatArray, params: SpacecraftParams | None = None) -> Bound:
@@ -62,8 +70,22 @@ def load_bound(path: Path | str, states: FloatArray, params: SpacecraftParams | 
     Each record's start must equal ``states[index]`` exactly (same sampler and seed), and
     the file's spacecraft parameters (``meta["params"]``; files without it were solved
     with the defaults) must be ``params`` (default: the defaults); starts the file does
-    not cover are NaN.
+    not cover are NaN. A shipped name with a wide study (:data:`WIDE`) also fills
+    :attr:`Bound.best_known`, checked the same way.
     """
+    bound = _read(path, states, params)
+    wide = WIDE.get(str(path))
+    if wide is None:
+        return bound
+    from importlib.resources import files
+
+    other = _read(Path(str(files("baselines.optimal") / "data" / wide)), states, params, key=bound.key,
+                  shown=Path("baselines/optimal/data", wide))
+    return replace(bound, best_known=np.fmin(bound.t, other.t), best_known_source=other.source)
+
+
+def _read(path: Path | str, states: FloatArray, params: SpacecraftParams | None, key: str | None = None,
+          shown: Path | None = None) -> Bound:
     shipped = str(path) in SHIPPED
     p = shipped_bound(str(path)) if shipped else Path(path)
     if p.is_dir():
@@ -81,7 +103,8 @@ def load_bound(path: Path | str, states: FloatArray, params: SpacecraftParams | 
         diff = {k: (made[k], want[k]) for k in want if made[k] != want[k]}
         raise ValueError(f"{p} was solved for other spacecraft parameters than this comparison's "
                          f"(field: (file, comparison)) {diff}; made by {data.get('meta', {}).get('command', '?')!r}")
-    key = next((k for k in BOUND_KEYS if any(math.isfinite(_num(r.get(k))) for r in records)), BOUND_KEYS[-1])
+    if key is None:
+        key = next((k for k in BOUND_KEYS if any(math.isfinite(_num(r.get(k))) for r in records)), BOUND_KEYS[-1])
     t = np.full(len(states), np.nan)
     for r in records:
         i = int(r["index"])
@@ -92,10 +115,11 @@ def load_bound(path: Path | str, states: FloatArray, params: SpacecraftParams | 
             raise ValueError(f"{p}: start {i} is not this comparison's start {i} (another seed or sampler); "
                              f"the file was made by {data.get('meta', {}).get('command', '?')!r}")
         t[i] = _num(r.get(key))
-    try:
-        shown = Path("baselines/optimal/data", p.name) if shipped else p.resolve().relative_to(Path.cwd())
-    except ValueError:
-        shown = p
+    if shown is None:
+        try:
+            shown = Path("baselines/optimal/data", p.name) if shipped else p.resolve().relative_to(Path.cwd())
+        except ValueError:
+            shown = p
     return Bound(t=t, key=key, source=f"{shown} ({data.get('meta', {}).get('command', '?')})")
 
 
@@ -106,18 +130,24 @@ def _num(v: Any) -> float:
         return math.nan
 
 
-def ratios(t_f: FloatArray, bound: FloatArray) -> dict[str, Any]:
+def ratios(t_f: FloatArray, bound: FloatArray, best_known: FloatArray | None = None) -> dict[str, Any]:
     """t_f / bound over the starts where both are finite: median, p10, p90, worst, and the violations;
     ``t_f_s`` and ``bound_s``: (median, p10, p90, max) of each over the same starts.
 
-    A violation is a start with t_f below the bound (strictly, up to 1e-9 relative): the env
-    reports t_f at step ends, which can only come after the continuous-time bound, so no
-    rounding allowance is needed.
+    A violation is a start with t_f below the fastest known time (``best_known``, default the
+    bound; strictly, up to 1e-9 relative): the env reports t_f at step ends, which can only come
+    after the continuous-time optimum, so no rounding allowance is needed. ``below_bound``: the
+    starts with t_f below the bound but not below ``best_known`` (an optimum the bound's
+    multistart missed and a wider one found), with ``best_known_ratio`` t_f / best_known there.
     """
+    fastest = bound if best_known is None else np.fmin(bound, best_known)
     ok = np.isfinite(t_f) & np.isfinite(bound)
     r = t_f[ok] / bound[ok]
-    out: dict[str, Any] = {"starts": int(ok.sum()),
-                           "violations": [int(i) for i in np.flatnonzero(ok & (t_f < bound * (1 - 1e-9)))]}
+    bad = ok & (t_f < fastest * (1 - 1e-9))
+    below = ok & ~bad & (t_f < bound * (1 - 1e-9))
+    out: dict[str, Any] = {"starts": int(ok.sum()), "violations": [int(i) for i in np.flatnonzero(bad)],
+                           "below_bound": [int(i) for i in np.flatnonzero(below)],
+                           "best_known_ratio": [float(t_f[i] / fastest[i]) for i in np.flatnonzero(below)]}
     if len(r):
         out.update(median=float(np.median(r)), p10=float(np.percentile(r, 10)), p90=float(np.percentile(r, 90)),
                    worst=float(r.max()), t_f_s=_stats(t_f[ok]), bound_s=_stats(bound[ok]))

@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["main", "summarize", "table", "margins", "MEANINGFUL"]
+__all__ = ["main", "summarize", "table", "margins", "best_known", "MEANINGFUL"]
 
 #: relative improvement that counts as meaningful (the issue's 0.1 %), and the solver-noise floor
 MEANINGFUL = 1e-3
@@ -366,10 +366,25 @@ def main(argv: list[str] | None = None) -> int:
     records = [done[i] for i in sorted(done)]
     summary = summarize(records, brecs, meta)
     _atomic_json(out / "summary.json", summary)
+    _atomic_json(out / "results.json", best_known(records, meta))
     text = f"# The bound's wide multistart\n\nCommand: `{meta['command']}`\n\n{table(summary)}\n"
     (out / "report.md").write_text(text)
     print(text)
     return 0
+
+
+def best_known(records: list[dict[str, Any]], meta: dict[str, Any]) -> dict[str, Any]:
+    """The study's times as an optimal-results file (``DIR/results.json``, the format
+    :func:`baselines.optimal.ceiling.load_bound` reads): per start its x0, t_opt and t_criterion, no
+    trajectories. Shipped beside its bound (:data:`baselines.optimal.ceiling.WIDE`), it is where the
+    comparison learns of an optimum faster than the bound's."""
+    from ssap_env.params import SpacecraftParams
+
+    keep = ("index", "x0", "t_opt_s", "t_criterion_s", "best_rest", "criterion_rest")
+    return {"meta": {"command": meta["command"], "sampler": "compare", "seed": meta["seed"],
+                     "bound": meta["bound"], "guesses": meta["guesses"], "options": meta["options"],
+                     "params": SpacecraftParams().as_dict()},
+            "starts": [{k: r[k] for k in keep if k in r} for r in records]}
 
 
 if __name__ == "__main__":
