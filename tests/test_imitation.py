@@ -641,3 +641,44 @@ def test_phases_split_a_flight_at_its_milestones(tmp_path, capsys):
         with pytest.raises(SystemExit):
             main(["imitation/gated3", "--out", str(tmp_path), *bad])
         assert match in capsys.readouterr().err
+
+
+def _coll(name, wall, learner=None, ran=None, **kw):
+    d = {"folder": f"runs/{name}", "command": f"collect {name}", "wall_time_s": wall, "episodes": 10,
+         "ran": 10 if ran is None else ran, "workers": 1}
+    if learner:
+        d.update(learner=learner, **kw)
+    return d
+
+
+def test_a_gated_pipeline_builds_each_dagger_learner_before_its_collection(tmp_path):
+    """training.imitation.gated.pipeline: the stages in an order that runs, each once, with their times."""
+    from training.imitation.gated import pipeline
+
+    expert = _coll("expert", 100.0, ran=4)
+    # the learner that flew the slew's DAgger round: its own pipeline, frozen when the data were read
+    old = [{"command": "collect expert", "wall_time_s": 100.0, "git_commit": None, "partial": True},
+           {"command": "bc old", "wall_time_s": 5.0, "git_commit": "a", "partial": False},
+           {"command": "gated old", "wall_time_s": 7.0, "git_commit": "a", "partial": False}]
+    slew_dagger = {**_coll("slew_d", 30.0, learner="runs/old", learner_pipeline=old), "workers": 2}
+    # a capture DAgger round read by older code: only the learner's command is known
+    cap_dagger = _coll("cap_d", 40.0, learner="runs/mid", learner_command="gated mid", learner_wall_time_s=9.0,
+                       learner_git_commit="b")
+    card = {"policy": "gated", "command": "gated new", "wall_time_s": 11.0, "git_commit": "c",
+            "slew_from": {"command": "bc new", "fit_wall_time_s": 6.0, "git_commit": "c"},
+            "inner_from": {"command": "gated hold", "fit_wall_time_s": 8.0, "git_commit": "a",
+                           "data": [_coll("c3", 20.0)]},
+            "data": {"slew": [expert, slew_dagger], "capture": [expert, cap_dagger]}}
+    stages = pipeline(card)
+    assert [s["command"] for s in stages] == [
+        "collect expert", "collect c3", "bc old", "gated old", "collect slew_d --workers 2", "bc new", "gated hold",
+        "gated mid", "collect cap_d", "gated new"]
+    assert sum(s["wall_time_s"] for s in stages) == 100 + 20 + 5 + 7 + 30 + 6 + 8 + 9 + 40 + 11
+    assert [s["partial"] for s in stages].count(True) == 1  # the resumed expert collection, once
+    # at fit time a learner's card is read from its folder where no pipeline was frozen
+    (tmp_path / "mid").mkdir()
+    (tmp_path / "mid" / "card.json").write_text(json.dumps({**card, "command": "gated mid", "data": {
+        "slew": [expert], "capture": [_coll("pushed", 3.0)]}, "inner_from": None}))
+    card["data"]["capture"][1] = {**cap_dagger, "learner": str(tmp_path / "mid")}
+    read = [s["command"] for s in pipeline(card, read_learners=True)]
+    assert read.index("collect pushed") < read.index("gated mid") < read.index("collect cap_d")

@@ -128,18 +128,12 @@ def _training_gated(card: dict[str, Any]) -> list[str]:
         if d["folder"] not in {e["folder"] for e in stages}:
             stages.append(d)
     slew, fit = card["slew_from"], card["capture_fit"]
-    def run(d: dict[str, Any]) -> list[str]:
-        # a DAgger collection's learner is built first (from the slew network and a capture fit of its own)
-        first = [str(d["learner_command"])] if d.get("learner_command") else []
-        return [*first, str(d["command"]) + (f" --workers {d['workers']}" if (d.get("workers") or 1) > 1 else "")]
+    from training.imitation.gated import pipeline
 
-    plain = [d for d in stages if not d.get("learner")]
-    dagger = [d for d in stages if d.get("learner")]
-    lines = ["```", *[c for d in plain for c in run(d)], str(slew["command"]),
-             *([str(inner["command"])] if inner else []), *[c for d in dagger for c in run(d)], str(card["command"]),
-             "```", ""]
-    commits = ({str(card["git_commit"])} | {str(slew["git_commit"])}
-               | {str(d["learner_git_commit"]) for d in stages if d.get("learner_git_commit")})
+    # every stage from nothing, in an order that runs (a DAgger collection after its learner's own stages)
+    steps = pipeline(card)
+    lines = ["```", *[str(s["command"]) for s in steps], "```", ""]
+    commits = {str(s["git_commit"]) for s in steps if s.get("git_commit")}
     dirty = bool(card.get("git_dirty")) or bool(slew.get("git_dirty"))
     lines.append(f"- Commit {', '.join(f'`{c}`' for c in sorted(commits))}" + (" (dirty)" if dirty else "")
                  + " (the fits; the collections' code is the same expert, `baselines.policies.tracking`).")
@@ -184,10 +178,8 @@ def _training_gated(card: dict[str, Any]) -> list[str]:
                     else "(labels: the expert's LQR)") + ", network "
                  f"{fit['fit']['net_arch']}, {fit['fit']['epochs']} epochs, {float(fit['wall_time_s']):,.0f} s; "
                  f"the capture fit and its evaluations {float(card['wall_time_s']):,.0f} s.")
-    total = (sum(float(d["wall_time_s"]) + float(d.get("learner_wall_time_s") or 0.0) for d in stages)
-             + float(slew["fit_wall_time_s"]) + float(card["wall_time_s"])
-             + (float(inner["fit_wall_time_s"]) if inner else 0.0))
-    partial = any((d.get("ran") or 0) < d["episodes"] for d in stages)
+    total = sum(float(s["wall_time_s"] or 0.0) for s in steps)
+    partial = any(s["partial"] for s in steps)
     lines.append(f"- The whole pipeline: {'at least ' if partial else ''}{total:,.0f} s ({total / 3600:.2f} h) of wall "
                  "time on this 2-core machine (the collections as run, resumable; no RL stage).")
     h = card.get("held_out")

@@ -37,7 +37,7 @@ from ssap_env.files import atomic_write_text
 from training.imitation.bc import FitOptions, capture_angle_rad, fit, write_agent
 from training.imitation.collect import ENV_ID
 
-__all__ = ["POLICY", "capture_rows", "gate_angle_rad", "GatedAgent", "load_gated", "held_out", "main"]
+__all__ = ["POLICY", "capture_rows", "gate_angle_rad", "GatedAgent", "load_gated", "held_out", "pipeline", "main"]
 
 #: ``card.json``'s ``policy`` entry of a gated agent folder
 POLICY = "gated"
@@ -355,8 +355,73 @@ def data_stage(folder: Path) -> dict[str, Any]:
         if learner_card.is_file():
             lc = json.loads(learner_card.read_text())
             out.update(learner_command=lc.get("command"), learner_wall_time_s=lc.get("wall_time_s"),
-                       learner_git_commit=lc.get("git_commit"))
+                       learner_git_commit=lc.get("git_commit"),
+                       # frozen now: the learner's folder may later hold another agent (or be gone)
+                       learner_pipeline=_agent_pipeline(lc, read_learners=True))
     return out
+
+
+def _stage(command: Any, wall_time_s: Any, git_commit: Any = None, partial: bool = False) -> dict[str, Any]:
+    return {"command": command, "wall_time_s": wall_time_s, "git_commit": git_commit, "partial": partial}
+
+
+def _agent_pipeline(card: dict[str, Any], read_learners: bool = False, depth: int = 0) -> list[dict[str, Any]]:
+    """:func:`pipeline` of a gated card, or the one stage of another agent's card (its command)."""
+    if card.get("policy") == POLICY and card.get("slew_from"):
+        return pipeline(card, read_learners=read_learners, depth=depth)
+    return [_stage(card.get("command"), card.get("wall_time_s"), card.get("git_commit"))]
+
+
+def pipeline(card: dict[str, Any], read_learners: bool = False, depth: int = 0) -> list[dict[str, Any]]:
+    """Every stage that builds the gated agent of ``card`` from nothing, in an order that runs, each once:
+    its command, wall time (s), commit (fits) and whether the time is partial (a resumed collection).
+
+    The collections flown by the expert first, then the slew network's DAgger collections (each after its
+    learner's own pipeline) and its fit, the hold network's fit, the capture network's DAgger collections, and
+    the card's own command. A DAgger collection's learner pipeline is the one :func:`data_stage` froze; cards
+    older than that name only the learner's command. ``read_learners``: where none was frozen, read the
+    learner's card from its folder (at fit time, when the folders are the ones the collections flew).
+    """
+    if depth > 20:
+        raise ValueError("the DAgger learners' cards refer to each other in a loop")
+    stages: list[dict[str, Any]] = []
+
+    def add(stage: dict[str, Any]) -> None:
+        if stage["command"] and stage["command"] not in {s["command"] for s in stages}:
+            stages.append(stage)
+
+    def collection(d: dict[str, Any]) -> None:
+        if d.get("learner"):
+            frozen = d.get("learner_pipeline")
+            learner_card = Path(d["learner"]) / "card.json"
+            if frozen is None and read_learners and learner_card.is_file():
+                frozen = _agent_pipeline(json.loads(learner_card.read_text()), True, depth + 1)
+            if frozen is None:
+                frozen = [_stage(d.get("learner_command"), d.get("learner_wall_time_s"), d.get("learner_git_commit"))]
+            for s in frozen:
+                add(s)
+        workers = d.get("workers") or 1
+        add(_stage(str(d["command"]) + (f" --workers {workers}" if workers > 1 else ""), d.get("wall_time_s"),
+                   partial=(d.get("ran") or 0) < (d.get("episodes") or 0)))
+
+    data = card.get("data") or {}
+    inner = card.get("inner_from")
+    slew_data, capture_data = data.get("slew") or [], data.get("capture") or []
+    for d in [*slew_data, *capture_data, *(inner["data"] if inner else [])]:
+        if not d.get("learner"):
+            collection(d)
+    for d in slew_data:
+        if d.get("learner"):
+            collection(d)
+    slew = card["slew_from"]
+    add(_stage(slew.get("command"), slew.get("fit_wall_time_s"), slew.get("git_commit")))
+    if inner:
+        add(_stage(inner.get("command"), inner.get("fit_wall_time_s"), inner.get("git_commit")))
+    for d in capture_data:
+        if d.get("learner"):
+            collection(d)
+    add(_stage(card.get("command"), card.get("wall_time_s"), card.get("git_commit")))
+    return stages
 
 
 if __name__ == "__main__":
