@@ -153,6 +153,17 @@ def test_study_resumes_from_its_records_and_summarizes(tmp_path, capsys) -> None
     states, _ = initial_conditions(2, 12345, {})
     wide = load_bound(out, states)
     assert wide.key == "t_criterion_s" and wide.t[0] == rec["t_criterion_s"] and np.isnan(wide.t[1])
+    # chosen starts instead of the first N (where a policy flew faster than the bound): start 1 alone
+    one = tmp_path / "one"
+    one.mkdir()
+    rec1 = json.loads(shipped_bound().read_text())["starts"][1]
+    rec1.update(bound_t_opt_s=rec1["t_opt_s"], bound_t_criterion_s=rec1["t_criterion_s"])
+    (one / "starts.jsonl").write_text(json.dumps(rec1) + "\n")
+    assert _run(one, "--indices", "1") == 0
+    assert "start 1:" not in capsys.readouterr().err
+    assert json.loads((one / "summary.json").read_text())["indices"] == [1]
+    assert "start(s) [1] of" in (one / "report.md").read_text()
+    assert np.isnan(load_bound(one, states).t[0]) and load_bound(one, states).t[1] == rec1["t_criterion_s"]
     with pytest.raises(SystemExit):  # another setting in the same folder is refused
         _run(out, "--bound", "s12345_n200_hmax1")
     assert "other spacecraft parameters" in capsys.readouterr().err
@@ -168,6 +179,7 @@ def test_study_resumes_from_its_records_and_summarizes(tmp_path, capsys) -> None
     (["--workers", "0"], ("--workers", "positive", "got 0")),
     (["--seed", "1"], ("--seed", "12345", "got 1")),
     (["--bound", "nope.json"], ("--bound", "nope.json",)),
+    (["--indices", "3", "200"], ("--indices", "[0, 199]", "got [3, 200]")),
 ])
 def test_bad_inputs_exit_2_naming_the_parameter(tmp_path, capsys, args: list[str], names: tuple[str, ...]) -> None:
     from baselines.optimal.multistart import main

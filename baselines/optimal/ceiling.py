@@ -37,9 +37,10 @@ BOUND_KEYS = ("t_criterion_s", "t_opt_s")
 #: comparison's first 200 starts of seed 12345 (``python -m baselines.optimal --starts 200 --seed 12345``),
 #: at the default wheel limit and at h_max = 1 N m s (``--max-wheel-momentum 1.0``)
 SHIPPED = {"s12345_n200": "optimal_s12345_n200.json", "s12345_n200_hmax1": "optimal_s12345_n200_hmax1.json"}
-#: per shipped bound, the wide multistart's times of its first starts (``python -m baselines.optimal.multistart``
-#: writes ``DIR/results.json``; copied from ``docs/results/bound_multistart``): where a faster optimum is known
-WIDE = {"s12345_n200": "wide_s12345_n50.json"}
+#: per shipped bound, the wide multistart studies of some of its starts (``python -m baselines.optimal.multistart``
+#: writes ``DIR/results.json``): the first 50 (``docs/results/bound_multistart``) and starts where a policy flew
+#: faster than the bound (``docs/results/bound_multistart_extra``); where a faster optimum is known
+WIDE = {"s12345_n200": ("wide_s12345_n50.json", "wide_s12345_extra.json")}
 
 
 def shipped_bound(name: str = "s12345_n200") -> Path:
@@ -79,9 +80,12 @@ def load_bound(path: Path | str, states: FloatArray, params: SpacecraftParams | 
         return bound
     from importlib.resources import files
 
-    other = _read(Path(str(files("baselines.optimal") / "data" / wide)), states, params, key=bound.key,
-                  shown=Path("baselines/optimal/data", wide))
-    return replace(bound, best_known=np.fmin(bound.t, other.t), best_known_source=other.source)
+    others = [_read(Path(str(files("baselines.optimal") / "data" / w)), states, params, key=bound.key,
+                    shown=Path("baselines/optimal/data", w)) for w in wide]
+    best = bound.t
+    for other in others:
+        best = np.fmin(best, other.t)
+    return replace(bound, best_known=best, best_known_source="; ".join(o.source for o in others))
 
 
 def _read(path: Path | str, states: FloatArray, params: SpacecraftParams | None, key: str | None = None,

@@ -188,7 +188,8 @@ def table(s: dict[str, Any]) -> str:
     from baselines.reporting import markdown_table
 
     m, n = s["meta"], s["starts"]
-    head = (f"{n} starts (the first {n} of `{m['bound']}`, each checked bit for bit), {m['guesses']} guesses per rest "
+    which = f"the first {n}" if s["indices"] == list(range(n)) else f"start(s) {s['indices']}"
+    head = (f"{n} starts ({which} of `{m['bound']}`, each checked bit for bit), {m['guesses']} guesses per rest "
             f"attitude ({', '.join(f'{k} {v}' for k, v in m['plan'].items())}), both rest attitudes, "
             f"{'the bound file' if m.get('comparable') else 'NOT the bound file (times not comparable)'}'s "
             f"settings (N = {m['options']['intervals']} -> {2 * m['options']['intervals']}, "
@@ -275,6 +276,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=None, help="the starts' seed; must be the bound file's "
                                                                    "(default: the bound file's)")
     parser.add_argument("--starts", type=int, default=50, help="the first N starts of the bound file (default 50)")
+    parser.add_argument("--indices", type=int, nargs="+", default=None, metavar="I",
+                        help="these starts of the bound file instead of the first --starts (e.g. where a policy "
+                             "flew faster than the bound)")
     parser.add_argument("--guesses", type=int, default=24, help="guesses per rest attitude (default %(default)s)")
     parser.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     parser.add_argument("--out", type=Path, default=Path("results/bound_multistart"))
@@ -294,6 +298,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--bound: {path} is not an optimal-results file with starts 0..n-1")
     if not 1 <= args.starts <= len(brecs):
         parser.error(f"--starts must be an integer in [1, {len(brecs)}] (the bound file's starts), got {args.starts}")
+    if args.indices is not None and not all(0 <= i < len(brecs) for i in args.indices):
+        parser.error(f"--indices must be start indices in [0, {len(brecs) - 1}] (the bound file's starts), got "
+                     f"{args.indices}")
+    indices = sorted(set(args.indices)) if args.indices is not None else list(range(args.starts))
     if args.workers < 1:
         parser.error(f"--workers must be a positive integer, got {args.workers}")
     opts = {k: v for k, v in bmeta.get("options", {}).items() if k in _SOLVER_FIELDS}
@@ -317,8 +325,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.seed is not None and args.seed != seed:
         parser.error(f"--seed must be the bound file's seed {seed} (its starts are env.reset(seed={seed} + i)), "
                      f"got {args.seed}")
-    x0, tau, sigma = starts(args.starts, seed, "compare")
-    for i in range(args.starts):
+    x0, tau, sigma = starts(indices[-1] + 1, seed, "compare")
+    for i in indices:
         if not np.array_equal(np.asarray(brecs[i]["x0"], dtype=np.float64), x0[i]):
             parser.error(f"--bound: start {i} of {path} is not start {i} of seed {seed}")
     shown = f"baselines/optimal/data/{path.name}" if args.bound in SHIPPED else str(path)
@@ -338,11 +346,11 @@ def main(argv: list[str] | None = None) -> int:
         meta["command"] = old["command"]  # the study's first command; workers may differ between runs
     else:
         _atomic_json(meta_path, meta)
-    done = {r["index"]: r for r in _read_jsonl(jsonl) if r["index"] < args.starts}
+    done = {r["index"]: r for r in _read_jsonl(jsonl) if r["index"] in set(indices)}
     for i, r in done.items():
         if not np.array_equal(np.asarray(r["x0"], dtype=np.float64), x0[i]):
             raise ValueError(f"{jsonl}: start {i} is not start {i} of seed {seed}; remove the file")
-    todo = [] if args.report_only else [i for i in range(args.starts) if i not in done]
+    todo = [] if args.report_only else [i for i in indices if i not in done]
     jobs = [(i, x0[i].tolist(), tau[i].tolist(), sigma.tolist(), asdict(options), seed) for i in todo]
 
     def keep(rec: dict[str, Any]) -> None:
