@@ -637,10 +637,26 @@ def test_phases_split_a_flight_at_its_milestones(tmp_path, capsys):
     s = summarize(rows)
     assert s["over_t_opt"]["gate"]["median"] == 1.0 and s["phase_s"]["gate->inner"]["median"] == 1.0
     for bad, match in ((["--episodes", "0"], "--episodes must be in"), (["--gate-deg", "0"], "--gate-deg must be"),
-                       (["--inner-deg", "nan"], "--inner-deg must be")):
+                       (["--inner-deg", "nan"], "--inner-deg must be"),
+                       (["--handover-deg", "3", "180"], "--handover-deg must be")):
         with pytest.raises(SystemExit):
             main(["imitation/gated3", "--out", str(tmp_path), *bad])
         assert match in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_handover_at_the_start_is_the_tracking_experts_own_flight():
+    """fly_handover: handed over before the first step, the expert flies the whole start, within 5 % of its bound."""
+    from training.imitation.gated import BOUND
+    from training.imitation.phases import fly_handover, summarize_handover
+    from training.loading import load_agent
+
+    bound = json.loads(BOUND.read_text())["starts"]
+    rows = fly_handover(load_agent("imitation/gated3"), bound, 1, handover_deg=179.9)
+    assert rows[0]["t_handover_s"] == 0.0 and rows[0]["t_opt_s"] == bound[0]["t_criterion_s"]
+    assert 1.0 <= rows[0]["t_entry_s"] / rows[0]["t_opt_s"] < 1.05
+    s = summarize_handover(rows)
+    assert s["handover_to_entry_s"]["median"] == rows[0]["t_entry_s"]
 
 
 def _coll(name, wall, learner=None, ran=None, **kw):
