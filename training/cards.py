@@ -112,11 +112,12 @@ def _interface(card: dict[str, Any], name: str) -> list[str]:
 
 #: training/README.md's section on the gated agent refitted with DAgger labels in the capture band
 _SECTION_DAGGER = "A slew network for its gate, DAgger in the capture band"
+_SECTION_SLEW_DAGGER = "DAgger for the slew network too"
 
 
-def _dagger(card: dict[str, Any]) -> bool:
-    """Whether a gated agent's capture network learned from a learner-flown (DAgger) collection too."""
-    return any(d.get("learner") for d in (card.get("data") or {}).get("capture", []))
+def _dagger(card: dict[str, Any], part: str = "capture") -> bool:
+    """Whether a gated agent's capture (or slew) network learned from a learner-flown (DAgger) collection too."""
+    return any(d.get("learner") for d in (card.get("data") or {}).get(part, []))
 
 
 def _training_gated(card: dict[str, Any]) -> list[str]:
@@ -149,9 +150,14 @@ def _training_gated(card: dict[str, Any]) -> list[str]:
         if d.get("learner"):
             band = d.get("label_band_deg")
             where = f" inside [{band[0]:g}, {band[1]:g}) deg" if band else ""
+            # the learner's folder may have held another agent then (an earlier version shipped in place)
+            made = (d.get("learner_pipeline") or [{}])[-1].get("command") or ""
+            out = made.split("--out ", 1)[1].split()[0] if "--out " in made else None
+            then = (f" (then a copy of `{out}`, the agent of the command listed before this collection)"
+                    if out and out != d["learner"] else "")
             lines.append(f"- Data for the {users(d)} (DAgger): `{d['folder']}`, {d['episodes']:,} episodes from seed "
-                         f"{d['seed']} flown by `{d['learner']}`, the expert's minimum-time answers from its states"
-                         f"{where}: {d['steps']:,} labels, {took} on {d['workers']} worker(s)"
+                         f"{d['seed']} flown by `{d['learner']}`{then}, the expert's minimum-time answers from its "
+                         f"states{where}: {d['steps']:,} labels, {took} on {d['workers']} worker(s)"
                          + (f"; the learner's capture fit and its evaluations {float(d['learner_wall_time_s']):,.0f} s"
                             if d.get("learner_wall_time_s") is not None else "") + ".")
             continue
@@ -292,7 +298,8 @@ def _limits(name: str, card: dict[str, Any], summary: dict[str, Any]) -> list[st
         out.append("Needs the analytic law at run time (the network only corrects it), and its state: the gate's "
                    "latch per episode.")
     if card.get("policy") == "gated" and card.get("capture_labels") == "expert":
-        section = _SECTION_DAGGER if _dagger(card) else "Three networks"
+        section = (_SECTION_SLEW_DAGGER if _dagger(card, "slew") else _SECTION_DAGGER if _dagger(card)
+                   else "Three networks")
         out.append("Imitation, no reward: behaviour cloning of the tracking expert's own flights (pushed ones "
                    "included" + (", and its re-plans from the agent's own states, DAgger" if _dagger(card) else "")
                    + ") outside the inner gate and of its LQR inside; the fast capture is close to bang-bang "
@@ -384,9 +391,12 @@ def render_card(name: str, card: dict[str, Any], summary: dict[str, Any]) -> str
     if gated and card.get("inner_deg") is not None:
         what = (f"Three networks cloned from the minimum-time tracking expert (`training.imitation.gated`), each in "
                 f"{_LIBRARY}'s PPO format, on `{env_id}` with the precision observation, single-axis pointing of a "
-                "spacecraft with two reaction wheels (ssap): `slew/` flies the maneuver, `inner/fast/` (fitted on the "
+                "spacecraft with two reaction wheels (ssap): `slew/` flies the maneuver"
+                + (" (fitted on the expert's own flights, and on its minimum-time answers from the states an earlier "
+                   "version of the agent flew to: DAgger)" if _dagger(card, "slew") else "")
+                + ", `inner/fast/` (fitted on the "
                 f"expert's own flights inside {card['capture_deg']:g} deg"
-                + (", and on its minimum-time answers from the states a first version of the agent flew to: DAgger"
+                + (", and on its minimum-time answers from the states an earlier version of the agent flew to: DAgger"
                    if _dagger(card) else "") + ") the capture, `inner/hold/` (fitted on its "
                 f"LQR) the hold inside {card['inner_deg']:g} deg, and two gates on the attitude error pick one per "
                 "step. A pure policy: no solver, no analytic law, no LQR inside it. Files: the three network folders "
