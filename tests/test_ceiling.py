@@ -56,14 +56,14 @@ def test_a_faster_known_optimum_moves_the_violation_not_the_ratio(tmp_path):
 def test_the_shipped_bound_knows_the_wide_multistarts_faster_optima():
     from baselines.optimal.ceiling import WIDE
 
-    states, _ = initial_conditions(100, 12345, {})
+    states, _ = initial_conditions(140, 12345, {})
     b = load_bound("s12345_n200", states)
     assert "s12345_n200" in WIDE and b.best_known is not None and "multistart" in b.best_known_source
     faster = np.flatnonzero(b.best_known < b.t * (1 - 1e-6))
     # docs/optimal.md: the wide multistart found faster optima (by more than 1e-6) on starts 13, 18 and 24 of the
-    # first 50, and on start 97 (studied alone: a policy flew it faster than the bound)
-    assert faster.tolist() == [13, 18, 24, 97] and b.best_known[24] == pytest.approx(43.80, abs=0.01)
-    others = np.setdiff1d(np.arange(50, 100), [97])
+    # first 50, and on starts 97 and 136 (studied alone: policies flew them faster than the bound)
+    assert faster.tolist() == [13, 18, 24, 97, 136] and b.best_known[24] == pytest.approx(43.80, abs=0.01)
+    others = np.setdiff1d(np.arange(50, 140), [97, 136])
     np.testing.assert_array_equal(b.best_known[others], b.t[others])  # starts no study covers
     from ssap_env.params import SpacecraftParams
 
