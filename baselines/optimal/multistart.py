@@ -346,7 +346,8 @@ def main(argv: list[str] | None = None) -> int:
         meta["command"] = old["command"]  # the study's first command; workers may differ between runs
     else:
         _atomic_json(meta_path, meta)
-    done = {r["index"]: r for r in _read_jsonl(jsonl) if r["index"] in set(indices)}
+    wanted = set(indices)
+    done = {r["index"]: r for r in _read_jsonl(jsonl) if r["index"] in wanted}
     for i, r in done.items():
         if not np.array_equal(np.asarray(r["x0"], dtype=np.float64), x0[i]):
             raise ValueError(f"{jsonl}: start {i} is not start {i} of seed {seed}; remove the file")

@@ -35,12 +35,17 @@ __all__ = ["fly_phases", "fly_handover", "summarize", "main"]
 SEED = HELD_OUT[0]
 
 
+def _env(agent: Any, time_limit_s: float) -> Any:
+    """The agent's own env, truncated at ``time_limit_s``."""
+    period = float(agent.env_kwargs.get("control_period", 0.5))
+    return agent.make_env(max_episode_steps=int(math.ceil(time_limit_s / period - 1e-9)))
+
+
 def fly_phases(agent: Any, bound: list[dict[str, Any]], episodes: int, gate_deg: float = 3.0,
                inner_deg: float = 0.15, time_limit_s: float = 1500.0) -> list[dict[str, Any]]:
     """Per start ``i < episodes``: t_opt and the first times below 5 deg, ``gate_deg``, ``inner_deg`` and the entry
     (s, NaN if never), and the number of entries into ``gate_deg``."""
-    period = float(agent.env_kwargs.get("control_period", 0.5))
-    env = agent.make_env(max_episode_steps=int(math.ceil(time_limit_s / period - 1e-9)))
+    env = _env(agent, time_limit_s)
     rows = []
     for i in range(episodes):
         obs, info = env.reset(seed=SEED + i)
@@ -71,8 +76,7 @@ def fly_handover(agent: Any, bound: list[dict[str, Any]], episodes: int, handove
     from baselines.policies.tracking import TrackingOptions, TrackingPolicy
     from ssap_env.layout import OBS_SIZE
 
-    period = float(agent.env_kwargs.get("control_period", 0.5))
-    env = agent.make_env(max_episode_steps=int(math.ceil(time_limit_s / period - 1e-9)))
+    env = _env(agent, time_limit_s)
     expert = TrackingPolicy(env, TrackingOptions())
     rows = []
     for i in range(episodes):
@@ -112,14 +116,14 @@ def _stat(x: Any) -> dict[str, float]:
 
 def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Medians and p90 of each milestone over t_opt and of each phase's duration (s), over the starts that got there."""
-    stat = _stat
     col = {k: np.array([r[k] for r in rows], dtype=float) for k in rows[0] if k != "start"}
     t_opt = col["t_opt_s"]
     return {"episodes": len(rows),
-            "over_t_opt": {k: stat(col[f"t_{k}_s"] / t_opt) for k in ("5deg", "gate", "inner", "entry")},
-            "phase_s": {"start->gate": stat(col["t_gate_s"]), "gate->inner": stat(col["t_inner_s"] - col["t_gate_s"]),
-                        "inner->entry": stat(col["t_entry_s"] - col["t_inner_s"]),
-                        "t_opt": stat(t_opt)},
+            "over_t_opt": {k: _stat(col[f"t_{k}_s"] / t_opt) for k in ("5deg", "gate", "inner", "entry")},
+            "phase_s": {"start->gate": _stat(col["t_gate_s"]),
+                        "gate->inner": _stat(col["t_inner_s"] - col["t_gate_s"]),
+                        "inner->entry": _stat(col["t_entry_s"] - col["t_inner_s"]),
+                        "t_opt": _stat(t_opt)},
             "starts_entering_the_gate_more_than_once": int(np.sum(col["gate_entries"] > 1)),
             "starts": rows}
 
