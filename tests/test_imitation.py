@@ -187,6 +187,36 @@ def test_the_replan_expert_answers_with_a_fresh_plan_where_the_tracking_expert_w
     np.testing.assert_allclose(again, first, atol=1e-3)
 
 
+def test_the_route_expert_warm_starts_from_the_learners_own_flight():
+    """RouteExpert: the learner's flight from the env's state (a copy: the episode's env untouched) enters the
+    criterion, and its warm start converges to a minimum-time answer (no fallback)."""
+    import gymnasium as gym
+
+    import ssap_env  # noqa: F401
+    from training.imitation.collect import RouteExpert
+    from training.loading import load_agent
+
+    learner = load_agent("imitation/gated3")
+    env = gym.make("UnderactuatedPointing-v0", **learner.env_kwargs)
+    obs, _ = env.reset(seed=920)
+    for _ in range(50):
+        obs, *_ = env.step(learner.predict(obs)[0])
+    expert = RouteExpert(env, learner)
+    xs, gs, entered = expert.route(obs)
+    g_max = env.unwrapped.scenario.params.max_torque
+    assert entered and xs.shape == (len(gs) + 1, 9) and np.all(np.abs(gs) <= g_max + 1e-12)
+    assert np.all(np.sum(xs[1:, :4] * xs[:-1, :4], axis=1) > 0)  # one quaternion sign along the flight
+    label, _ = expert.predict(obs)
+    assert expert.stats == {"replans": 1, "route_fallbacks": 0}
+    assert label.shape == (2,) and np.all(np.abs(label) <= 1) and np.max(np.abs(label)) > 0.999  # at a bound
+    info = env.step(learner.predict(obs)[0])[4]
+    assert info["time"] == pytest.approx(5.1)  # the copies flew on; the episode's own env did not
+    for kwargs, match in (({"label_warm_start": "learner"}, "needs label_band_deg"),
+                          ({"label_warm_start": "plan", "label_band_deg": (3.0, 60.0)}, "must be one of")):
+        with pytest.raises(ValueError, match=match):
+            CollectOptions(**{"episodes": 1, "seed": 910, "learner": "imitation/gated3", **kwargs})
+
+
 def test_pushes_fly_a_noisy_action_every_kth_step_and_label_the_experts(tmp_path):
     options = CollectOptions(episodes=2, seed=910, time_limit_s=5.0, perturb_every=7, perturb_std=0.3)
     collect(options, tmp_path, make_expert=FakeExpert)
@@ -698,3 +728,34 @@ def test_a_gated_pipeline_builds_each_dagger_learner_before_its_collection(tmp_p
     card["data"]["capture"][1] = {**cap_dagger, "learner": str(tmp_path / "mid")}
     read = [s["command"] for s in pipeline(card, read_learners=True)]
     assert read.index("collect pushed") < read.index("gated mid") < read.index("collect cap_d")
+
+
+def test_agreement_counts_firmly_opposite_entries_per_band(tmp_path, capsys):
+    """training.imitation.agreement: per band, rows, mean |a - label| (a clipped) and the firmly opposite share;
+    the command on the shipped data sample, and its bad band edges."""
+    from pathlib import Path
+
+    from training.imitation.agreement import agreement, main
+
+    actions = np.array([[2.0, 0.9], [-0.6, 0.1], [0.2, -0.2]])  # the first clipped to (1, 0.9)
+    labels = np.array([[1.0, -1.0], [1.0, 0.1], [0.2, -0.2]])
+    bands = agreement(actions, labels, np.array([0.1, 5.0, 50.0]), (0.0, 3.0, 10.0, 40.0, 180.0))
+    assert [b["rows"] for b in bands] == [1, 1, 0, 1]
+    assert bands[0]["mean_abs_diff"] == pytest.approx(0.95) and bands[0]["opposite"] == 0.5  # 0.9 vs -1
+    assert bands[1]["opposite"] == 0.5 and bands[1]["mean_abs_diff"] == pytest.approx(0.8)
+    assert math.isnan(bands[2]["mean_abs_diff"]) and bands[3]["mean_abs_diff"] == 0.0 and bands[3]["opposite"] == 0
+    with pytest.raises(ValueError, match=r"must be \(N, 2\)"):
+        agreement(actions[:, :1], labels[:, :1], np.zeros(3))
+    sample = Path(__file__).resolve().parents[1] / "training" / "imitation" / "sample" / "expert"
+    assert main(["imitation/gated3", str(sample), "--bands-deg", "0", "3", "180", "--out", str(tmp_path)]) == 0
+    s = json.loads((tmp_path / "summary.json").read_text())
+    rows = sum(b["rows"] for b in s["collections"][0]["bands"])
+    assert s["collections"][0]["flown_by"] == "the expert" and rows > 0
+    assert "firmly opposite" in (tmp_path / "report.md").read_text()
+    for bad in (["--bands-deg", "3"], ["--bands-deg", "3", "3"], ["--bands-deg", "0", "190"]):
+        with pytest.raises(SystemExit):
+            main(["imitation/gated3", str(sample), "--out", str(tmp_path), *bad])
+        assert "--bands-deg must be" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["imitation/gated3", str(tmp_path), "--out", str(tmp_path)])
+    assert "no collect.json" in capsys.readouterr().err

@@ -12,6 +12,12 @@ take it like any trained agent; it runs no solver and no analytic law (fixed cos
 * :mod:`.bc`: fit the network to the labelled states, write the agent; ``python -m training.imitation.bc``;
 * :mod:`.ensemble`: fits of the same data merged into one network that averages them (exact);
   ``python -m training.imitation.ensemble AGENT AGENT ... --out DIR``;
+* :mod:`.gated`: a slew network outside a gate, a capture network (and a hold network) inside it;
+  ``python -m training.imitation.gated``;
+* :mod:`.phases`: where a policy loses its time against the bound (milestones, hand-overs to the expert);
+  ``python -m training.imitation.phases AGENT --out DIR``;
+* :mod:`.agreement`: a network's actions against the expert's labels per band of the attitude error, on its
+  training data or on the states it flies itself; ``python -m training.imitation.agreement AGENT DATA --out DIR``;
 * :mod:`.pipeline`: expert data, cloning, DAgger rounds and a validation of every agent, each stage resumable,
   with its wall time in ``pipeline.json``; ``python -m training.imitation.pipeline --out DIR``.
 

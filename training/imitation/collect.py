@@ -18,7 +18,8 @@ so that its answers from states beside its trajectories (one re-plan per push) a
 HI`` (with a learner) asks the expert only while the attitude error is in [LO, HI) deg, and there always for the
 minimum-time answer from the learner's own state (:class:`ReplanExpert`: a warm re-plan at every label, a fresh
 plan when the last one has run out): DAgger labels for a capture network, where the tracking expert itself would
-fly a stale plan open loop or its LQR.
+fly a stale plan open loop or its LQR. ``--label-warm-start learner`` warm starts each of those solves from the
+learner's own flight from that state instead (:class:`RouteExpert`: the local optimum next to the learner's route).
 
 Output ``DIR``: ``collect.json`` (the settings; a rerun with other settings is refused),
 ``episodes/episode_NNNNNNN.npz`` (per start index: ``obs`` float32 (T, n), ``label`` and ``flown``
@@ -46,7 +47,8 @@ from numpy.typing import NDArray
 
 from ssap_env.files import atomic_write, atomic_write_text
 
-__all__ = ["CollectOptions", "DEFAULT_ENV_KWARGS", "HELD_OUT", "PERTURB_PHASES", "collect", "run_episode",
+__all__ = ["CollectOptions", "DEFAULT_ENV_KWARGS", "HELD_OUT", "PERTURB_PHASES", "WARM_STARTS", "RouteExpert",
+           "collect", "run_episode",
            "load_episodes", "main"]
 
 ENV_ID = "UnderactuatedPointing-v0"
@@ -57,6 +59,8 @@ DEFAULT_ENV_KWARGS: dict[str, Any] = {"action_mode": "torque", "control_period":
 HELD_OUT = (12345, 1000)
 #: when ``--perturb-every`` pushes: from the start, or once the expert has handed over to its LQR
 PERTURB_PHASES = ("all", "capture")
+#: what a banded label's solve is warm started from: the expert's last plan, or the learner's own flight
+WARM_STARTS = ("expert", "learner")
 
 
 @dataclass(frozen=True)
@@ -88,6 +92,10 @@ class CollectOptions:
         label_band_deg: with a learner, (LO, HI): the expert labels only the steps whose attitude error is in
             [LO, HI) deg (every ``label_every``-th of them), each with its minimum-time answer from that state
             (:class:`ReplanExpert`), 0 <= LO < HI <= 180; None: the tracking expert as it is.
+        label_warm_start: with ``label_band_deg``, what each banded label's minimum-time solve starts from:
+            ``"expert"`` (the expert's own last plan, :class:`ReplanExpert`) or ``"learner"`` (the learner's own
+            flight from that state to its entry into the criterion, :class:`RouteExpert`: the label corrects the
+            route the learner flies instead of answering with whichever route the expert's plan converges to).
     """
 
     episodes: int
@@ -102,6 +110,7 @@ class CollectOptions:
     perturb_std: float = 0.5
     perturb_phase: str = "all"
     label_band_deg: tuple[float, float] | None = None
+    label_warm_start: str = "expert"
 
     def __post_init__(self) -> None:
         if isinstance(self.episodes, bool) or not isinstance(self.episodes, int) or self.episodes < 1:
@@ -141,6 +150,10 @@ class CollectOptions:
                 raise ValueError("label_band_deg asks for minimum-time labels: it cannot be combined with "
                                  "capture_deg (the LQR's)")
             object.__setattr__(self, "label_band_deg", (float(band[0]), float(band[1])))
+        if self.label_warm_start not in WARM_STARTS:
+            raise ValueError(f"label_warm_start must be one of {WARM_STARTS}, got {self.label_warm_start!r}")
+        if self.label_warm_start != "expert" and self.label_band_deg is None:
+            raise ValueError("label_warm_start='learner' warm starts the banded labels: it needs label_band_deg")
         if self.env_kwargs.get("action_mode", "momentum") != "torque":
             raise ValueError("env_kwargs must have action_mode='torque' (the expert's interface), got "
                              f"{self.env_kwargs.get('action_mode', 'momentum')!r}")
@@ -204,6 +217,102 @@ class ReplanExpert:
         return np.asarray(action, dtype=np.float32), None
 
 
+class RouteExpert:
+    """The minimum-time answer from the learner's state along the learner's own route: a copy of the env is flown
+    by the learner from this state to its entry into the criterion, and that flight (its states on the solve's
+    grid, its torques averaged per interval) warm starts the minimum-time solve to the rest attitude the flight
+    ends nearer. IPOPT then converges to the local optimum next to the route the learner has committed to, so the
+    label corrects that route; a :class:`ReplanExpert`'s label may belong to another route (its own plan's).
+    When the learner's flight does not enter within ``horizon_s`` or the solve fails, a fresh plan (both rest
+    attitudes, the tracking expert's first plan) gives the label (counted in ``stats["route_fallbacks"]``).
+    Reads the full observation (the learner's layout); keeps no plan between labels."""
+
+    full_observation = True
+
+    def __init__(self, env: Any, learner: Any, horizon_s: float = 300.0) -> None:
+        from baselines.policies.tracking import TrackingPolicy
+
+        self.env, self.learner, self.horizon_s = env, learner, float(horizon_s)
+        self.tracking = TrackingPolicy(env)
+        self.reset()
+
+    @property
+    def stats(self) -> dict[str, Any]:
+        return {"replans": self.solves, "route_fallbacks": self.fallbacks}
+
+    def reset(self) -> None:
+        self.solves = self.fallbacks = 0
+
+    def skip_step(self) -> None:
+        pass  # no clock: every label is solved from its own state
+
+    def cheap(self, obs: Any) -> bool:
+        return False
+
+    def route(self, obs: Any) -> tuple[NDArray[np.float64], NDArray[np.float64], bool]:
+        """The learner's flight from the env's current state (observation ``obs``): states (K + 1, 9) in the
+        target frame at the step ends, torques (K, 2) N m, and whether it entered the criterion."""
+        import copy
+
+        from baselines.policies.tracking import decode_observation
+        from ssap_env.layout import OBS_SIZE
+
+        t = self.tracking
+        sim = copy.deepcopy(self.env)  # the env's state now; the episode's env is not touched
+        d = decode_observation(obs[:OBS_SIZE], t.nominal, t.w_scale)
+        xs, gs, entered = [d["x"]], [], False
+        o = np.asarray(obs, dtype=np.float32)
+        for _ in range(int(math.ceil(self.horizon_s / t.period - 1e-9))):
+            a = np.clip(np.asarray(self.learner.predict(o)[0], dtype=np.float64).reshape(2), -1.0, 1.0)
+            o, _, terminated, truncated, info = sim.step(a.astype(np.float32))
+            x = decode_observation(o[:OBS_SIZE], t.nominal, t.w_scale)["x"]
+            if np.dot(x[:4], xs[-1][:4]) < 0:  # one quaternion sign along the flight (a guess is interpolated)
+                x[:4] = -x[:4]
+            xs.append(x)
+            gs.append(a * d["params"].max_torque)
+            if info["in_criterion"]:
+                entered = True
+                break
+            if terminated or truncated:
+                break
+        return np.array(xs), np.array(gs).reshape(-1, 2), entered
+
+    def predict(self, obs: Any) -> tuple[NDArray[np.float32], None]:
+        from baselines.optimal.solve import solve_to_attitude
+        from baselines.policies.tracking import average_torque, decode_observation
+        from ssap_env.attitude import quat_error_angle
+        from ssap_env.geometry import rest_attitudes
+        from ssap_env.layout import OBS_SIZE
+
+        t = self.tracking
+        d = decode_observation(obs[:OBS_SIZE], t.nominal, t.w_scale)
+        g_max = d["params"].max_torque
+        xs, gs, entered = self.route(obs)
+        best = None
+        if entered and len(gs):
+            total = len(gs) * t.period
+            n = t.options.replan.intervals
+            grid = np.linspace(0.0, total, n + 1)
+            steps = np.arange(len(xs)) * t.period
+            nodes = np.stack([np.interp(grid, steps, xs[:, j]) for j in range(xs.shape[1])], axis=1)
+            nodes[:, :4] /= np.linalg.norm(nodes[:, :4], axis=1, keepdims=True)
+            nodes[0] = d["x"]
+            g = np.stack([average_torque(gs, total, grid[k], grid[k + 1]) for k in range(n)])
+            geo = rest_attitudes(d["sigma"], [0.0, 0.0, d["h0"]], d["target"])
+            rest = int(np.argmin([float(quat_error_angle(xs[-1][:4], geo.quat[0, k])) for k in range(2)]))
+            man = solve_to_attitude(d["x"], geo.quat[0, rest], d["params"], t.options.replan,
+                                    guesses=[("learner", (total, nodes, g))])
+            self.solves += 1
+            best = man.best
+        if best is None:  # no route to warm start from, or no convergence from it: a fresh plan's answer
+            self.fallbacks += 1
+            t.reset()
+            action, _ = t.predict(obs[:OBS_SIZE])
+            return np.asarray(action, dtype=np.float32), None
+        a = np.clip(average_torque(best.g, best.t, 0.0, t.period) / g_max, -1.0, 1.0)
+        return a.astype(np.float32), None
+
+
 class CaptureExpert:
     """The tracking expert, but its LQR (the law it hands over to at its plan's end) whenever the attitude
     error to the nearer rest attitude is below ``capture_deg``; its plan clock runs on meanwhile."""
@@ -256,17 +365,18 @@ def run_episode(index: int, options: CollectOptions, make_expert: Expert = _trac
     period = float(options.env_kwargs.get("control_period", 0.5))
     env = gym.make(ENV_ID, max_episode_steps=int(math.ceil(options.time_limit_s / period - 1e-9)),
                    **options.env_kwargs)
-    if options.capture_deg is not None and make_expert is _tracking_expert:
-        expert: Any = CaptureExpert(env, options.capture_deg)
-    elif options.label_band_deg is not None and make_expert is _tracking_expert:
-        expert = ReplanExpert(env)
-    else:
-        expert = make_expert(env)
     learner = None
     if options.learner is not None:
         from training.loading import load_agent
 
         learner = load_agent(options.learner)
+    if options.capture_deg is not None and make_expert is _tracking_expert:
+        expert: Any = CaptureExpert(env, options.capture_deg)
+    elif options.label_band_deg is not None and make_expert is _tracking_expert:
+        expert = (RouteExpert(env, learner, options.time_limit_s) if options.label_warm_start == "learner"
+                  else ReplanExpert(env))
+    else:
+        expert = make_expert(env)
     rng = np.random.default_rng([options.seed, index])  # the per-step draws of who flies
     obs, info = env.reset(seed=options.seed + index)
     if hasattr(expert, "reset"):
@@ -282,7 +392,8 @@ def run_episode(index: int, options: CollectOptions, make_expert: Expert = _trac
                  else math.isfinite(getattr(expert, "stats", {}).get("handover_time", math.nan)))
         if expert_flies or cheap or (step % options.label_every == 0 and _in_band(obs, options.label_band_deg)):
             t0 = time.perf_counter()
-            label, _ = expert.predict(obs[:OBS_SIZE])  # every layout starts with the standard entries
+            # every layout starts with the standard entries; a route expert also flies the learner's layout
+            label, _ = expert.predict(obs if getattr(expert, "full_observation", False) else obs[:OBS_SIZE])
             expert_wall += time.perf_counter() - t0
             label = np.asarray(label, dtype=np.float32).reshape(2)
             if expert_flies:
@@ -438,7 +549,9 @@ def report(summary: dict[str, Any]) -> str:
     if s.get("capture_deg") is not None:
         who += f" (its LQR inside {s['capture_deg']:g} deg)"
     if s.get("label_band_deg") is not None:
-        who += f" (labels inside [{s['label_band_deg'][0]:g}, {s['label_band_deg'][1]:g}) deg only, re-planned)"
+        how = ("warm started from the learner's own flight" if s.get("label_warm_start") == "learner"
+               else "re-planned")
+        who += f" (labels inside [{s['label_band_deg'][0]:g}, {s['label_band_deg'][1]:g}) deg only, {how})"
     if s.get("perturb_every"):
         who += (f", pushed every {s['perturb_every']} steps (std {s['perturb_std']:g} g_max, "
                 f"{s.get('perturb_phase', 'all')} phase)")
@@ -476,6 +589,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--label-band", type=float, nargs=2, default=None, metavar=("LO", "HI"),
                         help="with --learner: label only inside [LO, HI) deg of attitude error, each label the "
                              "expert's minimum-time answer from the learner's state (a capture network's DAgger)")
+    parser.add_argument("--label-warm-start", choices=WARM_STARTS, default="expert",
+                        help="with --label-band: each label's solve warm started from the expert's last plan "
+                             "(default) or from the learner's own flight from that state (labels that correct "
+                             "the learner's route)")
     parser.add_argument("--time-limit", type=float, default=300.0, help="episode time limit, s (> 0)")
     parser.add_argument("--env-kwargs", nargs="*", default=None, metavar="KEY:VALUE",
                         help=f"keywords of {ENV_ID} over the defaults {DEFAULT_ENV_KWARGS}")
@@ -492,7 +609,8 @@ def main(argv: list[str] | None = None) -> int:
                                  label_every=args.label_every, capture_deg=args.capture_deg,
                                  perturb_every=args.perturb_every, perturb_std=args.perturb_std,
                                  perturb_phase=args.perturb_phase,
-                                 label_band_deg=None if args.label_band is None else tuple(args.label_band))
+                                 label_band_deg=None if args.label_band is None else tuple(args.label_band),
+                                 label_warm_start=args.label_warm_start)
     except (ConfigError, ValueError) as e:
         parser.error(str(e))
     if options.overlaps_held_out() and not args.allow_held_out:
