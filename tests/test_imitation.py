@@ -460,6 +460,9 @@ def test_an_ensemble_is_one_network_that_averages_its_members(agent, tmp_path):
     np.testing.assert_allclose(both.predict(d["obs"][:20])[0], one.predict(d["obs"][:20])[0], atol=1e-5)
     card = json.loads((tmp_path / "ens" / "card.json").read_text())
     assert card["ensemble"]["members"] == [str(folder)] * 2 and card["policy_kwargs"]["net_arch"]["pi"] == [64, 64]
+    member = json.loads((folder / "card.json").read_text())
+    stage = {k: member.get(k) for k in ("command", "wall_time_s", "git_commit")}
+    assert card["ensemble"]["member_stages"] == [stage] * 2
     with pytest.raises(SystemExit):
         ensemble_main([str(folder), "--out", str(tmp_path / "e1")])
 
@@ -721,6 +724,13 @@ def test_a_gated_pipeline_builds_each_dagger_learner_before_its_collection(tmp_p
         "gated mid", "collect cap_d", "gated new"]
     assert sum(s["wall_time_s"] for s in stages) == 100 + 20 + 5 + 7 + 30 + 6 + 8 + 9 + 40 + 11
     assert [s["partial"] for s in stages].count(True) == 1  # the resumed expert collection, once
+    # an ensemble slew: each member's fit, then the merge, after the slew's data
+    members = [{"command": f"bc m{k}", "wall_time_s": 4.0, "git_commit": "c"} for k in range(2)]
+    merged = pipeline({**card, "slew_from": {**card["slew_from"], "command": "ensemble m0 m1",
+                                             "member_stages": members}})
+    names = [s["command"] for s in merged]
+    assert names.index("collect slew_d --workers 2") < names.index("bc m0") < names.index("bc m1") \
+        < names.index("ensemble m0 m1") < names.index("gated new")
     # at fit time a learner's card is read from its folder where no pipeline was frozen
     (tmp_path / "mid").mkdir()
     (tmp_path / "mid" / "card.json").write_text(json.dumps({**card, "command": "gated mid", "data": {

@@ -89,6 +89,9 @@ def merge_agents(members: list[Path], out: Path) -> Path:
     commits = {(c.get("git_commit"), c.get("git_dirty")) for c in cards}
     extra = {"ensemble": {"members": [str(m) for m in members],
                           "member_commands": [c.get("command") for c in cards],
+                          # each member's own stage (for a pipeline that builds the ensemble from nothing)
+                          "member_stages": [{"command": c.get("command"), "wall_time_s": c.get("wall_time_s"),
+                                             "git_commit": c.get("git_commit")} for c in cards],
                           "member_validation": [c["imitation"].get("validation") for c in cards],
                           "member_commits": sorted(str(x) for x in commits)},
              "data_steps": cards[0].get("data_steps"), "data_episodes": cards[0].get("data_episodes"),

@@ -276,7 +276,9 @@ def main(argv: list[str] | None = None) -> int:
         "slew_from": {"folder": str(args.slew), "command": slew_card.get("command"),
                       "git_commit": slew_card.get("git_commit"), "git_dirty": slew_card.get("git_dirty"),
                       "fit_wall_time_s": slew_card.get("wall_time_s"), "data_steps": slew_card.get("data_steps"),
-                      "data_episodes": slew_card.get("data_episodes")},
+                      "data_episodes": slew_card.get("data_episodes"),
+                      # an ensemble slew (training.imitation.ensemble): its members' fits come first
+                      "member_stages": (slew_card.get("ensemble") or {}).get("member_stages") or []},
         "capture_fit": {"fit": asdict(options), "rows": int(len(rows["obs"])), "wall_time_s": fit_s,
                         "validation_mse": last["validation_mse"]},
         "data": {"slew": [data_stage(Path(d["folder"])) for d in slew_card.get("data") or []],
@@ -377,10 +379,11 @@ def pipeline(card: dict[str, Any], read_learners: bool = False, depth: int = 0) 
     its command, wall time (s), commit (fits) and whether the time is partial (a resumed collection).
 
     The collections flown by the expert first, then the slew network's DAgger collections (each after its
-    learner's own pipeline) and its fit, the hold network's fit, the capture network's DAgger collections, and
-    the card's own command. A DAgger collection's learner pipeline is the one :func:`data_stage` froze; cards
-    older than that name only the learner's command. ``read_learners``: where none was frozen, read the
-    learner's card from its folder (at fit time, when the folders are the ones the collections flew).
+    learner's own pipeline) and its fit (an ensemble's member fits first, then its merge), the hold network's
+    fit, the capture network's DAgger collections, and the card's own command. A DAgger collection's learner
+    pipeline is the one :func:`data_stage` froze; cards older than that name only the learner's command.
+    ``read_learners``: where none was frozen, read the learner's card from its folder (at fit time, when the
+    folders are the ones the collections flew).
     """
     if depth > 20:
         raise ValueError("the DAgger learners' cards refer to each other in a loop")
@@ -414,6 +417,8 @@ def pipeline(card: dict[str, Any], read_learners: bool = False, depth: int = 0) 
         if d.get("learner"):
             collection(d)
     slew = card["slew_from"]
+    for member in slew.get("member_stages") or []:
+        add(_stage(member.get("command"), member.get("wall_time_s"), member.get("git_commit")))
     add(_stage(slew.get("command"), slew.get("fit_wall_time_s"), slew.get("git_commit")))
     if inner:
         add(_stage(inner.get("command"), inner.get("fit_wall_time_s"), inner.get("git_commit")))
