@@ -395,3 +395,46 @@ def test_three_gated_networks_export_and_fly_as_the_agent(tmp_path: Path) -> Non
     (out / "hold.onnx").write_bytes((out / "hold.onnx").read_bytes() + b"\0")
     with pytest.raises(export.UsageError, match="hold.onnx has sha256"):
         flight.OnnxController(out)
+
+
+def test_a_merged_ensemble_runs_as_its_members() -> None:
+    """split_members: the merged layers (columns side by side, hidden blocks on the diagonal, the output averaged)
+    back as the members, whose summed outputs through mlp_forward are the merged network's; a dense network
+    stays one member."""
+    from training.numba_policy import mlp_forward, split_members
+
+    rng = np.random.default_rng(4)
+    n_obs, h, blocks = 30, 16, 3
+    members = [[(rng.normal(0, 0.3, (n_obs, h)), rng.normal(0, 0.1, h)), (rng.normal(0, 0.3, (h, h)),
+                rng.normal(0, 0.1, h)), (rng.normal(0, 0.3, (h, 2)), rng.normal(0, 0.1, 2))] for _ in range(blocks)]
+    members = [[(w.astype(np.float32), b.astype(np.float32)) for w, b in m] for m in members]
+    hidden = np.zeros((h * blocks, h * blocks), np.float32)
+    for k, m in enumerate(members):
+        hidden[k * h:(k + 1) * h, k * h:(k + 1) * h] = m[1][0]
+    merged = [(np.concatenate([m[0][0] for m in members], axis=1), np.concatenate([m[0][1] for m in members])),
+              (hidden, np.concatenate([m[1][1] for m in members])),
+              (np.concatenate([m[2][0] for m in members], axis=0) / blocks, np.mean([m[2][1] for m in members], 0))]
+    split = split_members(merged)
+    assert len(split) == blocks and split[1][1][0].shape == (h, h)
+    np.testing.assert_array_equal(split[2][1][0], members[2][1][0])
+    assert len(split_members(members[0])) == 1  # dense: itself
+
+    def run(nets: list) -> np.ndarray:
+        width = max(n_obs, *(w.shape[1] for w, _ in nets[0]))
+        weights = np.zeros((len(nets), 3, width, width), np.float32)
+        biases = np.zeros((len(nets), 3, width), np.float32)
+        for k, net in enumerate(nets):
+            for la, (w, b) in enumerate(net):
+                weights[k, la, :w.shape[0], :w.shape[1]], biases[k, la, :b.size] = w, b
+        sizes = [n_obs, *(w.shape[1] for w, _ in nets[0])]
+        ints = np.array([1, 0, 0, *sizes], dtype=np.int64)
+        norm = np.concatenate([np.zeros(2 * n_obs), [-10.0, 10.0]])
+        ends = np.array([[0, 0], [1, 1], [-5, -5], [5, 5]], dtype=np.float32)
+        out = np.empty((64, 2), np.float32)
+        mlp_forward(obs, weights, biases, ints, norm, ends, np.zeros((4, width), np.float32), out)
+        return out
+
+    obs = rng.normal(0, 1, size=(64, n_obs)).astype(np.float32)
+    dense, by_member = run([merged]), run(split)
+    np.testing.assert_allclose(by_member, dense, atol=2e-6)
+    assert np.abs(dense).max() > 0.1 and np.abs(dense).max() < 5  # not clipped: the sums themselves compared

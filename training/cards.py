@@ -173,8 +173,15 @@ def _training_gated(card: dict[str, Any]) -> list[str]:
         n = int(card["slew_fit"]["train_samples"]) + int(card["slew_fit"]["validation_samples"])
         rows = f" (the {n:,} at least {own['outside_deg']:g} deg from rest)"
     ramp = f", switch-ramp targets (cap {own['switch_ramp']:g})" if own.get("switch_ramp") else ""
-    lines.append(f"- Slew network: behaviour cloning on {slew['data_steps']:,} steps{rows} of "
-                 f"{slew['data_episodes']:,} episodes{ramp}, {float(slew['fit_wall_time_s']):,.0f} s.")
+    members = slew.get("member_stages") or []
+    if members:  # an ensemble: the members' fits, then their merge
+        fits = sum(float(m.get("wall_time_s") or 0.0) for m in members)
+        lines.append(f"- Slew network: {len(members)} behaviour-cloning fits on {slew['data_steps']:,} steps{rows} of "
+                     f"{slew['data_episodes']:,} episodes{ramp} ({fits:,.0f} s in all), averaged into one network "
+                     f"(`training.imitation.ensemble`, {float(slew['fit_wall_time_s']):,.0f} s).")
+    else:
+        lines.append(f"- Slew network: behaviour cloning on {slew['data_steps']:,} steps{rows} of "
+                     f"{slew['data_episodes']:,} episodes{ramp}, {float(slew['fit_wall_time_s']):,.0f} s.")
     if inner:
         lines.append(f"- Hold network, inside {card['inner_deg']:g} deg: a copy of `{inner['folder']}` (fitted in "
                      f"{float(inner['fit_wall_time_s']):,.0f} s at `{inner['git_commit']}`; the `--slew` of its "
