@@ -152,6 +152,8 @@ def test_a_label_band_labels_only_the_learners_states_inside_it(agent, tmp_path)
     assert len(got) == inside.sum() and 0 < len(got) < len(every)
     assert np.all((got >= lo - 1e-4) & (got < hi + 1e-4))
     assert json.loads((tmp_path / "band" / "collect.json").read_text())["label_band_deg"] == [lo, hi]
+    flew = json.loads((tmp_path / "band" / "learner.json").read_text())  # who flew it, frozen now
+    assert flew["learner"] == str(folder) and flew["learner_pipeline"][-1]["command"] == flew["learner_command"]
     collect(banded, tmp_path / "band", make_expert=FakeExpert)  # resumes: the settings read back equal
     # a capture network may learn the band's labels as the expert's, not as the LQR's
     assert len(capture_rows([tmp_path / "band"], 180.0, labels="expert")["obs"]) == len(got)
@@ -769,3 +771,32 @@ def test_agreement_counts_firmly_opposite_entries_per_band(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["imitation/gated3", str(tmp_path), "--out", str(tmp_path)])
     assert "no collect.json" in capsys.readouterr().err
+
+
+def test_a_dagger_collection_keeps_the_record_of_the_agent_that_flew_it(tmp_path):
+    """data_stage: a learner folder that now holds an agent built from the collection itself is refused, unless
+    the collection's learner.json (frozen when it flew) says who flew it; collect writes that record."""
+    from training.imitation.gated import LEARNER_RECORD, collect_command, data_stage
+
+    folder, learner = tmp_path / "dagger", tmp_path / "agent"
+    folder.mkdir()
+    learner.mkdir()
+    settings = {"env_id": "UnderactuatedPointing-v0", "episodes": 2, "seed": 7, "learner": str(learner),
+                "label_band_deg": [3.0, 60.0], "label_every": 2, "env_kwargs": dict(DEFAULT_ENV_KWARGS)}
+    (folder / "summary.json").write_text(json.dumps({"settings": settings, "episodes": 2, "steps": 10,
+                                                     "wall_time_s": 5.0, "workers": 1, "ran": 2}))
+    own = collect_command(settings, folder)
+    (learner / "card.json").write_text(json.dumps({"command": "bc later", "wall_time_s": 1.0, "git_commit": "b",
+                                                   "data": [{"folder": str(folder), "command": own}]}))
+    assert data_stage(folder)["learner_command"] == "bc later"  # a plain learner card: its one stage
+    circular = {"policy": "gated", "command": "gated later", "slew_from": {"command": "bc later"},
+                "data": {"slew": [{"folder": str(folder), "command": own}], "capture": []}}
+    (learner / "card.json").write_text(json.dumps(circular))
+    with pytest.raises(ValueError, match="built from this very collection"):
+        data_stage(folder)
+    record = {"learner_command": "gated earlier", "learner_wall_time_s": 3.0, "learner_git_commit": "a",
+              "learner_pipeline": [{"command": "gated earlier", "wall_time_s": 3.0, "git_commit": "a",
+                                    "partial": False}]}
+    (folder / LEARNER_RECORD).write_text(json.dumps(record))
+    got = data_stage(folder)
+    assert got["learner_command"] == "gated earlier" and got["learner_pipeline"] == record["learner_pipeline"]

@@ -491,6 +491,8 @@ def collect(options: CollectOptions, out: Path, *, workers: int = 1, make_expert
             raise ValueError(f"{out} holds a collection with other settings ({manifest}: {mine}); "
                              "use another --out")
     atomic_write_text(manifest, json.dumps(settings, indent=1) + "\n")
+    if options.learner is not None:
+        _record_learner(options.learner, out)
     todo = [i for i in range(options.episodes) if not _shard(out, i).exists()]
     t0 = time.perf_counter()
     if make_expert is not None or workers == 1:
@@ -514,6 +516,21 @@ def collect(options: CollectOptions, out: Path, *, workers: int = 1, make_expert
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=1) + "\n")
     atomic_write_text(out / "report.md", report(summary))
     return summary
+
+
+def _record_learner(learner: str, out: Path) -> None:
+    """Freeze who flies this collection (``learner.json``: the learner's command, time, commit and pipeline), once:
+    its folder may later hold another agent, even one built from this collection."""
+    from training.imitation.gated import LEARNER_RECORD, _agent_pipeline
+
+    record, card = out / LEARNER_RECORD, Path(learner) / "card.json"
+    if record.exists() or not card.is_file():
+        return
+    lc = json.loads(card.read_text())
+    atomic_write_text(record, json.dumps({
+        "learner": learner, "learner_command": lc.get("command"), "learner_wall_time_s": lc.get("wall_time_s"),
+        "learner_git_commit": lc.get("git_commit"), "learner_pipeline": _agent_pipeline(lc, read_learners=True)},
+        indent=1) + "\n")
 
 
 def load_episodes(folders: list[Path]) -> dict[str, Any]:

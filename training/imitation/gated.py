@@ -39,6 +39,8 @@ from training.imitation.collect import ENV_ID
 
 __all__ = ["POLICY", "capture_rows", "gate_angle_rad", "GatedAgent", "load_gated", "held_out", "pipeline", "main"]
 
+#: a DAgger collection's record of the agent that flew it (its command, time, commit and pipeline), in its folder
+LEARNER_RECORD = "learner.json"
 #: ``card.json``'s ``policy`` entry of a gated agent folder
 POLICY = "gated"
 #: the shipped minimum-time bound of the comparison's first 200 starts (seed 12345)
@@ -353,13 +355,21 @@ def data_stage(folder: Path) -> dict[str, Any]:
         # a DAgger collection: who flew it and how that agent was made (a stage of the pipeline too)
         out.update(learner=settings["learner"], label_band_deg=settings.get("label_band_deg"),
                    label_every=settings.get("label_every", 1))
+        recorded = Path(folder) / LEARNER_RECORD
         learner_card = Path(settings["learner"]) / "card.json"
-        if learner_card.is_file():
+        if recorded.is_file():  # frozen when the collection flew (or repaired from an earlier card's record)
+            out.update({k: v for k, v in json.loads(recorded.read_text()).items() if k.startswith("learner_")})
+        elif learner_card.is_file():
             lc = json.loads(learner_card.read_text())
             out.update(learner_command=lc.get("command"), learner_wall_time_s=lc.get("wall_time_s"),
                        learner_git_commit=lc.get("git_commit"),
                        # frozen now: the learner's folder may later hold another agent (or be gone)
                        learner_pipeline=_agent_pipeline(lc, read_learners=True))
+        own = str(out["command"]) if out["command"] else None
+        if own and any(own == s.get("command") for s in out.get("learner_pipeline") or []):
+            raise ValueError(f"{folder}: its learner folder {settings['learner']} now holds an agent built from this "
+                             f"very collection, not the one that flew it; write {recorded} with the learner's "
+                             "record (learner_command, learner_wall_time_s, learner_git_commit, learner_pipeline)")
     return out
 
 
@@ -397,6 +407,9 @@ def pipeline(card: dict[str, Any], read_learners: bool = False, depth: int = 0) 
         if d.get("learner"):
             frozen = d.get("learner_pipeline")
             learner_card = Path(d["learner"]) / "card.json"
+            recorded = Path(d["folder"]) / LEARNER_RECORD
+            if frozen is None and read_learners and recorded.is_file():
+                frozen = json.loads(recorded.read_text()).get("learner_pipeline")
             if frozen is None and read_learners and learner_card.is_file():
                 frozen = _agent_pipeline(json.loads(learner_card.read_text()), True, depth + 1)
             if frozen is None:
