@@ -69,7 +69,7 @@ def mlp_forward(obs: NDArray[np.float32], weights: NDArray[np.float32], biases: 
     """Observations (batch, n_obs) to actions (out, (batch, n_act)), row by row, as the exported graph computes.
 
     ``weights[k, l, :n_in, :n_out]`` is member k's layer l's W (x @ W), ``biases[k, l, :n_out]`` its bias,
-    zero-padded to the widest layer (one array per axis rather than one flat array: with the row's stride known
+    zero-padded to the widest layer (4-D rather than one flat array: with the row's stride known
     LLVM vectorizes the inner loop, 10x faster at 256 x 256). The members' outputs are summed before the squash
     and the clip: a merged ensemble (:func:`split_members`) runs as its members, N times one member's work
     rather than the N^2 of its dense merged layers; a plain network is one member. ``ints``: the hidden layers'

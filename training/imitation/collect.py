@@ -521,16 +521,13 @@ def collect(options: CollectOptions, out: Path, *, workers: int = 1, make_expert
 def _record_learner(learner: str, out: Path) -> None:
     """Freeze who flies this collection (``learner.json``: the learner's command, time, commit and pipeline), once:
     its folder may later hold another agent, even one built from this collection."""
-    from training.imitation.gated import LEARNER_RECORD, _agent_pipeline
+    from training.imitation.gated import LEARNER_RECORD, learner_record
 
     record, card = out / LEARNER_RECORD, Path(learner) / "card.json"
     if record.exists() or not card.is_file():
         return
-    lc = json.loads(card.read_text())
-    atomic_write_text(record, json.dumps({
-        "learner": learner, "learner_command": lc.get("command"), "learner_wall_time_s": lc.get("wall_time_s"),
-        "learner_git_commit": lc.get("git_commit"), "learner_pipeline": _agent_pipeline(lc, read_learners=True)},
-        indent=1) + "\n")
+    atomic_write_text(record, json.dumps({"learner": learner, **learner_record(json.loads(card.read_text()))},
+                                         indent=1) + "\n")
 
 
 def load_episodes(folders: list[Path]) -> dict[str, Any]:

@@ -37,7 +37,8 @@ from ssap_env.files import atomic_write_text
 from training.imitation.bc import FitOptions, capture_angle_rad, fit, write_agent
 from training.imitation.collect import ENV_ID
 
-__all__ = ["POLICY", "capture_rows", "gate_angle_rad", "GatedAgent", "load_gated", "held_out", "pipeline", "main"]
+__all__ = ["POLICY", "LEARNER_RECORD", "capture_rows", "gate_angle_rad", "GatedAgent", "load_gated", "held_out",
+           "pipeline", "learner_record", "main"]
 
 #: a DAgger collection's record of the agent that flew it (its command, time, commit and pipeline), in its folder
 LEARNER_RECORD = "learner.json"
@@ -359,18 +360,21 @@ def data_stage(folder: Path) -> dict[str, Any]:
         learner_card = Path(settings["learner"]) / "card.json"
         if recorded.is_file():  # frozen when the collection flew (or repaired from an earlier card's record)
             out.update({k: v for k, v in json.loads(recorded.read_text()).items() if k.startswith("learner_")})
-        elif learner_card.is_file():
-            lc = json.loads(learner_card.read_text())
-            out.update(learner_command=lc.get("command"), learner_wall_time_s=lc.get("wall_time_s"),
-                       learner_git_commit=lc.get("git_commit"),
-                       # frozen now: the learner's folder may later hold another agent (or be gone)
-                       learner_pipeline=_agent_pipeline(lc, read_learners=True))
+        elif learner_card.is_file():  # frozen now: the learner's folder may later hold another agent (or be gone)
+            out.update(learner_record(json.loads(learner_card.read_text())))
         own = str(out["command"]) if out["command"] else None
         if own and any(own == s.get("command") for s in out.get("learner_pipeline") or []):
             raise ValueError(f"{folder}: its learner folder {settings['learner']} now holds an agent built from this "
                              f"very collection, not the one that flew it; write {recorded} with the learner's "
                              "record (learner_command, learner_wall_time_s, learner_git_commit, learner_pipeline)")
     return out
+
+
+def learner_record(card: dict[str, Any]) -> dict[str, Any]:
+    """What a DAgger collection keeps of the agent that flew it (``card``: that agent's card): its command, wall
+    time, commit and every stage that built it."""
+    return {"learner_command": card.get("command"), "learner_wall_time_s": card.get("wall_time_s"),
+            "learner_git_commit": card.get("git_commit"), "learner_pipeline": _agent_pipeline(card, read_learners=True)}
 
 
 def _stage(command: Any, wall_time_s: Any, git_commit: Any = None, partial: bool = False) -> dict[str, Any]:
