@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -526,7 +527,7 @@ def test_a_slew_fit_outside_an_angle_sees_only_those_rows_with_their_statistics(
             FitOptions(outside_deg=bad)
 
 
-def test_the_capture_network_learns_only_the_lqr_rows_and_the_gate_picks_it_inside(tmp_path, agent):
+def test_the_capture_network_learns_only_the_lqr_rows_and_the_gate_picks_it_inside(tmp_path, agent, capsys):
     from training.imitation.gated import GatedAgent, capture_rows
     from training.imitation.gated import main as gated_main
 
@@ -598,10 +599,39 @@ def test_the_capture_network_learns_only_the_lqr_rows_and_the_gate_picks_it_insi
     np.testing.assert_array_equal(three.predict(d["obs"])[0], three.capture.predict(d["obs"])[0])  # all inside 180
     inner = np.degrees(capture_angle_rad(d["obs"])) < 130.0
     np.testing.assert_array_equal(three.predict(d["obs"][inner])[0], pair.capture.predict(d["obs"][inner])[0])
-    for bad in (["--inner", str(out / "capture")], ["--inner", str(out / "capture"), "--inner-deg", "180"]):
+    # --outside-deg: the network outside the inner gate fits only the rows it can fly (at least DEG from rest)
+    plain_deg = np.degrees(capture_angle_rad(capture_rows([tmp_path / "plain"], 180.0, "expert")["obs"]))
+    cut = float(np.median(plain_deg))
+    assert gated_main([str(tmp_path / "plain"), "--capture-labels", "expert", "--slew", str(folder), "--capture-deg",
+                       "180", "--inner", str(out / "capture"), "--inner-deg", "130", "--outside-deg", str(cut),
+                       "--out", str(tmp_path / "outside"), "--epochs", "1", "--net-arch", "8"]) == 0
+    fitted = json.loads((tmp_path / "outside" / "card.json").read_text())["capture_fit"]
+    assert fitted["rows"] == 50 and fitted["rows_fitted"] == int(np.sum(plain_deg >= cut)) < 50
+    assert fitted["fit"]["outside_deg"] == cut
+    # --members 2: the capture network is the average of the fits with seeds 0 and 1, exactly
+    from training.imitation.ensemble import _actor_state, merge_actors
+
+    for name, extra in (("m2", ["--members", "2"]), ("s1", ["--seed", "1"])):
+        assert gated_main([str(tmp_path / "flown"), "--slew", str(folder), "--capture-deg", "180", "--out",
+                           str(tmp_path / name), "--epochs", "1", "--net-arch", "8", *extra]) == 0
+    m2 = json.loads((tmp_path / "m2" / "card.json").read_text())["capture_fit"]
+    assert [m["seed"] for m in m2["members"]] == [0, 1] and not list((tmp_path / "m2").glob("capture_member*"))
+    want = merge_actors([_actor_state(load_agent(f)) for f in (out / "capture", tmp_path / "s1" / "capture")])
+    got = _actor_state(load_agent(tmp_path / "m2" / "capture"))
+    assert list(got) == list(want) and all(bool((got[k] == want[k]).all()) for k in want)
+    assert json.loads((tmp_path / "m2" / "capture" / "card.json").read_text())["command"].endswith("--members 2")
+    inner_args = ["--inner", str(out / "capture"), "--inner-deg", "130"]
+    for bad, match in (([*inner_args[:2]], "--inner and --inner-deg go together"),
+                       ([*inner_args[:3], "180"], "--inner-deg must be an angle in"),
+                       (["--outside-deg", "10"], "--outside-deg goes with --inner"),
+                       ([*inner_args, "--outside-deg", "130"], r"--outside-deg must be an angle in \[0, --inner-deg"),
+                       ([*inner_args, "--outside-deg", "nan"], r"--outside-deg must be an angle in \[0, --inner-deg"),
+                       ([*inner_args, "--outside-deg", str(min(129.99, plain_deg.max() + 1e-3))],
+                        "no row of the data"), (["--members", "0"], r"--members must be an integer in \[1, 8\]")):
         with pytest.raises(SystemExit):
             gated_main([str(tmp_path / "plain"), "--capture-labels", "expert", "--slew", str(folder), "--capture-deg",
                         "180", *bad, "--out", str(tmp_path / "bad")])
+        assert re.search(match, capsys.readouterr().err), bad
     with pytest.raises(SystemExit):
         gated_main([str(tmp_path / "plain"), "--slew", str(folder), "--capture-deg", "1", "--out", str(out)])
 

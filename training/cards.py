@@ -186,10 +186,16 @@ def _training_gated(card: dict[str, Any]) -> list[str]:
         lines.append(f"- Hold network, inside {card['inner_deg']:g} deg: a copy of `{inner['folder']}` (fitted in "
                      f"{float(inner['fit_wall_time_s']):,.0f} s at `{inner['git_commit']}`; the `--slew` of its "
                      "command only flies that fit's own checks, it is not part of this agent).")
+    near = fit.get("rows_fitted", fit["rows"]) != fit["rows"]
     lines.append(f"- Capture network: {fit['rows']:,} rows inside {card['capture_deg']:g} deg "
+                 + (f"({fit['rows_fitted']:,} fitted, at least {fit['fit']['outside_deg']:g} deg from rest) "
+                    if near else "")
                  + ("(labels: the expert's own flight)" if card.get("capture_labels") == "expert"
                     else "(labels: the expert's LQR)") + ", network "
-                 f"{fit['fit']['net_arch']}, {fit['fit']['epochs']} epochs, {float(fit['wall_time_s']):,.0f} s; "
+                 f"{fit['fit']['net_arch']}, {fit['fit']['epochs']} epochs"
+                 + (f", {len(fit['members'])} fits (seeds {', '.join(str(m['seed']) for m in fit['members'])}) "
+                    "averaged into one network" if len(fit.get("members") or []) > 1 else "")
+                 + f", {float(fit['wall_time_s']):,.0f} s; "
                  f"the capture fit and its evaluations {float(card['wall_time_s']):,.0f} s.")
     total = sum(float(s["wall_time_s"] or 0.0) for s in steps)
     partial = any(s["partial"] for s in steps)

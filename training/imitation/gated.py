@@ -26,7 +26,7 @@ import math
 import shutil
 import sys
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ssap_env.files import atomic_write_text
-from training.imitation.bc import FitOptions, capture_angle_rad, fit, write_agent
+from training.imitation.bc import LR_SCHEDULES, FitOptions, capture_angle_rad, fit, write_agent
 from training.imitation.collect import ENV_ID
 
 __all__ = ["POLICY", "LEARNER_RECORD", "capture_rows", "gate_angle_rad", "GatedAgent", "load_gated", "held_out",
@@ -217,6 +217,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--epochs", type=int, default=20)
     parser.add_argument("--net-arch", type=int, nargs="+", default=[256, 256])
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--members", type=int, default=1, metavar="N",
+                        help="fit the capture network N times (seeds --seed to --seed + N - 1) and average the fits "
+                             "into one network (training.imitation.ensemble; default 1)")
+    parser.add_argument("--outside-deg", type=float, default=0.0, metavar="DEG",
+                        help="with --inner: fit the capture network only on the rows at least DEG from rest, in "
+                             "[0, --inner-deg) (it never flies inside --inner-deg; default 0: every row inside D)")
+    parser.add_argument("--lr-schedule", choices=LR_SCHEDULES, default=FitOptions.lr_schedule)
     parser.add_argument("--validate", type=int, default=0, metavar="N", help="fly the pair on N validation starts")
     parser.add_argument("--held-out", type=int, default=0, metavar="N",
                         help="fly the pair on the comparison's first N starts (<= 200)")
@@ -233,9 +240,17 @@ def main(argv: list[str] | None = None) -> int:
                          f"{args.inner_deg}")
         if not (args.inner / "card.json").is_file():
             parser.error(f"--inner: {args.inner} has no card.json (expected an agent folder)")
+    if args.outside_deg and args.inner is None:
+        parser.error("--outside-deg goes with --inner (without it the capture network flies to the target)")
+    if args.inner is not None and not (math.isfinite(args.outside_deg) and 0 <= args.outside_deg < args.inner_deg):
+        parser.error(f"--outside-deg must be an angle in [0, --inner-deg = {args.inner_deg:g}) deg, got "
+                     f"{args.outside_deg}")
+    if not 1 <= args.members <= 8:
+        parser.error(f"--members must be an integer in [1, 8], got {args.members}")
     slew_card = json.loads((args.slew / "card.json").read_text())
     try:
-        options = FitOptions(net_arch=tuple(args.net_arch), epochs=args.epochs, keep="last", seed=args.seed)
+        options = FitOptions(net_arch=tuple(args.net_arch), epochs=args.epochs, keep="last", seed=args.seed,
+                             outside_deg=args.outside_deg, lr_schedule=args.lr_schedule)
         rows = capture_rows(list(args.data), args.capture_deg, args.capture_labels)
     except (FileNotFoundError, ValueError) as e:
         parser.error(str(e))
@@ -244,13 +259,34 @@ def main(argv: list[str] | None = None) -> int:
     commit = _git_commit()  # read when the work starts: the card names the code the pair was fitted with
     if args.out.resolve() == args.slew.resolve() or args.out.resolve() in args.slew.resolve().parents:
         parser.error(f"--out {args.out} must not hold --slew {args.slew} (the slew network is copied into it)")
-    t0 = time.perf_counter()
-    fitted = fit(rows["obs"], rows["label"], rows["episode_of"], options)
-    fit_s = time.perf_counter() - t0
+    fitted_rows = int(np.sum(capture_angle_rad(rows["obs"]) >= math.radians(args.outside_deg)))
+    if not fitted_rows:
+        parser.error(f"--outside-deg {args.outside_deg:g}: no row of the data inside {args.capture_deg:g} deg is "
+                     "that far from rest")
     command = " ".join(["python -m training.imitation.gated", *(sys.argv[1:] if argv is None else argv)])
-    write_agent(args.out / "capture", fitted, slew_card["env_kwargs"], options,
-                {"command": command, "wall_time_s": fit_s, "capture_deg": args.capture_deg,
-                 "data": [str(d) for d in args.data], "data_steps": int(len(rows["obs"]))}, commit=commit)
+    t0 = time.perf_counter()
+    members = []
+    for k in range(args.members):  # fits of one data set differ in how they blur the switches: average them
+        member = replace(options, seed=args.seed + k)
+        m0 = time.perf_counter()
+        fitted = fit(rows["obs"], rows["label"], rows["episode_of"], member)
+        where = args.out / ("capture" if args.members == 1 else f"capture_member{k}")
+        write_agent(where, fitted, slew_card["env_kwargs"], member,
+                    {"command": command, "wall_time_s": time.perf_counter() - m0, "capture_deg": args.capture_deg,
+                     "data": [str(d) for d in args.data], "data_steps": int(len(rows["obs"]))}, commit=commit)
+        members.append({"seed": member.seed, "wall_time_s": time.perf_counter() - m0,
+                        "validation_mse": fitted["history"][-1]["validation_mse"], "folder": where})
+    if args.members > 1:
+        from training.imitation.ensemble import merge_agents
+
+        merge_agents([m["folder"] for m in members], args.out / "capture")
+        merged = json.loads((args.out / "capture" / "card.json").read_text())
+        atomic_write_text(args.out / "capture" / "card.json", json.dumps(
+            {**merged, "command": command, "wall_time_s": time.perf_counter() - t0, "capture_deg": args.capture_deg},
+            indent=1) + "\n")
+        for m in members:  # the merged network holds them all
+            shutil.rmtree(m["folder"])
+    fit_s = time.perf_counter() - t0
     for part in ("slew", "inner"):
         if (args.out / part).exists():
             shutil.rmtree(args.out / part)
@@ -267,9 +303,9 @@ def main(argv: list[str] | None = None) -> int:
             {**base, "capture_deg": args.inner_deg, "slew": "fast", "capture": "hold",
              "inner_from": str(args.inner)}, indent=1) + "\n")
         capture_part = "inner"
-    last = fitted["history"][-1]
-    print(f"{args.out}/capture: {len(rows['obs']):,} rows inside {args.capture_deg:g} deg, validation MSE "
-          f"{last['validation_mse']:.3g}")
+    mse = [m["validation_mse"] for m in members]
+    print(f"{args.out}/capture: {len(rows['obs']):,} rows inside {args.capture_deg:g} deg ({fitted_rows:,} fitted), "
+          f"validation MSE {', '.join(f'{v:.3g}' for v in mse)}" + (f" ({len(mse)} members)" if len(mse) > 1 else ""))
     policy = GatedAgent(load_agent(args.out / "slew"), load_agent(args.out / capture_part), args.capture_deg)
     card: dict[str, Any] = {
         **base, "capture_deg": args.capture_deg, "slew": "slew", "capture": capture_part,
@@ -282,8 +318,10 @@ def main(argv: list[str] | None = None) -> int:
                       "data_episodes": slew_card.get("data_episodes"),
                       # an ensemble slew (training.imitation.ensemble): its members' fits come first
                       "member_stages": (slew_card.get("ensemble") or {}).get("member_stages") or []},
-        "capture_fit": {"fit": asdict(options), "rows": int(len(rows["obs"])), "wall_time_s": fit_s,
-                        "validation_mse": last["validation_mse"]},
+        "capture_fit": {"fit": asdict(options), "rows": int(len(rows["obs"])), "rows_fitted": fitted_rows,
+                        "wall_time_s": fit_s, "validation_mse": mse[0],
+                        # --members N: each fit's seed, time and validation error (validation_mse: the first's)
+                        "members": [{k: v for k, v in m.items() if k != "folder"} for m in members]},
         "data": {"slew": [data_stage(Path(d["folder"])) for d in slew_card.get("data") or []],
                  "capture": [data_stage(Path(d)) for d in args.data]},
     }
