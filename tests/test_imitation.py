@@ -158,6 +158,16 @@ def test_a_label_band_labels_only_the_learners_states_inside_it(agent, tmp_path)
     collect(banded, tmp_path / "band", make_expert=FakeExpert)  # resumes: the settings read back equal
     # a capture network may learn the band's labels as the expert's, not as the LQR's
     assert len(capture_rows([tmp_path / "band"], 180.0, labels="expert")["obs"]) == len(got)
+    # approach_deg: only the rows up to the learner's first state inside it (its approach, not its hold)
+    cut = float(np.median(got))
+    first = int(np.flatnonzero(got < cut)[0])
+    approach = capture_rows([tmp_path / "band"], 180.0, labels="expert", approach_deg=cut)
+    with np.load(tmp_path / "band" / "episodes" / "episode_0000000.npz") as z:
+        np.testing.assert_array_equal(approach["obs"], z["obs"][:first + 1])
+    assert 0 < first + 1 < len(got)
+    for bad in (-1.0, 180.0, math.nan):
+        with pytest.raises(ValueError, match=r"approach_deg must be 0 \(every row\) or an angle in \(0, capture_deg"):
+            capture_rows([tmp_path / "band"], 180.0, labels="expert", approach_deg=bad)
     with pytest.raises(ValueError, match="not the LQR's"):
         capture_rows([tmp_path / "band"], 180.0)
     with pytest.raises(ValueError, match="without --label-band"):

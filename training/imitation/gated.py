@@ -53,15 +53,21 @@ BOUND = Path(__file__).resolve().parents[2] / "baselines" / "optimal" / "data" /
 CAPTURE_LABELS = ("lqr", "expert")
 
 
-def capture_rows(folders: list[Path], capture_deg: float, labels: str = "lqr") -> dict[str, Any]:
+def capture_rows(folders: list[Path], capture_deg: float, labels: str = "lqr",
+                 approach_deg: float = 0.0) -> dict[str, Any]:
     """The rows of ``folders`` inside ``capture_deg`` whose labels are the expert's LQR: ``obs``, ``label``,
     ``episode_of``. A collection qualifies if its expert flew with ``capture_deg`` >= this one (every row inside
     is the LQR's) or pushed in the capture phase (its rows from the first push on). With ``labels="expert"``
     any other collection the expert flew qualifies too, pushed everywhere or not (every row inside, with the
     expert's label: its plan, its re-plan after a push, or its LQR), and a learner's flight labelled in a band
-    (``collect --label-band``: the expert's minimum-time answers from the learner's states)."""
+    (``collect --label-band``: the expert's minimum-time answers from the learner's states). ``approach_deg`` > 0:
+    a banded collection's rows only up to the learner's first state inside that angle (its approach; where it then
+    holds, the expert's minimum-time answers are bang-bang kicks); 0: every row."""
     if labels not in CAPTURE_LABELS:
         raise ValueError(f"labels must be one of {list(CAPTURE_LABELS)}, got {labels!r}")
+    if not (math.isfinite(approach_deg) and 0 <= approach_deg < capture_deg):
+        raise ValueError(f"approach_deg must be 0 (every row) or an angle in (0, capture_deg = {capture_deg:g}) deg, "
+                         f"got {approach_deg!r}")
     obs, label, episode_of = [], [], []
     k = 0
     for folder in folders:
@@ -86,7 +92,11 @@ def capture_rows(folders: list[Path], capture_deg: float, labels: str = "lqr") -
         for path in sorted((Path(folder) / "episodes").glob("episode_*.npz")):
             with np.load(path) as z:
                 o, lab, flown = z["obs"], z["label"], z["flown"]
-            keep = capture_angle_rad(o) < math.radians(capture_deg)
+            angle = capture_angle_rad(o)
+            keep = angle < math.radians(capture_deg)
+            if banded and approach_deg > 0:  # the approach only: up to the first state inside approach_deg
+                inside = np.flatnonzero(angle < math.radians(approach_deg))
+                keep &= np.arange(len(o)) <= (inside[0] if len(inside) else len(o))
             if not flown_lqr:  # the pushes start once the LQR holds: the rows before are the tracking expert's
                 first = np.flatnonzero(np.any(flown != lab, axis=1))
                 keep &= np.arange(len(o)) >= (first[0] if len(first) else len(o))
@@ -217,6 +227,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--epochs", type=int, default=20)
     parser.add_argument("--net-arch", type=int, nargs="+", default=[256, 256])
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--approach-deg", type=float, default=0.0, metavar="DEG",
+                        help="a banded DAgger collection's rows only up to the learner's first state inside DEG "
+                             "(its approach, not its hold), in [0, D) (default 0: every row)")
     parser.add_argument("--members", type=int, default=1, metavar="N",
                         help="fit the capture network N times (seeds --seed to --seed + N - 1) and average the fits "
                              "into one network (training.imitation.ensemble; default 1)")
@@ -251,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         options = FitOptions(net_arch=tuple(args.net_arch), epochs=args.epochs, keep="last", seed=args.seed,
                              outside_deg=args.outside_deg, lr_schedule=args.lr_schedule)
-        rows = capture_rows(list(args.data), args.capture_deg, args.capture_labels)
+        rows = capture_rows(list(args.data), args.capture_deg, args.capture_labels, args.approach_deg)
     except (FileNotFoundError, ValueError) as e:
         parser.error(str(e))
     from training.train import _git_commit
@@ -309,7 +322,7 @@ def main(argv: list[str] | None = None) -> int:
     policy = GatedAgent(load_agent(args.out / "slew"), load_agent(args.out / capture_part), args.capture_deg)
     card: dict[str, Any] = {
         **base, "capture_deg": args.capture_deg, "slew": "slew", "capture": capture_part,
-        "capture_labels": args.capture_labels, "inner_deg": args.inner_deg,
+        "capture_labels": args.capture_labels, "approach_deg": args.approach_deg, "inner_deg": args.inner_deg,
         "inner_from": None if args.inner is None else inner_record(args.inner),
         "git_commit_read": "when the capture fit started",
         "slew_from": {"folder": str(args.slew), "command": slew_card.get("command"),
