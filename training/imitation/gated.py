@@ -61,8 +61,9 @@ def capture_rows(folders: list[Path], capture_deg: float, labels: str = "lqr",
     any other collection the expert flew qualifies too, pushed everywhere or not (every row inside, with the
     expert's label: its plan, its re-plan after a push, or its LQR), and a learner's flight labelled in a band
     (``collect --label-band``: the expert's minimum-time answers from the learner's states). ``approach_deg`` > 0:
-    a banded collection's rows only up to the learner's first state inside that angle (its approach; where it then
-    holds, the expert's minimum-time answers are bang-bang kicks); 0: every row."""
+    a banded collection's rows only up to the first of them inside that angle (the learner's approach; where it
+    then holds, the expert's minimum-time answers are bang-bang kicks). A band records only the steps inside it,
+    so the angle must lie inside the band to cut anything; 0: every row."""
     if labels not in CAPTURE_LABELS:
         raise ValueError(f"labels must be one of {list(CAPTURE_LABELS)}, got {labels!r}")
     if not (math.isfinite(approach_deg) and 0 <= approach_deg < capture_deg):
@@ -228,8 +229,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--net-arch", type=int, nargs="+", default=[256, 256])
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--approach-deg", type=float, default=0.0, metavar="DEG",
-                        help="a banded DAgger collection's rows only up to the learner's first state inside DEG "
-                             "(its approach, not its hold), in [0, D) (default 0: every row)")
+                        help="a banded DAgger collection's rows only up to the first of them inside DEG (the "
+                             "learner's approach, not its hold; DEG inside the band), in [0, D) (default 0: every row)")
     parser.add_argument("--members", type=int, default=1, metavar="N",
                         help="fit the capture network N times (seeds --seed to --seed + N - 1) and average the fits "
                              "into one network (training.imitation.ensemble; default 1)")
