@@ -273,33 +273,34 @@ def main(argv: list[str] | None = None) -> int:
     commit = _git_commit()  # read when the work starts: the card names the code the pair was fitted with
     if args.out.resolve() == args.slew.resolve() or args.out.resolve() in args.slew.resolve().parents:
         parser.error(f"--out {args.out} must not hold --slew {args.slew} (the slew network is copied into it)")
-    fitted_rows = int(np.sum(capture_angle_rad(rows["obs"]) >= math.radians(args.outside_deg)))
-    if not fitted_rows:
-        parser.error(f"--outside-deg {args.outside_deg:g}: no row of the data inside {args.capture_deg:g} deg is "
-                     "that far from rest")
     command = " ".join(["python -m training.imitation.gated", *(sys.argv[1:] if argv is None else argv)])
     t0 = time.perf_counter()
-    members = []
+    members, folders = [], []
     for k in range(args.members):  # fits of one data set differ in how they blur the switches: average them
         member = replace(options, seed=args.seed + k)
         m0 = time.perf_counter()
-        fitted = fit(rows["obs"], rows["label"], rows["episode_of"], member)
-        where = args.out / ("capture" if args.members == 1 else f"capture_member{k}")
-        write_agent(where, fitted, slew_card["env_kwargs"], member,
-                    {"command": command, "wall_time_s": time.perf_counter() - m0, "capture_deg": args.capture_deg,
+        try:
+            fitted = fit(rows["obs"], rows["label"], rows["episode_of"], member)
+        except ValueError as e:  # --outside-deg left no row
+            parser.error(f"--outside-deg {args.outside_deg:g}: {e}")
+        took = time.perf_counter() - m0
+        folders.append(args.out / ("capture" if args.members == 1 else f"capture_member{k}"))
+        write_agent(folders[-1], fitted, slew_card["env_kwargs"], member,
+                    {"command": command, "wall_time_s": took, "capture_deg": args.capture_deg,
                      "data": [str(d) for d in args.data], "data_steps": int(len(rows["obs"]))}, commit=commit)
-        members.append({"seed": member.seed, "wall_time_s": time.perf_counter() - m0,
-                        "validation_mse": fitted["history"][-1]["validation_mse"], "folder": where})
+        members.append({"seed": member.seed, "wall_time_s": took,
+                        "validation_mse": fitted["history"][-1]["validation_mse"]})
+    fitted_rows = int(fitted["train_samples"] + fitted["validation_samples"])  # those --outside-deg kept
     if args.members > 1:
         from training.imitation.ensemble import merge_agents
 
-        merge_agents([m["folder"] for m in members], args.out / "capture")
+        merge_agents(folders, args.out / "capture")
         merged = json.loads((args.out / "capture" / "card.json").read_text())
         atomic_write_text(args.out / "capture" / "card.json", json.dumps(
             {**merged, "command": command, "wall_time_s": time.perf_counter() - t0, "capture_deg": args.capture_deg},
             indent=1) + "\n")
-        for m in members:  # the merged network holds them all
-            shutil.rmtree(m["folder"])
+        for folder in folders:  # the merged network holds them all
+            shutil.rmtree(folder)
     fit_s = time.perf_counter() - t0
     for part in ("slew", "inner"):
         if (args.out / part).exists():
@@ -335,7 +336,7 @@ def main(argv: list[str] | None = None) -> int:
         "capture_fit": {"fit": asdict(options), "rows": int(len(rows["obs"])), "rows_fitted": fitted_rows,
                         "wall_time_s": fit_s, "validation_mse": mse[0],
                         # --members N: each fit's seed, time and validation error (validation_mse: the first's)
-                        "members": [{k: v for k, v in m.items() if k != "folder"} for m in members]},
+                        "members": members},
         "data": {"slew": [data_stage(Path(d["folder"])) for d in slew_card.get("data") or []],
                  "capture": [data_stage(Path(d)) for d in args.data]},
     }
