@@ -621,7 +621,8 @@ def test_the_capture_network_learns_only_the_lqr_rows_and_the_gate_picks_it_insi
     # --members 2: the capture network is the average of the fits with seeds 0 and 1, exactly
     from training.imitation.ensemble import _actor_state, merge_actors
 
-    for name, extra in (("m2", ["--members", "2"]), ("s1", ["--seed", "1"])):
+    for name, extra in (("m2", ["--members", "2"]), ("s1", ["--seed", "1"]),
+                        ("m2w", ["--members", "2", "--workers", "2"])):
         assert gated_main([str(tmp_path / "flown"), "--slew", str(folder), "--capture-deg", "180", "--out",
                            str(tmp_path / name), "--epochs", "1", "--net-arch", "8", *extra]) == 0
     m2 = json.loads((tmp_path / "m2" / "card.json").read_text())["capture_fit"]
@@ -629,6 +630,8 @@ def test_the_capture_network_learns_only_the_lqr_rows_and_the_gate_picks_it_insi
     want = merge_actors([_actor_state(load_agent(f)) for f in (out / "capture", tmp_path / "s1" / "capture")])
     got = _actor_state(load_agent(tmp_path / "m2" / "capture"))
     assert list(got) == list(want) and all(bool((got[k] == want[k]).all()) for k in want)
+    parallel = _actor_state(load_agent(tmp_path / "m2w" / "capture"))  # --workers 2: the same fits, at once
+    assert all(bool((parallel[k] == want[k]).all()) for k in want)
     assert json.loads((tmp_path / "m2" / "capture" / "card.json").read_text())["command"].endswith("--members 2")
     inner_args = ["--inner", str(out / "capture"), "--inner-deg", "130"]
     for bad, match in (([*inner_args[:2]], "--inner and --inner-deg go together"),
@@ -637,7 +640,8 @@ def test_the_capture_network_learns_only_the_lqr_rows_and_the_gate_picks_it_insi
                        ([*inner_args, "--outside-deg", "130"], r"--outside-deg must be an angle in \[0, --inner-deg"),
                        ([*inner_args, "--outside-deg", "nan"], r"--outside-deg must be an angle in \[0, --inner-deg"),
                        ([*inner_args, "--outside-deg", str(min(129.99, plain_deg.max() + 1e-3))],
-                        "no row of the data"), (["--members", "0"], r"--members must be an integer in \[1, 8\]")):
+                        "no row of the data"), (["--members", "0"], r"--members must be an integer in \[1, 8\]"),
+                       (["--workers", "0"], r"--workers must be an integer in \[1, \d+\]")):
         with pytest.raises(SystemExit):
             gated_main([str(tmp_path / "plain"), "--capture-labels", "expert", "--slew", str(folder), "--capture-deg",
                         "180", *bad, "--out", str(tmp_path / "bad")])

@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import shutil
 import sys
 import time
@@ -209,6 +210,34 @@ def held_out(policy: GatedAgent, env_kwargs: dict[str, Any], episodes: int) -> d
                                for q, p in (("median", 50), ("p90", 90), ("worst", 100))}}
 
 
+#: the rows a forked fitting worker reads (inherited from the parent, not copied through a pipe)
+_ROWS: dict[str, NDArray[Any]] = {}
+
+
+def _fit_member(options: FitOptions) -> tuple[dict[str, Any], float]:
+    """One capture fit on :data:`_ROWS`; the fit and its wall time, s."""
+    t0 = time.perf_counter()
+    fitted = fit(_ROWS["obs"], _ROWS["label"], _ROWS["episode_of"], options)
+    return fitted, time.perf_counter() - t0
+
+
+def _fit_members(rows: dict[str, NDArray[Any]], members: list[FitOptions], workers: int
+                 ) -> list[tuple[dict[str, Any], float]]:
+    """The fits of ``members`` (one per seed) on ``rows``, up to ``workers`` at once in forked processes (each fit
+    is single-threaded and seeded, so the networks do not depend on ``workers``)."""
+    _ROWS.update(rows)
+    try:
+        if workers <= 1 or len(members) <= 1:
+            return [_fit_member(m) for m in members]
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(min(workers, len(members)), mp_context=multiprocessing.get_context("fork")) as pool:
+            return list(pool.map(_fit_member, members))
+    finally:
+        _ROWS.clear()
+
+
 def main(argv: list[str] | None = None) -> int:
     from training.loading import load_agent
 
@@ -234,6 +263,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--members", type=int, default=1, metavar="N",
                         help="fit the capture network N times (seeds --seed to --seed + N - 1) and average the fits "
                              "into one network (training.imitation.ensemble; default 1)")
+    parser.add_argument("--workers", type=int, default=1, metavar="W",
+                        help="fit up to W of the --members at once, one process and core each (default 1); the "
+                             "networks are the same as fitted one after the other")
     parser.add_argument("--outside-deg", type=float, default=0.0, metavar="DEG",
                         help="with --inner: fit the capture network only on the rows at least DEG from rest, in "
                              "[0, --inner-deg) (it never flies inside --inner-deg; default 0: every row inside D)")
@@ -261,6 +293,9 @@ def main(argv: list[str] | None = None) -> int:
                      f"{args.outside_deg}")
     if not 1 <= args.members <= 8:
         parser.error(f"--members must be an integer in [1, 8], got {args.members}")
+    if not 1 <= args.workers <= max(1, os.cpu_count() or 1):
+        parser.error(f"--workers must be an integer in [1, {max(1, os.cpu_count() or 1)}] (this machine's cores), "
+                     f"got {args.workers}")
     slew_card = json.loads((args.slew / "card.json").read_text())
     try:
         options = FitOptions(net_arch=tuple(args.net_arch), epochs=args.epochs, keep="last", seed=args.seed,
@@ -276,14 +311,12 @@ def main(argv: list[str] | None = None) -> int:
     command = " ".join(["python -m training.imitation.gated", *(sys.argv[1:] if argv is None else argv)])
     t0 = time.perf_counter()
     members, folders = [], []
-    for k in range(args.members):  # fits of one data set differ in how they blur the switches: average them
-        member = replace(options, seed=args.seed + k)
-        m0 = time.perf_counter()
-        try:
-            fitted = fit(rows["obs"], rows["label"], rows["episode_of"], member)
-        except ValueError as e:  # --outside-deg left no row
-            parser.error(f"--outside-deg {args.outside_deg:g}: {e}")
-        took = time.perf_counter() - m0
+    seeds = [replace(options, seed=args.seed + k) for k in range(args.members)]
+    try:  # fits of one data set differ in how they blur the switches: average them
+        results = _fit_members(rows, seeds, args.workers)
+    except ValueError as e:  # --outside-deg left no row
+        parser.error(f"--outside-deg {args.outside_deg:g}: {e}")
+    for k, (member, (fitted, took)) in enumerate(zip(seeds, results, strict=True)):
         folders.append(args.out / ("capture" if args.members == 1 else f"capture_member{k}"))
         write_agent(folders[-1], fitted, slew_card["env_kwargs"], member,
                     {"command": command, "wall_time_s": took, "capture_deg": args.capture_deg,
