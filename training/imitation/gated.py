@@ -293,9 +293,9 @@ def main(argv: list[str] | None = None) -> int:
                      f"{args.outside_deg}")
     if not 1 <= args.members <= 8:
         parser.error(f"--members must be an integer in [1, 8], got {args.members}")
-    if not 1 <= args.workers <= max(1, os.cpu_count() or 1):
-        parser.error(f"--workers must be an integer in [1, {max(1, os.cpu_count() or 1)}] (this machine's cores), "
-                     f"got {args.workers}")
+    cores = os.cpu_count() or 1
+    if not 1 <= args.workers <= cores:
+        parser.error(f"--workers must be an integer in [1, {cores}] (this machine's cores), got {args.workers}")
     slew_card = json.loads((args.slew / "card.json").read_text())
     try:
         options = FitOptions(net_arch=tuple(args.net_arch), epochs=args.epochs, keep="last", seed=args.seed,
