@@ -844,3 +844,22 @@ def test_a_dagger_collection_keeps_the_record_of_the_agent_that_flew_it(tmp_path
     (folder / LEARNER_RECORD).write_text(json.dumps(record))
     got = data_stage(folder)
     assert got["learner_command"] == "gated earlier" and got["learner_pipeline"] == record["learner_pipeline"]
+
+
+def test_a_mirrored_fit_sees_each_row_and_its_mirror_in_one_episode(data):
+    from ssap_env.symmetry import mirror_actions, mirror_observations
+
+    out, _ = data
+    d = load_episodes([out])
+    episode_of = np.concatenate([np.full(e["steps"], k) for k, e in enumerate(d["episodes"])])
+    plain = fit(d["obs"], d["label"], episode_of, FitOptions(epochs=1, net_arch=(8,), validation=0.34))
+    both = fit(d["obs"], d["label"], episode_of, FitOptions(epochs=1, net_arch=(8,), validation=0.34, mirror=True))
+    # the same episode held out, with its mirror: twice the rows on each side of the split
+    assert (both["train_samples"], both["validation_samples"]) == (2 * plain["train_samples"],
+                                                                   2 * plain["validation_samples"])
+    stacked = np.concatenate([d["obs"], mirror_observations(d["obs"])]).astype(np.float64)
+    np.testing.assert_allclose(both["obs_mean"], stacked.mean(axis=0), atol=1e-7)
+    flipped = mirror_actions(d["label"])
+    assert np.array_equal(flipped[:, 0], -d["label"][:, 0]) and np.array_equal(flipped[:, 1], d["label"][:, 1])
+    with pytest.raises(ValueError, match="mirror must be True or False"):
+        FitOptions(mirror=1)

@@ -87,6 +87,11 @@ class FitOptions:
             its gate, then spends none of its width on the capture's and the hold's small torques, and its
             output scale (with ``switch_ramp``) need not suit them. The switch ramps are computed on the whole
             episodes first, so a run's ends are where the expert switched.
+        mirror: also fit each row mirrored (:mod:`ssap_env.symmetry`: the plant's reflection through the
+            body's e1-e3 plane; observation and label sign-flipped per entry), so that every expert step
+            counts twice; a row and its mirror share their episode, so the validation split holds out both.
+            The mirror flips the target's elevation over the plane normal to H: with the paper's fixed target
+            the mirrored rows are another task (measured: slower, training/README.md).
     """
 
     net_arch: tuple[int, ...] = (256, 256)
@@ -107,6 +112,7 @@ class FitOptions:
     capture_weight: float = 1.0
     capture_deg: float = 2.0
     outside_deg: float = 0.0
+    mirror: bool = False
 
     def __post_init__(self) -> None:
         if not self.net_arch or any(not isinstance(w, int) or w < 1 for w in self.net_arch):
@@ -128,6 +134,8 @@ class FitOptions:
             raise ValueError(f"asinh_scale must be > 0, got {self.asinh_scale!r}")
         if not (math.isfinite(self.asinh_weight) and self.asinh_weight >= 0):
             raise ValueError(f"asinh_weight must be >= 0, got {self.asinh_weight!r}")
+        if not isinstance(self.mirror, bool):
+            raise ValueError(f"mirror must be True or False, got {self.mirror!r}")
         if not isinstance(self.unit_constant, bool):
             raise ValueError(f"unit_constant must be True or False, got {self.unit_constant!r}")
         if self.lr_schedule not in LR_SCHEDULES:
@@ -257,6 +265,12 @@ def fit(obs: NDArray[np.float32], label: NDArray[np.float32], episode_of: NDArra
         if not keep.any():
             raise ValueError(f"outside_deg={options.outside_deg}: no row of the data is that far from rest")
         obs, label, episode_of = obs[keep], label[keep], episode_of[keep]
+    if options.mirror:
+        from ssap_env.symmetry import mirror_actions, mirror_observations
+
+        obs = np.concatenate([obs, mirror_observations(obs)])
+        label = np.concatenate([label, mirror_actions(label)])
+        episode_of = np.concatenate([episode_of, episode_of])
     mean = obs.astype(np.float64).mean(axis=0)
     var = obs.astype(np.float64).var(axis=0)
     constant = var <= (1e-6 * np.maximum(np.abs(mean), 1.0)) ** 2
@@ -394,6 +408,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--capture-deg", type=float, default=FitOptions.capture_deg)
     parser.add_argument("--outside-deg", type=float, default=FitOptions.outside_deg, metavar="DEG",
                         help="fit only the rows at least DEG from rest (a gated agent's slew network; default 0: all)")
+    parser.add_argument("--mirror", action="store_true",
+                        help="also fit every row mirrored through the body's e1-e3 plane (ssap_env.symmetry): "
+                             "twice the data from the same expert steps; the mirror of the paper's fixed target "
+                             "elevation alpha is -alpha, another task (random targets mirror into their own "
+                             "distribution)")
     parser.add_argument("--keep", choices=("best", "last"), default=FitOptions.keep,
                         help="the epoch written: the lowest validation loss, or the last")
     parser.add_argument("--teacher", type=Path, default=None, metavar="AGENT",
@@ -411,7 +430,7 @@ def main(argv: list[str] | None = None) -> int:
                              asinh_scale=args.asinh_scale, asinh_weight=args.asinh_weight,
                              lr_schedule=args.lr_schedule, switch_ramp=args.switch_ramp,
                              capture_weight=args.capture_weight, capture_deg=args.capture_deg,
-                             outside_deg=args.outside_deg)
+                             outside_deg=args.outside_deg, mirror=args.mirror)
     except ValueError as e:
         parser.error(str(e))
     settings = []

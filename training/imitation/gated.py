@@ -270,6 +270,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="with --inner: fit the capture network only on the rows at least DEG from rest, in "
                              "[0, --inner-deg) (it never flies inside --inner-deg; default 0: every row inside D)")
     parser.add_argument("--lr-schedule", choices=LR_SCHEDULES, default=FitOptions.lr_schedule)
+    parser.add_argument("--mirror", action="store_true",
+                        help="also fit every capture row mirrored through the body's e1-e3 plane (ssap_env.symmetry)")
     parser.add_argument("--validate", type=int, default=0, metavar="N", help="fly the pair on N validation starts")
     parser.add_argument("--held-out", type=int, default=0, metavar="N",
                         help="fly the pair on the comparison's first N starts (<= 200)")
@@ -299,7 +301,8 @@ def main(argv: list[str] | None = None) -> int:
     slew_card = json.loads((args.slew / "card.json").read_text())
     try:
         options = FitOptions(net_arch=tuple(args.net_arch), epochs=args.epochs, keep="last", seed=args.seed,
-                             outside_deg=args.outside_deg, lr_schedule=args.lr_schedule)
+                             outside_deg=args.outside_deg, lr_schedule=args.lr_schedule,
+                             mirror=args.mirror)
         rows = capture_rows(list(args.data), args.capture_deg, args.capture_labels, args.approach_deg)
     except (FileNotFoundError, ValueError) as e:
         parser.error(str(e))
