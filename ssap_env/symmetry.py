@@ -23,6 +23,8 @@ entry; each is its own inverse.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -53,11 +55,17 @@ _FIELD_SIGNS: dict[str, NDArray[np.float64]] = {
 SENSOR_PLANE_TOLERANCE = 1e-6
 
 
-def _rows(x: ArrayLike, width: int, name: str) -> FloatArray:
-    a = np.asarray(x, dtype=np.float64)
+def _rows(x: ArrayLike, width: int, name: str, dtype: type | None = np.float64) -> NDArray[Any]:
+    a = np.asarray(x, dtype=dtype)
     if a.ndim < 1 or a.shape[-1] != width:
         raise ValueError(f"{name} must have {width} entries in its last axis, got shape {a.shape}")
     return a
+
+
+def _signed(arr: NDArray[Any], signs: FloatArray) -> NDArray[np.floating]:
+    """``arr * signs`` in ``arr``'s float dtype (float64 for integer input)."""
+    out: NDArray[np.floating] = arr * signs.astype(arr.dtype if arr.dtype.kind == "f" else np.float64)
+    return out
 
 
 def mirror_states(x: ArrayLike) -> FloatArray:
@@ -79,11 +87,7 @@ def mirror_inertial(v: ArrayLike) -> FloatArray:
 
 def mirror_actions(a: ArrayLike) -> NDArray[np.floating]:
     """Mirrored actions (..., 2) of any action mode: (-a1, a2); the dtype kept."""
-    arr = np.asarray(a)
-    _rows(arr, 2, "a")
-    out: NDArray[np.floating] = (arr * ACTION_SIGNS.astype(arr.dtype)) if arr.dtype.kind == "f" else \
-        arr * ACTION_SIGNS
-    return out
+    return _signed(_rows(a, 2, "a", dtype=None), ACTION_SIGNS)
 
 
 def _layout(size: int) -> tuple[str, Layout]:
@@ -116,6 +120,4 @@ def mirror_observations(obs: ArrayLike) -> NDArray[np.floating]:
         worst = float(np.max(np.abs(sigma_y)))
         raise ValueError(f"obs: the sensor axis must lie in the body's e1-e3 plane (|sigma_y| <= "
                          f"{SENSOR_PLANE_TOLERANCE:g}) for the mirror to be a symmetry, got |sigma_y| = {worst:g}")
-    signs = observation_signs(name)
-    out: NDArray[np.floating] = arr * signs.astype(arr.dtype if arr.dtype.kind == "f" else np.float64)
-    return out
+    return _signed(arr, observation_signs(name))
