@@ -786,6 +786,29 @@ def test_a_gated_pipeline_builds_each_dagger_learner_before_its_collection(tmp_p
     assert read.index("collect pushed") < read.index("gated mid") < read.index("collect cap_d")
 
 
+def test_a_rerun_of_an_expert_collection_on_more_workers_stands_for_the_first():
+    """A collection that differs only in --out and --workers runs once and is linked to the other folder;
+    a DAgger collection (its learner's folder may have changed) or another seed still runs."""
+    from training.imitation.gated import pipeline
+
+    def coll(out, seed=0, workers=1, **kw):
+        return {**_coll(out, 50.0 * workers, **kw), "folder": f"runs/{out}", "workers": workers,
+                "command": f"python -m training.imitation.collect --episodes 10 --seed {seed} --out runs/{out}"
+                           + (f" --learner {kw['learner']}" if kw.get("learner") else "")}
+    first = coll("a")
+    old = [{"command": first["command"], "wall_time_s": 100.0, "git_commit": None, "partial": False},
+           {"command": "bc old runs/a", "wall_time_s": 5.0, "git_commit": "a", "partial": False}]
+    card = {"policy": "gated", "command": "gated new", "wall_time_s": 11.0, "git_commit": "c",
+            "slew_from": {"command": "bc new", "fit_wall_time_s": 6.0, "git_commit": "c"}, "inner_from": None,
+            "data": {"slew": [coll("a2", workers=2), coll("b", seed=1),
+                              coll("d", learner="runs/old", learner_pipeline=old)], "capture": []}}
+    stages = pipeline(card)
+    assert [s["command"].split("--out ")[-1] if "collect" in s["command"] else s["command"] for s in stages] == [
+        "runs/a2 --workers 2", "runs/b", "ln -sfn a2 runs/a", "bc old runs/a", "runs/d --learner runs/old",
+        "bc new", "gated new"]
+    assert sum(s["wall_time_s"] for s in stages) == 100 + 50 + 0 + 5 + 50 + 6 + 11
+
+
 def test_agreement_counts_firmly_opposite_entries_per_band(tmp_path, capsys):
     """training.imitation.agreement: per band, rows, mean |a - label| (a clipped) and the firmly opposite share;
     the command on the shipped data sample, and its bad band edges."""

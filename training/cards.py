@@ -138,6 +138,10 @@ def _training_gated(card: dict[str, Any]) -> list[str]:
     dirty = bool(card.get("git_dirty")) or bool(slew.get("git_dirty"))
     lines.append(f"- Commit {', '.join(f'`{c}`' for c in sorted(commits))}" + (" (dirty)" if dirty else "")
                  + " (the fits; the collections' code is the same expert, `baselines.policies.tracking`).")
+    if any(str(s["command"]).startswith("ln -sfn ") for s in steps):
+        lines.append("- Each `ln -sfn` line stands for an expert collection that earlier fits read from another "
+                     "folder: a collection listed before it differs from it only in `--out` and `--workers`, and "
+                     "each episode is seeded on its own, so it wrote the same episodes.")
     def users(d: dict[str, Any]) -> str:
         parts = (("slew", data["slew"]), ("capture", data["capture"]), ("hold", inner["data"] if inner else []))
         who = [name for name, ds in parts if d["folder"] in {e["folder"] for e in ds}]

@@ -24,6 +24,7 @@ import argparse
 import json
 import math
 import os
+import shlex
 import shutil
 import sys
 import time
@@ -470,6 +471,20 @@ def _stage(command: Any, wall_time_s: Any, git_commit: Any = None, partial: bool
     return {"command": command, "wall_time_s": wall_time_s, "git_commit": git_commit, "partial": partial}
 
 
+def _same_data_key(command: str) -> tuple[str, str] | None:
+    """An expert collection's command without its ``--out`` and ``--workers``, and its ``--out``; None for
+    any other stage. Each episode is seeded on its own, so two such commands write the same episodes: a
+    rerun on more workers into another folder can stand for the first. DAgger collections (``--learner``)
+    are left out, since a learner's folder may have held another agent when the first ran."""
+    words = shlex.split(command)
+    if "training.imitation.collect" not in words or "--learner" in words or "--out" not in words:
+        return None
+    out = words[words.index("--out") + 1]
+    kept = [w for i, w in enumerate(words)
+            if w not in ("--out", "--workers") and (i == 0 or words[i - 1] not in ("--out", "--workers"))]
+    return " ".join(kept), out
+
+
 def _agent_pipeline(card: dict[str, Any], read_learners: bool = False, depth: int = 0) -> list[dict[str, Any]]:
     """:func:`pipeline` of a gated card, or the one stage of another agent's card (its command)."""
     if card.get("policy") == POLICY and card.get("slew_from"):
@@ -485,16 +500,30 @@ def pipeline(card: dict[str, Any], read_learners: bool = False, depth: int = 0) 
     learner's own pipeline) and its fit (an ensemble's member fits first, then its merge), the hold network's
     fit, the capture network's DAgger collections, and the card's own command. A DAgger collection's learner
     pipeline is the one :func:`data_stage` froze; cards older than that name only the learner's command.
+    An expert collection that differs from an earlier one only in ``--out`` and ``--workers`` (a rerun on
+    more workers that the newer fits read) runs once; its place holds a symbolic link to the first folder.
     ``read_learners``: where none was frozen, read the learner's card from its folder (at fit time, when the
     folders are the ones the collections flew).
     """
     if depth > 20:
         raise ValueError("the DAgger learners' cards refer to each other in a loop")
     stages: list[dict[str, Any]] = []
+    collected: dict[str, str] = {}  # an expert collection's command without --out/--workers -> its --out
 
     def add(stage: dict[str, Any]) -> None:
-        if stage["command"] and stage["command"] not in {s["command"] for s in stages}:
-            stages.append(stage)
+        if not stage["command"] or stage["command"] in {s["command"] for s in stages}:
+            return
+        same = _same_data_key(str(stage["command"]))
+        if same is not None and same[0] in collected:
+            # the same episodes ran already into another folder: link it where this stage would have written
+            first, out = collected[same[0]], same[1]
+            if out != first:
+                link = os.path.relpath(first, os.path.dirname(out) or ".")
+                add(_stage(f"ln -sfn {shlex.quote(link)} {shlex.quote(out)}", 0.0))
+            return
+        if same is not None:
+            collected[same[0]] = same[1]
+        stages.append(stage)
 
     def collection(d: dict[str, Any]) -> None:
         if d.get("learner"):
