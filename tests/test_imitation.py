@@ -787,26 +787,31 @@ def test_a_gated_pipeline_builds_each_dagger_learner_before_its_collection(tmp_p
 
 
 def test_a_rerun_of_an_expert_collection_on_more_workers_stands_for_the_first():
-    """A collection that differs only in --out and --workers runs once and is linked to the other folder;
-    a DAgger collection (its learner's folder may have changed) or another seed still runs."""
+    """Collections that differ only in --out and --workers run once, the fastest whole run, where the first
+    stood, and are linked to the other folders; a DAgger collection (its learner's folder may have changed) or
+    another seed still runs."""
     from training.imitation.gated import pipeline
 
-    def coll(out, seed=0, workers=1, **kw):
-        return {**_coll(out, 50.0 * workers, **kw), "folder": f"runs/{out}", "workers": workers,
+    def coll(out, wall, seed=0, workers=1, **kw):
+        return {**_coll(out, wall, **kw), "folder": f"runs/{out}", "workers": workers,
                 "command": f"python -m training.imitation.collect --episodes 10 --seed {seed} --out runs/{out}"
                            + (f" --learner {kw['learner']}" if kw.get("learner") else "")}
-    first = coll("a")
-    old = [{"command": first["command"], "wall_time_s": 100.0, "git_commit": None, "partial": False},
+    slow = coll("a", 100.0)
+    old = [{"command": slow["command"], "wall_time_s": 90.0, "git_commit": None, "partial": True},
            {"command": "bc old runs/a", "wall_time_s": 5.0, "git_commit": "a", "partial": False}]
     card = {"policy": "gated", "command": "gated new", "wall_time_s": 11.0, "git_commit": "c",
             "slew_from": {"command": "bc new", "fit_wall_time_s": 6.0, "git_commit": "c"}, "inner_from": None,
-            "data": {"slew": [coll("a2", workers=2), coll("b", seed=1),
-                              coll("d", learner="runs/old", learner_pipeline=old)], "capture": []}}
+            "data": {"slew": [slow, coll("b", 70.0, seed=1), coll("d", 30.0, learner="runs/old", learner_pipeline=old)],
+                     "capture": [coll("a2", 60.0, workers=2)]}}
     stages = pipeline(card)
     assert [s["command"].split("--out ")[-1] if "collect" in s["command"] else s["command"] for s in stages] == [
-        "runs/a2 --workers 2", "runs/b", "ln -sfn a2 runs/a", "bc old runs/a", "runs/d --learner runs/old",
+        "runs/a2 --workers 2", "ln -sfn a2 runs/a", "runs/b", "bc old runs/a", "runs/d --learner runs/old",
         "bc new", "gated new"]
-    assert sum(s["wall_time_s"] for s in stages) == 100 + 50 + 0 + 5 + 50 + 6 + 11
+    assert sum(s["wall_time_s"] for s in stages) == 60 + 0 + 70 + 5 + 30 + 6 + 11
+    # a resumed run (partial time) never stands for the group, however short its recorded time
+    card["data"]["capture"] = [coll("a2", 120.0, workers=2)]
+    card["data"]["slew"][0] = {**slow, "wall_time_s": 50.0, "ran": 4}
+    assert pipeline(card)[0]["wall_time_s"] == 120.0 and not pipeline(card)[0]["partial"]
 
 
 def test_agreement_counts_firmly_opposite_entries_per_band(tmp_path, capsys):

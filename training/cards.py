@@ -139,9 +139,10 @@ def _training_gated(card: dict[str, Any]) -> list[str]:
     lines.append(f"- Commit {', '.join(f'`{c}`' for c in sorted(commits))}" + (" (dirty)" if dirty else "")
                  + " (the fits; the collections' code is the same expert, `baselines.policies.tracking`).")
     if any(str(s["command"]).startswith("ln -sfn ") for s in steps):
-        lines.append("- Each `ln -sfn` line stands for an expert collection that earlier fits read from another "
-                     "folder: a collection listed before it differs from it only in `--out` and `--workers`, and "
-                     "each episode is seeded on its own, so it wrote the same episodes.")
+        lines.append("- Each `ln -sfn` line stands for an expert collection that other fits read from another "
+                     "folder: the collection it links to differs from it only in `--out` and `--workers` (the "
+                     "fastest whole run of the two is listed), and each episode is seeded on its own, so both "
+                     "wrote the same episodes.")
     def users(d: dict[str, Any]) -> str:
         parts = (("slew", data["slew"]), ("capture", data["capture"]), ("hold", inner["data"] if inner else []))
         who = [name for name, ds in parts if d["folder"] in {e["folder"] for e in ds}]

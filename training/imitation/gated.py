@@ -500,30 +500,18 @@ def pipeline(card: dict[str, Any], read_learners: bool = False, depth: int = 0) 
     learner's own pipeline) and its fit (an ensemble's member fits first, then its merge), the hold network's
     fit, the capture network's DAgger collections, and the card's own command. A DAgger collection's learner
     pipeline is the one :func:`data_stage` froze; cards older than that name only the learner's command.
-    An expert collection that differs from an earlier one only in ``--out`` and ``--workers`` (a rerun on
-    more workers that the newer fits read) runs once; its place holds a symbolic link to the first folder.
+    Expert collections that differ only in ``--out`` and ``--workers`` (a rerun on more workers that newer
+    fits read) run once, the fastest whole run, with symbolic links for the other folders.
     ``read_learners``: where none was frozen, read the learner's card from its folder (at fit time, when the
     folders are the ones the collections flew).
     """
     if depth > 20:
         raise ValueError("the DAgger learners' cards refer to each other in a loop")
     stages: list[dict[str, Any]] = []
-    collected: dict[str, str] = {}  # an expert collection's command without --out/--workers -> its --out
 
     def add(stage: dict[str, Any]) -> None:
-        if not stage["command"] or stage["command"] in {s["command"] for s in stages}:
-            return
-        same = _same_data_key(str(stage["command"]))
-        if same is not None and same[0] in collected:
-            # the same episodes ran already into another folder: link it where this stage would have written
-            first, out = collected[same[0]], same[1]
-            if out != first:
-                link = os.path.relpath(first, os.path.dirname(out) or ".")
-                add(_stage(f"ln -sfn {shlex.quote(link)} {shlex.quote(out)}", 0.0))
-            return
-        if same is not None:
-            collected[same[0]] = same[1]
-        stages.append(stage)
+        if stage["command"] and stage["command"] not in {s["command"] for s in stages}:
+            stages.append(stage)
 
     def collection(d: dict[str, Any]) -> None:
         if d.get("learner"):
@@ -561,7 +549,35 @@ def pipeline(card: dict[str, Any], read_learners: bool = False, depth: int = 0) 
         if d.get("learner"):
             collection(d)
     add(_stage(card.get("command"), card.get("wall_time_s"), card.get("git_commit")))
-    return stages
+    return _one_run_per_data(stages)
+
+
+def _one_run_per_data(stages: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """``stages`` with each group of expert collections that write the same episodes (:func:`_same_data_key`)
+    run once: its fastest whole run, where the group's first stood, followed by a symbolic link from each other
+    folder of the group to it."""
+    groups: dict[str, list[int]] = {}
+    for i, stage in enumerate(stages):
+        same = _same_data_key(str(stage["command"]))
+        if same is not None:
+            groups.setdefault(same[0], []).append(i)
+    out: list[dict[str, Any]] = []
+    for i, stage in enumerate(stages):
+        same = _same_data_key(str(stage["command"]))
+        members = groups[same[0]] if same is not None else [i]
+        if len(members) == 1:
+            out.append(stage)
+        elif i == members[0]:
+            best = stages[min(members, key=lambda j: (bool(stages[j]["partial"]), stages[j]["wall_time_s"] is None,
+                                                      stages[j]["wall_time_s"] or 0.0))]
+            kept = _same_data_key(str(best["command"]))[1]  # type: ignore[index]
+            out.append(best)
+            folders = dict.fromkeys(_same_data_key(str(stages[j]["command"]))[1] for j in members)  # type: ignore[index]
+            for folder in folders:
+                if folder != kept:
+                    link = os.path.relpath(kept, os.path.dirname(folder) or ".")
+                    out.append(_stage(f"ln -sfn {shlex.quote(link)} {shlex.quote(folder)}", 0.0))
+    return out
 
 
 if __name__ == "__main__":
