@@ -141,7 +141,7 @@ def _training_gated(card: dict[str, Any]) -> list[str]:
     if any(str(s["command"]).startswith("ln -sfn ") for s in steps):
         lines.append("- Each `ln -sfn` line stands for an expert collection that other fits read from another "
                      "folder: the collection it links to differs from it only in `--out` and `--workers` (the "
-                     "fastest whole run of the two is listed), and each episode is seeded on its own, so both "
+                     "fastest whole run of them is listed), and each episode is seeded on its own, so they "
                      "wrote the same episodes.")
     def users(d: dict[str, Any]) -> str:
         parts = (("slew", data["slew"]), ("capture", data["capture"]), ("hold", inner["data"] if inner else []))

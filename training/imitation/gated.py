@@ -556,26 +556,26 @@ def _one_run_per_data(stages: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """``stages`` with each group of expert collections that write the same episodes (:func:`_same_data_key`)
     run once: its fastest whole run, where the group's first stood, followed by a symbolic link from each other
     folder of the group to it."""
+    folder_of: dict[int, str] = {}  # the expert collections' --out, by stage
     groups: dict[str, list[int]] = {}
     for i, stage in enumerate(stages):
-        same = _same_data_key(str(stage["command"]))
-        if same is not None:
-            groups.setdefault(same[0], []).append(i)
+        key = _same_data_key(str(stage["command"]))
+        if key is not None:
+            folder_of[i] = key[1]
+            groups.setdefault(key[0], []).append(i)
+    first = {members[0]: members for members in groups.values() if len(members) > 1}
+    grouped = {i for members in first.values() for i in members}
     out: list[dict[str, Any]] = []
     for i, stage in enumerate(stages):
-        same = _same_data_key(str(stage["command"]))
-        members = groups[same[0]] if same is not None else [i]
-        if len(members) == 1:
+        if i not in grouped:
             out.append(stage)
-        elif i == members[0]:
-            best = stages[min(members, key=lambda j: (bool(stages[j]["partial"]), stages[j]["wall_time_s"] is None,
-                                                      stages[j]["wall_time_s"] or 0.0))]
-            kept = _same_data_key(str(best["command"]))[1]  # type: ignore[index]
-            out.append(best)
-            folders = dict.fromkeys(_same_data_key(str(stages[j]["command"]))[1] for j in members)  # type: ignore[index]
-            for folder in folders:
-                if folder != kept:
-                    link = os.path.relpath(kept, os.path.dirname(folder) or ".")
+        elif i in first:
+            best = min(first[i], key=lambda j: (bool(stages[j]["partial"]), stages[j]["wall_time_s"] is None,
+                                                stages[j]["wall_time_s"] or 0.0))
+            out.append(stages[best])
+            for folder in dict.fromkeys(folder_of[j] for j in first[i]):
+                if folder != folder_of[best]:
+                    link = os.path.relpath(folder_of[best], os.path.dirname(folder) or ".")
                     out.append(_stage(f"ln -sfn {shlex.quote(link)} {shlex.quote(folder)}", 0.0))
     return out
 
